@@ -1,0 +1,19 @@
+"""The error hierarchy: every failure reisom reports to a user is a ``ReisomError`` naming what and where."""
+
+from __future__ import annotations
+
+
+class ReisomError(Exception):
+    """Base class of every error reisom raises on purpose (bad input, missing model, lost track...)."""
+
+
+class ConfigError(ReisomError):
+    """A configuration file or value is invalid."""
+
+
+class InputError(ReisomError):
+    """Input data (a bag, a topic, an array) is missing, malformed or inconsistent."""
+
+
+class ModelUnavailableError(ReisomError):
+    """A foundation model's code or weights are not installed here; the message says what to install where."""

@@ -1,0 +1,62 @@
+"""Topic names, message types and QoS intent in one place, so nodes, bags, synth and tests agree."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+QosKind = Literal["sensor", "reliable", "latched"]
+
+
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the reisom graph: name, ROS type name and the QoS profile it is published with."""
+
+    name: str
+    msgtype: str
+    qos: QosKind
+    doc: str
+
+
+RGB = Topic("/camera/color/image_raw", "sensor_msgs/msg/Image", "sensor", "RGB frames, rgb8")
+DEPTH = Topic("/camera/depth/image_raw", "sensor_msgs/msg/Image", "sensor",
+              "metric depth registered to RGB, 32FC1 (m) or 16UC1 (mm); 0 or NaN invalid")
+CAMERA_INFO = Topic("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", "reliable", "RGB intrinsics")
+PROMPT = Topic("/reisom/prompt", "reisom_msgs/msg/ObjectPrompt", "latched",
+               "object prompt (box/points) on the first frame where the object is visible")
+OBJECT_MASK = Topic("/reisom/object/mask", "sensor_msgs/msg/Image", "reliable", "object mask, mono8 (255 object)")
+SCENE_CLOUD = Topic("/reisom/scene/cloud", "sensor_msgs/msg/PointCloud2", "latched",
+                    "scene point cloud in the scene frame (x, y, z float32, rgb)")
+TF = Topic("/tf", "tf2_msgs/msg/TFMessage", "reliable", "scene -> camera optical frame, per frame")
+TF_STATIC = Topic("/tf_static", "tf2_msgs/msg/TFMessage", "latched", "world -> scene")
+OBJECT_MODEL = Topic("/reisom/object/model", "reisom_msgs/msg/ObjectModel", "latched", "object mesh, object frame")
+OBJECT_POSE = Topic("/reisom/object/pose", "geometry_msgs/msg/PoseStamped", "reliable",
+                    "object pose T_cam_obj in the camera optical frame; NaN orientation = lost track")
+HAND_ESTIMATES = Topic("/reisom/hand/estimates", "reisom_msgs/msg/HandEstimateArray", "reliable",
+                       "hand estimates, camera optical frame")
+HAND_TRAJECTORY = Topic("/reisom/hand/trajectory", "reisom_msgs/msg/ManoTrajectory", "latched",
+                        "the reconstruction, world frame")
+HAND_STATE = Topic("/reisom/hand/state", "reisom_msgs/msg/HandState", "reliable", "per-frame hand, world frame")
+GRASP_EVENT = Topic("/reisom/grasp", "reisom_msgs/msg/GraspEvent", "latched", "grasp frame t*")
+MARKERS = Topic("/reisom/viz/markers", "visualization_msgs/msg/MarkerArray", "reliable",
+                "hand and object meshes for viewers (Foxglove)")
+END_OF_SEQUENCE = Topic("/reisom/end_of_sequence", "std_msgs/msg/Header", "latched",
+                        "the player's last stamp: the sequence is complete")
+
+RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
+PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES)
+RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
+ALL_TOPICS = RAW_INPUT_TOPICS + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE,)
+
+# Frame ids (REP-105 style names).
+FRAME_WORLD = "world"  # object-centred, z up (paper supplementary)
+FRAME_SCENE = "scene"  # the scene reconstructor's frame
+FRAME_CAMERA = "camera_color_optical_frame"
+FRAME_OBJECT = "object"
+
+
+def by_name(name: str) -> Topic:
+    for topic in ALL_TOPICS:
+        if topic.name == name:
+            return topic
+    raise KeyError(f"unknown reisom topic {name!r}")

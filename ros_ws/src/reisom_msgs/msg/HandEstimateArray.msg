@@ -1,0 +1,3 @@
+# All hand estimates for one image. header.stamp equals the image stamp; frame_id the camera optical frame.
+std_msgs/Header header
+HandEstimate[] hands

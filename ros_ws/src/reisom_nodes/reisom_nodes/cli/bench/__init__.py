@@ -1,0 +1,1 @@
+"""``reisom bench <name>`` benchmarks, one module each (found by discovery)."""

@@ -1,0 +1,1 @@
+"""Top-level ``reisom`` commands, one module each (found by discovery)."""
