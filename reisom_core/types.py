@@ -143,6 +143,7 @@ class ReconstructionResult:
     T_world_scene: Float[np.ndarray, "4 4"]
     grasp_frame: int | None  # t*; None when the object never moves
     stage: Int[np.ndarray, "T"]  # STAGE_GRASPING / STAGE_INTERACTION per frame
+    observed: Bool[np.ndarray, "T"]  # the hand estimator saw the hand in this frame (input HandObservations.valid)
     hand_model: str  # "mano" or "open"
     losses: dict[str, float] = field(default_factory=dict)  # final loss terms per stage, e.g. "interaction/con"
     timings_s: dict[str, float] = field(default_factory=dict)
