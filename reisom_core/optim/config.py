@@ -1,0 +1,209 @@
+"""Configuration of the two-stage reconstruction (``reconstruct``): documented dataclasses, the paper's values as defaults.
+
+Load with ``reisom_core.configio.load_yaml(ReconstructConfig, path, overrides)``; every field below is a YAML key
+(nested sections by dataclass). Paper values: supplementary "Parameter Setting" and "Object pose processing".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from reisom_core.errors import ConfigError
+
+
+@dataclass
+class StageSplitConfig:
+    """Grasp-frame detection from the object trajectory (paper 3.3.1). The paper gives no threshold values.
+
+    A frame-to-frame change counts as motion when the object centre moves more than ``eps_o_m`` or turns more
+    than ``eps_r_rad``; ``m`` consecutive moving changes are required (chosen: 5 mm, 2 deg, 3 frames, above the
+    jitter of a pose tracker at rest and below any real lift at 15-30 fps).
+    """
+
+    eps_o_m: float = 0.005  # translational threshold epsilon_o (metres per frame)
+    eps_r_rad: float = math.radians(2.0)  # rotational threshold epsilon_r (radians per frame)
+    m: int = 3  # consecutive frames the change must exceed the thresholds
+
+
+@dataclass
+class OneEuroConfig:
+    """One-Euro filter of the object trajectory after the grasp frame (supplementary "Object pose processing").
+
+    The paper's "sampling interval Delta t = 15" is read as a sampling rate of 15 Hz, i.e. Delta t = 1/15 s per
+    frame: with Delta t = 15 s literally, alpha(f_min=1.5) = 0.993 and the filter would do nothing. By default the
+    per-frame interval is this fixed value (``dt_source: fixed``) as in the paper; ``stamps`` uses the sequence's
+    time stamps instead.
+    """
+
+    enabled: bool = True
+    f_min: float = 1.5  # minimum cutoff frequency (Hz)
+    f_d: float = 1.0  # derivative cutoff frequency (Hz)
+    beta: float = 0.01  # speed coefficient (s/m for translation, s/rad for rotation)
+    rate_hz: float = 15.0  # the paper's "Delta t = 15": 15 samples per second
+    dt_source: Literal["fixed", "stamps"] = "fixed"
+
+
+@dataclass
+class LossTermsConfig:
+    """Which loss terms are on (Table 1 ablation rows); a term that is off is not computed."""
+
+    con: bool = True
+    sdf: bool = True
+    sm: bool = True
+    reg: bool = True
+
+
+@dataclass
+class EarlyStopConfig:
+    """Stop an Adam run when the total loss has not improved by ``rel_tol`` (relative) for ``patience`` steps.
+
+    ``enabled: false`` runs the full step budget (the paper's setting). The check runs every ``check_every``
+    steps on the best loss seen; ``min_steps`` are always run.
+    """
+
+    enabled: bool = True
+    rel_tol: float = 1e-4
+    patience: int = 60
+    min_steps: int = 100
+    check_every: int = 10
+
+
+@dataclass
+class ContactConfig:
+    """Contact matching (paper 3.3.2, Fig. 3).
+
+    ``side_rule``: which ray hit a candidate is matched to. ``paper`` is the rule as printed: the first hit
+    when the hand vertex normal faces the camera (normal z < 0 in the camera frame), the last hit when it faces
+    away (z > 0). ``geometric`` is the opposite assignment, which is what a touching pair satisfies with outward
+    hand normals: a hand vertex pressed on the object's near surface faces away from the camera (its outward
+    normal points into the object, z > 0) and belongs to the first hit; a finger pad behind the object faces the
+    camera (z < 0) and belongs to the last hit. See the module docstring of ``contacts`` for the derivation.
+    """
+
+    side_rule: Literal["paper", "geometric"] = "geometric"
+    rematch_contacts: bool = False  # recompute the pairs during the interaction stage
+    rematch_every: int = 500  # steps between re-matchings when rematch_contacts is on
+    max_pair_distance_m: float = 0.15  # drop pairs whose initial 3D distance exceeds this (gross mismatches)
+
+
+@dataclass
+class InteractionConfig:
+    """Interaction-stage optimization (paper 3.3.2): lambda1 L_con + lambda2 L_sdf + lambda3 L_sm + lambda4 L_reg."""
+
+    lambda_con: float = 2.0  # lambda1
+    lambda_sdf: float = 5.0  # lambda2
+    lambda_sm: float = 1.0  # lambda3
+    lambda_reg: float = 5.0  # lambda4
+    steps: int = 8000
+    lr: float = 5e-3  # Adam learning rate
+    losses: LossTermsConfig = field(default_factory=LossTermsConfig)
+    translation_only: bool = False  # Table 1 row 2: optimize the translation only, the pose stays the estimate's
+    early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
+
+
+@dataclass
+class GraspingConfig:
+    """Grasping-stage optimization (paper 3.3.3): lambda5 L_sdf + lambda6 L_sm + lambda7 L_reg.
+
+    ``reg_translation``: L_reg also anchors the translation to the aligned/completed initialization (weight
+    ``reg_translation_weight`` per metre against a radian of pose). The paper's L_reg names the pose only; with
+    nothing holding the translation, the first-difference smoothness term alone would pull the whole approach
+    onto the grasp position.
+    """
+
+    lambda_sdf: float = 2.0  # lambda5
+    lambda_sm: float = 1.0  # lambda6
+    lambda_reg: float = 5.0  # lambda7
+    steps: int = 2000
+    lr: float = 1e-2
+    losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
+    reg_translation: bool = True
+    reg_translation_weight: float = 10.0
+    early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
+
+
+@dataclass
+class LossShapeConfig:
+    """Normalisations of the loss terms shared by both stages (see ``losses``).
+
+    ``sdf_vertex_normaliser``: L_sdf is the paper's sum over hand vertices of the penetration depth, rescaled by
+    ``sdf_vertex_normaliser / V`` so the open hand (more vertices) and MANO (778) weigh the same.
+    ``eps``: added under square roots so norms of zero differences have a gradient.
+    """
+
+    sdf_vertex_normaliser: float = 778.0
+    eps: float = 1e-9
+
+
+@dataclass
+class MotionPriorConfig:
+    """Completion of frames without a hand observation (paper 3.3.3, "Motion completion").
+
+    ``kind``: ``kinematic`` (this package: per-joint slerp + minimum-jerk translation) or ``egoallo`` (the
+    EgoAllo adapter of reisom_core.perception; raises ModelUnavailableError where it is not installed).
+    Leading unobserved frames start from a prescribed initial pose: the first observed pose with the fingers
+    relaxed by ``relax_fingers`` (0 = as observed, 1 = flat hand), ``approach_distance_m`` back along the
+    approach direction (the direction of the first observed motion, else the camera ray), reaching the first
+    observation with a minimum-jerk profile. ``approach_distance_m: 0`` holds the first observation.
+    """
+
+    kind: Literal["kinematic", "egoallo"] = "kinematic"
+    approach_distance_m: float = 0.10
+    relax_fingers: float = 0.3
+
+
+@dataclass
+class WorldFrameConfig:
+    """The output world frame: object-centred, z up = support-plane normal (supplementary, "Application of Egoallo").
+
+    The plane is fitted (RANSAC) to the scene cloud; its normal is turned to agree with the camera's up vector
+    (image -y) of the first frame, and used only when within ``max_tilt_deg`` of it; otherwise, or without a
+    cloud, the camera's up vector is z (a warning says so).
+    """
+
+    use_scene_plane: bool = True
+    max_tilt_deg: float = 45.0
+    ransac_threshold_m: float = 0.01
+
+
+@dataclass
+class ReconstructConfig:
+    """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
+
+    stage_split: StageSplitConfig = field(default_factory=StageSplitConfig)
+    one_euro: OneEuroConfig = field(default_factory=OneEuroConfig)
+    contacts: ContactConfig = field(default_factory=ContactConfig)
+    interaction: InteractionConfig = field(default_factory=InteractionConfig)
+    grasping: GraspingConfig = field(default_factory=GraspingConfig)
+    loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
+    motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
+    world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
+    sdf_resolution: int = 64  # voxels along the longest side of the object's SDF grid
+    sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid
+    device: str = "cpu"  # torch device of the optimization
+    dtype: Literal["float32", "float64"] = "float32"
+    num_threads: int = 0  # torch intra-op threads during the optimization; 0 keeps torch's setting
+
+    def __post_init__(self) -> None:
+        if self.stage_split.m < 1:
+            raise ConfigError(f"stage_split.m must be >= 1, got {self.stage_split.m}")
+        for name, st in (("interaction", self.interaction), ("grasping", self.grasping)):
+            if st.steps < 0:
+                raise ConfigError(f"{name}.steps must be >= 0, got {st.steps}")
+            if st.lr <= 0:
+                raise ConfigError(f"{name}.lr must be > 0, got {st.lr}")
+        if self.sdf_resolution < 8:
+            raise ConfigError(f"sdf_resolution must be >= 8, got {self.sdf_resolution}")
+        if self.one_euro.rate_hz <= 0:
+            raise ConfigError(f"one_euro.rate_hz must be > 0, got {self.one_euro.rate_hz}")
+
+    def full_budget(self) -> "ReconstructConfig":
+        """A copy with early stopping off in both stages: the paper's full 8000 + 2000 steps."""
+        import copy
+
+        cfg = copy.deepcopy(self)
+        cfg.interaction.early_stop.enabled = False
+        cfg.grasping.early_stop.enabled = False
+        return cfg

@@ -1,0 +1,171 @@
+"""Completion of hand frames the estimator did not see (paper 3.3.3): a small protocol and a kinematic default.
+
+``MotionPrior.complete`` returns a full trajectory that equals the input on observed frames. The default
+``KinematicCompletion`` interpolates rotations per joint by quaternion slerp and translations by the minimum-jerk
+(quintic) curve matching position and velocity at the observed keyframes; leading unobserved frames start from
+a prescribed initial pose (see ``MotionPriorConfig``). The EgoAllo adapter is built by
+``reisom_core.perception`` and found by name (``kind: egoallo``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from jaxtyping import Bool, Float
+
+from reisom_core.errors import InputError, ModelUnavailableError
+from reisom_core.geometry import so3
+
+from .config import MotionPriorConfig
+
+
+@dataclass
+class InitialHandPose:
+    """A prescribed hand pose for frame 0 of a completion (same frame as the trajectory it starts)."""
+
+    hand_pose: Float[np.ndarray, "48"]
+    transl: Float[np.ndarray, "3"]
+
+
+@runtime_checkable
+class MotionPrior(Protocol):
+    """Fills unobserved frames of a hand trajectory; observed frames come back unchanged."""
+
+    name: str
+
+    def complete(
+        self,
+        observed_mask: Bool[np.ndarray, "T"],
+        hand_pose: Float[np.ndarray, "T 48"],
+        transl: Float[np.ndarray, "T 3"],
+        initial_pose: InitialHandPose | None = None,
+        stamps_s: Float[np.ndarray, "T"] | None = None,
+        approach_dir: Float[np.ndarray, "3"] | None = None,
+    ) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]: ...
+
+
+def _quintic(p0, v0, p1, v1, s, duration):
+    """Minimum-jerk (quintic Hermite, zero end accelerations) from (p0, v0) to (p1, v1); v per frame, s in [0, 1]."""
+    s = np.asarray(s, dtype=np.float64)[:, None]
+    s3, s4, s5 = s**3, s**4, s**5
+    h0 = 1 - 10 * s3 + 15 * s4 - 6 * s5
+    h1 = s - 6 * s3 + 8 * s4 - 3 * s5
+    h4 = -4 * s3 + 7 * s4 - 3 * s5
+    h5 = 10 * s3 - 15 * s4 + 6 * s5
+    return h0 * p0 + h1 * duration * v0 + h4 * duration * v1 + h5 * p1
+
+
+def _min_jerk_profile(s):
+    s = np.asarray(s, dtype=np.float64)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def _slerp_pose(pose_a: np.ndarray, pose_b: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Per-joint quaternion slerp of two (48,) axis-angle poses at fractions s (N,) -> (N, 48)."""
+    qa = so3.axis_angle_to_quaternion(pose_a.reshape(16, 3))
+    qb = so3.axis_angle_to_quaternion(pose_b.reshape(16, 3))
+    n = s.shape[0]
+    q = so3.quaternion_slerp(np.broadcast_to(qa, (n, 16, 4)).copy(), np.broadcast_to(qb, (n, 16, 4)).copy(),
+                             np.repeat(s[:, None], 16, axis=1))
+    return so3.quaternion_to_axis_angle(q).reshape(n, 48)
+
+
+class KinematicCompletion:
+    """Slerp + minimum-jerk completion (the default prior; frames are uniformly spaced in time)."""
+
+    name = "kinematic"
+
+    def __init__(self, config: MotionPriorConfig | None = None):
+        self.config = config or MotionPriorConfig()
+
+    def initial_pose(
+        self,
+        observed_mask: np.ndarray,
+        hand_pose: np.ndarray,
+        transl: np.ndarray,
+        approach_dir: np.ndarray | None = None,
+    ) -> InitialHandPose:
+        """The prescribed start: the first observed pose, fingers relaxed, set back along the approach direction.
+
+        The approach direction is the direction of the first observed motion (first to up to fifth observed
+        translation); when the hand does not move there, ``approach_dir`` (e.g. the camera ray to the hand) is
+        used, else the start holds the first observed translation.
+        """
+        obs = np.flatnonzero(observed_mask)
+        f = int(obs[0])
+        pose = hand_pose[f].astype(np.float64).copy()
+        pose[3:] *= 1.0 - float(self.config.relax_fingers)  # axis-angle scaling = slerp towards the flat hand
+        direction = None
+        if obs.size > 1:
+            last = obs[min(4, obs.size - 1)]
+            d = transl[last] - transl[f]
+            if np.linalg.norm(d) > 1e-3:
+                direction = d / np.linalg.norm(d)
+        if direction is None and approach_dir is not None and np.linalg.norm(approach_dir) > 0:
+            direction = np.asarray(approach_dir, dtype=np.float64) / np.linalg.norm(approach_dir)
+        start = transl[f].astype(np.float64).copy()
+        if direction is not None:
+            start = start - float(self.config.approach_distance_m) * direction
+        return InitialHandPose(pose, start)
+
+    def complete(self, observed_mask, hand_pose, transl, initial_pose=None, stamps_s=None, approach_dir=None):
+        observed_mask = np.asarray(observed_mask, dtype=bool)
+        hand_pose = np.asarray(hand_pose, dtype=np.float64).copy()
+        transl = np.asarray(transl, dtype=np.float64).copy()
+        n = observed_mask.shape[0]
+        obs = np.flatnonzero(observed_mask)
+        if obs.size == 0:
+            raise InputError("motion completion: the hand is not observed in any frame of the segment")
+
+        def vel(t: int, side: int) -> np.ndarray:
+            # velocity per frame at keyframe t from its observed neighbour on `side` (-1 before, +1 after)
+            u = t + side
+            if 0 <= u < n and observed_mask[u]:
+                return side * (transl[u] - transl[t])
+            return np.zeros(3)
+
+        # interior gaps
+        for a, b in zip(obs[:-1], obs[1:]):
+            if b - a <= 1:
+                continue
+            ts = np.arange(a + 1, b)
+            s = (ts - a) / (b - a)
+            hand_pose[ts] = _slerp_pose(hand_pose[a], hand_pose[b], s)
+            transl[ts] = _quintic(transl[a], vel(a, -1), transl[b], vel(b, +1), s, float(b - a))
+        # leading frames: from the prescribed initial pose at frame 0 to the first observation
+        f = int(obs[0])
+        if f > 0:
+            init = initial_pose or self.initial_pose(observed_mask, hand_pose, transl, approach_dir)
+            ts = np.arange(0, f)
+            s = ts / f
+            hand_pose[ts] = _slerp_pose(np.asarray(init.hand_pose, dtype=np.float64), hand_pose[f],
+                                        _min_jerk_profile(s))
+            transl[ts] = _quintic(np.asarray(init.transl, dtype=np.float64), np.zeros(3), transl[f], vel(f, +1),
+                                  s, float(f))
+        # trailing frames: hold the last observation
+        last = int(obs[-1])
+        if last < n - 1:
+            hand_pose[last + 1 :] = hand_pose[last]
+            transl[last + 1 :] = transl[last]
+        return hand_pose, transl
+
+
+def build_motion_prior(config: MotionPriorConfig | None = None) -> MotionPrior:
+    """The configured prior: ``kinematic`` here, ``egoallo`` from reisom_core.perception.adapters.egoallo."""
+    config = config or MotionPriorConfig()
+    if config.kind == "kinematic":
+        return KinematicCompletion(config)
+    if config.kind == "egoallo":
+        try:
+            module = importlib.import_module("reisom_core.perception.adapters.egoallo")
+            cls = getattr(module, "EgoAlloMotionPrior")
+        except (ImportError, AttributeError) as exc:
+            raise ModelUnavailableError(
+                "motion_prior.kind=egoallo: the EgoAllo adapter (reisom_core.perception.adapters.egoallo."
+                f"EgoAlloMotionPrior) is not available here ({exc}); use motion_prior.kind=kinematic"
+            ) from exc
+        return cls(config)
+    raise ModelUnavailableError(f"unknown motion prior {config.kind!r}")

@@ -1,0 +1,133 @@
+"""The object trajectory the optimizer trusts: lost poses filled, a stationary mean before the grasp, One-Euro after.
+
+All poses here are ``T_scene_obj`` (T, 4, 4): the object in the scene frame, where a resting object is at rest
+even when the camera moves (``T_scene_obj = T_scene_cam @ T_cam_obj``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from jaxtyping import Bool, Float
+
+from reisom_core.errors import InputError
+from reisom_core.geometry import so3
+
+from .config import OneEuroConfig
+
+
+def fill_invalid_poses(
+    T_scene_obj: Float[np.ndarray, "T 4 4"], valid: Bool[np.ndarray, "T"], what: str = "object pose"
+) -> Float[np.ndarray, "T 4 4"]:
+    """Replace poses at ``valid == False`` (tracker lost) by interpolation between the nearest valid frames.
+
+    Translation is linear and rotation geodesic (slerp) in the frame index; frames before the first / after the
+    last valid pose hold that pose. Raises InputError when no pose is valid.
+    """
+    T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
+    valid = np.asarray(valid, dtype=bool)
+    idx = np.flatnonzero(valid)
+    if idx.size == 0:
+        raise InputError(f"{what}: no valid frame (the tracker lost the object in all {valid.size} frames)")
+    out = T_scene_obj.copy()
+    for t in np.flatnonzero(~valid):
+        after = idx[idx > t]
+        before = idx[idx < t]
+        if before.size == 0:
+            out[t] = T_scene_obj[after[0]]
+        elif after.size == 0:
+            out[t] = T_scene_obj[before[-1]]
+        else:
+            a, b = before[-1], after[0]
+            s = (t - a) / (b - a)
+            out[t] = np.eye(4)
+            out[t, :3, :3] = so3.slerp(T_scene_obj[a, :3, :3], T_scene_obj[b, :3, :3], float(s))
+            out[t, :3, 3] = (1 - s) * T_scene_obj[a, :3, 3] + s * T_scene_obj[b, :3, 3]
+    return out
+
+
+def stationary_pose(T_scene_obj: Float[np.ndarray, "N 4 4"]) -> Float[np.ndarray, "4 4"]:
+    """The paper's average of the poses before the grasp: mean translation and chordal L2 rotation mean."""
+    T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = so3.rotation_mean(T_scene_obj[:, :3, :3])
+    out[:3, 3] = T_scene_obj[:, :3, 3].mean(0)
+    return out
+
+
+def _alpha(f: float | np.ndarray, dt: float) -> float | np.ndarray:
+    """The supplementary's smoothing factor alpha(f, dt) = dt / (dt + 1 / (2 pi f))."""
+    return dt / (dt + 1.0 / (2.0 * math.pi * f))
+
+
+def one_euro_filter(
+    T_scene_obj: Float[np.ndarray, "T 4 4"], config: OneEuroConfig, stamps_s: Float[np.ndarray, "T"] | None = None
+) -> Float[np.ndarray, "T 4 4"]:
+    """One-Euro filter (Casiez et al. 2012, the supplementary's recursion) of a pose sequence; frame 0 is kept.
+
+    Translation o_k: g_k = (o_k - o^_{k-1}) / dt, g^_k = a(f_d) g_k + (1 - a(f_d)) g^_{k-1},
+    f_c = f_min + beta |g^_k|, o^_k = a(f_c) o_k + (1 - a(f_c)) o^_{k-1}.
+    Rotation, on the manifold: the same recursion in the tangent space at the previous filtered rotation,
+    w_k = log(R^_{k-1}^T R_k) (so g_k = w_k / dt is an angular velocity in the body frame),
+    R^_k = R^_{k-1} exp(a(f_c) w_k); the result is always a rotation and no quaternion sign flips can occur.
+    ``dt`` is 1 / rate_hz (paper) or the stamp differences (``dt_source: stamps``).
+    """
+    T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
+    n = T_scene_obj.shape[0]
+    out = T_scene_obj.copy()
+    if n < 2 or not config.enabled:
+        return out
+    if config.dt_source == "stamps" and stamps_s is not None:
+        dts = np.diff(np.asarray(stamps_s, dtype=np.float64))
+        dts = np.where(dts > 0, dts, 1.0 / config.rate_hz)
+    else:
+        dts = np.full(n - 1, 1.0 / config.rate_hz)
+    o_hat = T_scene_obj[0, :3, 3].copy()
+    go_hat = np.zeros(3)
+    R_hat = T_scene_obj[0, :3, :3].copy()
+    gr_hat = np.zeros(3)
+    for k in range(1, n):
+        dt = float(dts[k - 1])
+        a_d = _alpha(config.f_d, dt)
+        # translation
+        o = T_scene_obj[k, :3, 3]
+        go = (o - o_hat) / dt
+        go_hat = a_d * go + (1 - a_d) * go_hat
+        a_c = _alpha(config.f_min + config.beta * float(np.linalg.norm(go_hat)), dt)
+        o_hat = a_c * o + (1 - a_c) * o_hat
+        # rotation (tangent space at the previous estimate)
+        w = so3.matrix_to_axis_angle(R_hat.T @ T_scene_obj[k, :3, :3])
+        gr = w / dt
+        gr_hat = a_d * gr + (1 - a_d) * gr_hat
+        a_cr = _alpha(config.f_min + config.beta * float(np.linalg.norm(gr_hat)), dt)
+        R_hat = R_hat @ so3.axis_angle_to_matrix(a_cr * w)
+        out[k, :3, :3] = R_hat
+        out[k, :3, 3] = o_hat
+    return out
+
+
+def smooth_object_trajectory(
+    T_scene_obj: Float[np.ndarray, "T 4 4"],
+    grasp_frame: int | None,
+    config: OneEuroConfig,
+    stamps_s: Float[np.ndarray, "T"] | None = None,
+) -> Float[np.ndarray, "T 4 4"]:
+    """The paper's object trajectory: frames 0..t* get the stationary mean pose, t*..T-1 the One-Euro output.
+
+    The filter is initialised at t* with the stationary pose (o^_{t*} = o_{t*}, g^_{t*} = 0 in the paper, here
+    the averaged o_{t*}) so the trajectory is continuous at the grasp. With no grasp (``None``) every frame
+    gets the stationary mean.
+    """
+    T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
+    n = T_scene_obj.shape[0]
+    if grasp_frame is None:
+        return np.repeat(stationary_pose(T_scene_obj)[None], n, axis=0)
+    t = int(grasp_frame)
+    rest = stationary_pose(T_scene_obj[: t + 1])
+    out = T_scene_obj.copy()
+    out[: t + 1] = rest
+    seg = np.concatenate([rest[None], T_scene_obj[t + 1 :]], axis=0)
+    st = None if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)[t:]
+    out[t:] = one_euro_filter(seg, config, st)
+    return out

@@ -1,0 +1,93 @@
+"""Grasp-frame detection (paper 3.3.1): the frame after which the object starts to move, from its pose changes.
+
+Index convention. Frames are 0..T-1 and the change at k >= 1 is Delta_k = (frame k-1 -> frame k): the distance
+|o_k - o_{k-1}| and the geodesic angle of r_{k-1}^T r_k. The paper's
+    t_o = inf{ t >= m : min_{k in t-m+1..t} |Delta o_k| > eps_o }
+is the END of the first run of m moving changes. We report the frame the motion starts FROM, so that the
+paper's stationary average over frames [0 : t*] (inclusive, 1/(t*+1) sum) contains only resting poses and the
+interaction stage is [t*+1 : T-1]:
+    t* = min(t_o, t_r) - m,
+the last resting frame; Delta_{t*+1} is the first change of the moving run ("starting at time t*, the changes
+exceed these thresholds for m consecutive frames"). t* = 0 means the object moves from the first change on.
+No run of m moving changes -> t* is None (no grasp): the whole sequence is the grasping/approach stage.
+Lost object poses are filled by interpolation before the changes are computed (``fill_invalid_poses``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from jaxtyping import Bool, Float
+
+from reisom_core.geometry import so3
+
+from .config import StageSplitConfig
+from .object_trajectory import fill_invalid_poses
+
+
+@dataclass
+class StageSplit:
+    """The split of a sequence: ``grasp_frame`` t* (None: no grasp) and the per-frame changes it came from."""
+
+    grasp_frame: int | None
+    t_o: int | None  # paper's t*_o (end of the first translational run), None if none
+    t_r: int | None  # paper's t*_r
+    delta_o_m: Float[np.ndarray, "T"]  # |o_k - o_{k-1}|, 0 at k = 0
+    delta_r_rad: Float[np.ndarray, "T"]  # angle(r_{k-1}^T r_k), 0 at k = 0
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def interaction_frames(self) -> np.ndarray:
+        """Frames t* + 1 .. T - 1 (empty without a grasp)."""
+        n = self.delta_o_m.shape[0]
+        if self.grasp_frame is None:
+            return np.arange(0)
+        return np.arange(self.grasp_frame + 1, n)
+
+
+def _first_run_end(moving: np.ndarray, m: int) -> int | None:
+    """The paper's inf{t >= m : moving[k] for all k in t-m+1..t} (``moving[0]`` is unused), or None."""
+    run = 0
+    for t in range(1, moving.shape[0]):
+        run = run + 1 if moving[t] else 0
+        if run >= m and t >= m:
+            return t
+    return None
+
+
+def split_stages(
+    T_scene_obj: Float[np.ndarray, "T 4 4"],
+    valid: Bool[np.ndarray, "T"] | None,
+    config: StageSplitConfig,
+) -> StageSplit:
+    """Find the grasp frame t* of an object trajectory in the scene frame (see the module docstring)."""
+    T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
+    n = T_scene_obj.shape[0]
+    warnings: list[str] = []
+    if valid is None:
+        valid = np.ones(n, dtype=bool)
+    valid = np.asarray(valid, dtype=bool)
+    if not valid.all():
+        warnings.append(f"object pose lost in {int((~valid).sum())} of {n} frames; interpolated for the stage split")
+    T = fill_invalid_poses(T_scene_obj, valid)
+    d_o = np.zeros(n)
+    d_r = np.zeros(n)
+    if n > 1:
+        d_o[1:] = np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1)
+        d_r[1:] = so3.geodesic_angle(T[:-1, :3, :3], T[1:, :3, :3])
+    m = int(config.m)
+    t_o = _first_run_end(d_o > config.eps_o_m, m)
+    t_r = _first_run_end(d_r > config.eps_r_rad, m)
+    ends = [t for t in (t_o, t_r) if t is not None]
+    if not ends:
+        warnings.append(
+            f"no grasp detected: the object never moved more than {config.eps_o_m * 1000:.1f} mm or "
+            f"{np.degrees(config.eps_r_rad):.1f} deg per frame for {m} consecutive frames; the whole sequence is "
+            "treated as the approach (grasping) stage"
+        )
+        return StageSplit(None, t_o, t_r, d_o, d_r, warnings)
+    grasp = min(ends) - m
+    if grasp == 0:
+        warnings.append("the object moves from the first frames on (grasp frame t* = 0): its resting pose is frame 0")
+    return StageSplit(grasp, t_o, t_r, d_o, d_r, warnings)
