@@ -17,7 +17,7 @@ setup(
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="reisom developers",
-    maintainer_email="reisom@localhost",
+    maintainer_email="reisom@example.com",
     description="Thin rclpy nodes, bag player/recorder, launcher and the reisom CLI over reisom_core.",
     license="Apache-2.0",
     entry_points={
