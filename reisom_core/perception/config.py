@@ -1,0 +1,279 @@
+"""PerceptionConfig: which backend runs each perception stage, with every backend's parameters and weight paths.
+
+Loadable with reisom_core.configio (YAML + dotted overrides, e.g. ``mask.backend=sam2``). Each stage's ``backend``
+is "cpu" (the offline default), "foundation" (the paper's model) or a specific backend name; ``select_backends``
+turns the CLI form ("cpu", "foundation", "mask=sam2,scene=cpu") into per-stage choices.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from ..errors import ConfigError
+
+
+# ----------------------------------------------------------------------------------------------------------- masks
+@dataclass
+class BoxMaskConfig:
+    """CPU mask tracker: an OpenCV box tracker refined by a depth band around the object's median depth."""
+
+    tracker: str = "csrt"  # "csrt" (cv2.TrackerCSRT, contrib) or "kcf" (cv2.TrackerKCF)
+    depth_band_m: float = 0.06  # keep pixels within +- this of the object's median depth inside the box
+    box_margin: float = 0.05  # grow the tracked box by this fraction per side before the depth test
+    morph_kernel_px: int = 5  # opening/closing kernel of the refined mask
+    min_area_px: int = 30  # fewer mask pixels than this = lost
+    max_depth_jump_m: float = 0.25  # median object depth jumping more than this between frames = lost
+
+
+@dataclass
+class Sam2Config:
+    """SAM2 video predictor (facebookresearch/sam2 or the rf-sam-2 wheel)."""
+
+    config_file: str = "configs/sam2.1/sam2.1_hiera_t.yaml"
+    checkpoint: str | None = None  # sam2.1_hiera_tiny.pt etc.; also searched in $REISOM_WEIGHTS_DIR/sam2/
+    device: str = "cuda"
+    image_size: int | None = None  # override the config's image size (e.g. 256 for CPU tests)
+    allow_random_weights: bool = False  # build without a checkpoint (tests/benchmarks of the plumbing only)
+    window: int = 0  # frames kept in memory for streaming (0: all)
+
+
+@dataclass
+class MaskConfig:
+    backend: str = "cpu"  # "cpu" | "csrt" | "kcf" | "foundation" | "sam2"
+    box: BoxMaskConfig = field(default_factory=BoxMaskConfig)
+    sam2: Sam2Config = field(default_factory=Sam2Config)
+
+
+# ----------------------------------------------------------------------------------------------------------- scene
+@dataclass
+class OdometryConfig:
+    """CPU scene reconstructor: sensor depth + OpenCV RGB-D odometry between consecutive frames."""
+
+    method: str = "rgbd"  # cv2 OdometryType: "rgbd" (photometric + ICP), "depth" (ICP) or "rgb"
+    min_depth_m: float = 0.1
+    max_depth_m: float = 4.0
+    static_translation_m: float = 0.002  # below these per-frame motions over the first frames: a static camera
+    static_rotation_deg: float = 0.2
+    static_check_frames: int = 5  # frames inspected before deciding the camera is static
+    keyframe_every: int = 1  # odometry against the last keyframe (1: previous frame)
+    max_step_translation_m: float = 0.15  # a larger step between frames = odometry failure (keep last pose)
+    cloud_voxel_m: float = 0.01  # voxel size of the scene cloud
+    cloud_stride_px: int = 4  # pixel stride of the back-projection per frame
+    cloud_every: int = 5  # add every n-th frame to the scene cloud
+    plane_distance_m: float = 0.01  # RANSAC inlier distance of the support plane
+
+
+@dataclass
+class SpaTrackerV2Config:
+    """SpatialTrackerV2 (henry123-boy/SpaTrackerV2): depth and camera poses from RGB only."""
+
+    repo_dir: str | None = None  # a git clone of SpaTrackerV2 (added to sys.path); else it must be importable
+    front_weights: str = "Yuxihenry/SpatialTrackerV2_Front"  # local dir or HF id (already in the HF cache)
+    tracker_weights: str = "Yuxihenry/SpatialTrackerV2-Offline"
+    device: str = "cuda"
+    conf_threshold: float = 0.5  # depth where the confidence is below this is set to 0 (invalid)
+    window: int = 64  # frames per chunk in streaming use
+
+
+@dataclass
+class SceneConfig:
+    backend: str = "cpu"  # "cpu" | "rgbd_odometry" | "foundation" | "spatracker_v2"
+    odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    spatracker: SpaTrackerV2Config = field(default_factory=SpaTrackerV2Config)
+
+
+# ---------------------------------------------------------------------------------------------------- object model
+@dataclass
+class MeshFileConfig:
+    path: str | None = None  # obj / ply / stl / glb
+    max_extent_m: float = 2.0  # a mesh larger than this across is taken to be in millimetres (scaled 1e-3, warned)
+    centre: bool = True  # move the mesh origin to its bounding-box centre
+
+
+@dataclass
+class FusionConfig:
+    """CPU object model from masked depth: TSDF fusion (Open3D VoxelBlockGrid) over the first frames, closed."""
+
+    frames: int = 8  # frames fused (the object must not move in them: before the grasp)
+    frame_stride: int = 1
+    voxel_m: float = 0.004
+    trunc_voxels: float = 4.0  # truncation distance in voxels
+    erode_px: int = 2  # erode the mask before fusing (drops boundary depth)
+    min_points: int = 200
+
+
+@dataclass
+class GenerativeModelConfig:
+    """Hi3DGen (non-occluded objects) / Amodal3R (occluded objects), routed as OnePoseviaGen does."""
+
+    hi3dgen_repo_dir: str | None = None
+    hi3dgen_weights: str = "Stable-X/trellis-normal-v0-1"
+    amodal3r_repo_dir: str | None = None
+    amodal3r_weights: str = "Sm0kyWu/Amodal3R"
+    device: str = "cuda"
+    seed: int = 1
+    occluder_min_component_px: int = 100  # occluder components smaller than this are ignored
+    occluder_depth_percentile: float = 90.0  # occluder = nearer than this percentile of the object's depth
+    min_occluded_fraction: float = 0.0  # any occluder pixel routes to Amodal3R (OnePoseviaGen)
+    scale_min: float = 0.5  # metric scale factors outside [scale_min, scale_max] are rejected
+    scale_max: float = 1.5
+    reference_frame: int = 0
+
+
+@dataclass
+class ObjectModelConfig:
+    backend: str = "cpu"  # "cpu" (mesh file if mesh.path else fusion) | "mesh_file" | "tsdf_fusion" | "foundation" | "generative"
+    mesh: MeshFileConfig = field(default_factory=MeshFileConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    generative: GenerativeModelConfig = field(default_factory=GenerativeModelConfig)
+
+
+# ----------------------------------------------------------------------------------------------------- object pose
+@dataclass
+class IcpPoseConfig:
+    """CPU object pose: multi-start point-to-plane ICP registration, then frame-to-frame ICP tracking."""
+
+    model_points: int = 1500  # points sampled on the mesh
+    observed_stride_px: int = 2
+    observed_voxel_m: float = 0.003
+    max_observed_points: int = 3000
+    register_rotations: int = 24  # starting rotations of the multi-start registration
+    register_max_distance_m: float = 0.02
+    track_max_distance_m: float = 0.01
+    track_iterations: int = 20
+    visible_only: bool = True  # match only the model points facing the camera (hidden-point removal)
+    lost_fitness: float = 0.3  # fitness below this = lost (then re-registration)
+    lost_rmse_m: float = 0.008
+    reregister_every: int = 5  # while lost, retry the global registration every n frames
+
+
+@dataclass
+class FoundationPoseConfig:
+    repo_dir: str | None = None  # a git clone of NVlabs/FoundationPose (built extensions), added to sys.path
+    weights_dir: str | None = None  # its weights/ folder (2023-10-28-18-33-37 refiner, 2024-01-11-20-02-45 scorer)
+    register_iterations: int = 5
+    track_iterations: int = 2
+    lost_mask_iou: float = 0.3  # rendered-vs-tracked mask IoU below this = lost -> re-register
+
+
+@dataclass
+class PoseConfig:
+    backend: str = "cpu"  # "cpu" | "icp" | "foundation" | "foundationpose"
+    icp: IcpPoseConfig = field(default_factory=IcpPoseConfig)
+    foundationpose: FoundationPoseConfig = field(default_factory=FoundationPoseConfig)
+
+
+# ----------------------------------------------------------------------------------------------------------- hands
+@dataclass
+class MediaPipeHandConfig:
+    """CPU hands: MediaPipe hand landmarker (offline models in the wheel) + depth lifting + MANO IK."""
+
+    max_num_hands: int = 2
+    model_complexity: int = 1  # 1: hand_landmark_full, 0: lite
+    min_detection_confidence: float = 0.5
+    min_tracking_confidence: float = 0.5
+    static_image_mode: bool = False  # False: video tracking between frames
+    mirror_handedness: bool = True  # MediaPipe labels handedness for a mirrored (selfie) image: swap for a
+    #                                 normal camera image (checked on the real samples, see hands_mediapipe.py)
+    depth_patch_px: int = 5  # half-size of the depth patch around a keypoint (median)
+    fit_mano: bool = True
+    ik_iterations: int = 60
+    ik_lr: float = 0.03
+    w_joint3d: float = 1.0
+    w_reproj: float = 1e-4  # per px^2
+    w_pose_prior: float = 1e-3
+    w_temporal: float = 0.1
+    hand_model: str = "auto"  # reisom_core.hand.load_hand_model kind
+    mano_dir: str | None = None
+
+
+@dataclass
+class HapticConfig:
+    repo_dir: str | None = None  # a git clone of JudyYe/haptic, added to sys.path
+    checkpoint: str | None = None
+    mano_dir: str | None = None  # MANO_RIGHT.pkl
+    device: str = "cuda"
+    window: int = 8
+    overlap: int = 1
+
+
+@dataclass
+class HandConfig:
+    backend: str = "cpu"  # "cpu" | "mediapipe" | "foundation" | "haptic"
+    side: str = "auto"  # "right" | "left" | "auto" (the most confident hand)
+    mediapipe: MediaPipeHandConfig = field(default_factory=MediaPipeHandConfig)
+    haptic: HapticConfig = field(default_factory=HapticConfig)
+
+
+# ---------------------------------------------------------------------------------------------------- motion prior
+@dataclass
+class EgoAlloConfig:
+    repo_dir: str | None = None  # a git clone of brentyi/egoallo (Python >= 3.12)
+    checkpoint_dir: str | None = None
+    smplh_path: str | None = None
+    max_turn_deg: float = 30.0  # CPF turned about world z toward the grasping hand by at most this (paper supp.)
+    guidance_mode: str = "hamer_wrist"
+
+
+@dataclass
+class MotionPriorConfig:
+    backend: str = "cpu"  # "cpu" | "kinematic" | "foundation" | "egoallo"
+    egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
+
+
+# ------------------------------------------------------------------------------------------------------------ all
+@dataclass
+class PerceptionConfig:
+    """Backends and parameters of every perception stage; defaults run offline on a CPU."""
+
+    mask: MaskConfig = field(default_factory=MaskConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    object_model: ObjectModelConfig = field(default_factory=ObjectModelConfig)
+    pose: PoseConfig = field(default_factory=PoseConfig)
+    hand: HandConfig = field(default_factory=HandConfig)
+    motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
+    weights_dir: str | None = None  # default root for weights ($REISOM_WEIGHTS_DIR when unset)
+
+
+STAGES = ("mask", "scene", "object_model", "pose", "hand", "motion_prior")
+
+# Per stage: accepted names -> canonical backend.
+BACKEND_NAMES: dict[str, dict[str, str]] = {
+    "mask": {"cpu": "csrt", "csrt": "csrt", "kcf": "kcf", "foundation": "sam2", "sam2": "sam2"},
+    "scene": {"cpu": "rgbd_odometry", "rgbd_odometry": "rgbd_odometry", "foundation": "spatracker_v2",
+              "spatracker_v2": "spatracker_v2"},
+    "object_model": {"cpu": "cpu", "mesh_file": "mesh_file", "tsdf_fusion": "tsdf_fusion",
+                     "foundation": "generative", "generative": "generative"},
+    "pose": {"cpu": "icp", "icp": "icp", "foundation": "foundationpose", "foundationpose": "foundationpose"},
+    "hand": {"cpu": "mediapipe", "mediapipe": "mediapipe", "foundation": "haptic", "haptic": "haptic"},
+    "motion_prior": {"cpu": "kinematic", "kinematic": "kinematic", "foundation": "egoallo", "egoallo": "egoallo"},
+}
+
+
+def canonical_backend(stage: str, name: str) -> str:
+    """The backend a stage's ``backend`` value selects; ConfigError naming the choices when unknown."""
+    if stage not in BACKEND_NAMES:
+        raise ConfigError(f"perception: unknown stage {stage!r}; stages: {list(STAGES)}")
+    choices = BACKEND_NAMES[stage]
+    if name not in choices:
+        raise ConfigError(f"perception.{stage}.backend: {name!r} is not one of {sorted(choices)}")
+    return choices[name]
+
+
+def select_backends(config: PerceptionConfig, spec: str | None) -> PerceptionConfig:
+    """Apply a CLI backend choice: "cpu", "foundation", or "stage=name,stage=name" (others unchanged)."""
+    if not spec:
+        return config
+    out = dataclasses.replace(config)
+    items = [s.strip() for s in spec.split(",") if s.strip()]
+    for item in items:
+        if "=" in item:
+            stage, name = (x.strip() for x in item.split("=", 1))
+            canonical_backend(stage, name)
+            setattr(out, stage, dataclasses.replace(getattr(out, stage), backend=name))
+        else:
+            for stage in STAGES:
+                canonical_backend(stage, item)
+                setattr(out, stage, dataclasses.replace(getattr(out, stage), backend=item))
+    return out

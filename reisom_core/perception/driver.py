@@ -1,0 +1,155 @@
+"""The offline perception driver: runs the configured stage backends over a list of frames -> PerceptionSequence.
+
+Used by tests, benchmarks and the in-process mode; it calls the same backends the ROS nodes wrap, in the same
+order per frame (mask, hands, scene with the moving pixels excluded, object model), then the pose tracker once the
+object model exists.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..types import ObjectObservations, PerceptionSequence
+from .backends import Backends, build_backends, require_depth_source
+from .config import PerceptionConfig
+from .protocols import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectModel, ObjectPrompt, PoseEstimate,
+                        hand_observations_from_estimates)
+
+
+@dataclass
+class PerceptionRun:
+    """Everything a run produced, per stage and per frame, plus wall-clock time per stage (seconds per frame)."""
+
+    sequence: PerceptionSequence
+    masks: list[MaskEstimate]
+    cameras: list[CameraEstimate]
+    poses: list[PoseEstimate]
+    hands: list[list[HandEstimate]]
+    model: ObjectModel
+    backends: dict[str, str | None]
+    timings_s: dict[str, list[float]] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], pad_px: int = 20) -> np.ndarray:
+    """Pixels covered by the detected hands' keypoint boxes (padded): moving pixels for the camera odometry."""
+    out = np.zeros(shape, dtype=bool)
+    for h in hands:
+        if not h.valid:
+            continue
+        kp = h.keypoints_2d[np.isfinite(h.keypoints_2d).all(-1)]
+        if len(kp) == 0:
+            continue
+        u0, v0 = np.floor(kp.min(0)).astype(int) - pad_px
+        u1, v1 = np.ceil(kp.max(0)).astype(int) + pad_px
+        out[max(v0, 0):max(v1, 0), max(u0, 0):max(u1, 0)] = True
+    return out
+
+
+def choose_hand_side(hands: list[list[HandEstimate]], side: str) -> str:
+    """The configured side, or with "auto" the side detected most often (right when none)."""
+    if side in ("right", "left"):
+        return side
+    counts = Counter(h.side for per in hands for h in per if h.valid)
+    return counts.most_common(1)[0][0] if counts else "right"
+
+
+def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, config: PerceptionConfig | None = None,
+                            backends: Backends | None = None, with_hands: bool = True,
+                            progress: Callable[[str, int, int], None] | None = None) -> PerceptionRun:
+    """Run masks, scene, object model, object pose and hands over ``frames`` (a finite, ordered iterable)."""
+    config = config or PerceptionConfig()
+    frames = list(frames)
+    if not frames:
+        raise InputError("run_perception: no frames")
+    require_depth_source(config, has_depth=frames[0].depth_m is not None, where=f"frame {frames[0].index}")
+    stages = ("mask", "scene", "object_model", "pose") + (("hand",) if with_hands else ())
+    backends = backends or build_backends(config, stages=stages)
+    start = next((i for i, f in enumerate(frames) if f.index == prompt.frame_index), None)
+    if start is None:
+        raise InputError(f"run_perception: the prompt's frame {prompt.frame_index} is not among the frames "
+                         f"({frames[0].index}..{frames[-1].index})")
+    T = len(frames)
+    H, W = frames[0].height, frames[0].width
+    timings: dict[str, list[float]] = {k: [] for k in stages}
+    masks: list[MaskEstimate] = []
+    cameras: list[CameraEstimate] = []
+    hands: list[list[HandEstimate]] = []
+    model: ObjectModel | None = None
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        if i < start:
+            m = MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0)
+        elif i == start:
+            m = backends.mask.reset(frame, prompt)
+        else:
+            m = backends.mask.update(frame)
+        t1 = time.perf_counter()
+        timings["mask"].append(t1 - t0)
+        per_hands: list[HandEstimate] = []
+        if with_hands:
+            per_hands = backends.hand.update_all(frame)
+            timings["hand"].append(time.perf_counter() - t1)
+        t2 = time.perf_counter()
+        exclude = m.mask | hand_exclusion_mask(per_hands, (H, W))
+        cam = backends.scene.update(frame, exclude_mask=exclude)
+        t3 = time.perf_counter()
+        timings["scene"].append(t3 - t2)
+        if model is None and i >= start and not m.lost:
+            model = backends.object_model.update(frame, m, cam)
+        timings["object_model"].append(time.perf_counter() - t3)
+        masks.append(m)
+        cameras.append(cam)
+        hands.append(per_hands)
+        if progress:
+            progress("frames", i + 1, T)
+    if model is None:
+        model = backends.object_model.model()
+    poses: list[PoseEstimate] = []
+    for i, frame in enumerate(frames):
+        t0 = time.perf_counter()
+        if i < start:
+            poses.append(PoseEstimate(frame.index, np.eye(4), lost=True, score=0.0))
+        else:
+            poses.append(backends.pose.update(frame, masks[i], model, cameras[i]))
+        timings["pose"].append(time.perf_counter() - t0)
+        if progress:
+            progress("pose", i + 1, T)
+
+    warnings = list(model.warnings)
+    if any(c.static for c in cameras[-1:]):
+        warnings.append("scene: the camera was detected as static; T_scene_cam fixed to identity")
+    side = choose_hand_side(hands, config.hand.side)
+    per_frame_hand = []
+    for per, frame in zip(hands, frames):
+        same = [h for h in per if h.valid and h.side == side]
+        per_frame_hand.append(max(same, key=lambda h: h.confidence) if same
+                              else HandEstimate.invalid(frame.index, side, backends.names()["hand"] or "none"))
+    hand_obs = hand_observations_from_estimates(per_frame_hand, side, source=backends.names()["hand"] or "none")
+    pts, cols = backends.scene.cloud()
+    seq = PerceptionSequence(
+        stamps_s=np.array([f.stamp_s for f in frames], dtype=np.float64),
+        intrinsics=cameras[0].intrinsics,
+        T_scene_cam=np.stack([c.T_scene_cam for c in cameras]),
+        hand=hand_obs,
+        obj=ObjectObservations(
+            vertices_obj=model.vertices_obj, faces=model.faces,
+            T_cam_obj=np.stack([p.T_cam_obj for p in poses]),
+            valid=np.array([not p.lost for p in poses], dtype=bool), object_id=prompt.object_id,
+            vertex_colors=model.vertex_colors, source=f"{model.source}+{backends.names()['pose']}"),
+        scene_points=pts, scene_colors=cols,
+        masks=np.stack([m.mask for m in masks]),
+    )
+    return PerceptionRun(seq, masks, cameras, poses, hands, model, backends.names(), timings, warnings)
+
+
+def run_perception(frames: Iterable[Frame], prompt: ObjectPrompt, config: PerceptionConfig | None = None,
+                   **kwargs) -> PerceptionSequence:
+    """The perception stages over an offline video -> the PerceptionSequence the optimizer takes."""
+    return run_perception_detailed(frames, prompt, config, **kwargs).sequence

@@ -1,0 +1,192 @@
+"""CPU mask tracker: an OpenCV box tracker (CSRT or KCF, opencv-contrib) refined by a depth band and morphology.
+
+Per frame the tracked box is grown a little, pixels within ``depth_band_m`` of the object's running median depth
+are kept, pixels on the support plane around the box are dropped, morphology cleans the mask and the connected
+component nearest the box centre is kept. Loss of track (tracker failure, empty mask, a depth jump) is reported
+in ``MaskEstimate.lost``; the tracker then keeps the last box and tries again on the next frame.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from jaxtyping import Bool, Float
+
+from ..errors import ConfigError, InputError
+from .config import BoxMaskConfig
+from .protocols import Frame, MaskEstimate, ObjectPrompt
+
+
+def _create_tracker(kind: str):
+    if kind == "csrt":
+        return cv2.TrackerCSRT.create()
+    if kind == "kcf":
+        return cv2.TrackerKCF.create()
+    raise ConfigError(f"mask.box.tracker: {kind!r} is not one of ['csrt', 'kcf']")
+
+
+def _clip_box(box: np.ndarray, W: int, H: int) -> np.ndarray:
+    x0, y0, x1, y1 = box
+    return np.array([np.clip(x0, 0, W - 1), np.clip(y0, 0, H - 1), np.clip(x1, 1, W), np.clip(y1, 1, H)])
+
+
+def fit_plane_lstsq(points: Float[np.ndarray, "N 3"], iters: int = 40, thresh_m: float = 0.008,
+                    rng: np.random.Generator | None = None) -> tuple[np.ndarray, float, float] | None:
+    """A small RANSAC plane fit: (unit normal, offset d with n.p + d = 0, inlier fraction), or None."""
+    if len(points) < 20:
+        return None
+    rng = rng or np.random.default_rng(0)
+    best = None
+    for _ in range(iters):
+        a, b, c = points[rng.choice(len(points), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        nn = np.linalg.norm(n)
+        if nn < 1e-9:
+            continue
+        n = n / nn
+        d = -float(n @ a)
+        frac = float(np.mean(np.abs(points @ n + d) < thresh_m))
+        if best is None or frac > best[2]:
+            best = (n, d, frac)
+    if best is None:
+        return None
+    inl = points[np.abs(points @ best[0] + best[1]) < thresh_m]
+    if len(inl) >= 3:  # refine on the inliers
+        c = inl.mean(0)
+        n = np.linalg.svd(inl - c, full_matrices=False)[2][-1]
+        best = (n, -float(n @ c), best[2])
+    return best
+
+
+def refine_mask_by_depth(depth_m: Float[np.ndarray, "H W"], box: np.ndarray, median_depth_m: float,
+                         cfg: BoxMaskConfig, K: np.ndarray | None = None) -> Bool[np.ndarray, "H W"]:
+    """The object's pixels inside ``box``: within the depth band, off the support plane, cleaned, one component."""
+    H, W = depth_m.shape
+    x0, y0, x1, y1 = box
+    mx, my = cfg.box_margin * (x1 - x0), cfg.box_margin * (y1 - y0)
+    bx0, by0 = int(max(0, np.floor(x0 - mx))), int(max(0, np.floor(y0 - my)))
+    bx1, by1 = int(min(W, np.ceil(x1 + mx))), int(min(H, np.ceil(y1 + my)))
+    mask = np.zeros((H, W), dtype=bool)
+    if bx1 <= bx0 or by1 <= by0:
+        return mask
+    d = depth_m[by0:by1, bx0:bx1]
+    band = np.isfinite(d) & (d > 0) & (np.abs(d - median_depth_m) < cfg.depth_band_m)
+    if K is not None and band.any():
+        band &= ~_support_plane_pixels(depth_m, (bx0, by0, bx1, by1), K)
+    sub = band.astype(np.uint8)
+    k = max(1, int(cfg.morph_kernel_px))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    sub = cv2.morphologyEx(sub, cv2.MORPH_OPEN, kernel)
+    sub = cv2.morphologyEx(sub, cv2.MORPH_CLOSE, kernel)
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(sub, connectivity=8)
+    if n <= 1:
+        return mask
+    # keep the largest component, and any other large one (an object split by an occluding finger)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = 1 + np.nonzero(areas >= max(cfg.min_area_px, 0.2 * areas.max()))[0]
+    mask[by0:by1, bx0:bx1] = np.isin(labels, keep)
+    return mask
+
+
+def _support_plane_pixels(depth_m: np.ndarray, box: tuple[int, int, int, int], K: np.ndarray,
+                          ring_px: int = 12, thresh_m: float = 0.008) -> np.ndarray:
+    """Pixels of the box lying on the plane fitted to a ring of pixels just below and beside the box."""
+    H, W = depth_m.shape
+    bx0, by0, bx1, by1 = box
+    rx0, ry0 = max(0, bx0 - ring_px), max(0, by0)
+    rx1, ry1 = min(W, bx1 + ring_px), min(H, by1 + ring_px)
+    ring = np.zeros((H, W), bool)
+    ring[ry0:ry1, rx0:rx1] = True
+    ring[by0:by1, bx0:bx1] = False
+    vv, uu = np.nonzero(ring)
+    if len(vv) > 2000:
+        sel = np.linspace(0, len(vv) - 1, 2000).astype(int)
+        vv, uu = vv[sel], uu[sel]
+    z = depth_m[vv, uu]
+    ok = np.isfinite(z) & (z > 0)
+    vv, uu, z = vv[ok], uu[ok], z[ok]
+    out = np.zeros((by1 - by0, bx1 - bx0), bool)
+    if len(z) < 50:
+        return out
+    pts = np.stack([(uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z, z], -1)
+    fit = fit_plane_lstsq(pts, thresh_m=thresh_m)
+    if fit is None or fit[2] < 0.5:
+        return out
+    n, d, _ = fit
+    zz = depth_m[by0:by1, bx0:bx1].astype(np.float64)
+    v, u = np.mgrid[by0:by1, bx0:bx1]
+    P = np.stack([(u - K[0, 2]) / K[0, 0] * zz, (v - K[1, 2]) / K[1, 1] * zz, zz], -1)
+    return np.abs(P @ n + d) < thresh_m
+
+
+def _median_depth(depth_m: np.ndarray, mask: np.ndarray) -> float:
+    d = depth_m[mask]
+    d = d[np.isfinite(d) & (d > 0)]
+    return float(np.median(d)) if len(d) else float("nan")
+
+
+class BoxDepthMaskTracker:
+    """MaskTracker: CSRT/KCF box tracking + depth-band refinement (RGB-D frames)."""
+
+    def __init__(self, config: BoxMaskConfig | None = None) -> None:
+        self.config = config or BoxMaskConfig()
+        self.name = f"{self.config.tracker}_depth_band"
+        _create_tracker(self.config.tracker)  # fail on a bad name at build time
+        self._tracker = None
+        self._box: np.ndarray | None = None
+        self._depth: float = float("nan")
+
+    def reset(self, frame: Frame, prompt: ObjectPrompt) -> MaskEstimate:
+        if frame.depth_m is None:
+            raise InputError(f"mask tracker {self.name}: frame {frame.index} has no depth (RGB-D needed)")
+        H, W = frame.height, frame.width
+        box = _clip_box(prompt.bbox(), W, H)
+        self._tracker = _create_tracker(self.config.tracker)
+        x0, y0, x1, y1 = box
+        self._tracker.init(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
+                           (int(round(x0)), int(round(y0)), int(round(x1 - x0)), int(round(y1 - y0))))
+        self._box = box
+        if prompt.mask is not None:
+            if prompt.mask.shape != (H, W):
+                raise InputError(f"prompt mask shape {prompt.mask.shape} != frame {frame.index} ({H}, {W})")
+            mask = prompt.mask.copy()
+            self._depth = _median_depth(frame.depth_m, mask)
+            return MaskEstimate(frame.index, mask, lost=False, score=1.0, box_xyxy=box)
+        # seed depth: the nearest mode inside the box centre (objects stand in front of their background)
+        cx0, cy0 = int(x0 + 0.3 * (x1 - x0)), int(y0 + 0.3 * (y1 - y0))
+        cx1, cy1 = int(np.ceil(x1 - 0.3 * (x1 - x0))), int(np.ceil(y1 - 0.3 * (y1 - y0)))
+        centre = np.zeros((H, W), bool)
+        centre[cy0:max(cy1, cy0 + 1), cx0:max(cx1, cx0 + 1)] = True
+        if prompt.points_uv is not None:
+            for (u, v), lab in zip(prompt.points_uv, prompt.point_labels):
+                if lab > 0:
+                    centre[max(0, int(v) - 2):int(v) + 3, max(0, int(u) - 2):int(u) + 3] = True
+        self._depth = _median_depth(frame.depth_m, centre)
+        if not np.isfinite(self._depth):
+            raise InputError(f"mask tracker: no valid depth inside the prompt box on frame {frame.index}")
+        mask = refine_mask_by_depth(frame.depth_m, box, self._depth, self.config, frame.intrinsics.K)
+        if mask.any():
+            self._depth = _median_depth(frame.depth_m, mask)
+        return MaskEstimate(frame.index, mask, lost=not mask.any(), score=1.0, box_xyxy=box)
+
+    def update(self, frame: Frame) -> MaskEstimate:
+        if self._tracker is None:
+            raise InputError(f"mask tracker {self.name}: update() before reset() (frame {frame.index})")
+        if frame.depth_m is None:
+            raise InputError(f"mask tracker {self.name}: frame {frame.index} has no depth (RGB-D needed)")
+        H, W = frame.height, frame.width
+        ok, rect = self._tracker.update(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        if ok:
+            x, y, w, h = rect
+            self._box = _clip_box(np.array([x, y, x + w, y + h], dtype=np.float64), W, H)
+        mask = refine_mask_by_depth(frame.depth_m, self._box, self._depth, self.config, frame.intrinsics.K)
+        area = int(mask.sum())
+        new_depth = _median_depth(frame.depth_m, mask) if area else float("nan")
+        jump = abs(new_depth - self._depth) if np.isfinite(new_depth) else np.inf
+        lost = (not ok) or area < self.config.min_area_px or jump > self.config.max_depth_jump_m
+        if not lost:
+            self._depth = new_depth
+        box_area = max(1.0, float((self._box[2] - self._box[0]) * (self._box[3] - self._box[1])))
+        score = 0.0 if lost else float(min(1.0, area / box_area / 0.5))
+        return MaskEstimate(frame.index, mask if not lost else np.zeros((H, W), bool), lost=lost, score=score,
+                            box_xyxy=self._box.copy())
