@@ -141,6 +141,7 @@ class ObjectModel:
     scale_applied: float = 1.0  # factor applied to the source mesh (e.g. 0.001 for a mesh in mm)
     T_cam_obj_ref: Float[np.ndarray, "4 4"] | None = None
     ref_frame_index: int | None = None
+    T_source_obj: Float[np.ndarray, "4 4"] | None = None  # the model frame in the source mesh's frame (units fixed)
     warnings: list[str] = field(default_factory=list)
 
     @property

@@ -1,0 +1,171 @@
+"""CPU object pose tracker: multi-start ICP registration on the first frame, then frame-to-frame ICP tracking.
+
+The observed cloud is the masked depth (camera frame); it is registered point-to-plane onto points sampled on the
+model mesh (with the mesh's normals), restricted to the side facing the camera at the current estimate. A fitness
+below ``lost_fitness`` or an inlier RMSE above ``lost_rmse_m`` marks the track lost: the last good pose is
+reported with ``lost=True`` and a fresh multi-start registration is tried every ``reregister_every`` frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..errors import InputError
+from ..geometry.camera import depth_to_points, voxel_downsample
+from .config import IcpPoseConfig
+from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
+
+
+def start_rotations(n: int, seed: int = 0) -> np.ndarray:
+    """``n`` well-spread rotations (the 24 rotations of the cube group first, then random ones): (n, 3, 3)."""
+    cube = Rotation.create_group("O").as_matrix()
+    if n <= len(cube):
+        return cube[:n]
+    extra = Rotation.random(n - len(cube), random_state=seed).as_matrix()
+    return np.concatenate([cube, extra])
+
+
+class _ModelCloud:
+    """Points and normals sampled on a model mesh (object frame), built once per model."""
+
+    def __init__(self, model: ObjectModel, n: int) -> None:
+        import trimesh
+
+        mesh = trimesh.Trimesh(model.vertices_obj, model.faces, process=False)
+        pts, fid = trimesh.sample.sample_surface_even(mesh, n, seed=0)
+        if len(pts) < n // 2:
+            pts, fid = trimesh.sample.sample_surface(mesh, n, seed=0)
+        self.points = np.asarray(pts, dtype=np.float64)
+        self.normals = np.asarray(mesh.face_normals[fid], dtype=np.float64)
+        self.model = model
+
+
+def _o3d_cloud(points: np.ndarray, normals: np.ndarray | None = None):
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if normals is not None:
+        pc.normals = o3d.utility.Vector3dVector(normals)
+    return pc
+
+
+class IcpPoseTracker:
+    """ObjectPoseTracker for RGB-D input (the CPU default)."""
+
+    def __init__(self, config: IcpPoseConfig | None = None) -> None:
+        import open3d  # noqa: F401  (fail at build time when missing)
+
+        self.config = config or IcpPoseConfig()
+        self.name = "icp"
+        self._cloud: _ModelCloud | None = None
+        self._T: np.ndarray | None = None  # last good T_cam_obj
+        self._lost_frames = 0
+
+    # -- observed points ------------------------------------------------------------------------------------------
+    def _observed(self, frame: Frame, mask: MaskEstimate, camera: CameraEstimate | None) -> np.ndarray:
+        depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
+        if depth is None:
+            raise InputError(f"pose tracker {self.name}: frame {frame.index} has no depth (sensor or estimated)")
+        intr = camera.intrinsics if (frame.depth_m is None and camera is not None) else frame.intrinsics
+        st = max(1, self.config.observed_stride_px)
+        K = intr.K.copy()
+        K[:2] /= st
+        p, _, _ = depth_to_points(depth[::st, ::st], K, mask=mask.mask[::st, ::st])
+        if len(p) == 0:
+            return p
+        p, _ = voxel_downsample(p, self.config.observed_voxel_m)
+        if len(p) > self.config.max_observed_points:
+            p = p[np.linspace(0, len(p) - 1, self.config.max_observed_points).astype(int)]
+        return p
+
+    def _target(self, T_cam_obj: np.ndarray):
+        """Model points facing the camera at ``T_cam_obj`` (object frame), as an Open3D cloud with normals."""
+        pts, nrm = self._cloud.points, self._cloud.normals
+        if self.config.visible_only:
+            R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
+            p_cam = pts @ R.T + t
+            n_cam = nrm @ R.T
+            facing = np.einsum("ij,ij->i", p_cam, n_cam) < 0.2 * np.linalg.norm(p_cam, axis=1) * 1.0
+            if facing.sum() >= 50:
+                pts, nrm = pts[facing], nrm[facing]
+        return _o3d_cloud(pts, nrm)
+
+    def _icp(self, obs: np.ndarray, T_cam_obj: np.ndarray, max_dist: float, iters: int):
+        import open3d as o3d
+
+        reg = o3d.pipelines.registration
+        src = _o3d_cloud(obs)
+        tgt = self._target(T_cam_obj)
+        res = reg.registration_icp(src, tgt, max_dist, np.linalg.inv(T_cam_obj),
+                                   reg.TransformationEstimationPointToPlane(),
+                                   reg.ICPConvergenceCriteria(max_iteration=iters))
+        T_cam_obj_new = np.linalg.inv(np.asarray(res.transformation))
+        # refine once more against the visible side at the new estimate
+        return T_cam_obj_new, float(res.fitness), float(res.inlier_rmse) if res.fitness > 0 else float("inf")
+
+    # -- registration -------------------------------------------------------------------------------------------
+    def register(self, obs: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+        """Global registration: multi-start ICP (or refinement from ``hint``) -> (T_cam_obj, fitness, rmse)."""
+        cfg = self.config
+        candidates = []
+        if hint is not None:
+            candidates.append(hint)
+        centroid = np.median(obs, axis=0)
+        # the visible surface is in front of the object's centre: push the start back along the viewing ray
+        radius = 0.5 * self._cloud.model.extent_m / np.sqrt(3)
+        centre = centroid + 0.5 * radius * centroid / max(np.linalg.norm(centroid), 1e-9)
+        for R in start_rotations(cfg.register_rotations):
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = centre
+            candidates.append(T)
+        sub = obs if len(obs) <= 400 else obs[np.linspace(0, len(obs) - 1, 400).astype(int)]
+        best = None
+        for T0 in candidates:
+            T1, fit, rmse = self._icp(sub, T0, cfg.register_max_distance_m, 30)
+            key = fit - 0.5 * rmse / cfg.register_max_distance_m
+            if best is None or key > best[0]:
+                best = (key, T1)
+        T, fit, rmse = self._icp(obs, best[1], cfg.track_max_distance_m, cfg.track_iterations)
+        return T, fit, rmse
+
+    def _is_lost(self, fit: float, rmse: float) -> bool:
+        return fit < self.config.lost_fitness or not np.isfinite(rmse) or rmse > self.config.lost_rmse_m
+
+    def update(self, frame: Frame, mask: MaskEstimate, model: ObjectModel,
+               camera: CameraEstimate | None = None) -> PoseEstimate:
+        if self._cloud is None or self._cloud.model is not model:
+            self._cloud = _ModelCloud(model, self.config.model_points)
+            self._T = None
+        last = self._T if self._T is not None else np.eye(4)
+        if mask.lost or not mask.mask.any():
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
+        obs = self._observed(frame, mask, camera)
+        if len(obs) < 30:
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
+        reregistered = False
+        if self._T is None:
+            hint = model.T_cam_obj_ref
+            if hint is not None and camera is not None and model.ref_frame_index is not None \
+                    and model.ref_frame_index != frame.index:
+                hint = None  # the hint is for another frame
+            T, fit, rmse = self.register(obs, hint)
+            reregistered = True
+        else:
+            T, fit, rmse = self._icp(obs, self._T, self.config.track_max_distance_m, self.config.track_iterations)
+            if self._is_lost(fit, rmse) and (self._lost_frames % max(1, self.config.reregister_every) == 0):
+                T2, fit2, rmse2 = self.register(obs, self._T)
+                if fit2 - rmse2 / self.config.track_max_distance_m > fit - rmse / self.config.track_max_distance_m:
+                    T, fit, rmse = T2, fit2, rmse2
+                    reregistered = True
+        lost = self._is_lost(fit, rmse)
+        if lost:
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=fit, rmse_m=rmse,
+                                reregistered=reregistered)
+        self._lost_frames = 0
+        self._T = T
+        return PoseEstimate(frame.index, T.copy(), lost=False, score=fit, rmse_m=rmse, reregistered=reregistered)
