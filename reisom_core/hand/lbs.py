@@ -1,0 +1,121 @@
+"""MANO-layout linear blend skinning in torch: shape blend, pose correctives, forward kinematics, skinning, normals.
+
+The layout is MANO's (and smplx's): ``v_template`` (V,3), ``shapedirs`` (V,3,S), ``posedirs`` (P,V*3) with
+P = (J-1)*9 (smplx's flattened form of MANO's (V,3,P) array), ``J_regressor`` (J,V), ``weights`` (V,J),
+``parents`` (J,) with parents[j] < j. The pose is the *full* axis-angle per joint (flat_hand_mean=True: a zero
+pose is the flat template hand; MANO's ``hands_mean`` is not added here). The global rotation turns the hand about
+the rest-pose root joint J0 and ``transl`` is added last: v = R (v_rest - J0) + J0 + ... + transl, as MANO does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from jaxtyping import Float, Int
+from torch import Tensor
+
+
+def axis_angle_to_matrix(axis_angle: Float[Tensor, "... 3"]) -> Float[Tensor, "... 3 3"]:
+    """Rodrigues' formula, exact to float precision near zero and with finite gradients at exactly zero."""
+    theta2 = (axis_angle * axis_angle).sum(-1, keepdim=True)[..., None]  # (...,1,1)
+    small = theta2 < 1e-8
+    safe_theta2 = torch.where(small, torch.ones_like(theta2), theta2)
+    safe_theta = torch.sqrt(safe_theta2)
+    a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(safe_theta) / safe_theta)
+    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(safe_theta)) / safe_theta2)
+    x, y, z = axis_angle.unbind(-1)
+    zero = torch.zeros_like(x)
+    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*axis_angle.shape[:-1], 3, 3)
+    eye = torch.eye(3, dtype=axis_angle.dtype, device=axis_angle.device)
+    return eye + a * K + b * (K @ K)
+
+
+def kinematic_levels(parents: list[int]) -> list[list[int]]:
+    """Joints grouped by depth in the tree (level 0 = roots), so forward kinematics runs one matmul per level."""
+    depth: list[int] = []
+    for j, p in enumerate(parents):
+        if p >= j:
+            raise ValueError(f"parents must be topologically sorted (parents[{j}] = {p})")
+        depth.append(0 if p < 0 else depth[p] + 1)
+    return [[j for j in range(len(parents)) if depth[j] == d] for d in range(max(depth) + 1)]
+
+
+@dataclass
+class LbsOutput:
+    """Posed vertices and skeleton joints (already translated by ``transl``)."""
+
+    vertices: Float[Tensor, "B V 3"]
+    joints: Float[Tensor, "B J 3"]
+    rest_joints: Float[Tensor, "B J 3"]  # joints of the shaped rest mesh, before posing/translation
+    rotations: Float[Tensor, "B J 3 3"]  # global rotation of each joint's frame
+
+
+def lbs(
+    hand_pose: Float[Tensor, "B Jx3"],
+    betas: Float[Tensor, "B S"],
+    transl: Float[Tensor, "B 3"],
+    v_template: Float[Tensor, "V 3"],
+    shapedirs: Float[Tensor, "V 3 S"],
+    posedirs: Float[Tensor, "P Vx3"] | None,
+    J_regressor: Float[Tensor, "J V"],
+    weights: Float[Tensor, "V J"],
+    parents: list[int],
+    levels: list[list[int]] | None = None,
+) -> LbsOutput:
+    """Skin a batch of hands; every input broadcasts over the batch B (frames)."""
+    B = hand_pose.shape[0]
+    J = J_regressor.shape[0]
+    V = v_template.shape[0]
+    levels = levels if levels is not None else kinematic_levels(parents)
+    v_shaped = v_template[None] + torch.einsum("vcs,bs->bvc", shapedirs, betas)
+    if J_regressor.is_sparse:
+        J_rest = torch.stack([torch.sparse.mm(J_regressor, v) for v in v_shaped.unbind(0)], 0)
+    else:
+        J_rest = torch.einsum("jv,bvc->bjc", J_regressor, v_shaped)
+    R_local = axis_angle_to_matrix(hand_pose.reshape(B, J, 3))
+    if posedirs is not None:
+        eye = torch.eye(3, dtype=R_local.dtype, device=R_local.device)
+        pose_feature = (R_local[:, 1:] - eye).reshape(B, -1)
+        v_posed = v_shaped + (pose_feature @ posedirs).reshape(B, V, 3)
+    else:
+        v_posed = v_shaped
+
+    # Forward kinematics, one batched matmul per tree level.
+    R_glob: list[Tensor | None] = [None] * J
+    P_glob: list[Tensor | None] = [None] * J
+    for level in levels:
+        idx = torch.as_tensor(level, device=hand_pose.device)
+        if parents[level[0]] < 0:
+            Rg = R_local[:, idx]
+            Pg = J_rest[:, idx]
+        else:
+            par = [parents[j] for j in level]
+            Rp = torch.stack([R_glob[p] for p in par], 1)  # type: ignore[misc]
+            Pp = torch.stack([P_glob[p] for p in par], 1)  # type: ignore[misc]
+            offset = J_rest[:, idx] - J_rest[:, torch.as_tensor(par, device=hand_pose.device)]
+            Rg = Rp @ R_local[:, idx]
+            Pg = Pp + (Rp @ offset[..., None])[..., 0]
+        for k, j in enumerate(level):
+            R_glob[j] = Rg[:, k]
+            P_glob[j] = Pg[:, k]
+    R_all = torch.stack(R_glob, 1)  # type: ignore[arg-type]
+    P_all = torch.stack(P_glob, 1)  # type: ignore[arg-type]
+    t_all = P_all - (R_all @ J_rest[..., None])[..., 0]  # vertex transform: v -> R v + t
+    A = torch.cat([R_all, t_all[..., None]], dim=-1)  # (B,J,3,4)
+    T = torch.einsum("vj,bjkl->bvkl", weights, A)  # (B,V,3,4)
+    verts = (T[..., :3] @ v_posed[..., None])[..., 0] + T[..., 3]
+    return LbsOutput(vertices=verts + transl[:, None], joints=P_all + transl[:, None], rest_joints=J_rest,
+                     rotations=R_all)
+
+
+def vertex_normals(vertices: Float[Tensor, "B V 3"], faces: Int[Tensor, "F 3"]) -> Float[Tensor, "B V 3"]:
+    """Unit per-vertex normals: the area-weighted sum of adjacent face normals (differentiable)."""
+    v0 = vertices[:, faces[:, 0]]
+    v1 = vertices[:, faces[:, 1]]
+    v2 = vertices[:, faces[:, 2]]
+    face_n = torch.linalg.cross(v1 - v0, v2 - v0)  # length = 2 * area: area weighting
+    n = torch.zeros_like(vertices)
+    for k in range(3):
+        n = n.index_add(1, faces[:, k], face_n)
+    return n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)
