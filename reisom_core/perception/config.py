@@ -178,12 +178,12 @@ class MediaPipeHandConfig:
     #                                 normal camera image (checked on the real samples, see hands_mediapipe.py)
     depth_patch_px: int = 5  # half-size of the depth patch around a keypoint (median)
     fit_mano: bool = True
-    ik_iterations: int = 60
-    ik_lr: float = 0.03
-    w_joint3d: float = 1.0
-    w_reproj: float = 1e-4  # per px^2
-    w_pose_prior: float = 1e-3
-    w_temporal: float = 0.1
+    ik_iterations: int = 8  # Levenberg-Marquardt iterations on a cold start (a third when warm-started)
+    ik_damping: float = 1e-3
+    w_joint3d: float = 1.0  # per cm^2 of 3D joint error
+    w_reproj: float = 0.01  # per px^2 of 2D reprojection error
+    w_pose_prior: float = 1e-3  # per rad^2 of finger pose (towards the flat hand)
+    w_temporal: float = 0.1  # per rad^2 of change from the previous frame
     hand_model: str = "auto"  # reisom_core.hand.load_hand_model kind
     mano_dir: str | None = None
 
