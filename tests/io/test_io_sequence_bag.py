@@ -1,0 +1,201 @@
+"""Perception sequences and raw frames through bags, and their error cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from io_testdata import N, intrinsics, raw_images, sequence
+
+from reisom_core import topics as T
+from reisom_core.errors import InputError
+from reisom_core.io import BagReader, BagWriter, convert
+from reisom_core.io.sequence_bag import (read_perception_sequence, read_raw_frames, write_perception_sequence,
+                                         write_raw_frames)
+
+
+def assert_sequences_equal(back, seq):
+    np.testing.assert_allclose(back.stamps_s, seq.stamps_s, rtol=0, atol=1e-9)
+    assert back.intrinsics == seq.intrinsics
+    np.testing.assert_allclose(back.T_scene_cam, seq.T_scene_cam, atol=1e-12)
+    np.testing.assert_array_equal(back.obj.valid, seq.obj.valid)
+    ok = seq.obj.valid
+    np.testing.assert_allclose(back.obj.T_cam_obj[ok], seq.obj.T_cam_obj[ok], atol=1e-12)
+    np.testing.assert_array_equal(back.obj.vertices_obj, seq.obj.vertices_obj)
+    np.testing.assert_array_equal(back.obj.faces, seq.obj.faces)
+    np.testing.assert_array_equal(back.obj.vertex_colors, seq.obj.vertex_colors)
+    assert back.obj.object_id == seq.obj.object_id and back.obj.source == seq.obj.source
+    h, g = back.hand, seq.hand
+    assert h.side == g.side and h.source == g.source
+    np.testing.assert_array_equal(h.valid, g.valid)
+    for name in ("hand_pose", "transl_cam", "joints_cam", "keypoints_2d"):
+        a, b = getattr(h, name), getattr(g, name)
+        assert (a is None) == (b is None), name
+        if a is not None:
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(h.betas, g.betas, rtol=1e-6)
+    np.testing.assert_array_equal(back.scene_points, seq.scene_points)
+    assert np.max(np.abs(back.scene_colors - seq.scene_colors)) <= 0.5 / 255 + 1e-6
+    if seq.masks is None:
+        assert back.masks is None
+    else:
+        np.testing.assert_array_equal(back.masks, seq.masks)
+
+
+def test_perception_sequence_round_trip(tmp_path):
+    seq = sequence()
+    path = tmp_path / "perception.mcap"
+    with BagWriter(path) as bag:
+        write_perception_sequence(bag, seq)
+    back = read_perception_sequence(path)
+    assert back.name == "perception"
+    assert_sequences_equal(back, seq)
+    with BagReader(path) as bag:
+        assert bag.topics[T.OBJECT_POSE.name].count == N and bag.topics[T.OBJECT_MODEL.name].count == 1
+        assert bag.topics[T.SCENE_CLOUD.name].count == 1 and bag.topics[T.TF.name].count == N
+        assert "transient_local" in bag.topics[T.OBJECT_MODEL.name].qos
+        lost = [convert.is_lost(convert.pose_stamped_to_T(m)) for _, _, m in bag.messages(T.OBJECT_POSE.name)]
+        assert lost == (~seq.obj.valid).tolist()
+
+
+def test_perception_sequence_without_masks_or_joints(tmp_path):
+    seq = sequence(masks=False, joints=False)
+    path = tmp_path / "p.mcap"
+    with BagWriter(path) as bag:
+        write_perception_sequence(bag, seq)
+    assert_sequences_equal(read_perception_sequence(path), seq)
+
+
+def test_full_input_bag_with_raw_frames(tmp_path):
+    seq = sequence()
+    rgb, depth = raw_images()
+    prompt = convert.PromptData("box", np.array([10, 12, 40, 30], np.float32))
+    path = tmp_path / "input.mcap"
+    with BagWriter(path) as bag:
+        write_perception_sequence(bag, seq, rgb=rgb, depth=depth, prompt=prompt)
+    assert_sequences_equal(read_perception_sequence(path), seq)
+    raw = read_raw_frames(path)
+    assert len(raw) == N and raw.has_depth
+    assert raw.prompt.frame_index == 0 and raw.prompt.object_id == "box"
+    np.testing.assert_array_equal(raw.prompt.box_xyxy, [10, 12, 40, 30])
+    frames = list(raw)
+    assert [f.index for f in frames] == list(range(N))
+    np.testing.assert_allclose([f.stamp_s for f in frames], seq.stamps_s, atol=1e-9)
+    np.testing.assert_array_equal(np.stack([f.rgb for f in frames]), rgb)
+    np.testing.assert_array_equal(np.stack([f.depth_m for f in frames]), depth)
+    assert frames[0].intrinsics == intrinsics()
+
+
+def test_raw_frames_16uc1_prompt_frame_and_rgb_only(tmp_path):
+    from reisom_core.perception.protocols import ObjectPrompt
+
+    rgb, depth = raw_images()
+    stamps = np.arange(N) * 0.1
+    prompt = ObjectPrompt(frame_index=2, points_uv=np.array([[20.0, 20.0]]), point_labels=np.array([1]))
+    path = tmp_path / "raw.mcap"
+    with BagWriter(path) as bag:
+        write_raw_frames(bag, stamps, rgb, depth, intrinsics(), prompt, depth_encoding="16UC1")
+    raw = read_raw_frames(path)
+    assert raw.prompt.frame_index == 2 and raw.prompt.box_xyxy is None
+    np.testing.assert_array_equal(raw.prompt.points_uv, [[20.0, 20.0]])
+    frames = list(raw)
+    assert np.max(np.abs(np.stack([f.depth_m for f in frames]) - depth)) <= 0.0005 + 1e-6
+    rgb_only = tmp_path / "rgb_only.mcap"
+    with BagWriter(rgb_only) as bag:
+        write_raw_frames(bag, stamps, rgb, None, intrinsics())
+    frames = list(read_raw_frames(rgb_only))
+    assert len(frames) == N and frames[0].depth_m is None and read_raw_frames(rgb_only).prompt is None
+
+
+def test_write_rejects_unsorted_stamps_and_bad_shapes(tmp_path):
+    seq = sequence()
+    seq.stamps_s[4] = seq.stamps_s[2]
+    with pytest.raises(InputError, match="frame 4"):
+        with BagWriter(tmp_path / "a.mcap") as bag:
+            write_perception_sequence(bag, seq)
+    assert not (tmp_path / "a.mcap").exists()
+    seq = sequence()
+    seq.masks = seq.masks[:, :10]
+    with pytest.raises(InputError, match="masks has shape"):
+        with BagWriter(tmp_path / "b.mcap") as bag:
+            write_perception_sequence(bag, seq)
+    rgb, depth = raw_images()
+    with pytest.raises(InputError, match=r"image size 32x48 on /camera/color/image_raw at frame 0"):
+        with BagWriter(tmp_path / "c.mcap") as bag:
+            write_raw_frames(bag, np.arange(N) * 0.1, rgb[:, :, :32], None, intrinsics())
+
+
+def _write_topics(path, seq, skip=(), mutate=None):
+    """Write seq's perception topics, leaving out ``skip`` and passing each (topic, msg, stamp) through mutate."""
+    tmp = path.with_suffix(".full.mcap")
+    with BagWriter(tmp) as bag:
+        write_perception_sequence(bag, seq)
+    with BagReader(tmp) as src, BagWriter(path) as dst:
+        for raw in src.raw_messages():
+            if raw.topic in skip:
+                continue
+            msg = src.decode(raw)
+            if mutate is not None:
+                msg = mutate(raw.topic, msg)
+                if msg is None:
+                    continue
+            dst.add(raw.topic, raw.msgtype, msg, raw.stamp_ns)
+
+
+def test_missing_topics_name_the_stage(tmp_path):
+    path = tmp_path / "m.mcap"
+    _write_topics(path, sequence(), skip=(T.HAND_ESTIMATES.name, T.OBJECT_POSE.name))
+    with pytest.raises(InputError) as err:
+        read_perception_sequence(path)
+    text = str(err.value)
+    assert "/reisom/hand/estimates (from the hand stage" in text and "object pose stage" in text
+    assert "topics present:" in text and T.TF.name in text
+
+
+def test_missing_frame_on_a_topic(tmp_path):
+    path = tmp_path / "gap.mcap"
+    seq = sequence()
+    drop = convert.seconds_to_ns(seq.stamps_s[5])
+    _write_topics(path, seq, mutate=lambda topic, msg: None if topic == T.OBJECT_POSE.name and
+                  convert.header_stamp_ns(msg) == drop else msg)
+    with pytest.raises(InputError, match=r"/reisom/object/pose .* no message for frame\(s\) \[5\]"):
+        read_perception_sequence(path)
+
+
+def test_duplicate_and_unsorted_header_stamps(tmp_path):
+    seq = sequence()
+    dup = convert.seconds_to_ns(seq.stamps_s[2])
+
+    def duplicate(topic, msg):
+        if topic == T.OBJECT_POSE.name and convert.header_stamp_ns(msg) == convert.seconds_to_ns(seq.stamps_s[3]):
+            msg.header.stamp = convert.ns_to_stamp(dup)
+        return msg
+    _write_topics(tmp_path / "dup.mcap", seq, mutate=duplicate)
+    with pytest.raises(InputError, match="duplicate stamp .* on /reisom/object/pose"):
+        read_perception_sequence(tmp_path / "dup.mcap")
+
+    def unsort(topic, msg):
+        if topic == T.HAND_ESTIMATES.name and convert.header_stamp_ns(msg) == convert.seconds_to_ns(seq.stamps_s[3]):
+            msg.header.stamp = convert.ns_to_stamp(convert.seconds_to_ns(seq.stamps_s[0]) - 1000)
+        return msg
+    _write_topics(tmp_path / "unsorted.mcap", seq, mutate=unsort)
+    with pytest.raises(InputError, match="unsorted stamps on /reisom/hand/estimates"):
+        read_perception_sequence(tmp_path / "unsorted.mcap")
+
+
+def test_mask_size_mismatch_and_nan_camera_pose(tmp_path):
+    seq = sequence()
+
+    def small_mask(topic, msg):
+        return convert.mask_to_msg(np.ones((24, 32), bool), convert.header_stamp_ns(msg)) \
+            if topic == T.OBJECT_MASK.name else msg
+    _write_topics(tmp_path / "mask.mcap", seq, mutate=small_mask)
+    with pytest.raises(InputError, match=r"image size 32x24 on /reisom/object/mask at frame 0"):
+        read_perception_sequence(tmp_path / "mask.mcap")
+
+    def nan_tf(topic, msg):
+        if topic == T.TF.name:
+            msg.transforms[0].transform.rotation.w = float("nan")
+        return msg
+    _write_topics(tmp_path / "tf.mcap", seq, mutate=nan_tf)
+    with pytest.raises(InputError, match="camera pose on /tf is not finite at frame 0"):
+        read_perception_sequence(tmp_path / "tf.mcap")
