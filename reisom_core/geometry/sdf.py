@@ -49,6 +49,7 @@ class MeshDistance:
 
     def __init__(self, vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"], nsamples: int | None = None):
         v, f = _check_mesh(vertices, faces, "MeshDistance")
+        self.bounds = (v.min(0), v.max(0))  # axis-aligned box of the mesh: nothing outside it is inside
         o3d = _o3d()
         self._o3d = o3d
         self.scene = o3d.t.geometry.RaycastingScene()
