@@ -100,16 +100,17 @@ def build_export_source(result: ReconstructionResult, *, object_vertices_obj=Non
                         result_dir=result_dir)
 
 
-def load_export_source(result_dir: str | Path, with_vertices: bool = True, hand_model=None) -> ExportSource:
+def load_export_source(result_dir: str | Path, with_vertices: bool = True, hand_model=None,
+                       scene_points_world=None, scene_colors=None) -> ExportSource:
     """An ExportSource from a ``reisom reconstruct`` result directory (DIR/trajectory.npz + summary.json)."""
     from reisom_core.io.results import load_result
 
     result_dir = Path(result_dir)
-    if not result_dir.is_dir():
-        raise InputError(f"result directory not found: {result_dir}")
     loaded = load_result(result_dir)
-    return build_export_source(loaded.result, object_vertices_obj=loaded.object_vertices_obj,
-                               object_faces=loaded.object_faces, object_colors=loaded.object_colors,
-                               intrinsics=loaded.intrinsics, scene_points_world=loaded.scene_points_world,
-                               scene_colors=loaded.scene_colors, hand_model=hand_model, with_vertices=with_vertices,
-                               name=loaded.name, result_dir=result_dir)
+    faces = loaded.object_faces
+    has_mesh = faces is not None and len(faces) > 0
+    return build_export_source(loaded.result, object_vertices_obj=loaded.object_vertices_obj if has_mesh else None,
+                               object_faces=faces if has_mesh else None, intrinsics=loaded.intrinsics,
+                               scene_points_world=scene_points_world, scene_colors=scene_colors,
+                               hand_model=hand_model, with_vertices=with_vertices,
+                               name=str(loaded.summary.get("sequence", result_dir.name)), result_dir=result_dir)
