@@ -90,8 +90,8 @@ def build_hand_estimator(config: PerceptionConfig) -> HandEstimator:
 def build_motion_prior(config: PerceptionConfig) -> MotionPrior:
     kind = canonical_backend("motion_prior", config.motion_prior.backend)
     if kind == "kinematic":
-        from .motion_kinematic import KinematicMotionPrior
-        return KinematicMotionPrior()
+        from ..optim.motion_prior import KinematicCompletion  # the core's kinematic completion
+        return KinematicCompletion()
     from .adapters.egoallo import EgoAlloMotionPrior
     return EgoAlloMotionPrior(config.motion_prior.egoallo, weights_dir=config.weights_dir)
 

@@ -14,7 +14,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int, UInt8
 
 from ..errors import InputError
-from ..types import CameraIntrinsics, HandObservations, HandSide, HandTrajectory
+from ..types import CameraIntrinsics, HandObservations, HandSide
 
 
 @dataclass
@@ -282,10 +282,13 @@ class HandEstimator(Protocol):
 
 @runtime_checkable
 class MotionPrior(Protocol):
-    """Completes the hand trajectory where the hand is occluded (the core's kinematic completion or EgoAllo)."""
+    """Completes the hand trajectory where the hand is unobserved: the same protocol as
+    reisom_core.optim.motion_prior.MotionPrior (the core's kinematic completion, or the EgoAllo adapter)."""
 
     name: str
 
-    def complete(self, hand_world: HandTrajectory, observed: Bool[np.ndarray, "T"],
-                 T_world_cam: Float[np.ndarray, "T 4 4"], stamps_s: Float[np.ndarray, "T"]) -> HandTrajectory:
-        """The same trajectory with the frames where ``observed`` is False filled in (observed frames kept)."""
+    def complete(self, observed_mask: Bool[np.ndarray, "T"], hand_pose: Float[np.ndarray, "T 48"],
+                 transl: Float[np.ndarray, "T 3"], initial_pose=None, stamps_s: Float[np.ndarray, "T"] | None = None,
+                 approach_dir: Float[np.ndarray, "3"] | None = None,
+                 ) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]:
+        """(hand_pose, transl) with the unobserved frames filled in; observed frames unchanged."""
