@@ -6,6 +6,7 @@ standard message has; values given are checked only by the serializer.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -48,12 +49,22 @@ def _field_default(desc: tuple) -> Any:
     return []
 
 
-def new_msg(typename: str, **fields: Any) -> Any:
-    """A rosbags message of ``typename`` with ``fields`` set and every other field zero/empty."""
+@functools.lru_cache(maxsize=None)
+def _fields_of(typename: str) -> tuple[type, tuple[tuple[str, tuple], ...], frozenset[str]]:
     cls = msg_class(typename)
     _, fielddefs = typestore().fielddefs[typename]
-    known = {name for name, _ in fielddefs}
-    if unknown := set(fields) - known:
-        raise InputError(f"{typename} has no field(s) {sorted(unknown)}; fields are {sorted(known)}")
-    values = {name: fields[name] if name in fields else _field_default(desc) for name, desc in fielddefs}
-    return cls(**values)
+    return cls, tuple((name, desc) for name, desc in fielddefs), frozenset(name for name, _ in fielddefs)
+
+
+def new_msg(typename: str, **fields: Any) -> Any:
+    """A rosbags message of ``typename`` with ``fields`` set and every other field zero/empty."""
+    cls, fielddefs, known = _fields_of(typename)
+    if not known.issuperset(fields):
+        raise InputError(f"{typename} has no field(s) {sorted(set(fields) - known)}; fields are {sorted(known)}")
+    return cls(**{name: fields[name] if name in fields else _field_default(desc) for name, desc in fielddefs})
+
+
+def point_msgs(xyz: np.ndarray, typename: str = "geometry_msgs/msg/Point") -> list[Any]:
+    """geometry_msgs/Point (or another x, y, z message) objects of an (N, 3) array, built fast."""
+    cls = msg_class(typename)
+    return [cls(x, y, z) for x, y, z in np.asarray(xyz, dtype=np.float64).reshape(-1, 3).tolist()]

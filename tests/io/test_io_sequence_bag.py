@@ -199,3 +199,42 @@ def test_mask_size_mismatch_and_nan_camera_pose(tmp_path):
     _write_topics(tmp_path / "tf.mcap", seq, mutate=nan_tf)
     with pytest.raises(InputError, match="camera pose on /tf is not finite at frame 0"):
         read_perception_sequence(tmp_path / "tf.mcap")
+
+
+def test_result_bag_round_trip_and_foxglove_markers(tmp_path):
+    from io_testdata import box_mesh, result
+
+    from reisom_core.io.result_bag import read_result_bag, write_result_topics
+
+    seq = sequence()
+    res = result(seq)
+    verts, faces = box_mesh()
+    hand_v = np.random.default_rng(0).normal(size=(N, 12, 3))
+    path = tmp_path / "result.mcap"
+    with BagWriter(path) as bag:
+        write_perception_sequence(bag, seq)  # /tf scene -> camera, as the graph's scene node publishes it
+        write_result_topics(bag, res, object_id="box", hand_vertices_world=hand_v, hand_faces=faces,
+                            object_vertices_obj=verts, object_faces=faces)
+    back = read_result_bag(path)
+    np.testing.assert_allclose(back.T_world_scene, res.T_world_scene, atol=1e-12)
+    np.testing.assert_allclose(back.T_world_cam, res.T_world_cam, atol=1e-12)
+    np.testing.assert_allclose(back.T_world_obj, res.T_world_obj, atol=1e-12)
+    np.testing.assert_array_equal(back.hand.hand_pose, res.hand.hand_pose)
+    assert back.grasp_frame == res.grasp_frame and back.warnings == []
+    with BagReader(path) as bag:
+        assert bag.topics[T.HAND_STATE.name].count == N and bag.topics[T.GRASP_EVENT.name].count == 1
+        assert bag.topics[T.MARKERS.name].count == N + 1
+        markers = [m for _, _, m in bag.messages(T.MARKERS.name)]
+        obj = next(mk for m in markers for mk in m.markers if mk.ns == "object")
+        assert obj.frame_locked and obj.header.frame_id == T.FRAME_OBJECT
+        hand = [mk for m in markers for mk in m.markers if mk.ns == "hand"]
+        np.testing.assert_allclose(convert.marker_to_triangles(hand[2]), hand_v[2][faces])
+        world_obj = [tf for _, _, m in bag.messages(T.TF.name) for tf in convert.tf_message_to_transforms(m)
+                     if tf.child == T.FRAME_OBJECT]
+        assert len(world_obj) == N and world_obj[0].parent == T.FRAME_WORLD
+    # without /tf for the camera: NaN poses and a warning, not a crash
+    path2 = tmp_path / "result_only.mcap"
+    with BagWriter(path2) as bag:
+        write_result_topics(bag, res)
+    back = read_result_bag(path2)
+    assert np.isnan(back.T_world_cam).all() and "T_world_cam is NaN" in back.warnings[0]

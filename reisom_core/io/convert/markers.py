@@ -10,7 +10,9 @@ from jaxtyping import Float, Int
 
 from reisom_core.errors import InputError
 from reisom_core.io.convert.stamps import header
-from reisom_core.io.messages import new_msg
+from reisom_core.io.convert.geometry import T_to_pose
+from reisom_core.io.messages import new_msg, point_msgs
+from reisom_core.io.typestore import msg_class
 
 TRIANGLE_LIST = 11
 ADD = 0
@@ -26,20 +28,25 @@ def _color(rgba: Sequence[float]) -> Any:
 
 def mesh_marker(vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"], stamp_ns: int, frame_id: str,
                 ns: str, marker_id: int = 0, color: Sequence[float] = HAND_COLOR,
-                vertex_colors: Float[np.ndarray, "V 3"] | None = None) -> Any:
-    """A TRIANGLE_LIST Marker of a mesh given in ``frame_id`` (identity pose, unit scale)."""
+                vertex_colors: Float[np.ndarray, "V 3"] | None = None,
+                T_frame_mesh: Float[np.ndarray, "4 4"] | None = None) -> Any:
+    """A TRIANGLE_LIST Marker of a mesh whose vertices are in the mesh's own frame, placed in ``frame_id`` by
+    ``T_frame_mesh`` (the marker pose; identity when None). Unit scale.
+
+    For a rigid mesh shown every frame, build the marker once and only update ``header`` and ``pose``
+    (``T_to_pose``): building the corner list is the expensive part."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
         raise InputError(f"marker mesh needs vertices (V, 3) and faces (F, 3), got {vertices.shape}, {faces.shape}")
-    corners = vertices[faces.reshape(-1)]
-    point = "geometry_msgs/msg/Point"
-    points = [new_msg(point, x=x, y=y, z=z) for x, y, z in corners.tolist()]
+    points = point_msgs(vertices[faces.reshape(-1)])
     colors = []
     if vertex_colors is not None:
+        rgba = msg_class("std_msgs/msg/ColorRGBA")
         vc = np.asarray(vertex_colors, dtype=np.float64)[faces.reshape(-1)]
-        colors = [_color((r, g, b, color[3])) for r, g, b in vc.tolist()]
-    pose = new_msg("geometry_msgs/msg/Pose", orientation=new_msg("geometry_msgs/msg/Quaternion", w=1.0))
+        alpha = float(color[3])
+        colors = [rgba(r, g, b, alpha) for r, g, b in vc.tolist()]
+    pose = T_to_pose(np.eye(4) if T_frame_mesh is None else T_frame_mesh)
     return new_msg("visualization_msgs/msg/Marker", header=header(stamp_ns, frame_id), ns=str(ns), id=int(marker_id),
                    type=TRIANGLE_LIST, action=ADD, pose=pose,
                    scale=new_msg("geometry_msgs/msg/Vector3", x=1.0, y=1.0, z=1.0), color=_color(color),
@@ -56,19 +63,20 @@ def marker_array(markers: Sequence[Any]) -> Any:
 
 def hand_object_markers(stamp_ns: int, frame_id: str, hand_vertices: np.ndarray | None, hand_faces: np.ndarray | None,
                         object_vertices: np.ndarray | None = None, object_faces: np.ndarray | None = None,
-                        object_colors: np.ndarray | None = None) -> Any:
-    """MarkerArray with the hand mesh (ns "hand") and the object mesh (ns "object"), both in ``frame_id``."""
+                        object_colors: np.ndarray | None = None, T_frame_obj: np.ndarray | None = None) -> Any:
+    """MarkerArray with the hand mesh (ns "hand", vertices in ``frame_id``) and the object mesh (ns "object",
+    vertices in the object frame, placed by ``T_frame_obj``; identity when None)."""
     markers = []
     if hand_vertices is not None and hand_faces is not None:
         markers.append(mesh_marker(hand_vertices, hand_faces, stamp_ns, frame_id, "hand", 0, HAND_COLOR))
     if object_vertices is not None and object_faces is not None:
         markers.append(mesh_marker(object_vertices, object_faces, stamp_ns, frame_id, "object", 1, OBJECT_COLOR,
-                                   object_colors))
+                                   object_colors, T_frame_obj))
     return marker_array(markers)
 
 
 def marker_to_triangles(marker: Any) -> Float[np.ndarray, "F 3 3"]:
-    """The triangles (F, 3 corners, xyz) of a TRIANGLE_LIST marker, in the marker's frame (pose ignored)."""
+    """The triangles (F, 3 corners, xyz) of a TRIANGLE_LIST marker in its pose's local frame (pose not applied)."""
     if int(marker.type) != TRIANGLE_LIST:
         raise InputError(f"marker {marker.ns}/{marker.id} is type {marker.type}, not TRIANGLE_LIST")
     pts = np.array([[p.x, p.y, p.z] for p in marker.points], dtype=np.float64)

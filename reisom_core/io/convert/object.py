@@ -11,7 +11,8 @@ from jaxtyping import Float, Int
 from reisom_core.errors import InputError
 from reisom_core.io.convert._buffers import as_array
 from reisom_core.io.convert.stamps import header
-from reisom_core.io.messages import new_msg
+from reisom_core.io.messages import new_msg, point_msgs
+from reisom_core.io.typestore import msg_class
 from reisom_core.topics import FRAME_OBJECT
 from reisom_core.types import ObjectObservations
 
@@ -37,11 +38,9 @@ def object_model_to_msg(mesh: ObjectMesh, stamp_ns: int = 0, frame_id: str = FRA
         raise InputError(f"object mesh needs vertices (V, 3) and faces (F, 3), got {vertices.shape}, {faces.shape}")
     if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise InputError(f"object mesh faces index outside 0..{len(vertices) - 1}")
-    point = "geometry_msgs/msg/Point"
-    triangle = "shape_msgs/msg/MeshTriangle"
-    shape = new_msg("shape_msgs/msg/Mesh",
-                    triangles=[new_msg(triangle, vertex_indices=f) for f in faces.astype(np.uint32)],
-                    vertices=[new_msg(point, x=float(x), y=float(y), z=float(z)) for x, y, z in vertices.tolist()])
+    triangle = msg_class("shape_msgs/msg/MeshTriangle")
+    shape = new_msg("shape_msgs/msg/Mesh", triangles=[triangle(f) for f in faces.astype(np.uint32)],
+                    vertices=point_msgs(vertices))
     colors = np.zeros(0, dtype=np.float32)
     if mesh.vertex_colors is not None:
         colors = np.asarray(mesh.vertex_colors, dtype=np.float32)
