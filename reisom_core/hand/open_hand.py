@@ -439,13 +439,17 @@ def _load_asset_arrays() -> dict[str, np.ndarray]:
 def open_hand_data_from_arrays(arrays: dict[str, np.ndarray], side: HandSide = "right",
                                source: str = "open procedural hand") -> HandModelData:
     V = arrays["v_template"].astype(np.float64)
+    W = arrays["weights"].astype(np.float64)
+    R = arrays["J_regressor"].astype(np.float64)
+    W /= W.sum(axis=1, keepdims=True)  # stored as float32: renormalize rows exactly in float64
+    R /= R.sum(axis=1, keepdims=True)
     data = HandModelData(
         name="open", side="right",
         v_template=V,
         shapedirs=arrays["shapedirs"].astype(np.float64),
         posedirs=np.zeros((V.shape[0], 3, 135)),
-        J_regressor=arrays["J_regressor"].astype(np.float64),
-        weights=arrays["weights"].astype(np.float64),
+        J_regressor=R,
+        weights=W,
         parents=arrays["parents"].astype(np.int64),
         faces=arrays["faces"].astype(np.int64),
         fingertip_vertex_ids=arrays["fingertip_vertex_ids"].astype(np.int64),

@@ -1,0 +1,71 @@
+"""The open hand asset: regenerated identically, watertight, MANO-like contact zones on the palmar side."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from reisom_core.hand import CONTACT_ZONE_COUNTS, CONTACT_ZONE_NAMES, load_hand_model, mano_contact_candidates
+from reisom_core.hand.open_hand import _load_asset_arrays, generate_open_hand
+
+
+def test_regenerating_gives_the_shipped_arrays():
+    shipped = _load_asset_arrays()
+    fresh = generate_open_hand()
+    assert set(shipped) == set(fresh)
+    for key in fresh:
+        np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
+
+
+def test_template_is_a_closed_adult_hand():
+    m = load_hand_model("right", kind="open")
+    assert 1500 <= m.num_vertices <= 3000
+    mesh = trimesh.Trimesh(m.v_template.numpy(), m.faces.numpy(), process=False)
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.is_volume
+    assert len(mesh.split(only_watertight=False)) == 1
+    assert 200e-6 < mesh.volume < 500e-6  # m^3: an adult hand is a few hundred cm^3
+    ext = mesh.bounds[1] - mesh.bounds[0]
+    assert 0.17 < ext[0] < 0.22  # wrist to middle fingertip along x
+    assert m.posedirs.abs().max() == 0 and not m.has_pose_correctives
+
+
+def test_skinning_weights_are_convex_and_sparse():
+    m = load_hand_model("right", kind="open", dtype=torch.float64)
+    W = m.weights
+    assert torch.all(W >= 0)
+    torch.testing.assert_close(W.sum(-1), torch.ones(m.num_vertices, dtype=torch.float64), rtol=0, atol=1e-12)
+    assert int((W > 0).sum(-1).max()) <= 4
+    # shape basis: metres per unit beta, each component a real, bounded deformation
+    S = m.shapedirs
+    assert S.shape == (m.num_vertices, 3, 10)
+    mags = S.norm(dim=1).max(0).values
+    assert torch.all(mags > 5e-4) and torch.all(mags < 0.02)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_contact_candidates_zones_and_palmar_side(side):
+    m = load_hand_model(side, kind="open", dtype=torch.float64)
+    ids, zones = m.contact_vertex_ids, m.contact_zone_of_candidate
+    assert ids.shape == (115,) and len(set(ids.tolist())) == 115
+    assert np.bincount(zones.numpy(), minlength=6).tolist() == list(CONTACT_ZONE_COUNTS)
+    n = m.vertex_normals(m.v_template[None])[0]
+    assert torch.all(n[ids, 1] < 0)  # palmar side: the palm faces -y
+    rest = m(torch.zeros(1, 48, dtype=torch.float64))
+    tips = rest.joints[0, 16:]  # thumb, index, middle, ring, pinky
+    zone_tip = {"index": 1, "middle": 2, "ring": 3, "pinky": 4, "thumb": 0}
+    for z, name in enumerate(CONTACT_ZONE_NAMES):
+        pts = m.v_template[ids[zones == z]]
+        if name == "palm":
+            assert torch.all((pts - rest.joints[0, 0]).norm(dim=-1) < 0.09)
+            continue
+        d = (pts[:, None] - tips[None]).norm(dim=-1)  # each pad point is nearest its own finger's tip
+        assert torch.all(d.argmin(-1) == zone_tip[name]), name
+        assert torch.all(d[:, zone_tip[name]] < 0.045)
+
+
+def test_mano_contact_set_is_obman_115():
+    ids, zones = mano_contact_candidates()
+    assert ids.shape == (115,) and len(set(ids.tolist())) == 115 and ids.min() >= 0 and ids.max() < 778
+    assert np.bincount(zones, minlength=6).tolist() == [19, 28, 19, 7, 25, 17]
