@@ -7,6 +7,7 @@ in a source checkout, from ``ros_ws/src/reisom_msgs/msg``; the store is built on
 from __future__ import annotations
 
 import functools
+import logging
 import sys
 from pathlib import Path
 
@@ -15,9 +16,15 @@ from rosbags.typesys.store import Typestore
 
 from reisom_core.errors import InputError, ReisomError
 
+_log = logging.getLogger(__name__)
+
 REISOM_PACKAGE = "reisom_msgs"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 _TF_MESSAGE_DEF = "geometry_msgs/TransformStamped[] transforms\n"
+
+
+def _msg_texts(directory: Path) -> dict[str, str]:
+    return {p.name: p.read_text(encoding="utf-8") for p in sorted(directory.glob("*.msg"))}
 
 
 def _candidate_msg_dirs() -> list[Path]:
@@ -25,15 +32,32 @@ def _candidate_msg_dirs() -> list[Path]:
     return [Path(sys.prefix) / "share" / REISOM_PACKAGE / "msg", repo_dir]
 
 
-def reisom_msg_dir() -> Path:
-    """The directory holding reisom_msgs' ``.msg`` files (installed package first, then the source tree)."""
+def reisom_msg_files() -> dict[str, Path]:
+    """Type stem -> .msg file of every reisom_msgs message: the installed package's files first (rclpy's
+    typesupport was built from them), plus any the source tree adds; a warning names files where the two copies
+    differ or the source has new ones (the package needs a rebuild)."""
     candidates = _candidate_msg_dirs()
-    for candidate in candidates:
-        if candidate.is_dir() and any(candidate.glob("*.msg")):
-            return candidate
-    raise ReisomError("reisom_msgs message definitions not found; looked in "
-                      + " and ".join(str(c) for c in candidates)
-                      + " (install reisom_msgs or run from a source checkout)")
+    found = [c for c in candidates if c.is_dir() and any(c.glob("*.msg"))]
+    if not found:
+        raise ReisomError("reisom_msgs message definitions not found; looked in "
+                          + " and ".join(str(c) for c in candidates)
+                          + " (install reisom_msgs or run from a source checkout)")
+    files: dict[str, Path] = {}
+    for directory in found:
+        for path in sorted(directory.glob("*.msg")):
+            files.setdefault(path.stem, path)
+    if len(found) == 2:
+        installed, source = _msg_texts(found[0]), _msg_texts(found[1])
+        stale = sorted(name for name, text in source.items() if installed.get(name) != text)
+        if stale:
+            _log.warning("reisom_msgs installed in %s is older than the source tree for %s: rebuild reisom_msgs "
+                         "(make install)", found[0], ", ".join(stale))
+    return files
+
+
+def reisom_msg_dir() -> Path:
+    """The primary directory of reisom_msgs' ``.msg`` files (installed package first, then the source tree)."""
+    return next(iter(reisom_msg_files().values())).parent
 
 
 @functools.lru_cache(maxsize=1)
@@ -41,8 +65,8 @@ def typestore() -> Typestore:
     """The process-wide type store: ``Stores.ROS2_JAZZY`` + every reisom_msgs message + tf2_msgs/TFMessage."""
     store = get_typestore(Stores.ROS2_JAZZY)
     types: dict = {}
-    for path in sorted(reisom_msg_dir().glob("*.msg")):
-        name = f"{REISOM_PACKAGE}/msg/{path.stem}"
+    for stem, path in sorted(reisom_msg_files().items()):
+        name = f"{REISOM_PACKAGE}/msg/{stem}"
         try:
             types.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
         except Exception as exc:  # rosbags raises its own parser errors; name the file instead

@@ -17,9 +17,10 @@ REISOM_TYPES = ["GraspEvent", "HandEstimate", "HandEstimateArray", "HandState", 
 
 
 def test_every_reisom_msg_file_is_registered():
-    files = sorted(p.stem for p in reisom_msg_dir().glob("*.msg"))
-    assert files == REISOM_TYPES
-    assert reisom_typenames() == [f"reisom_msgs/msg/{n}" for n in REISOM_TYPES]
+    source = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "reisom_msgs" / "msg"
+    files = sorted({p.stem for p in reisom_msg_dir().glob("*.msg")} | {p.stem for p in source.glob("*.msg")})
+    assert set(REISOM_TYPES) <= set(files)
+    assert reisom_typenames() == [f"reisom_msgs/msg/{n}" for n in files]
     assert "tf2_msgs/msg/TFMessage" in typestore().fielddefs
 
 
@@ -97,7 +98,9 @@ def test_reisom_type_hashes_match_the_built_package():
     hashes = _installed_hashes("reisom_msgs")
     if not hashes:
         pytest.skip("reisom_msgs is not built/installed into the venv yet (no share/reisom_msgs/msg/*.json)")
-    for name in reisom_typenames():
+    built = [name for name in reisom_typenames() if name in hashes]
+    assert set(REISOM_TYPES) <= {name.rsplit("/", 1)[1] for name in built}
+    for name in built:
         assert type_hash(name) == hashes[name], name
 
 
@@ -134,3 +137,21 @@ def test_rclpy_reisom_messages_cross_decode():
     np.testing.assert_array_equal(back.hand_pose, hand.hand_pose)
     again = convert.msg_to_hand_estimates(cdr.deserialize(serialize_message(rcl), "reisom_msgs/msg/HandEstimateArray"))
     np.testing.assert_array_equal(again[0].joints_cam, hand.joints_cam)
+
+
+def test_installed_reisom_msgs_match_the_source_tree():
+    installed = Path(sys.prefix) / "share" / "reisom_msgs" / "msg"
+    source = Path(__file__).resolve().parents[2] / "ros_ws" / "src" / "reisom_msgs" / "msg"
+    if not installed.is_dir():
+        pytest.skip("reisom_msgs is not installed into the venv yet")
+    for path in installed.glob("*.msg"):
+        source_path = source / path.name
+        if source_path.exists():  # files new in the source tree are used from there until the next build
+            assert source_path.read_text() == path.read_text(), f"{path.name}: rebuild reisom_msgs"
+
+
+def test_tf2_msgs_hash_matches_the_built_package():
+    hashes = _installed_hashes("tf2_msgs")
+    if "tf2_msgs/msg/TFMessage" not in hashes:
+        pytest.skip("tf2_msgs is not built/installed into the venv")
+    assert type_hash("tf2_msgs/msg/TFMessage") == hashes["tf2_msgs/msg/TFMessage"]
