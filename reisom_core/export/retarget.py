@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import io
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -94,8 +95,20 @@ def robot_hand_length(robot: RobotHand) -> float:
 
 
 def retarget_keypoints(keypoints_mp_world: Float[np.ndarray, "T 21 3"], robot: RobotHand,
-                       scale: float | str = 1.0, warm_up_iterations: int = 10) -> RetargetResult:
-    """Retarget a human keypoint trajectory (MediaPipe order, world frame) to ``robot``."""
+                       scale: float | str = 1.0, warm_up_iterations: int = 10,
+                       passes_per_frame: int = 1, ftol_abs: float | None = 1e-8) -> RetargetResult:
+    """Retarget a human keypoint trajectory (MediaPipe order, world frame) to ``robot``.
+
+    ``passes_per_frame`` optimizer runs per frame (each restarting from the last solution) and ``ftol_abs``
+    (nlopt's absolute tolerance on the loss) trade time for fingertip precision.
+    """
+    with warnings.catch_warnings():  # dex-retargeting 0.5 uses members pinocchio 4 marks deprecated
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return _retarget(keypoints_mp_world, robot, scale, warm_up_iterations, passes_per_frame, ftol_abs)
+
+
+def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: int, passes_per_frame: int,
+              ftol_abs: float | None) -> RetargetResult:
     RetargetingConfig = _require()
     import pinocchio as pin
 
@@ -119,6 +132,8 @@ def retarget_keypoints(keypoints_mp_world: Float[np.ndarray, "T 21 3"], robot: R
         except ValueError as exc:
             raise InputError(f"dex-retargeting rejected {robot.urdf_path}: {exc}") from exc
     opt = retargeting.optimizer
+    if ftol_abs is not None:
+        opt.opt.set_ftol_abs(ftol_abs)  # dex-retargeting's default (1e-5) stops a few mm short of reachable targets
     wrapper = opt.robot
     names = wrapper.dof_joint_names
     limits = wrapper.joint_limits.copy()
@@ -148,7 +163,8 @@ def retarget_keypoints(keypoints_mp_world: Float[np.ndarray, "T 21 3"], robot: R
     tic = time.perf_counter()
     with contextlib.redirect_stdout(io.StringIO()):
         for i in range(T):
-            qpos_all[i] = retargeting.retarget(kp_scaled[i, human_idx])
+            for _ in range(passes_per_frame):  # each pass restarts from the last solution: finer convergence
+                qpos_all[i] = retargeting.retarget(kp_scaled[i, human_idx])
     per_frame = (time.perf_counter() - tic) / T
     qpos_all = np.clip(qpos_all, limits[:, 0], limits[:, 1])
 
