@@ -1,0 +1,161 @@
+"""The bag player node: publishes an .mcap bag's messages as raw CDR at the recorded timing (``rate`` x) or as fast
+as the subscribers acknowledge them (``rate`` 0), then the end-of-sequence marker (what ``ros2 bag play`` does,
+plus the marker the optimizer waits for)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from reisom_core import topics as T
+from reisom_core.errors import InputError
+from reisom_core.io import BagReader
+from reisom_core.io.convert.stamps import header
+
+from reisom_nodes.node_base import RawPublisher, ReisomNode, main_for
+
+
+@dataclass
+class PlayStats:
+    """What a run of the player published."""
+
+    messages: int = 0
+    bytes: int = 0
+    seconds: float = 0.0
+    last_stamp_ns: int = 0
+
+    @property
+    def msgs_per_s(self) -> float:
+        return self.messages / self.seconds if self.seconds > 0 else float("nan")
+
+    @property
+    def mb_per_s(self) -> float:
+        return self.bytes / 1e6 / self.seconds if self.seconds > 0 else float("nan")
+
+
+def parse_counts(items: list[str], where: str) -> dict[str, int]:
+    """``["/topic=2", ...]`` -> {topic: count}."""
+    out: dict[str, int] = {}
+    for item in items:
+        name, _, count = item.partition("=")
+        try:
+            out[name.strip()] = int(count) if count else 1
+        except ValueError:
+            raise InputError(f"{where}: {item!r} is not TOPIC=COUNT") from None
+    return out
+
+
+class PlayerNode(ReisomNode):
+    """Plays one bag; ``done`` is set when everything (and the end-of-sequence marker) was published."""
+
+    def __init__(self, *, context=None, parameters=None, progress: Callable[[int, int], None] | None = None,
+                 node_name: str = "reisom_player") -> None:
+        super().__init__(node_name, context=context, parameters=parameters)
+        self.bag_path = self.declare("bag", "", "the .mcap bag (or rosbag2 folder holding one) to play")
+        self.rate = float(self.declare("rate", 1.0, "playback speed: 1.0 = recorded timing, 2.0 = twice as fast, "
+                                                    "0 = as fast as every subscriber acknowledges each message"))
+        self.only = self.declare("topics", [], "topics to play (empty: all topics of the bag)")
+        self.exclude = self.declare("exclude_topics", [], "topics of the bag not to play")
+        self.wait_for = parse_counts(self.declare(
+            "wait_for_subscribers", [], "TOPIC=COUNT: wait until each topic has COUNT subscribers before playing"),
+            "wait_for_subscribers")
+        self.wait_timeout_s = float(self.declare("wait_timeout_s", 30.0,
+                                                 "how long to wait for wait_for_subscribers before failing"))
+        self.start_delay_s = float(self.declare("start_delay_s", 0.0, "pause before the first message, s"))
+        self.ack_timeout_s = float(self.declare("ack_timeout_s", 60.0,
+                                                "rate 0: how long one message may wait for its acknowledgements"))
+        self.end_of_sequence = bool(self.declare("end_of_sequence", True,
+                                                 f"publish {T.END_OF_SEQUENCE.name} after the last message"))
+        if not self.bag_path:
+            raise InputError("player: parameter 'bag' is empty (give the .mcap to play)")
+        if self.rate < 0:
+            raise InputError(f"player: rate must be >= 0, got {self.rate}")
+        self.reader = BagReader(self.bag_path)
+        names = [t for t in self.reader.topics if not self.only or t in self.only]
+        names = [t for t in names if t not in self.exclude and self.reader.topics[t].count > 0]
+        missing = [t for t in self.only if t not in self.reader.topics]
+        if missing:
+            raise InputError(f"player: bag {self.reader.path} has no topic(s) {', '.join(missing)}")
+        self.topic_names = names
+        self.publishers_by_topic: dict[str, RawPublisher] = {
+            t: self.raw_publisher(t, self.reader.topics[t].msgtype) for t in names}
+        self.eos_pub = self.raw_publisher(T.END_OF_SEQUENCE) if self.end_of_sequence else None
+        self.total = sum(self.reader.topics[t].count for t in names)
+        self.stats = PlayStats()
+        self._progress = progress
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self.guarded(self._play, "playback"), name="reisom_player",
+                                        daemon=True)
+        self._thread.start()
+
+    def _wait_for_subscribers(self) -> None:
+        pubs = dict(self.publishers_by_topic)
+        if self.eos_pub is not None:
+            pubs[T.END_OF_SEQUENCE.name] = self.eos_pub
+        deadline = time.monotonic() + self.wait_timeout_s
+        while True:
+            lacking = {t: n for t, n in self.wait_for.items()
+                       if t in pubs and pubs[t].subscription_count() < n}
+            if not lacking:
+                return
+            if time.monotonic() > deadline or self._stop.is_set():
+                detail = ", ".join(f"{t} has {pubs[t].subscription_count()}/{n}" for t, n in lacking.items())
+                raise InputError(f"player: subscribers did not appear within {self.wait_timeout_s:.0f} s ({detail})")
+            time.sleep(0.02)
+
+    def _play(self) -> None:
+        self._wait_for_subscribers()
+        if self.start_delay_s > 0:
+            time.sleep(self.start_delay_s)
+        t_wall0 = time.monotonic()
+        t_bag0: int | None = None
+        for raw in self.reader.raw_messages(self.topic_names):
+            if self._stop.is_set() or not self.context.ok():
+                return
+            if t_bag0 is None:
+                t_bag0 = raw.stamp_ns
+            if self.rate > 0:
+                due = t_wall0 + (raw.stamp_ns - t_bag0) / 1e9 / self.rate
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            pub = self.publishers_by_topic[raw.topic]
+            pub.publish_raw(raw.data)
+            if self.rate == 0 and pub.subscription_count() > 0 and not pub.wait_for_all_acked(self.ack_timeout_s):
+                raise InputError(f"player: {raw.topic}: subscribers did not acknowledge a message within "
+                                 f"{self.ack_timeout_s:.0f} s")
+            self.stats.messages += 1
+            self.stats.bytes += len(raw.data)
+            self.stats.last_stamp_ns = max(self.stats.last_stamp_ns, raw.stamp_ns)
+            if self._progress is not None:
+                self._progress(self.stats.messages, self.total)
+        # every message must be delivered before the end marker (reliable topics)
+        for pub in self.publishers_by_topic.values():
+            if pub.subscription_count() > 0:
+                pub.wait_for_all_acked(self.ack_timeout_s)
+        self.stats.seconds = time.monotonic() - t_wall0
+        if self.eos_pub is not None:
+            self.eos_pub.publish_msg(header(self.stats.last_stamp_ns, T.FRAME_CAMERA))
+            if self.eos_pub.subscription_count() > 0:
+                self.eos_pub.wait_for_all_acked(self.ack_timeout_s)
+        self.get_logger().info(f"played {self.stats.messages} messages ({self.stats.bytes / 1e6:.1f} MB) in "
+                               f"{self.stats.seconds:.2f} s")
+        self.done.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=2.0)
+        self.reader.close()
+        super().destroy_node()
+
+
+main = main_for(PlayerNode)
+
+if __name__ == "__main__":
+    main()
