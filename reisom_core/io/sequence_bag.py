@@ -214,6 +214,11 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
         if reader.has_topic(T.SCENE_CLOUD.name):
             scene_points, scene_colors = convert.cloud_to_points(_last(reader, T.SCENE_CLOUD.name),
                                                                  T.SCENE_CLOUD.name)
+    for topic, by_stamp in ((T.OBJECT_POSE.name, poses), (f"{T.TF.name} ({T.FRAME_SCENE} -> {T.FRAME_CAMERA})", tfs)):
+        extra = sorted(set(by_stamp) - set(hands))
+        if extra:
+            raise InputError(f"{T.HAND_ESTIMATES.name} in {where} has no message at stamp(s) {extra[:5]} ns where "
+                             f"{topic} has one (every frame needs a HandEstimateArray, empty when no hand is seen)")
     T_scene_cam = np.stack(_per_frame(tfs, stamps, f"{T.TF.name} ({T.FRAME_SCENE} -> {T.FRAME_CAMERA})", where))
     if not np.all(np.isfinite(T_scene_cam)):
         bad = int(np.flatnonzero(~np.isfinite(T_scene_cam).all(axis=(1, 2)))[0])
@@ -298,7 +303,6 @@ def _iter_raw_frames(frames: RawFrames) -> Iterator[Any]:
     pending_depth: dict[int, np.ndarray] = {}
     intrinsics: CameraIntrinsics | None = None
     waiting: list[int] = []
-    next_index = 0
     wanted = [T.RGB.name, T.CAMERA_INFO.name] + ([T.DEPTH.name] if frames.has_depth else [])
     with BagReader(frames.path, verify=False) as reader:
         for topic, _, msg in reader.messages(wanted):
@@ -315,9 +319,12 @@ def _iter_raw_frames(frames: RawFrames) -> Iterator[Any]:
                 s = waiting.pop(0)
                 rgb = pending_rgb.pop(s)
                 depth = pending_depth.pop(s) if frames.has_depth else None
-                convert.check_image_size(intrinsics, rgb.shape[1], rgb.shape[0], T.RGB.name, next_index)
+                convert.check_image_size(intrinsics, rgb.shape[1], rgb.shape[0], T.RGB.name, index_of[s])
+                if depth is not None and depth.shape != rgb.shape[:2]:
+                    raise InputError(f"{frames.path}: depth on {T.DEPTH.name} is {depth.shape[1]}x{depth.shape[0]} "
+                                     f"but the image on {T.RGB.name} is {rgb.shape[1]}x{rgb.shape[0]} at frame "
+                                     f"{index_of[s]}")
                 yield Frame(index=index_of[s], stamp_s=s / 1e9, rgb=rgb, depth_m=depth, intrinsics=intrinsics)
-                next_index += 1
     if waiting:
         what = "depth image" if intrinsics is not None else "CameraInfo"
         raise InputError(f"{frames.path}: image at {waiting[0]} ns (frame {index_of[waiting[0]]}) has no {what} "

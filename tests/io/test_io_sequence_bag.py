@@ -238,3 +238,36 @@ def test_result_bag_round_trip_and_foxglove_markers(tmp_path):
         write_result_topics(bag, res)
     back = read_result_bag(path2)
     assert np.isnan(back.T_world_cam).all() and "T_world_cam is NaN" in back.warnings[0]
+
+
+def test_dropped_hand_message_and_nan_hand(tmp_path):
+    seq = sequence()
+    drop = convert.seconds_to_ns(seq.stamps_s[6])
+    _write_topics(tmp_path / "nohand.mcap", seq, mutate=lambda topic, msg: None if topic == T.HAND_ESTIMATES.name
+                  and convert.header_stamp_ns(msg) == drop else msg)
+    with pytest.raises(InputError, match=rf"/reisom/hand/estimates .* no message at stamp\(s\) \[{drop}\]"):
+        read_perception_sequence(tmp_path / "nohand.mcap")
+
+    def nan_hand(topic, msg):
+        if topic == T.HAND_ESTIMATES.name and convert.header_stamp_ns(msg) == convert.seconds_to_ns(seq.stamps_s[2]):
+            msg.hands[0].hand_pose = np.full(48, np.nan, dtype=np.float32)
+        return msg
+    _write_topics(tmp_path / "nan.mcap", seq, mutate=nan_hand)
+    back = read_perception_sequence(tmp_path / "nan.mcap")
+    expected = seq.hand.valid.copy()
+    expected[2] = False
+    np.testing.assert_array_equal(back.hand.valid, expected)
+    assert np.all(np.isfinite(back.hand.hand_pose))
+
+
+def test_raw_depth_size_mismatch(tmp_path):
+    rgb, depth = raw_images()
+    path = tmp_path / "bad_depth.mcap"
+    with BagWriter(path) as bag:
+        for t in range(3):
+            s = t * 1000
+            bag.add(T.CAMERA_INFO.name, None, convert.intrinsics_to_msg(intrinsics(), s), s)
+            bag.add(T.DEPTH.name, None, convert.depth_to_msg(depth[t][:, :32], s), s)
+            bag.add(T.RGB.name, None, convert.rgb_to_msg(rgb[t], s), s)
+    with pytest.raises(InputError, match=r"depth on /camera/depth/image_raw is 32x48 .* at frame 0"):
+        list(read_raw_frames(path))

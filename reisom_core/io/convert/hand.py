@@ -98,8 +98,13 @@ def hand_frame_from_observations(obs: HandObservations, t: int, hand_model: str 
                      source=obs.source, hand_model=hand_model)
 
 
+def _finite(hand: HandFrame) -> bool:
+    return bool(np.all(np.isfinite(hand.hand_pose)) and np.all(np.isfinite(hand.transl_cam))
+                and np.all(np.isfinite(hand.betas)) and np.isfinite(hand.confidence))
+
+
 def _pick(hands: Sequence[HandFrame], side: str) -> HandFrame | None:
-    same = [h for h in hands if h.side == side]
+    same = [h for h in hands if h.side == side and (not h.valid or _finite(h))]
     if not same:
         return None
     valid = [h for h in same if h.valid]
@@ -112,7 +117,7 @@ def hand_observations_from_frames(frames: Sequence[Sequence[HandFrame]], side: s
     """HandObservations of per-frame hand lists: per frame the most confident valid hand of ``side``.
 
     ``betas`` is the mean over valid frames (the first frame's when none is valid); frames with no hand of
-    that side become invalid zero rows. joints / keypoints are None when no frame carries them."""
+    that side, or whose parameters are not finite (NaN = lost), become invalid zero rows. joints / keypoints are None when no frame carries them."""
     if side not in SIDES:
         raise InputError(f"hand side must be 'right' or 'left', got {side!r}")
     T = len(frames)
@@ -127,7 +132,7 @@ def hand_observations_from_frames(frames: Sequence[Sequence[HandFrame]], side: s
     sources: list[str] = []
     for t, hands in enumerate(frames):
         hand = _pick(hands, side)
-        if hand is None:
+        if hand is None or not _finite(hand):  # none of that side, or NaN parameters (a lost track): invalid
             continue
         hand_pose[t], transl[t], valid[t], confidence[t] = hand.hand_pose, hand.transl_cam, hand.valid, hand.confidence
         if hand.joints_cam is not None:
