@@ -91,12 +91,13 @@ def _is_watertight(faces: np.ndarray) -> bool:
 
 
 def _propagate_closest(grid: np.ndarray, closest: np.ndarray, dist: np.ndarray, fixed: np.ndarray,
-                       iterations: int = 1) -> None:
+                       iterations: int = 1, neighbours: int = 26) -> None:
     """Closest-point propagation (in place): each non-fixed grid point adopts a neighbour's surface point when
     that one is nearer to it, over the 26 neighbour directions, ``iterations`` sweeps (one removes most of the
     error of the distance-transform assignment: 0.05 mm mean at 64^3 on YCB meshes)."""
     R = dist.shape
-    shifts = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)]
+    shifts = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
+              if 0 < abs(a) + abs(b) + abs(c) <= (1 if neighbours == 6 else 3)]
 
     def sl(s: int, n: int, src: bool) -> slice:
         if s == 0:
@@ -118,6 +119,43 @@ def _propagate_closest(grid: np.ndarray, closest: np.ndarray, dist: np.ndarray, 
             dv[better] = dc[better]
             cv = closest[dst]
             cv[better] = cand[better]
+
+
+def _inside_grid(md: MeshDistance, grid: np.ndarray, band: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Inside/outside of every grid point with few ray queries: band points are queried one by one; each
+    connected region of the rest (the band separates inside from outside) takes the vote of up to 16 of its
+    points, and is queried in full if they disagree (a mesh with holes)."""
+    import scipy.ndimage as ndi
+
+    R = band.shape
+    inside = np.zeros(R, bool)
+    bi = np.nonzero(band)
+    inside[bi] = md.inside(grid[bi])
+    labels, n = ndi.label(~band)
+    if n == 0:
+        return inside
+    flat = labels.reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    starts = np.searchsorted(flat[order], np.arange(1, n + 1))
+    ends = np.searchsorted(flat[order], np.arange(1, n + 1), side="right")
+    rng = np.random.default_rng(0)
+    picks, owner = [], []
+    for lab, (a, b) in enumerate(zip(starts, ends)):
+        k = min(16, b - a)
+        picks.append(order[a + rng.choice(b - a, k, replace=False)])
+        owner.append(np.full(k, lab))
+    picks_a, owner_a = np.concatenate(picks), np.concatenate(owner)
+    votes = md.inside(grid.reshape(-1, 3)[picks_a])
+    ins_count = np.bincount(owner_a, votes.astype(float), minlength=n)
+    tot = np.bincount(owner_a, minlength=n)
+    flat_inside = inside.reshape(-1)
+    for lab in range(n):
+        members = order[starts[lab]:ends[lab]]
+        if ins_count[lab] == tot[lab]:
+            flat_inside[members] = True
+        elif ins_count[lab] > 0:  # disagreement: query every point of this region
+            flat_inside[members] = md.inside(grid.reshape(-1, 3)[members])
+    return flat_inside.reshape(R)
 
 
 def signed_distance_exact(
@@ -163,12 +201,13 @@ class SdfGrid:
         padding_m: float = 0.03,
         band_voxels: int = 2,
         propagation_iterations: int = 1,
+        propagation_neighbours: int = 26,
     ) -> "SdfGrid":
         """Grid of ``resolution`` points per axis over the mesh's bounding box grown by ``padding_m``.
 
         ``band_voxels``: dilation (voxels) of the exactly computed band around the surface;
-        ``propagation_iterations``: closest-point propagation sweeps for the points outside it (more = closer
-        to exact, ~0.15 s each at 64^3).
+        ``propagation_iterations`` / ``propagation_neighbours`` (26 or 6): closest-point propagation sweeps for
+        the points outside it (more = closer to exact).
         """
         import scipy.ndimage as ndi
         import trimesh
@@ -202,12 +241,15 @@ class SdfGrid:
         cp, _ = md.closest_points(grid[band_idx])
         closest = np.zeros((R, R, R, 3))
         closest[band_idx] = cp
-        # Every grid point: the closest surface point of its nearest band voxel.
+        # Every other grid point starts from the closest surface point of its nearest band point (Euclidean
+        # feature transform); one propagation sweep then fixes most of that assignment's error.
         _, nearest = ndi.distance_transform_edt(~band, sampling=h, return_indices=True)
-        closest_all = closest[nearest[0], nearest[1], nearest[2]]
-        dist = np.linalg.norm(grid - closest_all, axis=-1)
-        _propagate_closest(grid, closest_all, dist, band, iterations=propagation_iterations)
-        inside = md.inside(grid.reshape(-1, 3)).reshape(R, R, R)
+        closest_all = closest.astype(np.float32)[nearest[0], nearest[1], nearest[2]]
+        grid32 = grid.astype(np.float32)
+        dist = np.linalg.norm(grid32 - closest_all, axis=-1)
+        _propagate_closest(grid32, closest_all, dist, band, iterations=propagation_iterations,
+                           neighbours=propagation_neighbours)
+        inside = _inside_grid(md, grid, band, h)
         dist[inside] *= -1.0
         return cls(dist.astype(np.float32), lo, hi)
 
