@@ -271,3 +271,49 @@ def test_raw_depth_size_mismatch(tmp_path):
             bag.add(T.RGB.name, None, convert.rgb_to_msg(rgb[t], s), s)
     with pytest.raises(InputError, match=r"depth on /camera/depth/image_raw is 32x48 .* at frame 0"):
         list(read_raw_frames(path))
+
+
+def test_every_reisom_type_reads_with_rosbags_and_mcap_ros2(tmp_path):
+    """Both third-party readers decode every topic we write (reisom types from the bag's schemas alone)."""
+    from io_testdata import box_mesh, result
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    from reisom_core.io.result_bag import write_result_topics
+
+    seq = sequence()
+    rgb, depth = raw_images()
+    verts, faces = box_mesh()
+    path = tmp_path / "all.mcap"
+    with BagWriter(path) as bag:
+        write_perception_sequence(bag, seq, rgb=rgb, depth=depth, prompt=convert.PromptData("box", np.array(
+            [1, 2, 3, 4], np.float32)))
+        write_result_topics(bag, result(seq), object_id="box", hand_vertices_world=np.zeros((N, 8, 3)),
+                            hand_faces=faces, object_vertices_obj=verts, object_faces=faces)
+    with BagReader(path) as bag:
+        expected = {name: info.count for name, info in bag.topics.items()}
+        types = {name: info.msgtype for name, info in bag.topics.items()}
+    assert {t for t in types.values() if t.startswith("reisom_msgs/")} == {
+        "reisom_msgs/msg/HandEstimateArray", "reisom_msgs/msg/ObjectModel", "reisom_msgs/msg/ObjectPrompt",
+        "reisom_msgs/msg/HandState", "reisom_msgs/msg/GraspEvent", "reisom_msgs/msg/ManoTrajectory"}
+
+    counts: dict[str, int] = {}
+    with open(path, "rb") as f:
+        decoded = {}
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            decoded.setdefault(channel.topic, msg)
+    assert counts == expected
+    assert decoded[T.HAND_ESTIMATES.name].hands[0].source == seq.hand.source
+    assert len(decoded[T.HAND_TRAJECTORY.name].object_poses) == N
+    assert convert.msg_to_object_model(decoded[T.OBJECT_MODEL.name]).faces.tolist() == faces.tolist()
+
+    counts = {}
+    with AnyReader([path]) as reader:  # rosbags' default store + types parsed from the schemas
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == T.HAND_STATE.name:
+                assert msg.side == "right"
+    assert counts == expected
