@@ -99,3 +99,20 @@ def test_atomic_helpers(tmp_path):
     with pytest.raises(TypeError):
         atomic_write_json(tmp_path / "g.json", {"x": object()})
     assert not (tmp_path / "g.json").exists() and not list(tmp_path.glob(".g.json*"))
+
+
+def test_joints_world_from_the_hand_model_when_the_result_has_none(tmp_path):
+    torch = pytest.importorskip("torch")
+    from reisom_core.hand import load_hand_model
+
+    seq = sequence()
+    res = result(seq, joints=False)
+    res.hand.hand_pose = res.hand.hand_pose * 0.1
+    write_result_dir(tmp_path, res, seq)
+    joints = load_result(tmp_path).result.hand.joints
+    model = load_hand_model(side="right", kind="open")
+    with torch.no_grad():
+        expected = model(torch.as_tensor(res.hand.hand_pose), torch.as_tensor(res.hand.betas),
+                         torch.as_tensor(res.hand.transl)).joints.numpy()
+    assert joints.shape == (8, 21, 3)
+    np.testing.assert_allclose(joints, expected, atol=1e-6)
