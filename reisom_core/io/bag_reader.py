@@ -7,7 +7,6 @@ unreadable record), an unknown message type or a missing required topic is an ``
 
 from __future__ import annotations
 
-import io
 import os
 import re
 import struct

@@ -181,7 +181,6 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
         hands = _by_stamp(reader, T.HAND_ESTIMATES.name,
                           lambda m: convert.msg_to_hand_estimates(m, T.HAND_ESTIMATES.name))
         stamps = sorted(hands)
-        n = len(stamps)
         infos = _by_stamp(reader, T.CAMERA_INFO.name, lambda m: convert.msg_to_intrinsics(m, T.CAMERA_INFO.name))
         if len(set(infos.values())) != 1:
             raise InputError(f"{T.CAMERA_INFO.name} in {where} changes during the sequence "
