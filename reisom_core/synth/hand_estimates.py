@@ -46,17 +46,17 @@ def simulate_hand_estimates(rng: np.random.Generator, hand_model, profile: HandE
     # Articulation noise: smooth joint-angle noise, calibrated to the root-aligned MPJPE target.
     unit = smooth_noise(rng, (T, 48), 1.0, profile.noise_smoothing_frames)
     unit[:, :3] *= profile.global_orient_to_finger_ratio
+    est_betas = np.asarray(betas, float) + rng.normal(0.0, profile.betas_sigma, 10)
     frames = visible if visible.any() else np.ones(T, bool)
     target = profile.root_aligned_mpjpe_mm * 1e-3
     sigma = 0.05
     for _ in range(3):
-        _, j = hand_forward(hand_model, _compose(pose_cam, sigma * unit), betas, transl_cam)
+        _, j = hand_forward(hand_model, _compose(pose_cam, sigma * unit), est_betas, transl_cam)
         err = root_aligned_mpjpe_m(j[frames], joints_gt_cam[frames])
         if err <= 1e-9:
             break
         sigma *= target / err
     noisy_pose = _compose(pose_cam, sigma * unit)
-    est_betas = np.asarray(betas, float) + rng.normal(0.0, profile.betas_sigma, 10)
     _, j_noisy = hand_forward(hand_model, noisy_pose, est_betas, transl_cam)
     # Depth ambiguity: move the hand rigidly so its root goes from r to s r (same pixel).
     scale = sample_depth_scale_path(rng, T, fps, profile)

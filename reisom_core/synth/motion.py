@@ -13,6 +13,7 @@ from jaxtyping import Float
 from scipy.spatial.transform import Rotation, Slerp
 
 TASKS = ("lift", "move", "rotate", "place", "pour")
+MIN_SEGMENT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,7 @@ def make_timeline(rng: np.random.Generator, num_frames: int, fps: float, task: s
     if num_frames < 12:
         raise ValueError(f"a synthetic sequence needs at least 12 frames, got {num_frames}")
     grasp = int(round(num_frames * rng.uniform(0.35, 0.45)))
-    release = task in ("place", "move") and rng.random() < 0.7 and num_frames >= 30
+    release = task == "place" and rng.random() < 0.7 and num_frames >= 40
     manip_end = num_frames - 1 - (int(round(num_frames * 0.18)) if release else 0)
     pregrasp = max(1, grasp - max(3, int(round(0.25 * grasp))))
     return Timeline(num_frames, fps, pregrasp, grasp, manip_end, bool(release))
@@ -98,25 +99,41 @@ def object_task_trajectory(rng: np.random.Generator, timeline: Timeline, task: s
         return int(round(g + frac * span))
 
     keys = [Keyframe(g, R0, t0)]
-    lift = np.array([0.0, 0.0, rng.uniform(0.08, 0.18)])
+    # Human-paced motion: a segment lasts at least ``MIN_SEGMENT_S``; short manipulations do the task's parts
+    # at once (e.g. lift while rotating) instead of one after the other.
+    duration = span / timeline.fps
+    multi = duration >= 3 * MIN_SEGMENT_S
+    pace = float(np.clip(duration / 2.0, 0.5, 1.0))  # shorter manipulations move less
+    lift = np.array([0.0, 0.0, rng.uniform(0.06, 0.14) * pace])
     if task == "lift":
-        keys += [Keyframe(at(0.7), R0, t0 + lift)]
+        keys += [Keyframe(at(0.8), R0, t0 + lift)]
     elif task in ("move", "place"):
-        target = _table_target(rng, t0, keep_clear_xy, approach_xy)
-        hop = np.array([0.0, 0.0, rng.uniform(0.05, 0.1)])
-        yaw = Rotation.from_rotvec([0.0, 0.0, rng.uniform(-0.4, 0.4)]).as_matrix()
-        keys += [Keyframe(at(0.3), R0, t0 + hop), Keyframe(at(0.75), yaw @ R0, target + hop)]
-        keys += [Keyframe(at(1.0), yaw @ R0, target)] if task == "place" else []
+        target = _table_target(rng, t0, keep_clear_xy, approach_xy, pace)
+        hop = np.array([0.0, 0.0, rng.uniform(0.04, 0.08)])
+        yaw = Rotation.from_rotvec([0.0, 0.0, rng.uniform(-0.4, 0.4) * pace]).as_matrix()
+        if multi:
+            keys += [Keyframe(at(0.3), R0, t0 + hop), Keyframe(at(0.7), yaw @ R0, target + hop)]
+            keys += [Keyframe(at(1.0), yaw @ R0, target)] if task == "place" else []
+        elif task == "place":
+            keys += [Keyframe(at(0.5), yaw @ R0, target + hop), Keyframe(at(1.0), yaw @ R0, target)]
+        else:
+            keys += [Keyframe(at(0.9), yaw @ R0, target + hop)]
     elif task == "rotate":
-        angle = rng.uniform(math.radians(45), math.radians(120)) * rng.choice([-1.0, 1.0])
+        angle = rng.uniform(math.radians(40), math.radians(100)) * pace * rng.choice([-1.0, 1.0])
         Rz = Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
-        keys += [Keyframe(at(0.35), R0, t0 + lift), Keyframe(at(0.85), Rz @ R0, t0 + lift)]
+        if multi:
+            keys += [Keyframe(at(0.35), R0, t0 + lift), Keyframe(at(0.9), Rz @ R0, t0 + lift)]
+        else:
+            keys += [Keyframe(at(0.9), Rz @ R0, t0 + lift)]
     elif task == "pour":
         axis_xy = np.array([-approach_xy[1], approach_xy[0]])  # tilt about a horizontal axis across the approach
-        angle = rng.uniform(math.radians(60), math.radians(100)) * rng.choice([-1.0, 1.0])
+        angle = rng.uniform(math.radians(50), math.radians(95)) * pace * rng.choice([-1.0, 1.0])
         Rt = Rotation.from_rotvec(np.array([axis_xy[0], axis_xy[1], 0.0]) * angle).as_matrix()
-        up = t0 + lift + np.array([0.0, 0.0, 0.03])
-        keys += [Keyframe(at(0.3), R0, up), Keyframe(at(0.6), Rt @ R0, up), Keyframe(at(0.9), R0, up)]
+        up = t0 + lift + np.array([0.0, 0.0, 0.02])
+        if multi:
+            keys += [Keyframe(at(0.3), R0, up), Keyframe(at(0.65), Rt @ R0, up), Keyframe(at(1.0), R0, up)]
+        else:
+            keys += [Keyframe(at(0.9), Rt @ R0, up)]
     keys = _dedupe(keys)
     return interpolate_keyframes(keys, timeline.num_frames)
 
@@ -130,14 +147,14 @@ def _dedupe(keys: list[Keyframe]) -> list[Keyframe]:
 
 
 def _table_target(rng: np.random.Generator, t0: np.ndarray, keep_clear_xy: np.ndarray,
-                  approach_xy: np.ndarray) -> np.ndarray:
+                  approach_xy: np.ndarray, pace: float) -> np.ndarray:
     best, best_clear = None, -np.inf
     for _ in range(64):
         a = rng.uniform(0, 2 * math.pi)
         d = np.array([math.cos(a), math.sin(a)])
         if float(d @ approach_xy) < -0.3:  # not straight away from the hand
             continue
-        c = t0[:2] + rng.uniform(0.1, 0.22) * d
+        c = t0[:2] + rng.uniform(0.08, 0.2) * pace * d
         clear = np.linalg.norm(keep_clear_xy - c[None], axis=1).min() if len(keep_clear_xy) else 1.0
         if clear > best_clear:
             best, best_clear = c, clear

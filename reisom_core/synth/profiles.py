@@ -25,18 +25,19 @@ class HandEstimateProfile:
     The 2D reprojection is accurate, the distance along the viewing ray is not: the hand is moved rigidly so that
     its root joint r_cam becomes s(t) r_cam (scaling about the camera centre keeps the root's pixel), with
     s(t) = s0 exp(w(t)) (1 + j(t)); s0 - 1 ~ N(0, depth_scale_sigma) per sequence, w a random walk with
-    depth_drift_sigma_per_sqrt_s, j a smoothed per-frame jitter. The articulated pose gets temporally smooth
+    depth_drift_sigma_per_sqrt_s smoothed over drift_smoothing_frames, j a smoothed per-frame jitter. The articulated pose gets temporally smooth
     joint-angle noise whose magnitude is calibrated per sequence so that the root-aligned MPJPE over the visible
     frames equals ``root_aligned_mpjpe_mm`` (the paper's HaPTIC: 7.88 mm DexYCB, 19.15 mm HOI4D). Frames where the
     hand is out of view, mostly occluded, or randomly dropped are missed (valid = False).
     """
 
     depth_scale_sigma: float = 0.15
-    depth_drift_sigma_per_sqrt_s: float = 0.06
+    depth_drift_sigma_per_sqrt_s: float = 0.2
+    drift_smoothing_frames: float = 8.0  # the drift is a smoothed random walk (no frame-to-frame jumps)
     depth_jitter_sigma: float = 0.01
     root_aligned_mpjpe_mm: float = 8.0
     global_orient_to_finger_ratio: float = 0.5  # global-orientation noise std relative to the finger noise std
-    noise_smoothing_frames: float = 2.0  # std of the Gaussian temporal filter of all noise (HaPTIC is smooth)
+    noise_smoothing_frames: float = 4.0  # std of the Gaussian temporal filter of all noise (HaPTIC is smooth)
     betas_sigma: float = 0.3
     occluded_miss_fraction: float = 0.7  # missed when more than this fraction of the hand's pixels is hidden
     miss_probability: float = 0.02  # per-frame chance of a dropped detection run starting
@@ -122,7 +123,8 @@ def preset(name: str) -> Preset:
         return Preset("dexycb", 52, "static", 55.0, PerceptionProfile())
     if name == "hoi4d":
         prof = PerceptionProfile(
-            hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.12, miss_probability=0.03),
+            hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.12, depth_drift_sigma_per_sqrt_s=0.18,
+                                     miss_probability=0.03),
             object_pose=ObjectPoseProfile(trans_sigma_m=0.003, depth_sigma_m=0.006, rot_sigma_rad=math.radians(1.5)),
             depth=DepthProfile(scale_sigma=0.04, noise_sigma_frac=0.008))
         return Preset("hoi4d", 133, "moving", 65.0, prof)
@@ -270,6 +272,7 @@ def sample_depth_scale_path(rng: np.random.Generator, num_frames: int, fps: floa
     """s(t) = s0 exp(w(t)) (1 + j(t)) of the HaPTIC-like depth ambiguity, clipped to [min_scale, max_scale]."""
     s0 = 1.0 + rng.normal(0.0, profile.depth_scale_sigma)
     walk = np.cumsum(rng.normal(0.0, profile.depth_drift_sigma_per_sqrt_s / math.sqrt(fps), num_frames))
+    walk = gaussian_filter1d(walk, profile.drift_smoothing_frames, mode="nearest") if num_frames > 1 else walk
     walk -= walk[0]
     jitter = smooth_noise(rng, (num_frames,), profile.depth_jitter_sigma, profile.noise_smoothing_frames)
     return np.clip(s0 * np.exp(walk) * (1.0 + jitter), profile.min_scale, profile.max_scale)

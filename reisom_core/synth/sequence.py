@@ -275,8 +275,8 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
     cfg = asdict(config)
     gt = GroundTruth(
         intrinsics=intr, stamps_s=timeline.stamps_s, T_world_cam=T_world_cam, object_name=obj.name,
-        obj_vertices=np.asarray(obj.vertices), obj_faces=np.asarray(obj.faces),
-        obj_vertex_colors=np.asarray(obj.vertex_colors), T_world_obj=T_world_obj, hand_model=hand_model.name,
+        obj_vertices=np.array(obj.vertices), obj_faces=np.array(obj.faces),
+        obj_vertex_colors=np.array(obj.vertex_colors), T_world_obj=T_world_obj, hand_model=hand_model.name,
         side=hand_model.side, betas=betas, hand_pose=hand_pose_w, transl=transl_w, joints_world=joints_w,
         visible=visible, hand_occluded=hand_occ, grasp_frame=int(timeline.grasp_frame), stage=stage, task=task,
         seed=int(config.seed), profile=pre.name, config_json=json.dumps(cfg, sort_keys=True),
