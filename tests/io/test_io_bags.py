@@ -240,3 +240,18 @@ def test_rosbag2_directory_is_accepted(tmp_path):
     write_sample(d / "bagdir_0.mcap")
     with BagReader(d) as bag:
         assert bag.topics[T.RGB.name].count == 8
+
+
+def test_identical_bytes_across_processes(tmp_path):
+    """Different interpreter hash seeds (set/dict ordering) still give the same file."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; from pathlib import Path; sys.path.insert(0, sys.argv[1]); "
+            "from test_io_bags import write_sample; write_sample(Path(sys.argv[2]))")
+    here = str(Path(__file__).parent)
+    for seed in ("1", "2"):
+        subprocess.run([sys.executable, "-c", code, here, str(tmp_path / f"p{seed}.mcap")], check=True,
+                       env={**os.environ, "PYTHONHASHSEED": seed}, timeout=120)
+    assert (tmp_path / "p1.mcap").read_bytes() == (tmp_path / "p2.mcap").read_bytes()
