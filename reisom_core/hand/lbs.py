@@ -102,9 +102,9 @@ def lbs(
     R_all = torch.stack(R_glob, 1)  # type: ignore[arg-type]
     P_all = torch.stack(P_glob, 1)  # type: ignore[arg-type]
     t_all = P_all - (R_all @ J_rest[..., None])[..., 0]  # vertex transform: v -> R v + t
-    A = torch.cat([R_all, t_all[..., None]], dim=-1)  # (B,J,3,4)
-    T = torch.einsum("vj,bjkl->bvkl", weights, A)  # (B,V,3,4)
-    verts = (T[..., :3] @ v_posed[..., None])[..., 0] + T[..., 3]
+    A = torch.cat([R_all.reshape(B, J, 9), t_all], dim=-1)  # (B,J,12): rotation rows, then translation
+    T = weights @ A  # (B,V,12): blended transforms, one GEMM
+    verts = torch.einsum("bvij,bvj->bvi", T[..., :9].reshape(B, V, 3, 3), v_posed) + T[..., 9:]
     return LbsOutput(vertices=verts + transl[:, None], joints=P_all + transl[:, None], rest_joints=J_rest,
                      rotations=R_all)
 

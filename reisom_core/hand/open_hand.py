@@ -49,7 +49,7 @@ from reisom_core.types import HandSide
 ASSET_NAME = "open_hand_right.npz"
 GENERATOR_VERSION = 1
 
-EDGE_LENGTH_M = 0.006  # level-set edge length (sets the vertex count)
+EDGE_LENGTH_M = 0.007  # level-set edge length (sets the vertex count)
 TAU_M = 0.003  # softmin temperature of the skinning weights
 MIN_WEIGHT = 0.01  # weights below this are dropped (then rows renormalized)
 FINGER_SMOOTH_M = 0.006  # smooth-union radius finger/palm (the web)
