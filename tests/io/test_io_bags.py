@@ -255,3 +255,18 @@ def test_identical_bytes_across_processes(tmp_path):
         subprocess.run([sys.executable, "-c", code, here, str(tmp_path / f"p{seed}.mcap")], check=True,
                        env={**os.environ, "PYTHONHASHSEED": seed}, timeout=120)
     assert (tmp_path / "p1.mcap").read_bytes() == (tmp_path / "p2.mcap").read_bytes()
+
+
+def test_reads_bags_written_by_rosbags(tmp_path):
+    """The other direction: a rosbag2 directory (metadata.yaml + .mcap) written by rosbags' Writer."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    rgb, _ = raw_images()
+    with Writer(tmp_path / "rb2", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection(T.RGB.name, T.RGB.msgtype, typestore=typestore())
+        for i in range(4):
+            w.write(conn, 1000 + i, cdr.serialize(convert.rgb_to_msg(rgb[i], 1000 + i)))
+    with BagReader(tmp_path / "rb2") as bag:
+        assert bag.topics[T.RGB.name].count == 4 and bag.start_ns == 1000 and bag.end_ns == 1003
+        images = [convert.msg_to_rgb(m) for _, _, m in bag.messages(T.RGB.name)]
+    np.testing.assert_array_equal(np.stack(images), rgb[:4])
