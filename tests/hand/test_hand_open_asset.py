@@ -52,17 +52,28 @@ def test_contact_candidates_zones_and_palmar_side(side):
     assert np.bincount(zones.numpy(), minlength=6).tolist() == list(CONTACT_ZONE_COUNTS)
     n = m.vertex_normals(m.v_template[None])[0]
     assert torch.all(n[ids, 1] < 0)  # palmar side: the palm faces -y
-    rest = m(torch.zeros(1, 48, dtype=torch.float64))
-    tips = rest.joints[0, 16:]  # thumb, index, middle, ring, pinky
-    zone_tip = {"index": 1, "middle": 2, "ring": 3, "pinky": 4, "thumb": 0}
+    rest = m(torch.zeros(1, 48, dtype=torch.float64)).joints[0]
+    chains = {"thumb": [13, 14, 15, 16], "index": [1, 2, 3, 17], "middle": [4, 5, 6, 18], "ring": [10, 11, 12, 19],
+              "pinky": [7, 8, 9, 20]}
+    names = list(chains)
+
+    def finger_distance(p, chain):
+        out = []
+        for a, b in zip(chain[:-1], chain[1:]):
+            A, Bp = rest[a], rest[b]
+            t = ((p - A) @ (Bp - A) / ((Bp - A) @ (Bp - A))).clamp(0, 1)
+            out.append((p - (A + t[:, None] * (Bp - A))).norm(dim=-1))
+        return torch.stack(out, -1).min(-1).values
+
     for z, name in enumerate(CONTACT_ZONE_NAMES):
         pts = m.v_template[ids[zones == z]]
         if name == "palm":
-            assert torch.all((pts - rest.joints[0, 0]).norm(dim=-1) < 0.09)
+            assert torch.all((pts - rest[0]).norm(dim=-1) < 0.09)
+            assert torch.all(pts[:, 0].abs() < rest[4, 0].abs())  # between the wrist and the knuckles
             continue
-        d = (pts[:, None] - tips[None]).norm(dim=-1)  # each pad point is nearest its own finger's tip
-        assert torch.all(d.argmin(-1) == zone_tip[name]), name
-        assert torch.all(d[:, zone_tip[name]] < 0.045)
+        d = torch.stack([finger_distance(pts, chains[n]) for n in names], -1)
+        assert torch.all(d.argmin(-1) == names.index(name)), name  # on its own finger
+        assert torch.all((pts - rest[chains[name][-1]]).norm(dim=-1) < 0.045), name  # around the pad
 
 
 def test_mano_contact_set_is_obman_115():
