@@ -158,6 +158,16 @@ class BagReader:
         first: dict[int, int] = {}
         last: dict[int, int] = {}
         self.compression = sorted({c.compression or "none" for c in summary.chunk_indexes})
+        if not summary.chunk_indexes or any(not c.message_index_offsets for c in summary.chunk_indexes):
+            # written without chunk or message indexes: count by reading the messages once
+            for _, channel, message in self._reader.iter_messages(log_time_order=False):
+                stamp = int(message.log_time)
+                first[channel.id] = min(first.get(channel.id, stamp), stamp)
+                last[channel.id] = max(last.get(channel.id, stamp), stamp)
+                if stats is None:
+                    counts[channel.id] = counts.get(channel.id, 0) + 1
+            self._build_topics(counts, first, last)
+            return
         for chunk in summary.chunk_indexes:
             for channel_id, offset in chunk.message_index_offsets.items():
                 stamps = self._message_index_stamps(offset)

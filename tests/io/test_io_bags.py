@@ -270,3 +270,26 @@ def test_reads_bags_written_by_rosbags(tmp_path):
         assert bag.topics[T.RGB.name].count == 4 and bag.start_ns == 1000 and bag.end_ns == 1003
         images = [convert.msg_to_rgb(m) for _, _, m in bag.messages(T.RGB.name)]
     np.testing.assert_array_equal(np.stack(images), rgb[:4])
+
+
+def test_reads_bags_without_message_indexes_or_summary(tmp_path):
+    from mcap.writer import IndexType, Writer
+
+    from reisom_core.io.typestore import msg_definition
+
+    raw = cdr.serialize(convert.header(5, "a"))
+    for name, kwargs in (("noindex", {"index_types": IndexType.NONE, "use_statistics": False}),
+                         ("nosummary", {"repeat_channels": False, "repeat_schemas": False, "use_statistics": False,
+                                        "index_types": IndexType.NONE, "use_summary_offsets": False})):
+        path = tmp_path / f"{name}.mcap"
+        with open(path, "wb") as f:
+            w = Writer(f, **kwargs)
+            w.start(profile="ros2")
+            sid = w.register_schema("std_msgs/msg/Header", "ros2msg", msg_definition("std_msgs/msg/Header").encode())
+            cid = w.register_channel("/h", "cdr", sid)
+            for i in range(3):
+                w.add_message(cid, 10 + i, raw, 10 + i)
+            w.finish()
+        with BagReader(path) as bag:
+            assert bag.topics["/h"].count == 3 and bag.start_ns == 10 and bag.end_ns == 12, name
+            assert [m.frame_id for _, _, m in bag.messages("/h")] == ["a"] * 3
