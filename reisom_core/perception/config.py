@@ -145,6 +145,7 @@ class IcpPoseConfig:
     visible_only: bool = True  # match only the model points facing the camera (hidden-point removal)
     lost_fitness: float = 0.3  # fitness below this = lost (then re-registration)
     lost_rmse_m: float = 0.008
+    lost_coverage: float = 0.6  # fewer camera-facing model points projecting into the mask than this = lost
     reregister_every: int = 5  # while lost, retry the global registration every n frames
 
 

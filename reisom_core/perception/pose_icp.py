@@ -133,6 +133,27 @@ class IcpPoseTracker:
     def _is_lost(self, fit: float, rmse: float) -> bool:
         return fit < self.config.lost_fitness or not np.isfinite(rmse) or rmse > self.config.lost_rmse_m
 
+    def coverage(self, T_cam_obj: np.ndarray, mask: np.ndarray, K: np.ndarray) -> float:
+        """Fraction of the model's camera-facing sample points at ``T_cam_obj`` that project into the mask
+        (dilated by 2 px): low when the model does not explain the mask's shape (e.g. fitted to a flat patch)."""
+        import cv2
+
+        R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
+        p = self._cloud.points @ R.T + t
+        n = self._cloud.normals @ R.T
+        vis = (np.einsum("ij,ij->i", p, n) < 0) & (p[:, 2] > 1e-3)
+        if not vis.any():
+            return 0.0
+        p = p[vis]
+        u = np.round(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]).astype(int)
+        v = np.round(K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]).astype(int)
+        H, W = mask.shape
+        inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+        m = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        hit = np.zeros(len(u), bool)
+        hit[inside] = m[v[inside], u[inside]]
+        return float(hit.mean())
+
     def update(self, frame: Frame, mask: MaskEstimate, model: ObjectModel,
                camera: CameraEstimate | None = None) -> PoseEstimate:
         if self._cloud is None or self._cloud.model is not model:
@@ -162,6 +183,9 @@ class IcpPoseTracker:
                     T, fit, rmse = T2, fit2, rmse2
                     reregistered = True
         lost = self._is_lost(fit, rmse)
+        if not lost and self.config.lost_coverage > 0:
+            K = (camera.intrinsics if (frame.depth_m is None and camera is not None) else frame.intrinsics).K
+            lost = self.coverage(T, mask.mask, K) < self.config.lost_coverage
         if lost:
             self._lost_frames += 1
             return PoseEstimate(frame.index, last.copy(), lost=True, score=fit, rmse_m=rmse,

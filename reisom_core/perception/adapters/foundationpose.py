@@ -58,8 +58,8 @@ def render_mask(vertices_obj: np.ndarray, faces: np.ndarray, T_cam_obj: np.ndarr
                    + intr.cy], -1)
     front = (z[faces] > 1e-3).all(1)
     tris = np.round(uv[faces[front]] * 4).astype(np.int32)  # 2 bits of sub-pixel precision
-    if len(tris):
-        cv2.fillPoly(out, list(tris), 1, lineType=cv2.LINE_8, shift=2)
+    for tri in tris:  # one call per triangle: fillPoly on many contours would cancel overlapping ones
+        cv2.fillConvexPoly(out, tri, 1, lineType=cv2.LINE_8, shift=2)
     return out.astype(bool)
 
 
