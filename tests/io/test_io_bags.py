@@ -243,18 +243,18 @@ def test_rosbag2_directory_is_accepted(tmp_path):
 
 
 def test_identical_bytes_across_processes(tmp_path):
-    """Different interpreter hash seeds (set/dict ordering) still give the same file."""
+    """Another interpreter with a different hash seed (set/dict ordering) writes the same file as this one."""
     import os
     import subprocess
     import sys
 
     code = ("import sys; from pathlib import Path; sys.path.insert(0, sys.argv[1]); "
             "from test_io_bags import write_sample; write_sample(Path(sys.argv[2]))")
-    here = str(Path(__file__).parent)
-    for seed in ("1", "2"):
-        subprocess.run([sys.executable, "-c", code, here, str(tmp_path / f"p{seed}.mcap")], check=True,
-                       env={**os.environ, "PYTHONHASHSEED": seed}, timeout=120)
-    assert (tmp_path / "p1.mcap").read_bytes() == (tmp_path / "p2.mcap").read_bytes()
+    seed = "12345" if os.environ.get("PYTHONHASHSEED") != "12345" else "54321"
+    subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent), str(tmp_path / "other.mcap")],
+                   check=True, env={**os.environ, "PYTHONHASHSEED": seed}, timeout=120)
+    write_sample(tmp_path / "here.mcap")
+    assert (tmp_path / "other.mcap").read_bytes() == (tmp_path / "here.mcap").read_bytes()
 
 
 def test_reads_bags_written_by_rosbags(tmp_path):
