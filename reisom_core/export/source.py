@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from jaxtyping import Float, Int
 
-from reisom_core.errors import InputError
+from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.types import CameraIntrinsics, ReconstructionResult
 
 log = logging.getLogger(__name__)
@@ -79,10 +79,14 @@ def build_export_source(result: ReconstructionResult, *, object_vertices_obj=Non
         raise InputError(f"the result's hand is in frame {result.hand.frame!r}, exports need 'world'")
     joints = None if result.hand.joints is None else np.asarray(result.hand.joints, dtype=np.float64)
     vertices = faces = root = None
-    need_model = with_vertices or joints is None
-    model = None
-    if need_model or hand_model is not None:
+    try:
         model = _hand_model_for(result, hand_model)
+    except ModelUnavailableError:
+        if with_vertices or joints is None:
+            raise
+        model = None  # the joints are in the result; only root_joint_rest stays unknown (NaN in exports)
+        log.warning("hand model %r unavailable: exporting without root_joint_rest", result.hand_model)
+    if model is not None:
         vertices, joints_model, root = pose_hand(result, model)
         faces = model.faces.cpu().numpy().astype(np.int64)
         if joints is None:

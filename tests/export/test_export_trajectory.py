@@ -55,6 +55,7 @@ def test_npz_and_json_round_trip_equal(demo, tmp_path):
     assert np.array_equal(f, demo.cube_faces)
     # Every required field of the schema is present; K matches the camera.
     assert {f.name for f in FIELDS if not f.optional} <= set(a)
+    np.testing.assert_allclose(a["root_joint_rest"], model.root_joint(torch.zeros(10)).numpy(), atol=1e-6)
     np.testing.assert_allclose(a["K"], demo.sequence.intrinsics.K)
 
 
@@ -105,3 +106,14 @@ def test_read_trajectory_errors(tmp_path):
         read_trajectory(tmp_path / "missing.npz")
     with pytest.raises(InputError, match="result directory not found"):
         export_result("npz", tmp_path / "nope", tmp_path / "o.npz")
+
+
+def test_cli_export_and_render(demo, tmp_path, capsys):
+    from reisom_nodes.cli.main import main
+
+    assert main(["export", "json", str(demo.result_dir), "--out", str(tmp_path / "cli.json")]) == 0
+    assert (tmp_path / "cli.json").is_file() and (tmp_path / "cli.schema.md").is_file()
+    assert main(["export", "npz", str(tmp_path / "missing"), "--out", str(tmp_path / "x.npz")]) == 2
+    assert "result directory not found" in capsys.readouterr().err
+    assert main(["render", str(demo.result_dir), "--bag", str(demo.bag), "--out", str(tmp_path / "pv")]) == 0
+    assert (tmp_path / "pv" / "overlay.mp4").is_file() and (tmp_path / "pv" / "freeview_side.png").is_file()
