@@ -43,6 +43,9 @@ class OneEuroConfig:
     beta: float = 0.01  # speed coefficient (s/m for translation, s/rad for rotation)
     rate_hz: float = 15.0  # the paper's "Delta t = 15": 15 samples per second
     dt_source: Literal["fixed", "stamps"] = "fixed"
+    # filter forward, then the result backward in time (offline, cancels the causal filter's lag; not in the
+    # paper, which runs the recursion once: set false for the paper's causal filter)
+    zero_phase: bool = True
 
 
 @dataclass
@@ -74,18 +77,23 @@ class EarlyStopConfig:
 class ContactConfig:
     """Contact matching (paper 3.3.2, Fig. 3).
 
-    ``side_rule``: which ray hit a candidate is matched to. ``paper`` is the rule as printed: the first hit
-    when the hand vertex normal faces the camera (normal z < 0 in the camera frame), the last hit when it faces
-    away (z > 0). ``geometric`` is the opposite assignment, which is what a touching pair satisfies with outward
-    hand normals: a hand vertex pressed on the object's near surface faces away from the camera (its outward
-    normal points into the object, z > 0) and belongs to the first hit; a finger pad behind the object faces the
-    camera (z < 0) and belongs to the last hit. See the module docstring of ``contacts`` for the derivation.
+    ``side_rule``: which ray hit (first or last) a candidate is matched to. ``paper`` is the rule as printed:
+    the first hit when the hand vertex normal faces the camera (normal z < 0 in the camera frame), the last hit
+    when it faces away (z > 0). ``geometric`` is the opposite assignment, which is what a touching pair
+    satisfies with outward hand normals: a hand vertex pressed on the object's near surface faces away from the
+    camera (its outward normal points into the object, z > 0) and belongs to the first hit; a finger pad behind
+    the object faces the camera (z < 0) and belongs to the last hit. ``normals`` (default) picks the hit whose
+    object face normal is most opposite the hand normal: ``geometric`` for faces across the ray, and right for
+    grazing contacts too. See the module docstring of ``contacts``.
     """
 
-    side_rule: Literal["paper", "geometric"] = "geometric"
+    side_rule: Literal["normals", "geometric", "paper"] = "normals"
     rematch_contacts: bool = False  # recompute the pairs during the interaction stage
     rematch_every: int = 500  # steps between re-matchings when rematch_contacts is on
     max_pair_distance_m: float = 0.15  # drop pairs whose initial 3D distance exceeds this (gross mismatches)
+    # drop pairs whose depth offset along the ray differs from their frame's median by more than this (m);
+    # a depth error of the hand moves all pairs of a frame alike (not in the paper; 0 = off)
+    consensus_m: float = 0.02
 
 
 @dataclass
@@ -180,8 +188,12 @@ class ReconstructConfig:
     loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
-    sdf_resolution: int = 64  # voxels along the longest side of the object's SDF grid
+    sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
     sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid
+    # L_sdf is evaluated on this many hand vertices spread over the surface (farthest-point sampling on the rest
+    # mesh) plus the contact candidates; 0 = every vertex. 778 = MANO's vertex count: MANO uses all of its
+    # vertices, the open hand (2540) a uniform subset at ~MANO density, 3x faster per step.
+    sdf_hand_vertices: int = 778
     device: str = "cpu"  # torch device of the optimization
     dtype: Literal["float32", "float64"] = "float32"
     num_threads: int = 0  # torch intra-op threads during the optimization; 0 keeps torch's setting

@@ -116,8 +116,11 @@ def smooth_object_trajectory(
     """The paper's object trajectory: frames 0..t* get the stationary mean pose, t*..T-1 the One-Euro output.
 
     The filter is initialised at t* with the stationary pose (o^_{t*} = o_{t*}, g^_{t*} = 0 in the paper, here
-    the averaged o_{t*}) so the trajectory is continuous at the grasp. With no grasp (``None``) every frame
-    gets the stationary mean.
+    the averaged o_{t*}) so the trajectory is continuous at the grasp. With ``zero_phase`` the filtered segment
+    is filtered once more in reverse time (offline forward-backward filtering, as scipy's filtfilt does for
+    linear filters): a causal low-pass lags a moving object by about (1 - alpha) / alpha frames of motion
+    (13 mm at 12 cm/s with the paper's values), the reverse pass cancels that lag. With no grasp (``None``)
+    every frame gets the stationary mean.
     """
     T_scene_obj = np.asarray(T_scene_obj, dtype=np.float64)
     n = T_scene_obj.shape[0]
@@ -129,5 +132,42 @@ def smooth_object_trajectory(
     out[: t + 1] = rest
     seg = np.concatenate([rest[None], T_scene_obj[t + 1 :]], axis=0)
     st = None if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)[t:]
-    out[t:] = one_euro_filter(seg, config, st)
+    if config.zero_phase and seg.shape[0] > 2:
+        filt = _zero_phase(seg, config, st)
+    else:
+        filt = one_euro_filter(seg, config, st)
+    out[t:] = filt
+    return out
+
+
+_PAD_FRAMES = 10  # > 5 time constants (1 - alpha) / alpha = 1.6 frames of the paper's filter
+
+
+def _odd_extension(T: np.ndarray, n: int) -> np.ndarray:
+    """n poses continuing the end of T by point reflection about its last pose (translation 2 x_e - x_{e-k},
+    rotation R_e R_{e-k}^T R_e): the local trend goes on, as scipy's filtfilt pads a signal."""
+    e = T[-1]
+    k = np.clip(np.arange(1, n + 1), 1, T.shape[0] - 1)
+    src = T[-1 - k]
+    out = np.tile(np.eye(4), (n, 1, 1))
+    out[:, :3, 3] = 2 * e[:3, 3] - src[:, :3, 3]
+    out[:, :3, :3] = e[:3, :3] @ np.swapaxes(src[:, :3, :3], 1, 2) @ e[:3, :3]
+    return out
+
+
+def _zero_phase(seg: np.ndarray, config: OneEuroConfig, stamps_s: np.ndarray | None) -> np.ndarray:
+    """Forward-backward One-Euro over the segment (first pose = the rest pose at t*), padded at both ends:
+    before t* with the rest pose (the object was at rest), after the end with its odd extension."""
+    n = seg.shape[0]
+    P = _PAD_FRAMES
+    ext = np.concatenate([np.repeat(seg[:1], P, 0), seg, _odd_extension(seg, P)], 0)
+    st = None
+    if stamps_s is not None and config.dt_source == "stamps":
+        dt = np.diff(stamps_s)
+        dt0 = float(np.median(dt)) if dt.size else 1.0 / config.rate_hz
+        st = np.concatenate([stamps_s[0] - dt0 * np.arange(P, 0, -1), stamps_s, stamps_s[-1] + dt0 * np.arange(1, P + 1)])
+    fwd = one_euro_filter(ext, config, st)
+    bwd = one_euro_filter(fwd[::-1].copy(), config, None if st is None else -st[::-1])[::-1]
+    out = bwd[P : P + n].copy()
+    out[0] = seg[0]  # continuity with the stationary pose
     return out

@@ -78,7 +78,16 @@ def test_smooth_trajectory_is_stationary_before_and_continuous_at_grasp():
     out = smooth_object_trajectory(T, 10, OneEuroConfig())
     assert np.allclose(out[:11], out[0])
     assert np.allclose(out[0, :3, 3], t[:11].mean(0))
-    assert np.linalg.norm(out[11, :3, 3] - out[10, :3, 3]) < 0.011
+    # continuous at the grasp within about one frame's motion (1 cm here): the zero-phase filter rounds the
+    # start-up corner, the paper's causal filter lags behind it
+    assert np.linalg.norm(out[11, :3, 3] - out[10, :3, 3]) < 0.02
+    causal = smooth_object_trajectory(T, 10, OneEuroConfig(zero_phase=False))
+    assert np.linalg.norm(causal[11, :3, 3] - causal[10, :3, 3]) < 0.011
+    # after the start-up the zero-phase filter has no lag, the causal one trails the motion
+    truth = 0.5 + 0.01 * np.arange(1, n - 10)
+    lag_zero = np.abs(out[15:-1, 2, 3] - truth[4:-1]).mean()
+    lag_causal = np.abs(causal[15:-1, 2, 3] - truth[4:-1]).mean()
+    assert lag_zero < 0.003 < lag_causal
     none = smooth_object_trajectory(T, None, OneEuroConfig())
     assert np.allclose(none, none[0])
 

@@ -1,0 +1,130 @@
+"""Grasping-stage optimization (paper 3.3.3): align the approach to the grasp, complete it, then smooth it.
+
+Frames 0..t* in the scene frame. (1) Grasp-frame alignment: the approach translations are shifted so frame t*
+meets the optimized interaction frame t*+1, tau^[0:t*] <- tau^[0:t*] - tau^[t*] + tau*[t*+1]. (2) Frames
+without a hand observation are completed by the motion prior, with the optimized frame t*+1 as the last
+keyframe. (3) lambda5 L_sdf + lambda6 L_sm + lambda7 L_reg is minimised (Adam, lr 1e-2, up to 2000 steps);
+L_sm runs over 0..t*+1 with frame t*+1 held fixed, so the grasp pose joins the interaction stage.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from jaxtyping import Bool, Float
+
+from .config import GraspingConfig, LossShapeConfig
+from .fast_hand import FastHand
+from .interaction import SdfFn, StageResult, _to_obj
+from .losses import regularization_loss, sdf_loss, smoothness_loss
+from .motion_prior import MotionPrior
+from .solver import ProgressFn, run_adam
+
+
+def align_and_complete(
+    hand_pose: Float[np.ndarray, "G 48"],
+    transl: Float[np.ndarray, "G 3"],
+    observed: Bool[np.ndarray, "G"],
+    prior: MotionPrior,
+    anchor_pose: Float[np.ndarray, "48"] | None = None,
+    anchor_transl: Float[np.ndarray, "3"] | None = None,
+    approach_dir: Float[np.ndarray, "3"] | None = None,
+) -> tuple[Float[np.ndarray, "G 48"], Float[np.ndarray, "G 3"], list[str]]:
+    """Steps (1) and (2) of the module docstring for frames 0..t* (G = t* + 1 frames), scene frame.
+
+    With an anchor (the optimized frame t*+1): the shift uses frame t* when it is observed, else the last
+    observed frame before it (its offset is then carried to all approach frames, a warning says so). Without an
+    anchor (no grasp) only the completion runs. Returns (hand_pose, transl, warnings).
+    """
+    warnings: list[str] = []
+    observed = np.asarray(observed, dtype=bool)
+    pose = np.asarray(hand_pose, dtype=np.float64).copy()
+    tr = np.asarray(transl, dtype=np.float64).copy()
+    G = pose.shape[0]
+    obs = np.flatnonzero(observed)
+    if anchor_transl is not None:
+        if obs.size:
+            r = int(obs[-1])
+            if r != G - 1:
+                warnings.append(f"grasp frame {G - 1} has no hand observation: the approach is aligned to the "
+                                f"interaction stage through frame {r}")
+            tr[observed] += np.asarray(anchor_transl) - tr[r]
+        pose_ext = np.concatenate([pose, np.asarray(anchor_pose, dtype=np.float64)[None]], 0)
+        tr_ext = np.concatenate([tr, np.asarray(anchor_transl, dtype=np.float64)[None]], 0)
+        obs_ext = np.concatenate([observed, [True]])
+        pose_c, tr_c = prior.complete(obs_ext, pose_ext, tr_ext, approach_dir=approach_dir)
+        return pose_c[:G], tr_c[:G], warnings
+    if obs.size == 0:
+        raise ValueError("align_and_complete: no observed frame and no anchor")
+    pose_c, tr_c = prior.complete(observed, pose, tr, approach_dir=approach_dir)
+    return pose_c, tr_c, warnings
+
+
+def optimize_grasping(
+    hand: FastHand,
+    hand_pose0: Float[np.ndarray, "G 48"],
+    transl0: Float[np.ndarray, "G 3"],
+    T_obj_scene: Float[np.ndarray, "4 4"],
+    sdf: SdfFn | None,
+    config: GraspingConfig,
+    anchor_pose: Float[np.ndarray, "48"] | None = None,
+    anchor_transl: Float[np.ndarray, "3"] | None = None,
+    shape: LossShapeConfig | None = None,
+    progress: ProgressFn | None = None,
+    dtype: torch.dtype = torch.float32,
+    device: str = "cpu",
+) -> StageResult:
+    """Step (3): optimize the aligned, completed approach (G frames, scene frame, the object at rest).
+
+    L_reg is taken against this initialization (the estimator where it saw the hand, the prior elsewhere), on
+    the pose and, with ``reg_translation``, on the translation (see GraspingConfig).
+    """
+    shape = shape or LossShapeConfig()
+    eps = shape.eps
+    terms = config.losses
+    pose = torch.tensor(np.asarray(hand_pose0), dtype=dtype, device=device)
+    transl = torch.tensor(np.asarray(transl0), dtype=dtype, device=device)
+    ref_pose = pose.detach().clone()
+    ref_transl = transl.detach().clone()
+    T_os = torch.as_tensor(np.asarray(T_obj_scene), dtype=dtype, device=device)
+    has_anchor = anchor_pose is not None and anchor_transl is not None
+    if has_anchor:
+        a_pose = torch.as_tensor(np.asarray(anchor_pose), dtype=dtype, device=device)[None]
+        a_tr = torch.as_tensor(np.asarray(anchor_transl), dtype=dtype, device=device)[None]
+        with torch.no_grad():
+            a_joints = hand(a_pose, a_tr).joints
+    pose.requires_grad_(True)
+    transl.requires_grad_(True)
+    weights = {"sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg}
+    tw = config.reg_translation_weight if config.reg_translation else 0.0
+
+    def terms_of() -> dict[str, torch.Tensor]:
+        out = hand(pose, transl)
+        t: dict[str, torch.Tensor] = {}
+        if terms.sdf and sdf is not None:
+            t["sdf"] = sdf_loss(_to_obj(out.vertices, T_os), sdf, shape.sdf_vertex_normaliser)
+        if terms.sm:
+            if has_anchor:
+                t["sm"] = smoothness_loss(torch.cat([pose, a_pose], 0), torch.cat([out.joints, a_joints], 0), eps)
+            else:
+                t["sm"] = smoothness_loss(pose, out.joints, eps)
+        if terms.reg:
+            t["reg"] = regularization_loss(pose, ref_pose, None, transl, ref_transl, tw, eps)
+        return t
+
+    def total() -> torch.Tensor:
+        t = terms_of()
+        if not t:
+            return pose.sum() * 0.0 + transl.sum() * 0.0
+        return sum(weights[k] * v for k, v in t.items())  # type: ignore[return-value]
+
+    def summary() -> dict[str, float]:
+        with torch.no_grad():
+            vals = {k: float(v) for k, v in terms_of().items()}
+            vals["total"] = float(sum(weights[k] * v for k, v in vals.items()))
+        return vals
+
+    initial = summary()
+    report = run_adam([pose, transl], total, config.steps, config.lr, config.early_stop, "grasping", progress)
+    return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
+                       summary(), report, None, initial)

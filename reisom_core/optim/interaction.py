@@ -1,0 +1,134 @@
+"""Interaction-stage optimization (paper 3.3.2): frames after t*, hand against the moving object, all in one batch.
+
+The hand is optimized in the ``scene`` frame (camera motion removed, so smoothness is physical); for the contact
+and SDF terms its vertices are mapped into the object frame of each frame with ``T_obj_scene = inv(T_scene_obj)``
+(the smoothed object trajectory). Minimises lambda1 L_con + lambda2 L_sdf + lambda3 L_sm + lambda4 L_reg over
+``hand_pose`` (B, 48) and ``transl`` (B, 3) with Adam (lr 5e-3, up to 8000 steps) and early stopping.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from jaxtyping import Bool, Float
+
+from .config import InteractionConfig, LossShapeConfig
+from .contacts import ContactPairs
+from .fast_hand import FastHand
+from .losses import contact_loss, regularization_loss, sdf_loss, smoothness_loss
+from .solver import ProgressFn, SolveReport, run_adam
+
+SdfFn = Callable[[torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class StageResult:
+    """Optimized parameters of one stage (scene frame) and how the run went."""
+
+    hand_pose: Float[np.ndarray, "B 48"]
+    transl: Float[np.ndarray, "B 3"]
+    losses: dict[str, float]  # final unweighted terms and the weighted "total"
+    report: SolveReport
+    pairs: ContactPairs | None = None
+    initial_losses: dict[str, float] = field(default_factory=dict)
+
+
+def _to_obj(verts_scene: torch.Tensor, T_obj_scene: torch.Tensor) -> torch.Tensor:
+    """Points (B, V, 3) in the scene frame -> object frame with T_obj_scene (B, 4, 4) or (4, 4)."""
+    R = T_obj_scene[..., :3, :3]
+    t = T_obj_scene[..., :3, 3]
+    if R.ndim == 2:
+        return verts_scene @ R.T + t
+    return torch.einsum("bij,bvj->bvi", R, verts_scene) + t[:, None]
+
+
+def optimize_interaction(
+    hand: FastHand,
+    hand_pose0: Float[np.ndarray, "B 48"],
+    transl0: Float[np.ndarray, "B 3"],
+    ref_pose: Float[np.ndarray, "B 48"],
+    observed: Bool[np.ndarray, "B"],
+    T_obj_scene: Float[np.ndarray, "B 4 4"],
+    sdf: SdfFn | None,
+    pairs: ContactPairs,
+    config: InteractionConfig,
+    shape: LossShapeConfig | None = None,
+    rematch: Callable[[np.ndarray, np.ndarray], ContactPairs] | None = None,
+    rematch_every: int = 0,
+    progress: ProgressFn | None = None,
+    dtype: torch.dtype = torch.float32,
+    device: str = "cpu",
+) -> StageResult:
+    """Run the interaction stage on B frames (scene frame in and out). See the module docstring.
+
+    ``hand`` evaluates the hand (fixed betas) on the vertices L_sdf uses and the contact candidates.
+    ``rematch(hand_pose, transl) -> ContactPairs`` (scene-frame parameters) re-matches the contacts every
+    ``rematch_every`` steps when given. ``sdf`` samples the object's SDF at object-frame points (None: no L_sdf).
+    """
+    shape = shape or LossShapeConfig()
+    eps = shape.eps
+    terms = config.losses
+    B = hand_pose0.shape[0]
+    pose = torch.tensor(np.asarray(hand_pose0), dtype=dtype, device=device)
+    transl = torch.tensor(np.asarray(transl0), dtype=dtype, device=device)
+    ref = torch.as_tensor(np.asarray(ref_pose), dtype=dtype, device=device)
+    obs = torch.as_tensor(np.asarray(observed, dtype=bool), device=device)
+    T_os = torch.as_tensor(np.asarray(T_obj_scene), dtype=dtype, device=device)
+    def pairs_t(pr: ContactPairs) -> dict[str, torch.Tensor]:
+        t = pr.to_torch(dtype, device)
+        t["pair_vertex"] = hand.local_index[t["pair_vertex"]]
+        if bool((t["pair_vertex"] < 0).any()):
+            raise ValueError("a contact vertex is not among the vertices FastHand computes")
+        return t
+
+    state = {"pairs": pairs, "pt": pairs_t(pairs)}
+    params = [transl] if config.translation_only else [pose, transl]
+    for p in params:
+        p.requires_grad_(True)
+
+    def terms_of() -> dict[str, torch.Tensor]:
+        out = hand(pose, transl)
+        verts_obj = _to_obj(out.vertices, T_os)
+        t: dict[str, torch.Tensor] = {}
+        if terms.con:
+            t["con"] = contact_loss(verts_obj, eps=eps, **state["pt"])
+        if terms.sdf and sdf is not None:
+            t["sdf"] = sdf_loss(verts_obj, sdf, shape.sdf_vertex_normaliser)
+        if terms.sm:
+            t["sm"] = smoothness_loss(pose, out.joints, eps, T_os)
+        if terms.reg:
+            t["reg"] = regularization_loss(pose, ref, obs, eps=eps)
+        return t
+
+    weights = {"con": config.lambda_con, "sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg}
+
+    def total() -> torch.Tensor:
+        t = terms_of()
+        if not t:
+            return pose.sum() * 0.0 + transl.sum() * 0.0
+        return sum(weights[k] * v for k, v in t.items())  # type: ignore[return-value]
+
+    def summary() -> dict[str, float]:
+        with torch.no_grad():
+            t = terms_of()
+            vals = {k: float(v) for k, v in t.items()}
+            vals["total"] = float(sum(weights[k] * v for k, v in vals.items()))
+            vals["pairs"] = float(state["pairs"].num_pairs)
+            vals["frames_with_contacts"] = float((state["pairs"].per_frame_counts(B) > 0).sum())
+        return vals
+
+    def on_step(step: int) -> None:
+        if rematch is not None and rematch_every > 0 and step > 1 and step % rematch_every == 0:
+            new = rematch(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy())
+            state["pairs"] = new
+            state["pt"] = pairs_t(new)
+
+    initial = summary()
+    report = run_adam(params, total, config.steps, config.lr, config.early_stop, "interaction", progress,
+                      on_step if rematch is not None else None)
+    final = summary()
+    return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
+                       final, report, state["pairs"], initial)
