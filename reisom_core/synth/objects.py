@@ -82,7 +82,7 @@ def _load_object_cached(spec: str, max_faces: int) -> ObjectAsset:
         vertices, faces, name = np.asarray(mesh.vertices), np.asarray(mesh.faces), "box"
     elif spec == "cylinder":
         mesh = trimesh.creation.cylinder(radius=0.035, height=0.13, sections=48)
-        mesh = mesh.subdivide_to_size(0.012)
+        mesh = mesh.subdivide_to_size(0.02)
         vertices, faces, name = np.asarray(mesh.vertices), np.asarray(mesh.faces), "cylinder"
     elif spec.startswith("mesh:"):
         path = Path(spec[5:]).expanduser()
