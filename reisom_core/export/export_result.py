@@ -147,7 +147,7 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         if out.suffix != ".npz":
             out = out.with_name(out.name + ".npz")
         rt = retarget_source(src, options)
-        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s)
+        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s, observed=src.result.observed)
         lim = rt.joint_limits
         inside = bool(np.all((rt.qpos >= lim[:, 0]) & (rt.qpos <= lim[:, 1])))
         mean_mm = 1000 * rt.mean_fingertip_error_m

@@ -14,7 +14,6 @@ import json
 import shutil
 import tempfile
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -85,22 +84,13 @@ def _image_stats(frames: np.ndarray, max_samples: int = 100) -> dict[str, list]:
     return s
 
 
-def encode_video(path: Path, frames: np.ndarray, fps: int, codec: str = "libx264") -> dict:
-    """H.264 yuv420p mp4 of RGB frames (even width/height required by yuv420p); returns LeRobot's video info."""
-    import av
+def encode_video(path: Path, frames: np.ndarray, fps: int) -> dict:
+    """H.264 yuv420p mp4 of RGB frames with a short GOP (random access, as LeRobot encodes); returns LeRobot's
+    ``info`` block of the video feature."""
+    from reisom_core.viz.video import write_video
 
     T, H, W, _ = frames.shape
-    if H % 2 or W % 2:
-        raise InputError(f"video frames must have even width and height for yuv420p, got {W}x{H}")
-    with av.open(str(path), "w") as container:
-        stream = container.add_stream(codec, rate=Fraction(fps))
-        stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
-        stream.options = {"g": "2", "crf": "23"}  # short GOP: random access like LeRobot's encoder settings
-        for rgb in frames:
-            for packet in stream.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
+    write_video(path, frames, fps, gop=2)
     return {"video.height": H, "video.width": W, "video.codec": "h264", "video.pix_fmt": "yuv420p",
             "video.is_depth_map": False, "video.fps": int(fps), "video.channels": 3, "has_audio": False}
 

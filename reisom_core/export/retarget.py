@@ -186,7 +186,8 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
                           extra={"pinocchio": pin.__version__})
 
 
-def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None) -> Path:
+def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None,
+                      observed: np.ndarray | None = None) -> Path:
     """OUT.npz with the keys of :class:`RetargetResult` (strings as unicode arrays), written atomically."""
     from reisom_core.export.atomic import atomic_save_npz
 
@@ -198,4 +199,6 @@ def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarra
                   scale=np.array(res.scale), mean_fingertip_error_m=np.array(res.mean_fingertip_error_m))
     if stamps_s is not None:
         arrays["stamps_s"] = np.asarray(stamps_s, dtype=np.float64)
+    if observed is not None:  # False: the human hand was not seen, its pose is the reconstruction's completion
+        arrays["observed"] = np.asarray(observed, dtype=bool)
     return atomic_save_npz(path, arrays)

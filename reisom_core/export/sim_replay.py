@@ -34,12 +34,12 @@ Files:
 |---|---|---|
 | `stamps_s` | (T,) | frame times, s (`t - stamps_s[0]` is the replay time) |
 | `T_world_obj` | (T, 4, 4) | object pose per frame: p_world = T_world_obj @ p_obj |
-| `pose_xyz_wxyz` | (T, 7) | the same pose as position (m) + unit quaternion (w, x, y, z); MuJoCo mocap_pos / mocap_quat order |
-| `T_world_wrist` | (T, 4, 4) | the hand's wrist frame (origin wrist joint, z wrist->middle MCP, x out of the palm, y = z x x) |
+| `pose_xyz_wxyz` | (T, 7) | the same pose: position (m) + unit quaternion (w, x, y, z), MuJoCo mocap order |
+| `T_world_wrist` | (T, 4, 4) | hand wrist frame: origin wrist, z -> middle MCP, x out of the palm, y = z x x |
 | `fingertips_world` | (T, 5, 3) | human fingertip positions, thumb..pinky, m |
 | `grasp_frame` | () | t*, first frame the object is held (-1: never moves) |
 | `stage` | (T,) | 0 approach, 1 interaction |
-| `support_plane` | (4,) | the table plane (a, b, c, d) with a x + b y + c z + d = 0 in world: world z up, at the object's lowest point in frame 0 |
+| `support_plane` | (4,) | table plane a x + b y + c z + d = 0 (world z up, at the object's frame-0 bottom) |
 | `gravity` | (3,) | (0, 0, -9.81) m/s^2 in world |
 
 Frames: `world` is reisom's output frame (object-centred, z up = the support plane's normal), metres, seconds.

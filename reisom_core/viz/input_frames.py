@@ -32,9 +32,10 @@ def _match(stamps_s: np.ndarray, t: float, tolerance_s: float) -> int | None:
 
 
 def read_input_frames(bag_path: str | Path, stamps_s: np.ndarray, with_depth: bool = True,
-                      tolerance_s: float | None = None) -> InputFrames:
+                      tolerance_s: float | None = None, depth_frames: set[int] | None = None) -> InputFrames:
     """Images whose header stamps are nearest to each result stamp (within ``tolerance_s``, default half the
-    median frame interval); a bag without the RGB topic is an InputError."""
+    median frame interval); a bag without the RGB topic is an InputError. ``depth_frames`` keeps depth only for
+    those result frames (memory: a long 640x480 sequence holds ~1 MB of depth per frame)."""
     from reisom_core.io import BagReader
     from reisom_core.io.convert.cloud import cloud_to_points
     from reisom_core.io.convert.image import msg_to_depth, msg_to_rgb
@@ -59,7 +60,7 @@ def read_input_frames(bag_path: str | Path, stamps_s: np.ndarray, with_depth: bo
                 continue
             if topic == RGB.name:
                 frames.rgb[i] = msg_to_rgb(msg, topic)
-            else:
+            elif depth_frames is None or i in depth_frames:
                 frames.depth[i] = msg_to_depth(msg, topic)
     return frames
 

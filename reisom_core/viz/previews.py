@@ -45,13 +45,13 @@ def write_previews(result_dir: str | Path, input_bag: str | Path | None, out_dir
     src = load_export_source(result_dir, with_vertices=True, hand_model=hand_model)
     res = src.result
     bag = _frames_source(result_dir, input_bag)
+    instants = pick_instants(src)
     if bag is not None:
-        frames = read_input_frames(bag, res.stamps_s)
+        frames = read_input_frames(bag, res.stamps_s, depth_frames=set(instants[:1]))
         log.info("previews: %d/%d input frames from %s", frames.num_rgb, res.num_frames, bag)
     else:
         frames = InputFrames([None] * res.num_frames, [None] * res.num_frames)
         log.warning("previews: no input frames (give the input bag); drawing the overlay on gray")
-    instants = pick_instants(src)
     if frames.scene_points is not None:
         src.scene_points_world = np.asarray(se3.transform_points(np.asarray(res.T_world_scene),
                                                                  frames.scene_points.astype(np.float64)))
