@@ -2,7 +2,8 @@
 
 ``@numpy_compatible`` converts numpy (and Python scalar/list) array arguments to float64 torch tensors, runs the
 torch implementation, and converts tensor results back to numpy in the input's float dtype. Torch inputs pass
-through untouched, so autograd works on the torch path.
+through untouched, so autograd works on the torch path; numpy arrays mixed with tensors are converted to the
+tensors' dtype and device and the result stays torch.
 """
 
 from __future__ import annotations
@@ -36,8 +37,20 @@ def numpy_compatible(fn: F) -> F:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         values = list(args) + list(kwargs.values())
-        if any(isinstance(v, torch.Tensor) for v in values):
-            return fn(*args, **kwargs)
+        tensors = [v for v in values if isinstance(v, torch.Tensor)]
+        if tensors:
+            if not any(isinstance(v, np.ndarray) for v in values):
+                return fn(*args, **kwargs)
+            # Mixed inputs: numpy arrays join the torch computation (dtype/device of the first float tensor).
+            ref = next((t for t in tensors if t.is_floating_point()), tensors[0])
+            dt = ref.dtype if ref.is_floating_point() else torch.float64
+
+            def conv_t(v: Any) -> Any:
+                if isinstance(v, np.ndarray) and v.dtype.kind in "fiu":
+                    return torch.as_tensor(np.ascontiguousarray(v), device=ref.device).to(dt)
+                return v
+
+            return fn(*[conv_t(a) for a in args], **{k: conv_t(v) for k, v in kwargs.items()})
         out_dtype = np.dtype(np.float64)
         for v in values:
             if isinstance(v, np.ndarray) and v.dtype.kind == "f":

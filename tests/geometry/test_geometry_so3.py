@@ -182,3 +182,13 @@ def test_project_to_so3_of_reflection_and_noisy_matrix():
     np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
     R0 = so3.axis_angle_to_matrix(np.array([0.5, 0.1, -0.3]))
     np.testing.assert_allclose(so3.project_to_so3(R0 * 1.3), R0, atol=1e-12)
+
+
+def test_mixed_numpy_and_torch_inputs_stay_torch():
+    T = se3.make_T(so3.axis_angle_to_matrix(np.array([0.1, 0.2, 0.3])), np.array([1.0, 2.0, 3.0]))
+    p = torch.randn(5, 3, dtype=torch.float32, requires_grad=True)
+    out = se3.transform_points(T, p)
+    assert isinstance(out, torch.Tensor) and out.dtype == torch.float32
+    out.sum().backward()
+    np.testing.assert_allclose(out.detach().numpy(), se3.transform_points(T, p.detach().numpy()), atol=1e-5)
+    assert isinstance(so3.axis_angle_to_matrix([0.0, 0.0, 1.0]), np.ndarray)
