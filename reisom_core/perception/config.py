@@ -97,7 +97,7 @@ class FusionConfig:
 
     frames: int = 8  # frames fused (the object must not move in them: before the grasp)
     frame_stride: int = 1
-    voxel_m: float = 0.004
+    voxel_m: float = 0.003
     trunc_voxels: float = 4.0  # truncation distance in voxels
     erode_px: int = 2  # erode the mask before fusing (drops boundary depth)
     min_points: int = 200

@@ -1,8 +1,8 @@
 """CPU object model fused from masked depth: Open3D TSDF (VoxelBlockGrid) over the first frames, closed watertight.
 
 Depth outside the (eroded) object mask is dropped, each frame is integrated at its camera pose T_scene_cam, the
-zero level set is extracted and closed with pymeshfix (the unseen back becomes a cap; a convex hull of the fused
-points is the fallback). The scale is the depth's, so metric. The model frame is axis-aligned with the scene frame
+zero level set is extracted and closed: a surface seen from one side is extruded away from the cameras (side
+walls on its boundary), pymeshfix and then a convex hull of the fused points are the fallbacks. The scale is the depth's, so metric. The model frame is axis-aligned with the scene frame
 and centred on the fused points; ``T_cam_obj_ref`` gives its pose in the first fused frame.
 """
 
@@ -16,6 +16,39 @@ from ..geometry.camera import depth_to_points
 from .config import FusionConfig
 from .object_mesh import make_watertight
 from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel
+
+
+def close_sheet(vertices: np.ndarray, faces: np.ndarray, view_dir: np.ndarray,
+                thickness: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Close an open surface seen from one side into a solid: a copy pushed ``thickness`` along ``view_dir``
+    (away from the camera) as the back, and side walls along the boundary edges. None when not watertight."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=True)
+    parts = mesh.split(only_watertight=False)
+    if len(parts) > 1:
+        mesh = max(parts, key=lambda m: len(m.faces))
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    n = len(v)
+    d = np.asarray(view_dir, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    # orient the sheet so its normals face the camera (against the viewing direction)
+    if np.mean(mesh.face_normals @ d) > 0:
+        f = f[:, ::-1]
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(edges, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    boundary = edges[counts[inv.reshape(-1)] == 1]
+    sides = np.concatenate([np.stack([boundary[:, 1], boundary[:, 0], boundary[:, 0] + n], 1),
+                            np.stack([boundary[:, 1], boundary[:, 0] + n, boundary[:, 1] + n], 1)])
+    v2 = np.concatenate([v, v + thickness * d])
+    f2 = np.concatenate([f, f[:, ::-1] + n, sides])
+    solid = trimesh.Trimesh(v2, f2, process=True)
+    if not solid.is_watertight:
+        return None
+    if solid.volume < 0:
+        solid.invert()
+    return np.asarray(solid.vertices), np.asarray(solid.faces)
 
 
 class TsdfFusionModeler:
@@ -104,14 +137,28 @@ class TsdfFusionModeler:
             pass
         ok = False
         if len(faces) >= 20:
-            try:
-                v, f, _ = make_watertight(verts, faces)
-                ext = np.linalg.norm(v.max(0) - v.min(0))
-                ok = len(f) >= 20 and ext > 0.3 * np.linalg.norm(hi - lo)
-                if ok:
-                    verts, faces, colors = v, f, None
-            except InputError:
-                ok = False
+            import trimesh
+
+            if trimesh.Trimesh(verts, faces, process=True).is_watertight:  # seen from all around
+                ok = True
+            else:  # one side seen: extrude the observed surface away from the cameras
+                view = np.mean([c.T_scene_cam[:3, 3] for _, _, c in self._views], 0)
+                view_dir = centre - view
+                ext = np.sort(hi - lo)
+                closed = close_sheet(verts, faces, view_dir, thickness=float(np.clip(ext[1], 0.01, 0.3)))
+                if closed is not None:
+                    verts, faces = closed
+                    colors, ok = None, True
+                    warnings.append("object model (tsdf_fusion): the unseen back was closed by extruding the "
+                                    "observed surface away from the camera")
+            if not ok:
+                try:
+                    v, f, _ = make_watertight(verts, faces)
+                    ok = len(f) >= 20 and np.linalg.norm(v.max(0) - v.min(0)) > 0.3 * np.linalg.norm(hi - lo)
+                    if ok:
+                        verts, faces, colors = v, f, None
+                except InputError:
+                    ok = False
         if not ok:
             import trimesh
 

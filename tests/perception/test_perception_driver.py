@@ -1,0 +1,86 @@
+"""The offline driver on a small exact RGB-D video, the RGB-only refusal, configuration and backend selection."""
+
+import numpy as np
+import pytest
+from scenes import default_intrinsics, look_at, render
+from scipy.spatial.transform import Rotation
+
+from reisom_core.configio import load_yaml
+from reisom_core.errors import ConfigError, InputError
+from reisom_core.perception import (Frame, ObjectPrompt, PerceptionConfig, build_backends, run_perception_detailed,
+                                    select_backends)
+from reisom_core.perception.config import canonical_backend
+
+HALF = (0.04, 0.03, 0.05)
+
+
+def _video(n=10, W=320, H=240):
+    intr = default_intrinsics(W, H)
+    Tc = look_at([0.0, -0.4, 0.35], [0, 0.1, 0.05])
+    frames, gts, masks = [], [], []
+    for i in range(n):
+        k = max(0, i - 4)  # still for 5 frames (fusion), then slides and turns
+        T_wo = np.eye(4)
+        T_wo[:3, :3] = Rotation.from_euler("z", 4 * k, degrees=True).as_matrix()
+        T_wo[:3, 3] = [0.006 * k, 0.1, 0.05]
+        rgb, d, obj = render(Tc, intr, T_wo, HALF)
+        frames.append(Frame(i, i / 30, rgb, d, intr))
+        gts.append(np.linalg.inv(Tc) @ T_wo)
+        masks.append(obj)
+    return frames, gts, masks
+
+
+def test_run_perception_static_camera_fused_object_tracked():
+    frames, gts, masks = _video()
+    vv, uu = np.nonzero(masks[0])
+    prompt = ObjectPrompt(box_xyxy=[uu.min(), vv.min(), uu.max() + 1, vv.max() + 1])
+    cfg = load_yaml(PerceptionConfig, None, ["object_model.fusion.frames=4", "scene.odometry.static_check_frames=3"])
+    run = run_perception_detailed(frames, prompt, cfg, with_hands=False)
+    seq = run.sequence
+    assert seq.num_frames == 10 and seq.masks.shape == (10, 240, 320)
+    assert run.backends["mask"] == "csrt_depth_band" and run.backends["object_model"] == "tsdf_fusion"
+    np.testing.assert_allclose(seq.T_scene_cam, np.eye(4)[None].repeat(10, 0), atol=1e-12)  # static camera
+    assert any("static" in w for w in run.warnings)
+    ious = [(m & g).sum() / (m | g).sum() for m, g in zip(seq.masks, masks)]
+    assert min(ious) > 0.75, ious
+    assert seq.obj.valid.all()
+    # the object's motion relative to frame 0 matches the truth (the fused model's frame is its own)
+    for t in range(10):
+        rel_est = seq.obj.T_cam_obj[t] @ np.linalg.inv(seq.obj.T_cam_obj[0])
+        rel_gt = gts[t] @ np.linalg.inv(gts[0])
+        p = np.array([0.0, 0.0, 0.6, 1.0])  # compare where both move a point near the object
+        p = np.append(gts[0][:3, 3], 1.0)
+        assert np.linalg.norm((rel_est @ p - rel_gt @ p)[:3]) < 0.006, t
+        ang = np.degrees(Rotation.from_matrix(rel_est[:3, :3] @ rel_gt[:3, :3].T).magnitude())
+        assert ang < 3.0, (t, ang)
+    assert seq.scene_points is not None and len(seq.scene_points) > 100
+    assert not seq.hand.valid.any()  # hands not run
+    assert set(run.timings_s) == {"mask", "scene", "object_model", "pose"}
+
+
+def test_rgb_only_input_is_refused_before_any_work():
+    frames, _, _ = _video(2, 64, 48)
+    rgb_only = [Frame(f.index, f.stamp_s, f.rgb, None, f.intrinsics) for f in frames]
+    with pytest.raises(InputError) as exc:
+        run_perception_detailed(rgb_only, ObjectPrompt(box_xyxy=[10, 10, 30, 30]), PerceptionConfig())
+    msg = str(exc.value)
+    assert "depth topic" in msg and "SpatialTrackerV2" in msg and "scene=spatracker_v2" in msg
+    with pytest.raises(InputError):
+        build_backends(PerceptionConfig(), has_depth=False)
+
+
+def test_backend_selection_and_config():
+    cfg = select_backends(PerceptionConfig(), "mask=kcf,hand=mediapipe")
+    assert cfg.mask.backend == "kcf" and cfg.scene.backend == "cpu"
+    assert canonical_backend("scene", select_backends(cfg, "foundation").scene.backend) == "spatracker_v2"
+    with pytest.raises(ConfigError, match="not one of"):
+        select_backends(cfg, "mask=grabcut")
+    with pytest.raises(ConfigError):
+        build_backends(load_yaml(PerceptionConfig, None, ["pose.backend=nope"]))
+    b = build_backends(select_backends(PerceptionConfig(), "mask=kcf"), stages=("mask", "motion_prior"))
+    assert b.mask.name == "kcf_depth_band" and b.motion_prior.name == "kinematic" and b.scene is None
+    with pytest.raises(InputError, match="prompt"):
+        ObjectPrompt()
+    with pytest.raises(InputError, match="empty"):
+        ObjectPrompt(box_xyxy=[5, 5, 5, 9])
+    np.testing.assert_allclose(ObjectPrompt(points_uv=[[20, 30], [40, 35]]).bbox(), [10, 20, 50, 45])
