@@ -34,6 +34,7 @@ def plot_per_frame_errors(per_frame: Mapping[str, Mapping[str, np.ndarray]], out
         metrics += [m for m in series if m not in metrics]
     units = {**DEFAULT_UNITS, **(units or {})}
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.6 * len(metrics)), sharex=True, squeeze=False)
+    colors = {m: f"C{i}" for i, m in enumerate(per_frame)}  # one colour per method across subplots
     for ax, metric in zip(axes[:, 0], metrics):
         for method, series in per_frame.items():
             if metric not in series:
@@ -43,7 +44,7 @@ def plot_per_frame_errors(per_frame: Mapping[str, Mapping[str, np.ndarray]], out
                 raise InputError(f"{method}/{metric}: {len(y)} values for {len(stamps_s)} stamps")
             x = np.arange(len(y)) if stamps_s is None else np.asarray(stamps_s) - stamps_s[0]
             mean = np.nanmean(y) if np.any(np.isfinite(y)) else float("nan")
-            ax.plot(x, y, label=f"{method} (mean {mean:.2f})", lw=1.4)
+            ax.plot(x, y, label=f"{method} (mean {mean:.2f})", lw=1.4, color=colors[method])
         if grasp_frame is not None:
             gx = grasp_frame if stamps_s is None else stamps_s[grasp_frame] - stamps_s[0]
             ax.axvline(gx, color="gray", ls="--", lw=1, label="grasp t*")

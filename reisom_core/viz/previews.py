@@ -31,8 +31,10 @@ def _frames_source(result_dir: Path, input_bag: str | Path | None) -> Path | Non
 
 
 def write_previews(result_dir: str | Path, input_bag: str | Path | None, out_dir: str | Path,
-                   fps: float | None = None, stills: int = 3, hand_model=None) -> dict[str, Path]:
-    """Write OUT/overlay.mp4, OUT/overlay_<frame>.png stills, OUT/freeview_side.png and OUT/freeview_top.png.
+                   fps: float | None = None, stills: int = 3, hand_model=None,
+                   gt_path: str | Path | None = None) -> dict[str, Path]:
+    """Write OUT/overlay.mp4, OUT/overlay_<frame>.png stills, OUT/freeview_side.png and OUT/freeview_top.png
+    (and OUT/errors.png, per-frame errors input vs reisom, when a synthetic ground truth ``gt_path`` is given).
 
     Input frames come from ``input_bag`` or RESULT_DIR/result.mcap (if it has RGB images); without either, the
     overlay is drawn on gray and says so. Returns the written paths by name.
@@ -82,4 +84,8 @@ def write_previews(result_dir: str | Path, input_bag: str | Path | None, out_dir
         img = render_free_view(src, instants, azimuth_deg=az, elevation_deg=el)
         ok, png = cv2.imencode(".png", img[..., ::-1])
         written[name] = atomic_write_bytes(out_dir / f"{name}.png", png.tobytes())
+    if gt_path is not None:
+        from reisom_core.viz.error_curves import plot_errors_vs_gt
+
+        written["errors"] = plot_errors_vs_gt(result_dir, gt_path, out_dir / "errors.png")
     return written

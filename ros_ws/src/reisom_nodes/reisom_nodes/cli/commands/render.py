@@ -13,6 +13,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag", help="input bag with the camera frames (default RESULT_DIR/result.mcap)")
     parser.add_argument("--out", help="output folder (default RESULT_DIR/preview)")
     parser.add_argument("--fps", type=float, help="overlay video frame rate (default: from the stamps)")
+    parser.add_argument("--gt", help="synthetic ground truth (gt.npz of `reisom synth`): also plot per-frame errors")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,6 +22,6 @@ def run(args: argparse.Namespace) -> int:
     from reisom_core.viz import write_previews
 
     out = Path(args.out) if args.out else Path(args.result_dir) / "preview"
-    for name, path in write_previews(args.result_dir, args.bag, out, fps=args.fps).items():
+    for name, path in write_previews(args.result_dir, args.bag, out, fps=args.fps, gt_path=args.gt).items():
         print(f"{name}: {path}")
     return 0
