@@ -30,6 +30,7 @@ def test_sphere_mask_matches_analytic_projection_and_depth():
     dist2 = c @ c - tca**2
     truth = dist2 < r * r
     assert _iou(mask, truth) > 0.98
+    np.testing.assert_array_equal(render_mask(np.asarray(m.vertices) + c, m.faces, INTR, cull_back_faces=True), mask)
     depth, hit = render_depth(np.asarray(m.vertices) + c, m.faces, INTR)
     assert _iou(hit, truth) > 0.98
     both = hit & truth
