@@ -5,7 +5,7 @@ import numpy as np
 
 from reisom_core.synth.evaluate import evaluate_result_dir
 from reisom_core.synth.sequence import GroundTruth, save_gt
-from reisom_core.viz import per_frame_errors_vs_gt, plot_errors_vs_gt
+from reisom_core.viz import per_frame_errors_vs_gt, plot_per_frame_errors
 
 
 def _gt_from_demo(demo, offset):
@@ -34,5 +34,5 @@ def test_error_curves_match_table_and_known_offset(viz_demo, tmp_path):
         np.testing.assert_allclose(np.nanmean(rows[row]["root_error_mm"]), table[row]["mrpe_mm"], rtol=1e-6)
     assert rows["reisom"]["penetration_mm"].shape == (T,) and np.all(rows["reisom"]["penetration_mm"] >= 0)
     assert grasp == viz_demo.result.grasp_frame and len(stamps) == T
-    png = plot_errors_vs_gt(viz_demo.result_dir, gt_path, tmp_path / "errors.png")
+    png = plot_per_frame_errors(rows, tmp_path / "errors.png", stamps_s=stamps, grasp_frame=grasp)
     assert png.stat().st_size > 10_000
