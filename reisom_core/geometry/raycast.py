@@ -43,6 +43,7 @@ class MeshRaycaster:
             raise InputError("MeshRaycaster: embreex is not installed (pip install embreex); rays would be 100x slower")
         self._intersector = trimesh.ray.ray_pyembree.RayMeshIntersector(self.mesh)
         self.face_normals = np.asarray(self.mesh.face_normals)
+        self._box = np.stack([vertices.min(0), vertices.max(0)])
 
     @staticmethod
     def _prep(origins, dirs) -> tuple[np.ndarray, np.ndarray]:
@@ -94,25 +95,44 @@ class MeshRaycaster:
         """(hit, first (N,3), last (N,3), first_face, last_face); NaN / -1 where a ray misses the mesh.
 
         For a camera ray, ``first`` is the visible surface point and ``last`` the far side of the object.
+        Rays starting outside the mesh's bounding box take two Embree casts (forward, and backward from beyond
+        the box); rays starting inside it walk through all hits.
         """
-        o, _ = self._prep(origins, dirs)
+        o, d = self._prep(origins, dirs)
         N = len(o)
-        h = self.all_hits(origins, dirs)
         hit = np.zeros(N, bool)
         first = np.full((N, 3), np.nan)
         last = np.full((N, 3), np.nan)
         ff = np.full(N, -1, np.int64)
         lf = np.full(N, -1, np.int64)
-        if len(h.ray_index):
-            starts = np.r_[True, h.ray_index[1:] != h.ray_index[:-1]]
-            ends = np.r_[h.ray_index[1:] != h.ray_index[:-1], True]
-            r0 = h.ray_index[starts]
-            r1 = h.ray_index[ends]
-            hit[r0] = True
-            first[r0] = h.locations[starts]
-            ff[r0] = h.face_index[starts]
-            last[r1] = h.locations[ends]
-            lf[r1] = h.face_index[ends]
+        pad = 1e-6 * float(np.ptp(self._box, axis=0).max()) + 1e-9
+        lo, hi = self._box[0] - pad, self._box[1] + pad
+        d_safe = np.where(np.abs(d) < 1e-15, 1e-15, d)
+        t1, t2 = (lo - o) / d_safe, (hi - o) / d_safe
+        tmin = np.minimum(t1, t2).max(1)
+        tmax = np.maximum(t1, t2).min(1)
+        meets_box = tmax >= np.maximum(tmin, 0.0)
+        inside_box = np.all((o > lo) & (o < hi), axis=1)
+        fast = np.nonzero(meets_box & ~inside_box)[0]
+        slow = np.nonzero(meets_box & inside_box)[0]
+        if len(fast):
+            h, loc, face, _ = self.first_hits(o[fast], d[fast])
+            fh = fast[h]
+            hit[fh], first[fh], ff[fh] = True, loc[h], face[h]
+            back_o = o[fh] + d[fh] * (tmax[fh] + 2 * pad)[:, None]
+            hb, locb, faceb, _ = self.first_hits(back_o, -d[fh])
+            last[fh[hb]], lf[fh[hb]] = locb[hb], faceb[hb]
+            # A reverse ray that misses (grazing precision) keeps the forward hit as the last one too.
+            last[fh[~hb]], lf[fh[~hb]] = first[fh[~hb]], ff[fh[~hb]]
+        if len(slow):
+            hs = self.all_hits(o[slow], d[slow])
+            if len(hs.ray_index):
+                starts = np.r_[True, hs.ray_index[1:] != hs.ray_index[:-1]]
+                ends = np.r_[hs.ray_index[1:] != hs.ray_index[:-1], True]
+                r0, r1 = slow[hs.ray_index[starts]], slow[hs.ray_index[ends]]
+                hit[r0] = True
+                first[r0], ff[r0] = hs.locations[starts], hs.face_index[starts]
+                last[r1], lf[r1] = hs.locations[ends], hs.face_index[ends]
         return hit, first, last, ff, lf
 
     def facing(self, face_index: Int[np.ndarray, "N"], dirs: Float[np.ndarray, "N 3"]) -> Float[np.ndarray, "N"]:

@@ -107,3 +107,22 @@ def test_sdf_save_load(tmp_path):
     g2 = SdfGrid.load_npz(tmp_path / "s.npz")
     np.testing.assert_array_equal(g.values, g2.values)
     np.testing.assert_allclose(g2.query_np(np.zeros((1, 3))), g.query_np(np.zeros((1, 3))))
+
+
+def test_first_and_last_match_all_hits_on_concave_mesh():
+    # a torus: rays through the hole area meet 2 or 4 surfaces; some rays start inside the bounding box
+    m = trimesh.creation.torus(major_radius=0.05, minor_radius=0.015)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    rc = MeshRaycaster(v, f)
+    rng = np.random.default_rng(3)
+    o = np.vstack([np.tile([0.01, 0.0, -0.5], (800, 1)), rng.uniform(-0.03, 0.03, (200, 3))])
+    d = np.vstack([rng.uniform(-0.07, 0.07, (800, 3)) - [0.01, 0.0, -0.5], rng.normal(size=(200, 3))])
+    hit, first, last, ff, lf = rc.first_and_last_hits(o, d)
+    h = rc.all_hits(o, d)
+    counts = h.counts(len(o))
+    assert (counts[:800][hit[:800]] % 2 == 0).all() and not counts[~hit].any() and (counts == 4).any()
+    starts = np.r_[True, h.ray_index[1:] != h.ray_index[:-1]]
+    ends = np.r_[h.ray_index[1:] != h.ray_index[:-1], True]
+    np.testing.assert_allclose(first[h.ray_index[starts]], h.locations[starts], atol=1e-9)
+    np.testing.assert_allclose(last[h.ray_index[ends]], h.locations[ends], atol=1e-9)
+    np.testing.assert_array_equal(lf[h.ray_index[ends]], h.face_index[ends])
