@@ -98,8 +98,10 @@ the joints of each frame (both hands, a right-handed frame, metres):
 - **+y** = z x x: for a right hand it points from the pinky side toward the thumb side; for a left hand from the
   thumb side toward the pinky side (the mirrored hand keeps a right-handed frame, so y mirrors).
 
-This is the base frame convention of the dex-urdf robot hands (Allegro, LEAP: x out of the palm, y toward the thumb,
-z along the fingers), so `T_world_wrist` can be used as such a robot's wrist target directly. MANO's own root frame
+The axes are assigned as in the base links of the dex-urdf Allegro and LEAP hands (x out of the palm, y toward the
+thumb, z along the fingers; Ability, Inspire and Schunk bases are turned 90 deg about z, thumb along -x). A robot's
+base still sits at its own offset from the human wrist: `reisom export retarget` solves for it and exports the
+robot's own `T_world_robot_wrist`. MANO's own root frame
 (`T_world_mano_root`, the rotation of `hand_pose[:, :3]` placed at the wrist joint) is *not* this frame: its axes
 are those of the MANO template, not anatomical ones. The two differ by the constant `T_mano_root_wrist`
 (`T_world_wrist = T_world_mano_root @ T_mano_root_wrist` in every frame).

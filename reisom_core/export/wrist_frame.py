@@ -7,8 +7,9 @@ reisom's wrist frame ``wrist`` (both hands, right-handed, metres):
 - +y = z cross x: for a right hand it points from the pinky side to the thumb side; for a left hand, from the
   thumb side to the pinky side (the frame stays right-handed, so a mirrored hand mirrors y).
 The palm normal is ``(index_MCP - wrist) x (pinky_MCP - wrist)`` for a right hand (negated for a left hand).
-This is the robot-hand base convention of the dex-urdf descriptions (Allegro, LEAP: x out of the palm, y toward
-the thumb, z along the fingers), so ``T_world_wrist`` can drive such a robot's wrist directly.
+The axes are assigned as in the base links of the dex-urdf Allegro and LEAP hands (x out of the palm, y toward the
+thumb, z along the fingers); Ability, Inspire and Schunk bases are turned 90 deg about z (thumb along -x). A
+robot's base still sits at its own offset from a human wrist: retargeting solves for it (``T_world_robot_wrist``).
 
 MANO's root frame ``mano_root`` is the frame the MANO global orientation rotates: rotation
 ``axis_angle_to_matrix(hand_pose[:, :3])``, origin at the posed wrist joint. Because the wrist and the MCP joints
