@@ -115,8 +115,10 @@ def test_first_and_last_match_all_hits_on_concave_mesh():
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
     rc = MeshRaycaster(v, f)
     rng = np.random.default_rng(3)
-    o = np.vstack([np.tile([0.01, 0.0, -0.5], (800, 1)), rng.uniform(-0.03, 0.03, (200, 3))])
-    d = np.vstack([rng.uniform(-0.07, 0.07, (800, 3)) - [0.01, 0.0, -0.5], rng.normal(size=(200, 3))])
+    # side rays in the torus plane cross the tube twice (4 hits); some rays start inside the bounding box
+    o = np.vstack([np.tile([-0.5, 0.0, 0.0], (800, 1)), rng.uniform(-0.03, 0.03, (200, 3))])
+    d = np.vstack([rng.uniform([-0.01, -0.07, -0.02], [0.01, 0.07, 0.02], (800, 3)) - [-0.5, 0.0, 0.0],
+                   rng.normal(size=(200, 3))])
     hit, first, last, ff, lf = rc.first_and_last_hits(o, d)
     h = rc.all_hits(o, d)
     counts = h.counts(len(o))
