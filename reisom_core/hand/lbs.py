@@ -102,20 +102,34 @@ def lbs(
     R_all = torch.stack(R_glob, 1)  # type: ignore[arg-type]
     P_all = torch.stack(P_glob, 1)  # type: ignore[arg-type]
     t_all = P_all - (R_all @ J_rest[..., None])[..., 0]  # vertex transform: v -> R v + t
-    A = torch.cat([R_all.reshape(B, J, 9), t_all], dim=-1)  # (B,J,12): rotation rows, then translation
-    T = weights @ A  # (B,V,12): blended transforms, one GEMM
-    verts = torch.einsum("bvij,bvj->bvi", T[..., :9].reshape(B, V, 3, 3), v_posed) + T[..., 9:]
+    # Blend the per-joint transforms with one GEMM each for rotation and translation, vertex-major (V, B, ...)
+    # (slicing one (B,V,12) tensor costs zero-filled gradients; this layout measured fastest on CPU).
+    R_blend = (weights @ R_all.permute(1, 0, 2, 3).reshape(J, B * 9)).reshape(V * B, 3, 3)
+    t_blend = (weights @ t_all.permute(1, 0, 2).reshape(J, B * 3)).reshape(V, B, 3)
+    v_vb = v_posed.transpose(0, 1).reshape(V * B, 3, 1)
+    verts = ((R_blend @ v_vb).reshape(V, B, 3) + t_blend).transpose(0, 1)
     return LbsOutput(vertices=verts + transl[:, None], joints=P_all + transl[:, None], rest_joints=J_rest,
                      rotations=R_all)
 
 
+def _cross(a: Tensor, b: Tensor) -> Tensor:
+    """Cross product over the last axis (componentwise: torch.linalg.cross is slow on CPU for many vectors)."""
+    a0, a1, a2 = a.unbind(-1)
+    b0, b1, b2 = b.unbind(-1)
+    return torch.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], dim=-1)
+
+
 def vertex_normals(vertices: Float[Tensor, "B V 3"], faces: Int[Tensor, "F 3"]) -> Float[Tensor, "B V 3"]:
-    """Unit per-vertex normals: the area-weighted sum of adjacent face normals (differentiable)."""
-    v0 = vertices[:, faces[:, 0]]
-    v1 = vertices[:, faces[:, 1]]
-    v2 = vertices[:, faces[:, 2]]
-    face_n = torch.linalg.cross(v1 - v0, v2 - v0)  # length = 2 * area: area weighting
-    n = torch.zeros_like(vertices)
+    """Unit per-vertex normals: the area-weighted sum of adjacent face normals (differentiable).
+
+    Computed vertex-major ((V, B*3) rows), so gathers and scatters move whole rows.
+    """
+    B, V, _ = vertices.shape
+    X = vertices.transpose(0, 1).reshape(V, B * 3)
+    p0, p1, p2 = (X.index_select(0, faces[:, k]).view(-1, B, 3) for k in range(3))
+    face_n = _cross(p1 - p0, p2 - p0).reshape(-1, B * 3)  # length = 2 * area: area weighting
+    n = torch.zeros_like(X)
     for k in range(3):
-        n = n.index_add(1, faces[:, k], face_n)
+        n = n.index_add(0, faces[:, k], face_n)
+    n = n.view(V, B, 3).transpose(0, 1)
     return n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)

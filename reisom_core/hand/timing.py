@@ -12,7 +12,10 @@ from reisom_core.hand.model import load_hand_model
 
 def time_forward_backward(frames: int = 133, repeats: int = 20, kind: str = "open", normals: bool = True,
                           threads: int | None = None) -> dict[str, float]:
-    """Median seconds of one forward (vertices, joints[, normals]) + backward over ``frames`` frames."""
+    """Median seconds of one forward (vertices, joints[, normals]) + backward over ``frames`` frames.
+
+    Reports wall time and this process's CPU time (all threads): on a shared machine the CPU time is the steadier.
+    """
     if threads:
         torch.set_num_threads(threads)
     model = load_hand_model("right", kind=kind)
@@ -20,19 +23,20 @@ def time_forward_backward(frames: int = 133, repeats: int = 20, kind: str = "ope
     pose = (0.3 * torch.randn(frames, 48, generator=g)).requires_grad_(True)
     betas = torch.zeros(10, requires_grad=True)
     transl = torch.zeros(frames, 3, requires_grad=True)
-    times = []
+    times, cpu = [], []
     for _ in range(repeats + 3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = model(pose, betas, transl)
         loss = out.vertices.square().sum() + out.joints.square().sum()
         if normals:
             loss = loss + model.vertex_normals(out.vertices)[..., 1].sum()
         loss.backward()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         pose.grad = betas.grad = transl.grad = None
-    times = sorted(times[3:])
+    times, cpu = sorted(times[3:]), sorted(cpu[3:])
     return {"frames": frames, "vertices": model.num_vertices, "median_s": times[len(times) // 2], "min_s": times[0],
-            "threads": torch.get_num_threads()}
+            "cpu_median_s": cpu[len(cpu) // 2], "threads": torch.get_num_threads()}
 
 
 def _main() -> int:
@@ -45,7 +49,8 @@ def _main() -> int:
     a = p.parse_args()
     r = time_forward_backward(a.frames, a.repeats, a.kind, not a.no_normals, a.threads)
     print(f"{a.kind} hand, {r['vertices']} vertices, {r['frames']} frames, {r['threads']} threads: forward+backward"
-          f"{'' if a.no_normals else ' (with normals)'} median {1e3 * r['median_s']:.1f} ms (min {1e3 * r['min_s']:.1f} ms)")
+          f"{'' if a.no_normals else ' (with normals)'}: wall median {1e3 * r['median_s']:.1f} ms (min "
+          f"{1e3 * r['min_s']:.1f} ms), process CPU time median {1e3 * r['cpu_median_s']:.1f} ms")
     return 0
 
 
