@@ -24,6 +24,9 @@ class BoxMaskConfig:
     morph_kernel_px: int = 5  # opening/closing kernel of the refined mask
     min_area_px: int = 30  # fewer mask pixels than this = lost
     max_depth_jump_m: float = 0.25  # median object depth jumping more than this between frames = lost
+    colour_gate: bool = True  # drop pixels whose hue-saturation is rare in the object's first-frame colours
+    colour_min_probability: float = 2e-4  # histogram mass (of 30 x 32 bins) below this = not the object
+    track_width: int = 320  # the box tracker runs on images downscaled to this width (0: full resolution)
 
 
 @dataclass

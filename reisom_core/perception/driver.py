@@ -1,7 +1,8 @@
 """The offline perception driver: runs the configured stage backends over a list of frames -> PerceptionSequence.
 
 Used by tests, benchmarks and the in-process mode; it calls the same backends the ROS nodes wrap, in the same
-order per frame (mask, hands, scene with the moving pixels excluded, object model), then the pose tracker once the
+order per frame (hands, mask with the hand region excluded, scene with the moving pixels excluded, object
+model), then the pose tracker once the
 object model exists.
 """
 
@@ -37,19 +38,25 @@ class PerceptionRun:
     warnings: list[str] = field(default_factory=list)
 
 
-def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], pad_px: int = 20) -> np.ndarray:
-    """Pixels covered by the detected hands' keypoint boxes (padded): moving pixels for the camera odometry."""
-    out = np.zeros(shape, dtype=bool)
+def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], pad_frac: float = 0.12) -> np.ndarray:
+    """Pixels covered by the detected hands: the convex hull of each hand's 2D keypoints, dilated by a finger's
+    width (``pad_frac`` of the hand's pixel size). Moving pixels for the odometry, not-object pixels for masks."""
+    import cv2
+
+    out = np.zeros(shape, dtype=np.uint8)
     for h in hands:
         if not h.valid:
             continue
         kp = h.keypoints_2d[np.isfinite(h.keypoints_2d).all(-1)]
-        if len(kp) == 0:
+        if len(kp) < 3:
             continue
-        u0, v0 = np.floor(kp.min(0)).astype(int) - pad_px
-        u1, v1 = np.ceil(kp.max(0)).astype(int) + pad_px
-        out[max(v0, 0):max(v1, 0), max(u0, 0):max(u1, 0)] = True
-    return out
+        hull = cv2.convexHull(np.round(kp).astype(np.int32))
+        tmp = np.zeros(shape, np.uint8)
+        cv2.fillConvexPoly(tmp, hull, 1)
+        r = int(max(2, pad_frac * np.ptp(kp, axis=0).max()))
+        tmp = cv2.dilate(tmp, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+        out |= tmp
+    return out.astype(bool)
 
 
 def choose_hand_side(hands: list[list[HandEstimate]], side: str) -> str:
@@ -84,20 +91,21 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
     model: ObjectModel | None = None
     for i, frame in enumerate(frames):
         t0 = time.perf_counter()
+        per_hands: list[HandEstimate] = []
+        if with_hands:
+            per_hands = backends.hand.update_all(frame)
+            timings["hand"].append(time.perf_counter() - t0)
+        hand_px = hand_exclusion_mask(per_hands, (H, W))
+        t1 = time.perf_counter()
         if i < start:
             m = MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0)
         elif i == start:
             m = backends.mask.reset(frame, prompt)
         else:
-            m = backends.mask.update(frame)
-        t1 = time.perf_counter()
-        timings["mask"].append(t1 - t0)
-        per_hands: list[HandEstimate] = []
-        if with_hands:
-            per_hands = backends.hand.update_all(frame)
-            timings["hand"].append(time.perf_counter() - t1)
+            m = backends.mask.update(frame, exclude_mask=hand_px if hand_px.any() else None)
         t2 = time.perf_counter()
-        exclude = m.mask | hand_exclusion_mask(per_hands, (H, W))
+        timings["mask"].append(t2 - t1)
+        exclude = m.mask | hand_px
         cam = backends.scene.update(frame, exclude_mask=exclude)
         t3 = time.perf_counter()
         timings["scene"].append(t3 - t2)

@@ -2,7 +2,9 @@
 
 Per frame the tracked box is grown a little, pixels within ``depth_band_m`` of the object's running median depth
 are kept, pixels on the support plane around the box are dropped, morphology cleans the mask and the connected
-component nearest the box centre is kept. Loss of track (tracker failure, empty mask, a depth jump) is reported
+large connected components are kept. Pixels whose hue-saturation is rare in the object's first-frame colours
+(a hand touching the object at the same depth) are dropped, as are pixels in an optional exclusion mask (the
+hand's region from the hand stage). The box tracker runs on a downscaled image (``track_width``). Loss of track (tracker failure, empty mask, a depth jump) is reported
 in ``MaskEstimate.lost``; the tracker then keeps the last box and tries again on the next frame.
 """
 
@@ -28,6 +30,14 @@ def _create_tracker(kind: str):
 def _clip_box(box: np.ndarray, W: int, H: int) -> np.ndarray:
     x0, y0, x1, y1 = box
     return np.array([np.clip(x0, 0, W - 1), np.clip(y0, 0, H - 1), np.clip(x1, 1, W), np.clip(y1, 1, H)])
+
+
+def _box_iou(a: np.ndarray, b: np.ndarray) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return float(inter / union) if union > 0 else 0.0
 
 
 def fit_plane_lstsq(points: Float[np.ndarray, "N 3"], iters: int = 40, thresh_m: float = 0.008,
@@ -59,8 +69,11 @@ def fit_plane_lstsq(points: Float[np.ndarray, "N 3"], iters: int = 40, thresh_m:
 
 
 def refine_mask_by_depth(depth_m: Float[np.ndarray, "H W"], box: np.ndarray, median_depth_m: float,
-                         cfg: BoxMaskConfig, K: np.ndarray | None = None) -> Bool[np.ndarray, "H W"]:
-    """The object's pixels inside ``box``: within the depth band, off the support plane, cleaned, one component."""
+                         cfg: BoxMaskConfig, K: np.ndarray | None = None, rgb: np.ndarray | None = None,
+                         hist: np.ndarray | None = None,
+                         exclude: np.ndarray | None = None) -> Bool[np.ndarray, "H W"]:
+    """The object's pixels inside ``box``: within the depth band, off the support plane, of the object's colours
+    (when ``hist`` is given), outside ``exclude`` (e.g. the hand), cleaned, the large components."""
     H, W = depth_m.shape
     x0, y0, x1, y1 = box
     mx, my = cfg.box_margin * (x1 - x0), cfg.box_margin * (y1 - y0)
@@ -73,6 +86,10 @@ def refine_mask_by_depth(depth_m: Float[np.ndarray, "H W"], box: np.ndarray, med
     band = np.isfinite(d) & (d > 0) & (np.abs(d - median_depth_m) < cfg.depth_band_m)
     if K is not None and band.any():
         band &= ~_support_plane_pixels(depth_m, (bx0, by0, bx1, by1), K)
+    if hist is not None and rgb is not None:
+        band &= colour_likelihood(rgb, hist, (bx0, by0, bx1, by1)) >= cfg.colour_min_probability
+    if exclude is not None:
+        band &= ~exclude[by0:by1, bx0:bx1]
     sub = band.astype(np.uint8)
     k = max(1, int(cfg.morph_kernel_px))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
@@ -119,6 +136,23 @@ def _support_plane_pixels(depth_m: np.ndarray, box: tuple[int, int, int, int], K
     return np.abs(P @ n + d) < thresh_m
 
 
+def colour_histogram(rgb: np.ndarray, mask: np.ndarray, bins: tuple[int, int] = (30, 32)) -> np.ndarray:
+    """Normalised hue-saturation histogram of the masked pixels (float32, sums to 1), slightly blurred."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], mask.astype(np.uint8), list(bins), [0, 180, 0, 256]).astype(np.float32)
+    hist = cv2.GaussianBlur(hist, (3, 3), 0)
+    return hist / max(float(hist.sum()), 1e-9)
+
+
+def colour_likelihood(rgb: np.ndarray, hist: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Per-pixel histogram probability (mass of its hue-saturation bin) inside ``box``: (h, w) float32."""
+    x0, y0, x1, y1 = box
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2HSV)
+    hb = (hsv[..., 0].astype(np.int32) * hist.shape[0]) // 180
+    sb = (hsv[..., 1].astype(np.int32) * hist.shape[1]) // 256
+    return hist[np.clip(hb, 0, hist.shape[0] - 1), np.clip(sb, 0, hist.shape[1] - 1)]
+
+
 def _median_depth(depth_m: np.ndarray, mask: np.ndarray) -> float:
     d = depth_m[mask]
     d = d[np.isfinite(d) & (d > 0)]
@@ -135,6 +169,32 @@ class BoxDepthMaskTracker:
         self._tracker = None
         self._box: np.ndarray | None = None
         self._depth: float = float("nan")
+        self._hist: np.ndarray | None = None
+        self._mask_box: np.ndarray | None = None
+
+    def _track_scale(self, frame: Frame) -> float:
+        w = self.config.track_width
+        return w / frame.width if (w and frame.width > w) else 1.0
+
+    def _tracker_image(self, frame: Frame) -> np.ndarray:
+        s = self._track_scale(frame)
+        bgr = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
+        if s != 1.0:
+            bgr = cv2.resize(bgr, (int(round(frame.width * s)), int(round(frame.height * s))),
+                             interpolation=cv2.INTER_AREA)
+        return bgr
+
+    def _reinit_tracker(self, frame: Frame, box: np.ndarray) -> None:
+        x0, y0, x1, y1 = box
+        sc = self._track_scale(frame)
+        self._tracker = _create_tracker(self.config.tracker)
+        self._tracker.init(self._tracker_image(frame), (int(round(x0 * sc)), int(round(y0 * sc)),
+                                                        max(1, int(round((x1 - x0) * sc))),
+                                                        max(1, int(round((y1 - y0) * sc)))))
+        self._box = box.copy()
+
+    def _learn_colours(self, frame: Frame, mask: np.ndarray) -> None:
+        self._hist = colour_histogram(frame.rgb, mask) if self.config.colour_gate and mask.sum() >= 30 else None
 
     def reset(self, frame: Frame, prompt: ObjectPrompt) -> MaskEstimate:
         if frame.depth_m is None:
@@ -143,14 +203,18 @@ class BoxDepthMaskTracker:
         box = _clip_box(prompt.bbox(), W, H)
         self._tracker = _create_tracker(self.config.tracker)
         x0, y0, x1, y1 = box
-        self._tracker.init(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
-                           (int(round(x0)), int(round(y0)), int(round(x1 - x0)), int(round(y1 - y0))))
+        sc = self._track_scale(frame)
+        self._tracker.init(self._tracker_image(frame), (int(round(x0 * sc)), int(round(y0 * sc)),
+                                                        max(1, int(round((x1 - x0) * sc))),
+                                                        max(1, int(round((y1 - y0) * sc)))))
         self._box = box
         if prompt.mask is not None:
             if prompt.mask.shape != (H, W):
                 raise InputError(f"prompt mask shape {prompt.mask.shape} != frame {frame.index} ({H}, {W})")
             mask = prompt.mask.copy()
             self._depth = _median_depth(frame.depth_m, mask)
+            self._learn_colours(frame, mask)
+            self._mask_box = box.copy()
             return MaskEstimate(frame.index, mask, lost=False, score=1.0, box_xyxy=box)
         # seed depth: the nearest mode inside the box centre (objects stand in front of their background)
         cx0, cy0 = int(x0 + 0.3 * (x1 - x0)), int(y0 + 0.3 * (y1 - y0))
@@ -167,25 +231,42 @@ class BoxDepthMaskTracker:
         mask = refine_mask_by_depth(frame.depth_m, box, self._depth, self.config, frame.intrinsics.K)
         if mask.any():
             self._depth = _median_depth(frame.depth_m, mask)
+        self._learn_colours(frame, mask)
+        self._mask_box = box.copy() if mask.any() else None
         return MaskEstimate(frame.index, mask, lost=not mask.any(), score=1.0, box_xyxy=box)
 
-    def update(self, frame: Frame) -> MaskEstimate:
+    def update(self, frame: Frame, exclude_mask: Bool[np.ndarray, "H W"] | None = None) -> MaskEstimate:
+        """The mask in ``frame``; ``exclude_mask`` (optional) marks pixels known not to be the object (hands)."""
         if self._tracker is None:
             raise InputError(f"mask tracker {self.name}: update() before reset() (frame {frame.index})")
         if frame.depth_m is None:
             raise InputError(f"mask tracker {self.name}: frame {frame.index} has no depth (RGB-D needed)")
         H, W = frame.height, frame.width
-        ok, rect = self._tracker.update(cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        ok, rect = self._tracker.update(self._tracker_image(frame))
         if ok:
-            x, y, w, h = rect
+            sc = self._track_scale(frame)
+            x, y, w, h = (r / sc for r in rect)
             self._box = _clip_box(np.array([x, y, x + w, y + h], dtype=np.float64), W, H)
-        mask = refine_mask_by_depth(frame.depth_m, self._box, self._depth, self.config, frame.intrinsics.K)
+        search = self._box.copy()
+        if self._mask_box is not None:  # also search around the last mask (the box tracker may drift)
+            mb = self._mask_box
+            g = 0.15 * np.array([-(mb[2] - mb[0]), -(mb[3] - mb[1]), mb[2] - mb[0], mb[3] - mb[1]])
+            mb = _clip_box(mb + g, W, H)
+            search = np.array([min(search[0], mb[0]), min(search[1], mb[1]), max(search[2], mb[2]),
+                               max(search[3], mb[3])])
+        mask = refine_mask_by_depth(frame.depth_m, search, self._depth, self.config, frame.intrinsics.K,
+                                    frame.rgb, self._hist, exclude_mask)
         area = int(mask.sum())
         new_depth = _median_depth(frame.depth_m, mask) if area else float("nan")
         jump = abs(new_depth - self._depth) if np.isfinite(new_depth) else np.inf
         lost = (not ok) or area < self.config.min_area_px or jump > self.config.max_depth_jump_m
         if not lost:
             self._depth = new_depth
+            vv, uu = np.nonzero(mask)
+            mb = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], dtype=np.float64)
+            if _box_iou(mb, self._box) < 0.5 and (exclude_mask is None or not exclude_mask.any()):
+                self._reinit_tracker(frame, mb)  # the box tracker drifted off the object: restart it on the mask
+            self._mask_box = mb
         box_area = max(1.0, float((self._box[2] - self._box[0]) * (self._box[3] - self._box[1])))
         score = 0.0 if lost else float(min(1.0, area / box_area / 0.5))
         return MaskEstimate(frame.index, mask if not lost else np.zeros((H, W), bool), lost=lost, score=score,

@@ -218,8 +218,9 @@ class MaskTracker(Protocol):
     def reset(self, frame: Frame, prompt: ObjectPrompt) -> MaskEstimate:
         """Start on ``frame`` (the prompt's frame) and return its mask."""
 
-    def update(self, frame: Frame) -> MaskEstimate:
-        """The mask in the next frame."""
+    def update(self, frame: Frame, exclude_mask: Bool[np.ndarray, "H W"] | None = None) -> MaskEstimate:
+        """The mask in the next frame; ``exclude_mask`` (optional, may be ignored) marks pixels that are known not
+        to be the object (the hand region from the hand stage)."""
 
 
 @runtime_checkable

@@ -154,7 +154,7 @@ class Sam2MaskTracker:
             box = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], dtype=np.float64)
         return MaskEstimate(index, mask, lost=area == 0, score=score, box_xyxy=box)
 
-    def update(self, frame: Frame) -> MaskEstimate:
+    def update(self, frame: Frame, exclude_mask: np.ndarray | None = None) -> MaskEstimate:
         import torch
 
         if self._state is None:
