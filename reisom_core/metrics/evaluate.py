@@ -3,15 +3,19 @@ benchmarks report them."""
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from ..errors import InputError
 from ..geometry.se3 import invert_T, transform_points
 from ..geometry.sdf import MeshDistance
-from .physics import intersection_volume_cm3, to_manifold
+from .physics import intersection_volume_cm3, intersection_volume_voxel_cm3, to_manifold
 from .pose import mrpe_mm, mpjpe_mm
 from .smoothness import jerk_magnitude
+
+_log = logging.getLogger(__name__)
 
 METRIC_KEYS = ("mpjpe_mm", "mrpe_mm", "iv_mean_cm3", "iv_max_cm3", "id_mean_mm", "id_max_mm", "jm")
 
@@ -100,13 +104,14 @@ def compute_metrics(
     if overlap.any():
         try:
             obj_man = to_manifold(ov, of, "object mesh")
-        except InputError:
+        except InputError as e:
             if iv_on_invalid == "raise":
                 raise
+            _log.warning("compute_metrics: IV by 1 mm voxel counting on %d frames: %s", int(overlap.sum()), e)
             obj_man = None
         for k in np.nonzero(overlap)[0]:
             if obj_man is None:
-                iv[k] = intersection_volume_cm3(hv_obj[k], hf, ov, of, on_invalid="voxel")
+                iv[k] = intersection_volume_voxel_cm3(hv_obj[k], hf, ov, of, pitch_m=1e-3)
             else:
                 iv[k] = intersection_volume_cm3(hv_obj[k], hf, ov, of, on_invalid=iv_on_invalid,
                                                 _obj_manifold=obj_man)

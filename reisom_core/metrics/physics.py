@@ -3,6 +3,8 @@ voxel count as a cross-check / fallback) and penetration depth (mm, exact signed
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from jaxtyping import Float, Int
 
@@ -10,6 +12,7 @@ from ..errors import InputError
 from ..geometry.sdf import MeshDistance, SdfGrid
 
 M3_TO_CM3 = 1.0e6
+_log = logging.getLogger(__name__)
 
 
 def _mesh_arrays(vertices, faces, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -68,9 +71,10 @@ def intersection_volume_cm3(
     try:
         obj = _obj_manifold if _obj_manifold is not None else to_manifold(ov, of, "object mesh")
         hand = to_manifold(hv, hf, "hand mesh")
-    except InputError:
+    except InputError as e:
         if on_invalid == "raise":
             raise
+        _log.warning("intersection volume by %.1f mm voxels instead of exact: %s", voxel_pitch_m * 1e3, e)
         return intersection_volume_voxel_cm3(hv, hf, ov, of, voxel_pitch_m)
     return float(max((hand ^ obj).volume(), 0.0) * M3_TO_CM3)
 

@@ -157,3 +157,17 @@ def test_compute_metrics_keys_values_and_nan_rules():
     # stride
     m2 = compute_metrics(pred, gt, None, inter, 30.0, hv_world, hf, ov, of, T_world_obj, frame_stride=2)
     assert m2["iv_max_cm3"] == pytest.approx(iv[::2].max(), rel=1e-6)
+
+
+def test_compute_metrics_open_object_mesh_falls_back_to_voxels():
+    T = 4
+    hv, hf, x = _hand_like_box(T)
+    fine = trimesh.creation.box(extents=(0.1, 0.1, 0.1)).subdivide().subdivide()
+    ov, of = np.asarray(fine.vertices), np.asarray(fine.faces)[:-1]  # one small triangle missing
+    Two = np.repeat(np.eye(4)[None], T, 0)
+    j = np.zeros((T, 21, 3))
+    m = compute_metrics(j, j, None, None, 30.0, hv, hf, ov, of, Two)
+    ov_len = np.clip(np.minimum(x + 0.02, 0.05) - np.maximum(x - 0.02, -0.05), 0, None)
+    assert m["iv_max_cm3"] == pytest.approx((ov_len * 0.04 * 0.04 * 1e6).max(), rel=0.05)
+    with pytest.raises(InputError, match="object mesh"):
+        compute_metrics(j, j, None, None, 30.0, hv, hf, ov, of, Two, iv_on_invalid="raise")
