@@ -65,7 +65,14 @@ class PlayerNode(ReisomNode):
                                                  "how long to wait for wait_for_subscribers before failing"))
         self.start_delay_s = float(self.declare("start_delay_s", 0.0, "pause before the first message, s"))
         self.ack_timeout_s = float(self.declare("ack_timeout_s", 60.0,
-                                                "rate 0: how long one message may wait for its acknowledgements"))
+                                                "how long the subscribers may take to acknowledge the last messages"))
+        self.pace_topics = self.declare("pace_topics", [],
+                                        "rate 0: topics whose header stamps tell how far the graph's stages got "
+                                        "(e.g. /reisom/hand/estimates); frames are not played more than "
+                                        "pace_window ahead of every one of them")
+        self.pace_window = int(self.declare("pace_window", 8, "frames the player may run ahead of pace_topics"))
+        self.pace_timeout_s = float(self.declare("pace_timeout_s", 300.0,
+                                                 "fail when a pace topic makes no progress for this long"))
         self.end_of_sequence = bool(self.declare("end_of_sequence", True,
                                                  f"publish {T.END_OF_SEQUENCE.name} after the last message"))
         if not self.bag_path:
@@ -86,9 +93,43 @@ class PlayerNode(ReisomNode):
         self.stats = PlayStats()
         self._progress = progress
         self._stop = threading.Event()
+        self._paced: dict[str, int] = {t: -1 for t in self.pace_topics}
+        self._pace_lock = threading.Lock()
+        for topic in self.pace_topics:
+            self.raw_subscription(topic, lambda raw, t=topic: self._on_pace(t, raw), kind="reliable")
         self._thread = threading.Thread(target=self.guarded(self._play, "playback"), name="reisom_player",
                                         daemon=True)
         self._thread.start()
+
+    def _on_pace(self, topic: str, raw: bytes) -> None:
+        from reisom_nodes.recorder import header_stamp_ns
+
+        from reisom_core.topics import by_name
+
+        stamp = header_stamp_ns(bytes(raw), by_name(topic).msgtype)
+        if stamp is not None:
+            with self._pace_lock:
+                self._paced[topic] = max(self._paced[topic], stamp)
+
+    def _wait_for_pace(self, frame_stamps: list[int]) -> None:
+        """Block until every pace topic reached the frame ``pace_window`` frames back."""
+        if not self._paced or len(frame_stamps) <= self.pace_window:
+            return
+        target = frame_stamps[-1 - self.pace_window]
+        last_progress = time.monotonic()
+        seen = dict(self._paced)
+        while not self._stop.is_set() and self.context.ok():
+            with self._pace_lock:
+                lagging = {t: s for t, s in self._paced.items() if s < target}
+                now = dict(self._paced)
+            if not lagging:
+                return
+            if now != seen:
+                seen, last_progress = now, time.monotonic()
+            elif time.monotonic() - last_progress > self.pace_timeout_s:
+                raise InputError(f"player: no progress on {', '.join(lagging)} for {self.pace_timeout_s:.0f} s "
+                                 f"(waiting for the frame stamped {target} ns)")
+            time.sleep(0.005)
 
     def _wait_for_subscribers(self) -> None:
         pubs = dict(self.publishers_by_topic)
@@ -111,6 +152,7 @@ class PlayerNode(ReisomNode):
             time.sleep(self.start_delay_s)
         t_wall0 = time.monotonic()
         t_bag0: int | None = None
+        frame_stamps: list[int] = []
         for raw in self.reader.raw_messages(self.topic_names):
             if self._stop.is_set() or not self.context.ok():
                 return
@@ -121,11 +163,11 @@ class PlayerNode(ReisomNode):
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
+            if self.rate == 0 and self._paced and raw.topic == T.CAMERA_INFO.name:
+                frame_stamps.append(raw.stamp_ns)  # a new frame: stay within pace_window of the slowest stage
+                self._wait_for_pace(frame_stamps)
             pub = self.publishers_by_topic[raw.topic]
             pub.publish_raw(raw.data)
-            if self.rate == 0 and pub.subscription_count() > 0 and not pub.wait_for_all_acked(self.ack_timeout_s):
-                raise InputError(f"player: {raw.topic}: subscribers did not acknowledge a message within "
-                                 f"{self.ack_timeout_s:.0f} s")
             self.stats.messages += 1
             self.stats.bytes += len(raw.data)
             self.stats.last_stamp_ns = max(self.stats.last_stamp_ns, raw.stamp_ns)

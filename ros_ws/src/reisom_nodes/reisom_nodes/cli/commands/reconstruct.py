@@ -1,0 +1,54 @@
+"""``reisom reconstruct INPUT.mcap --out DIR``: the reconstruction through the real ROS 2 node graph."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+NAME = "reconstruct"
+HELP = "reconstruct a bag through the ROS 2 node graph into DIR (result.mcap, trajectory.npz, summary.json, preview/)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", help="input .mcap bag (raw camera topics and/or recorded perception topics)")
+    parser.add_argument("--out", required=True, help="result directory (written atomically)")
+    parser.add_argument("--config", default=None, help="ReconstructConfig YAML")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a ReconstructConfig value, e.g. --set interaction.steps=200 (repeatable)")
+    parser.add_argument("--perception-config", default=None, help="PerceptionConfig YAML for computed stages")
+    parser.add_argument("--backend", default="cpu",
+                        help="perception backends of computed stages: cpu, foundation or stage=choice,...")
+    parser.add_argument("--recompute", default="", help="stages to compute even if the bag has their topics "
+                                                         "(comma list of mask, scene, object_model, object_pose, hand)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run every node in this process on one executor (still over DDS) instead of one "
+                             "process per node")
+    parser.add_argument("--hand-model", default="auto", choices=["auto", "mano", "open"])
+    parser.add_argument("--mano-dir", default="", help="folder with MANO_RIGHT.pkl / MANO_LEFT.pkl")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS domain of the run (default: a private one, so a live graph is not disturbed)")
+    parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many seconds")
+    parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    from reisom_core.configio import load_yaml, to_dict
+    from reisom_core.optim import ReconstructConfig
+
+    from reisom_nodes.offline import OfflineOptions, reconstruct_offline
+    from reisom_nodes.perception_params import stage_parameters
+
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    config = load_yaml(ReconstructConfig, args.config, args.overrides)  # validate before starting anything
+    options = OfflineOptions(
+        mode="in_process" if args.in_process else "processes", domain_id=args.domain_id,
+        stage_parameters=stage_parameters(args.backend, args.perception_config),
+        optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
+                              "hand_model": args.hand_model, "mano_dir": args.mano_dir},
+        force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
+        overwrite=args.overwrite)
+    run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
+    print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
+          f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
+          f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
+    return 0

@@ -1,0 +1,280 @@
+"""Offline runs through the real node graph: play a bag into the perception and optimizer nodes over DDS on
+loopback, record what the graph publishes, and write the result directory (``reisom reconstruct``) or a perception
+bag (``reisom perceive``). Everything goes to a temporary name first and is moved into place only on success."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from reisom_core import topics as T
+from reisom_core.errors import InputError, ReisomError
+
+from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec, private_domain_id
+from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
+
+log = logging.getLogger("reisom.offline")
+
+RESULT_BAG = "result.mcap"
+# Recorded into result.mcap: the camera image and calibration, every perception topic, every result topic.
+RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + (T.END_OF_SEQUENCE,
+                                                                                            T.RUN_REPORT)
+
+
+@dataclass
+class OfflineOptions:
+    mode: GraphMode = "processes"
+    domain_id: int | None = None  # None: a private domain per run
+    stage_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)  # kind -> node parameters
+    optimizer_parameters: dict[str, Any] = field(default_factory=dict)
+    force_stages: tuple[str, ...] = ()
+    timeout_s: float = 3600.0
+    progress: bool = True
+    overwrite: bool = False
+    log_dir: Path | None = None
+
+
+@dataclass
+class OfflineRun:
+    """What a run did (for summaries and benchmarks)."""
+
+    plan: Plan
+    frames: int
+    report: dict[str, Any] | None = None
+    counts: dict[str, int] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+    mode: str = "processes"
+    domain_id: int = 0
+
+
+class _Staging:
+    """A temporary directory next to ``final`` that replaces it only by ``commit()``."""
+
+    def __init__(self, final: Path, overwrite: bool) -> None:
+        self.final = final
+        if final.exists() and not final.is_dir():
+            raise InputError(f"output {final} exists and is not a directory")
+        if final.is_dir() and any(final.iterdir()) and not overwrite:
+            raise InputError(f"output directory {final} is not empty (use --overwrite to replace it)")
+        final.parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+
+    def commit(self) -> Path:
+        os.chmod(self.path, 0o755)
+        backup = None
+        if self.final.exists():
+            backup = self.final.with_name(f".{self.final.name}.old-{os.getpid()}")
+            os.replace(self.final, backup)
+        os.replace(self.path, self.final)
+        if backup is not None:
+            shutil.rmtree(backup, ignore_errors=True)
+        return self.final
+
+    def discard(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _bag_summary(input_bag: Path) -> tuple[dict[str, int], int]:
+    from reisom_core.io import BagReader
+
+    with BagReader(input_bag) as reader:
+        counts = {name: info.count for name, info in reader.topics.items()}
+    frames = counts.get(T.CAMERA_INFO.name, 0) or counts.get(T.RGB.name, 0)
+    if frames == 0:
+        raise InputError(f"bag {input_bag} has no camera frames (no {T.CAMERA_INFO.name} or {T.RGB.name} messages)")
+    return counts, frames
+
+
+def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: list[str]) -> list[str]:
+    """``TOPIC=COUNT`` for the player: how many graph nodes subscribe to each topic it plays."""
+    counts = {t: (1 if t in record_topics else 0) for t in topics}
+    for spec in specs:
+        inputs = [i.name for i in getattr(spec.node_class(), "INPUTS", ())]
+        for t in topics:
+            if t in inputs:
+                counts[t] += 1
+    return [f"{t}={n}" for t, n in sorted(counts.items()) if n > 0]
+
+
+def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options: OfflineOptions,
+               with_optimizer: bool, done_when: Any) -> OfflineRun:
+    """Start the graph (computed stages [+ optimizer]), a recorder in this process and the player; wait until
+    ``done_when(recorder, run)`` is true; write ``out_bag``."""
+    domain = options.domain_id if options.domain_id is not None else private_domain_id()
+    offline = {"offline": True}
+    specs = [NodeSpec(kind, parameters={**offline, **options.stage_parameters.get(kind, {})}) for kind in plan.run]
+    if with_optimizer:
+        specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
+                                                      **options.optimizer_parameters}))
+    record = [t.name for t in RECORD_TOPICS]
+    waits = _subscriber_counts(specs, record, plan.player_topics)
+    # computed per-frame outputs pace the player (bounded queues in the stage nodes)
+    pace = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+    played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
+    recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
+                                                     "stamp_source": "header"})
+    player_spec = NodeSpec("player", parameters={
+        **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
+        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace})
+    run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
+    t0 = time.monotonic()
+    local = Graph([recorder_spec], "in_process", domain)
+    graph = Graph(specs, options.mode, domain, log_dir=options.log_dir) if options.mode == "processes" else local
+    bar = None
+    try:
+        local.start()
+        recorder = local.nodes[recorder_spec.name]
+        if options.mode == "processes":
+            graph.start()
+        else:
+            local.start(specs)
+        graph.start([player_spec])
+        run.seconds["startup"] = time.monotonic() - t0
+        if options.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=frames, desc="perception", unit="frame", leave=False, mininterval=1.0)
+        deadline = t0 + options.timeout_s
+        while True:
+            graph.check()
+            if graph is not local:
+                local.check()
+            counts = recorder.counts()
+            if bar is not None:
+                n = min(frames, counts.get(T.HAND_ESTIMATES.name, 0))
+                if n > bar.n:
+                    bar.update(n - bar.n)
+                    if with_optimizer and n >= frames:
+                        bar.set_description("optimizing")
+            if done_when(recorder, run):
+                break
+            if time.monotonic() > deadline:
+                raise GraphError(f"the graph did not finish within {options.timeout_s:.0f} s; recorded so far: "
+                                 f"{json.dumps(counts)}")
+            time.sleep(0.05)
+        run.seconds["graph"] = time.monotonic() - t0
+        run.counts = recorder.counts()
+        recorder.finish()
+    finally:
+        if bar is not None:
+            bar.close()
+        if graph is not local:
+            graph.stop()
+        local.stop()
+    return run
+
+
+def _report_of(recorder: Any) -> dict[str, Any] | None:
+    """The last RunReport the recorder received, decoded."""
+    from reisom_core.io.cdr import deserialize
+
+    with recorder.recording.lock:
+        raws = [m[4] for m in recorder.recording.messages if m[0] == T.RUN_REPORT.name]
+    if not raws:
+        return None
+    msg = deserialize(raws[-1], T.RUN_REPORT.msgtype, where=f"topic {T.RUN_REPORT.name}")
+    details = json.loads(msg.details_json) if msg.details_json else {}
+    return {"node": msg.node, "status": msg.status, "message": msg.message, "num_frames": int(msg.num_frames),
+            "details": details}
+
+
+def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: OfflineOptions | None = None,
+                        config_dict: dict | None = None) -> OfflineRun:
+    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/."""
+    options = options or OfflineOptions()
+    input_bag, out_dir = Path(input_bag), Path(out_dir)
+    counts, frames = _bag_summary(input_bag)
+    plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+    log.info("%s", plan.describe())
+    staging = _Staging(out_dir, options.overwrite)
+    try:
+        result_bag = staging.path / RESULT_BAG
+
+        def finished(recorder: Any, run: OfflineRun) -> bool:
+            report = _report_of(recorder)
+            if report is None:
+                return False
+            if report["status"] != "ok":
+                raise GraphError(f"node {report['node']}: {report['message']}")
+            run.report = report
+            c = recorder.counts()
+            n = report["num_frames"]
+            return c.get(T.HAND_STATE.name, 0) >= n and c.get(T.HAND_TRAJECTORY.name, 0) >= 1 and \
+                c.get(T.GRASP_EVENT.name, 0) >= 1
+
+        run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
+        _write_result_files(staging.path, input_bag, run, config_dict)
+        staging.commit()
+        return run
+    except BaseException:
+        staging.discard()
+        raise
+
+
+def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None) -> None:
+    from reisom_core.io.result_bag import read_result_bag
+    from reisom_core.io.results import write_result_dir
+    from reisom_core.io.sequence_bag import read_perception_sequence
+
+    t0 = time.monotonic()
+    result_bag = out / RESULT_BAG
+    result = read_result_bag(result_bag)
+    details = (run.report or {}).get("details", {})
+    result.losses = dict(details.get("losses", {}))
+    result.timings_s = dict(details.get("timings_s", {}))
+    result.warnings = list(details.get("warnings", [])) + list(result.warnings)
+    if details.get("hand_model"):
+        result.hand_model = details["hand_model"]
+    sequence = read_perception_sequence(result_bag, side=result.hand.side, name=input_bag.stem)
+    extra = {"input_bag": str(input_bag), "graph": {"mode": run.mode, "domain_id": run.domain_id,
+                                                   "computed_stages": run.plan.run,
+                                                   "replayed_stages": run.plan.replayed,
+                                                   "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
+             "recorded_messages": run.counts}
+    write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
+    try:
+        from reisom_core.viz.previews import write_previews
+    except ImportError as exc:
+        log.warning("previews skipped: reisom_core.viz is not available (%s)", exc)
+        return
+    write_previews(out, input_bag, out / "preview")
+    run.seconds["files"] = time.monotonic() - t0
+
+
+def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
+                     stages: tuple[str, ...] | None = None) -> OfflineRun:
+    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``."""
+    options = options or OfflineOptions()
+    input_bag, out_bag = Path(input_bag), Path(out_bag)
+    if out_bag.exists() and not options.overwrite:
+        raise InputError(f"{out_bag} exists (use --overwrite to replace it)")
+    counts, frames = _bag_summary(input_bag)
+    stages = tuple(stages or STAGES)
+    required = tuple(o for k in stages for o in STAGES[k].outputs)
+    plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+    per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+    once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
+    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
+    try:
+        tmp_bag = tmp_dir / out_bag.name
+
+        def finished(recorder: Any, run: OfflineRun) -> bool:
+            c = recorder.counts()
+            return all(c.get(t, 0) >= frames for t in per_frame) and all(c.get(t, 0) >= 1 for t in once)
+
+        run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished)
+        os.replace(tmp_bag, out_bag)
+        return run
+    finally:
+        shutil.rmtree(tmp_dir, ignore_errors=True)
+
+
+__all__ = ["OfflineOptions", "OfflineRun", "RECORD_TOPICS", "RESULT_BAG", "ReisomError", "perceive_offline",
+           "reconstruct_offline"]

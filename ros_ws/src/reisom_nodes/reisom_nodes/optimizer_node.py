@@ -1,0 +1,294 @@
+"""The optimizer node: buffers per-frame perception by stamp and, when the sequence ends (the end-of-sequence
+marker, a std_srvs/Trigger call on ``~/reconstruct``, or a full window of ``window_frames``), runs
+``reisom_core.optim.reconstruct`` and publishes the trajectory (latched), per-frame hand states, the grasp event,
+/tf, mesh markers and a RunReport.
+
+The buffered messages are assembled into a PerceptionSequence by reisom_core.io's bag reader (the same code the
+offline path uses), so live topics and bags are validated identically.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from reisom_core import topics as T
+from reisom_core.errors import InputError, ReisomError
+from reisom_core.io import BagWriter, convert, new_msg
+from reisom_core.io.cdr import deserialize
+
+from reisom_nodes.node_base import ReisomNode, main_for
+from reisom_nodes.recorder import header_stamp_ns
+
+# Per-frame inputs (header stamp = image stamp) and once-per-sequence inputs of the optimizer.
+PER_FRAME = (T.CAMERA_INFO, T.TF, T.OBJECT_POSE, T.HAND_ESTIMATES)
+ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
+INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
+OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
+
+
+class OptimizerNode(ReisomNode):
+    """Buffers perception, reconstructs at the end of a sequence, publishes the result."""
+
+    INPUTS = INPUTS
+    OUTPUTS = OUTPUTS
+
+    def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_optimizer") -> None:
+        super().__init__(node_name, context=context, parameters=parameters)
+        self.config_file = self.declare("config_file", "", "ReconstructConfig YAML (empty: the paper's defaults)")
+        self.overrides = self.declare("overrides", [], "ReconstructConfig overrides, key.sub=value")
+        self.hand_model_kind = self.declare("hand_model", "auto", "hand model: auto, mano or open")
+        self.mano_dir = self.declare("mano_dir", "", "folder with MANO_RIGHT.pkl / MANO_LEFT.pkl (or $REISOM_MANO_DIR)")
+        self.side = self.declare("side", "", "hand side to reconstruct: right, left, or empty = most often seen")
+        self.window_frames = int(self.declare("window_frames", 0,
+                                              "reconstruct every N buffered frames (0: only at the end of a "
+                                              "sequence or on ~/reconstruct)"))
+        self.idle_timeout_s = float(self.declare("eos_idle_timeout_s", 30.0,
+                                                 "after the end-of-sequence marker, run with what arrived once no "
+                                                 "input came for this long (missing frames are then reported)"))
+        self.publish_markers = bool(self.declare("publish_markers", True, "publish hand/object mesh markers"))
+        self.exit_after_run = bool(self.declare("exit_after_run", False,
+                                                "end the node after one run (set by reisom reconstruct); its "
+                                                "exit code then says whether the run failed"))
+        from reisom_core.configio import load_yaml
+        from reisom_core.optim import ReconstructConfig
+
+        self.config = load_yaml(ReconstructConfig, self.config_file or None, list(self.overrides))
+        self._lock = threading.Lock()
+        self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
+        self._once: dict[str, tuple[int, bytes]] = {}
+        self._eos_stamp: int | None = None
+        self._last_input = time.monotonic()
+        self._running = False
+        self._worker: threading.Thread | None = None
+        self._hand_models: dict[str, Any] = {}
+        self.runs = 0
+        self.last_result = None
+
+        self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
+        for topic in PER_FRAME + ONCE:
+            self.raw_subscription(topic, lambda raw, name=topic.name: self._on_input(name, raw))
+        self.msg_subscription(T.END_OF_SEQUENCE, self._on_end_of_sequence)
+        from std_srvs.srv import Trigger
+
+        self.create_service(Trigger, "~/reconstruct", self._on_trigger)
+        self.create_timer(0.1, self.guarded(self._check_ready, "end-of-sequence check"))
+
+    # --- buffering --------------------------------------------------------------------------------------------
+    def _on_input(self, topic: str, raw: bytes) -> None:
+        raw = bytes(raw)
+        typename = T.by_name(topic).msgtype
+        if topic == T.TF.name and not self._is_scene_camera_tf(raw):
+            return  # our own world -> object transforms, or other trees
+        stamp = header_stamp_ns(raw, typename)
+        if stamp is None:
+            raise InputError(f"{topic}: message without a header stamp")
+        with self._lock:
+            self._last_input = time.monotonic()
+            if topic in self._per_frame:
+                self._per_frame[topic][stamp] = raw
+                n = len(self._per_frame[T.HAND_ESTIMATES.name])
+            else:
+                self._once[topic] = (stamp, raw)
+                n = 0
+        if self.window_frames and n >= self.window_frames and not self._running:
+            self._start_run("window")
+
+    def _is_scene_camera_tf(self, raw: bytes) -> bool:
+        msg = deserialize(raw, T.TF.msgtype, where=f"topic {T.TF.name}")
+        return any(tf.parent == T.FRAME_SCENE and tf.child == T.FRAME_CAMERA
+                   for tf in convert.tf_message_to_transforms(msg, T.TF.name))
+
+    def _on_end_of_sequence(self, msg: Any) -> None:
+        with self._lock:
+            self._eos_stamp = convert.stamp_to_ns(msg.stamp)
+            self._last_input = time.monotonic()
+        self.get_logger().info(f"end of sequence at {self._eos_stamp} ns; waiting for every stage to catch up")
+
+    def _missing_for_eos(self) -> list[str]:
+        assert self._eos_stamp is not None
+        missing = [name for name, by_stamp in self._per_frame.items()
+                   if not by_stamp or max(by_stamp) < self._eos_stamp]
+        if T.OBJECT_MODEL.name not in self._once:
+            missing.append(T.OBJECT_MODEL.name)
+        return missing
+
+    def _check_ready(self) -> None:
+        if self._running:
+            return
+        with self._lock:
+            if self._eos_stamp is None:
+                return
+            missing = self._missing_for_eos()
+            idle = time.monotonic() - self._last_input
+        if not missing:
+            self._start_run("end of sequence")
+        elif idle > self.idle_timeout_s:
+            self.get_logger().warning(f"no input for {idle:.0f} s after the end of the sequence; still missing "
+                                      f"the last frames of {', '.join(missing)}: running with what arrived")
+            self._start_run("end of sequence (incomplete)")
+
+    def _on_trigger(self, request: Any, response: Any) -> Any:
+        if self._running:
+            response.success, response.message = False, "a reconstruction is already running"
+            return response
+        with self._lock:
+            frames = len(self._per_frame[T.HAND_ESTIMATES.name])
+        if frames == 0:
+            response.success, response.message = False, f"no frames buffered (nothing on {T.HAND_ESTIMATES.name})"
+            return response
+        self._start_run("service call")
+        response.success, response.message = True, f"reconstructing {frames} buffered frames"
+        return response
+
+    # --- a run ------------------------------------------------------------------------------------------------
+    def _start_run(self, why: str) -> None:
+        with self._lock:
+            if self._running:
+                return
+            self._running = True
+            per_frame = {k: dict(v) for k, v in self._per_frame.items()}
+            once = dict(self._once)
+            eos = self._eos_stamp
+            self._eos_stamp = None
+            if self.window_frames and why == "window":
+                for by_stamp in self._per_frame.values():
+                    by_stamp.clear()
+        if eos is not None:  # frames after the marker belong to the next sequence
+            per_frame = {k: {s: r for s, r in v.items() if s <= eos} for k, v in per_frame.items()}
+            with self._lock:
+                for k, by_stamp in self._per_frame.items():
+                    for s in [s for s in by_stamp if s <= eos]:
+                        del by_stamp[s]
+        self.get_logger().info(f"reconstructing ({why}): {len(per_frame[T.HAND_ESTIMATES.name])} frames")
+        self._worker = threading.Thread(target=self._run, args=(per_frame, once, eos), name="reisom_optimizer_run",
+                                        daemon=True)
+        self._worker.start()
+
+    def _run(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
+             eos: int | None) -> None:
+        last_stamp = eos or max(per_frame[T.HAND_ESTIMATES.name], default=0)
+        n = len(per_frame[T.HAND_ESTIMATES.name])
+        try:
+            result, details = self._reconstruct(per_frame, once)
+            self._publish_result(result)
+            self.last_result = result
+            self._report("ok", "", result.num_frames, last_stamp, details)
+            self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
+                                   f"(grasp frame {result.grasp_frame})")
+            if self.exit_after_run:
+                self.done.set()
+        except ReisomError as exc:
+            self._report("error", str(exc), n, last_stamp, {})
+            if self.exit_after_run:
+                self.fail(f"reconstruction failed: {exc}")
+            else:
+                self.get_logger().error(f"reconstruction failed: {exc}")
+        except Exception as exc:  # a bug: report it, keep the traceback in the log
+            import traceback
+
+            self._report("error", f"unexpected {type(exc).__name__}: {exc}", n, last_stamp, {})
+            self.fail(f"reconstruction failed unexpectedly:\n{traceback.format_exc()}")
+        finally:
+            self.runs += 1
+            self._running = False
+
+    def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]]):
+        from reisom_core.configio import to_dict
+        from reisom_core.io.sequence_bag import read_perception_sequence
+        from reisom_core.optim.reconstruct import reconstruct
+
+        with tempfile.TemporaryDirectory(prefix="reisom_optimizer_") as tmp:
+            path = Path(tmp) / "perception.mcap"
+            with BagWriter(path, compression="none") as bag:
+                for topic, (stamp, raw) in sorted(once.items()):
+                    bag.add(topic, T.by_name(topic).msgtype, raw, stamp)
+                for topic, by_stamp in per_frame.items():
+                    for stamp in sorted(by_stamp):
+                        bag.add(topic, T.by_name(topic).msgtype, by_stamp[stamp], stamp)
+            try:
+                sequence = read_perception_sequence(path, side=self.side or None, name="live")
+            except InputError as exc:
+                raise InputError(str(exc).replace(str(path), "the optimizer's input topics")) from None
+        self.sequence = sequence
+        model = self._hand_model(sequence.hand.side)
+        last_log = [0.0]
+
+        def progress(stage: str, i: int, total: int) -> None:
+            now = time.monotonic()
+            if now - last_log[0] > 2.0 or i == total:
+                last_log[0] = now
+                self.get_logger().info(f"{stage}: {i}/{total}")
+
+        result = reconstruct(sequence, self.config, hand_model=model, progress=progress)
+        details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": result.warnings,
+                   "hand_model": result.hand_model, "config": to_dict(self.config)}
+        return result, details
+
+    def _hand_model(self, side: str):
+        if side not in self._hand_models:
+            import torch
+
+            from reisom_core.hand import load_hand_model
+
+            self._hand_models[side] = load_hand_model(side, kind=self.hand_model_kind, mano_dir=self.mano_dir or None,
+                                                      dtype=getattr(torch, self.config.dtype))
+        return self._hand_models[side]
+
+    def _publish_result(self, result) -> None:
+        from reisom_core.io.result_bag import result_messages
+
+        seq = self.sequence
+        kwargs: dict[str, Any] = {"object_id": seq.obj.object_id,
+                                  "translation_threshold_m": self.config.stage_split.eps_o_m,
+                                  "rotation_threshold_rad": self.config.stage_split.eps_r_rad}
+        if self.publish_markers:
+            import numpy as np
+            import torch
+
+            model = self._hand_model(result.hand.side)
+            dtype = model.v_template.dtype
+            with torch.no_grad():
+                out = model(torch.as_tensor(np.asarray(result.hand.hand_pose), dtype=dtype),
+                            torch.as_tensor(np.asarray(result.hand.betas), dtype=dtype),
+                            torch.as_tensor(np.asarray(result.hand.transl), dtype=dtype))
+            kwargs.update(hand_vertices_world=out.vertices.double().numpy(),
+                          hand_faces=model.faces.cpu().numpy(), object_vertices_obj=seq.obj.vertices_obj,
+                          object_faces=seq.obj.faces, object_colors=seq.obj.vertex_colors)
+        for topic, msg, _ in result_messages(result, **kwargs):
+            self.pubs[topic.name].publish_msg(msg)
+        for pub in self.pubs.values():
+            if pub.subscription_count() > 0:
+                pub.wait_for_all_acked(30.0)
+
+    def _report(self, status: str, message: str, num_frames: int, stamp_ns: int, details: dict) -> None:
+        msg = new_msg("reisom_msgs/msg/RunReport", header=convert.header(stamp_ns, ""),
+                                     node=self.get_name(), status=status, message=message,
+                                     num_frames=int(num_frames), details_json=json.dumps(details, default=_jsonable))
+        pub = self.pubs[T.RUN_REPORT.name]
+        pub.publish_msg(msg)
+        if pub.subscription_count() > 0:
+            pub.wait_for_all_acked(10.0)
+
+
+def _jsonable(value: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+        if isinstance(value, np.generic):
+            return value.item()
+    except ImportError:
+        pass
+    return str(value)
+
+
+main = main_for(OptimizerNode)
+
+if __name__ == "__main__":
+    main()
