@@ -122,7 +122,8 @@ def _cross(a: Tensor, b: Tensor) -> Tensor:
 def vertex_normals(vertices: Float[Tensor, "B V 3"], faces: Int[Tensor, "F 3"]) -> Float[Tensor, "B V 3"]:
     """Unit per-vertex normals: the area-weighted sum of adjacent face normals (differentiable).
 
-    Computed vertex-major ((V, B*3) rows), so gathers and scatters move whole rows.
+    Computed vertex-major ((V, B*3) rows, so gathers and scatters move whole rows); this layout measured fastest
+    on CPU among (B,V,3), (V,B*3) and (3,V,B).
     """
     B, V, _ = vertices.shape
     X = vertices.transpose(0, 1).reshape(V, B * 3)
