@@ -38,24 +38,26 @@ class PerceptionRun:
     warnings: list[str] = field(default_factory=list)
 
 
-def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], pad_frac: float = 0.12) -> np.ndarray:
-    """Pixels covered by the detected hands: the convex hull of each hand's 2D keypoints, dilated by a finger's
-    width (``pad_frac`` of the hand's pixel size). Moving pixels for the odometry, not-object pixels for masks."""
+def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width_frac: float = 0.1) -> np.ndarray:
+    """Pixels covered by the detected hands' skeletons: every bone of the 21 2D keypoints drawn as a line a
+    finger wide (``width_frac`` of the hand's pixel size). Not the keypoints' hull: a grasping hand's hull covers
+    the object it holds. Moving pixels for the odometry, not-object pixels for the mask tracker."""
     import cv2
+
+    from ..hand.joints import MANO21_PARENTS
 
     out = np.zeros(shape, dtype=np.uint8)
     for h in hands:
         if not h.valid:
             continue
-        kp = h.keypoints_2d[np.isfinite(h.keypoints_2d).all(-1)]
-        if len(kp) < 3:
+        kp = h.keypoints_2d
+        ok = np.isfinite(kp).all(-1)
+        if ok.sum() < 3:
             continue
-        hull = cv2.convexHull(np.round(kp).astype(np.int32))
-        tmp = np.zeros(shape, np.uint8)
-        cv2.fillConvexPoly(tmp, hull, 1)
-        r = int(max(2, pad_frac * np.ptp(kp, axis=0).max()))
-        tmp = cv2.dilate(tmp, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
-        out |= tmp
+        w = int(max(2, width_frac * np.ptp(kp[ok], axis=0).max()))
+        for j, p in enumerate(MANO21_PARENTS):
+            if p >= 0 and ok[j] and ok[p]:
+                cv2.line(out, tuple(int(x) for x in np.round(kp[j])), tuple(int(x) for x in np.round(kp[p])), 1, w)
     return out.astype(bool)
 
 
