@@ -136,13 +136,13 @@ class HandModel(torch.nn.Module):
         return torch.cat([vertices, *centroids], dim=1), self.faces_closed
 
     # ------------------------------------------------------------------ pose conversions
-    def full_hand_pose(self, global_orient: Float[Tensor, "B 3"], finger_params: Tensor,
+    def full_hand_pose(self, global_orient: Float[Tensor, "B 3"], finger_params: Float[Tensor, "B n"],
                        add_mean: bool = True) -> Float[Tensor, "B 48"]:
-        """Full axis-angle hand_pose from MANO PCA coefficients (B,n<=45) or a mean-relative 45-d pose.
+        """Full axis-angle hand_pose (this module's convention) from MANO PCA coefficients (MANO only).
 
-        ``finger_params`` with n < 45 columns, or ``pca=True`` semantics: coefficients over the first n rows of
-        ``hands_components``; with 45 columns it is taken as PCA coefficients too (MANO's full basis). With
-        ``add_mean`` (smplx ``flat_hand_mean=False``) MANO's ``hands_mean`` is added. MANO only.
+        ``finger_params`` (B, n <= 45) are coefficients over the first n rows of ``hands_components``; with
+        ``add_mean`` (smplx ``flat_hand_mean=False``, MANO's own default) MANO's ``hands_mean`` is added, giving
+        the pose that ``forward`` takes.
         """
         if not self.has_pca:
             raise InputError(f"the {self.name} hand has no PCA pose basis / mean pose (only MANO has)")

@@ -29,6 +29,21 @@ def test_round_trip_exact(tmp_path, protocol):
     assert "chumpy" not in sys.modules  # nothing imported chumpy-named modules
 
 
+def test_python2_module_names(tmp_path):
+    """The official files are Python 2 pickles: numpy.core.multiarray, copy_reg, scipy.sparse.csc, __builtin__."""
+    arrays = make_fake_mano(2)
+    path = write_fake_mano_pkl(tmp_path / "MANO_RIGHT.pkl", arrays, protocol=0)
+    raw = path.read_bytes()
+    for new, old in [(b"cnumpy.core.multiarray\n", b"cnumpy._core.multiarray\n"), (b"ccopy_reg\n", b"ccopyreg\n"),
+                     (b"cscipy.sparse.csc\n", b"cscipy.sparse._csc\n"), (b"c__builtin__\n", b"cbuiltins\n")]:
+        raw = raw.replace(old, new)  # (pickle's fix_imports already writes some of the Python 2 names)
+        assert new in raw and old not in raw
+    path.write_bytes(raw)
+    got = read_mano_pkl(path)
+    for key in MANO_SHAPES:
+        np.testing.assert_array_equal(got[key], np.asarray(arrays[key]), err_msg=key)
+
+
 def test_cache_written_and_used(tmp_path):
     arrays = make_fake_mano(4)
     path = write_fake_mano_pkl(tmp_path / "MANO_RIGHT.pkl", arrays)
