@@ -110,6 +110,17 @@ def evaluate_result_dir(result_dir: str | Path, gt_path: str | Path, align: str 
     return evaluate_against_gt(gt, files.input_hand, files.result, align=align)
 
 
+def json_safe(rows: dict) -> dict:
+    """The rows with NaN replaced by None (JSON null), for strict JSON output."""
+    if isinstance(rows, dict):
+        return {k: json_safe(v) for k, v in rows.items()}
+    if isinstance(rows, (list, tuple)):
+        return [json_safe(v) for v in rows]
+    if isinstance(rows, float) and math.isnan(rows):
+        return None
+    return rows
+
+
 def format_table(rows: dict[str, dict[str, float]], title: str | None = None) -> str:
     """A markdown table of the rows (NaN printed as '-')."""
     head = "| method | MPJPE mm | MRPE mm | IV-mean cm3 | IV-max cm3 | ID-mean mm | ID-max mm | JM |"

@@ -103,13 +103,13 @@ def object_task_trajectory(rng: np.random.Generator, timeline: Timeline, task: s
     # at once (e.g. lift while rotating) instead of one after the other.
     duration = span / timeline.fps
     multi = duration >= 3 * MIN_SEGMENT_S
-    pace = float(np.clip(duration / 2.0, 0.5, 1.0))  # shorter manipulations move less
-    lift = np.array([0.0, 0.0, rng.uniform(0.06, 0.14) * pace])
+    pace = float(np.clip(duration / 2.0, 0.7, 1.0))  # shorter manipulations move a little less
+    lift = np.array([0.0, 0.0, rng.uniform(0.10, 0.20) * pace])  # DexYCB-like lifts: 0.15-0.3 m/s
     if task == "lift":
         keys += [Keyframe(at(0.8), R0, t0 + lift)]
     elif task in ("move", "place"):
         target = _table_target(rng, t0, keep_clear_xy, approach_xy, pace)
-        hop = np.array([0.0, 0.0, rng.uniform(0.04, 0.08)])
+        hop = np.array([0.0, 0.0, rng.uniform(0.05, 0.1)])
         yaw = Rotation.from_rotvec([0.0, 0.0, rng.uniform(-0.4, 0.4) * pace]).as_matrix()
         if multi:
             keys += [Keyframe(at(0.3), R0, t0 + hop), Keyframe(at(0.7), yaw @ R0, target + hop)]
@@ -119,7 +119,7 @@ def object_task_trajectory(rng: np.random.Generator, timeline: Timeline, task: s
         else:
             keys += [Keyframe(at(0.9), yaw @ R0, target + hop)]
     elif task == "rotate":
-        angle = rng.uniform(math.radians(40), math.radians(100)) * pace * rng.choice([-1.0, 1.0])
+        angle = rng.uniform(math.radians(50), math.radians(110)) * pace * rng.choice([-1.0, 1.0])
         Rz = Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
         if multi:
             keys += [Keyframe(at(0.35), R0, t0 + lift), Keyframe(at(0.9), Rz @ R0, t0 + lift)]
@@ -127,7 +127,7 @@ def object_task_trajectory(rng: np.random.Generator, timeline: Timeline, task: s
             keys += [Keyframe(at(0.9), Rz @ R0, t0 + lift)]
     elif task == "pour":
         axis_xy = np.array([-approach_xy[1], approach_xy[0]])  # tilt about a horizontal axis across the approach
-        angle = rng.uniform(math.radians(50), math.radians(95)) * pace * rng.choice([-1.0, 1.0])
+        angle = rng.uniform(math.radians(60), math.radians(100)) * pace * rng.choice([-1.0, 1.0])
         Rt = Rotation.from_rotvec(np.array([axis_xy[0], axis_xy[1], 0.0]) * angle).as_matrix()
         up = t0 + lift + np.array([0.0, 0.0, 0.02])
         if multi:
@@ -154,7 +154,7 @@ def _table_target(rng: np.random.Generator, t0: np.ndarray, keep_clear_xy: np.nd
         d = np.array([math.cos(a), math.sin(a)])
         if float(d @ approach_xy) < -0.3:  # not straight away from the hand
             continue
-        c = t0[:2] + rng.uniform(0.08, 0.2) * pace * d
+        c = t0[:2] + rng.uniform(0.12, 0.25) * pace * d
         clear = np.linalg.norm(keep_clear_xy - c[None], axis=1).min() if len(keep_clear_xy) else 1.0
         if clear > best_clear:
             best, best_clear = c, clear

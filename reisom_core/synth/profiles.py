@@ -31,8 +31,8 @@ class HandEstimateProfile:
     hand is out of view, mostly occluded, or randomly dropped are missed (valid = False).
     """
 
-    depth_scale_sigma: float = 0.15
-    depth_drift_sigma_per_sqrt_s: float = 0.2
+    depth_scale_sigma: float = 0.10
+    depth_drift_sigma_per_sqrt_s: float = 0.15
     drift_smoothing_frames: float = 8.0  # the drift is a smoothed random walk (no frame-to-frame jumps)
     depth_jitter_sigma: float = 0.01
     root_aligned_mpjpe_mm: float = 8.0
@@ -123,7 +123,7 @@ def preset(name: str) -> Preset:
         return Preset("dexycb", 52, "static", 55.0, PerceptionProfile())
     if name == "hoi4d":
         prof = PerceptionProfile(
-            hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.12, depth_drift_sigma_per_sqrt_s=0.18,
+            hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.12,
                                      miss_probability=0.03),
             object_pose=ObjectPoseProfile(trans_sigma_m=0.003, depth_sigma_m=0.006, rot_sigma_rad=math.radians(1.5)),
             depth=DepthProfile(scale_sigma=0.04, noise_sigma_frac=0.008))

@@ -31,3 +31,9 @@ def small_seq(hand_model, small_config):
 def moving_seq(hand_model):
     cfg = SynthConfig(width=96, height=72, frames=24, seed=11, object="box", profile="hoi4d", task="pour")
     return generate_sequence(cfg, hand_model=hand_model)
+
+
+@pytest.fixture(scope="session")
+def small_seq_again(hand_model, small_config):
+    """The same config generated a second time (determinism checks)."""
+    return generate_sequence(small_config, hand_model=hand_model)

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from reisom_core import topics as T
-from reisom_core.synth import generate_sequence, load_gt, write_synth_dir
+from reisom_core.synth import load_gt, write_synth_dir
 
 
 @pytest.fixture(scope="module")
-def bag_dirs(tmp_path_factory, hand_model, small_config, small_seq):
+def bag_dirs(tmp_path_factory, small_seq, small_seq_again):
     a = tmp_path_factory.mktemp("bag_a")
     b = tmp_path_factory.mktemp("bag_b")
     write_synth_dir(a, small_seq)
-    write_synth_dir(b, generate_sequence(small_config, hand_model=hand_model))
+    write_synth_dir(b, small_seq_again)
     return a, b
 
 

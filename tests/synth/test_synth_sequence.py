@@ -19,8 +19,8 @@ def _gt_hand(hand_model, gt):
     return v
 
 
-def test_same_seed_same_arrays(hand_model, small_config, small_seq):
-    again = generate_sequence(small_config, hand_model=hand_model)
+def test_same_seed_same_arrays(small_seq, small_seq_again):
+    again = small_seq_again
     np.testing.assert_array_equal(again.rgb, small_seq.rgb)
     np.testing.assert_array_equal(again.depth_m, small_seq.depth_m)
     np.testing.assert_array_equal(again.gt.hand_pose, small_seq.gt.hand_pose)

@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="manipulation task (default: chosen by the seed)")
     parser.add_argument("--raw-only", action="store_true", help="write only the raw camera topics and the prompt")
     parser.add_argument("--size", default="640x480", help="image size WxH")
+    parser.add_argument("--rgb-noise", type=float, default=2.0, help="RGB sensor noise std (0..255 levels)")
     parser.add_argument("--hand-model", choices=["auto", "mano", "open"], default="auto", help="hand model")
 
 
@@ -34,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--size {args.size!r}: expected WxH, e.g. 640x480") from exc
     config = SynthConfig(object=args.object, frames=args.frames, seed=args.seed, camera=args.camera,
                          profile=args.profile, width=width, height=height, raw_only=args.raw_only, task=args.task,
-                         hand_model=args.hand_model)
+                         hand_model=args.hand_model, rgb_noise_sigma=args.rgb_noise)
     seq = generate_sequence(config)
     bag, gt = write_synth_dir(args.out, seq, raw_only=args.raw_only)
     g = seq.gt

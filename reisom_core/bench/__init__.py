@@ -1,0 +1,1 @@
+"""Benchmarks of reisom_core, run by ``reisom bench NAME`` (never part of the test suite)."""
