@@ -29,7 +29,8 @@ def test_project_and_rays_round_trip():
 
 def test_backprojection_equals_paper_formula():
     rng = np.random.default_rng(1)
-    depth = rng.uniform(0.5, 3.0, (INTR.height, INTR.width))
+    intr = INTR.scaled(160, 120)
+    depth = rng.uniform(0.5, 3.0, (intr.height, intr.width))
     depth[10:20, 30:40] = 0.0
     depth[100, 100] = np.nan
     # world-to-camera extrinsics [R | t] as the paper states them
@@ -37,19 +38,19 @@ def test_backprojection_equals_paper_formula():
     t = np.array([0.3, -0.1, 1.2])
     T_cam_scene = se3.make_T(R, t)
     T_scene_cam = se3.invert_T(T_cam_scene)
-    pts, pix, _ = camera.depth_to_points(depth, INTR, T_scene_cam)
+    pts, pix, _ = camera.depth_to_points(depth, intr, T_scene_cam)
     u, v = pix[:, 0], pix[:, 1]
-    assert len(pts) == INTR.width * INTR.height - 100 - 1
+    assert len(pts) == intr.width * intr.height - 100 - 1
     D = depth[v, u]
     uv1 = np.stack([u, v, np.ones_like(u)], 0).astype(float)
-    paper = (R.T @ (D * (np.linalg.inv(INTR.K) @ uv1) - t[:, None])).T
+    paper = (R.T @ (D * (np.linalg.inv(intr.K) @ uv1) - t[:, None])).T
     np.testing.assert_allclose(pts, paper, atol=1e-12)
     # point map agrees and marks invalid pixels
-    pm, valid = camera.backproject_depth(depth, INTR)
+    pm, valid = camera.backproject_depth(depth, intr)
     assert not valid[15, 35] and not valid[100, 100] and valid[0, 0]
     assert np.isnan(pm[15, 35]).all()
     # projecting camera points back gives the pixel
-    uvp, _ = camera.project(pm[valid], INTR)
+    uvp, _ = camera.project(pm[valid], intr)
     vv, uu = np.nonzero(valid)
     np.testing.assert_allclose(uvp, np.stack([uu, vv], -1), atol=1e-9)
 

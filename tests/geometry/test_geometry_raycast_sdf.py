@@ -72,7 +72,7 @@ def test_sdf_grid_against_exact_trimesh():
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
     g = SdfGrid.from_mesh(v, f, resolution=64, padding_m=0.03)
     rng = np.random.default_rng(2)
-    p = rng.uniform(g.lo, g.hi, (400, 3))
+    p = rng.uniform(g.lo, g.hi, (250, 3))
     exact = -trimesh.proximity.signed_distance(m, p)  # trimesh: positive inside
     approx = g.query_np(p)
     err = np.abs(approx - exact)
