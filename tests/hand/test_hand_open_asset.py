@@ -15,8 +15,11 @@ def test_regenerating_gives_the_shipped_arrays():
     shipped = _load_asset_arrays()
     fresh = generate_open_hand()
     assert set(shipped) == set(fresh)
-    for key in fresh:
-        np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
+    for key in fresh:  # integers exactly; floats to 1e-6 (m), so another BLAS cannot break it
+        if np.issubdtype(fresh[key].dtype, np.floating):
+            np.testing.assert_allclose(fresh[key], shipped[key], rtol=0, atol=1e-6, err_msg=key)
+        else:
+            np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
 
 
 def test_template_is_a_closed_adult_hand():
