@@ -34,7 +34,7 @@ class Backends:
 
 def build_mask_tracker(config: PerceptionConfig) -> MaskTracker:
     kind = canonical_backend("mask", config.mask.backend)
-    if kind in ("csrt", "kcf"):
+    if kind in ("csrt", "kcf"):  # "cpu" = the box tracker configured in mask.box (kcf by default)
         from .masks_box import BoxDepthMaskTracker
         box = config.mask.box
         if config.mask.backend in ("csrt", "kcf"):

@@ -18,7 +18,7 @@ from ..errors import ConfigError
 class BoxMaskConfig:
     """CPU mask tracker: an OpenCV box tracker refined by a depth band around the object's median depth."""
 
-    tracker: str = "csrt"  # "csrt" (cv2.TrackerCSRT, contrib) or "kcf" (cv2.TrackerKCF)
+    tracker: str = "kcf"  # "kcf" (cv2.TrackerKCF) or "csrt" (cv2.TrackerCSRT, contrib: 4x slower here, same IoU)
     depth_band_m: float = 0.06  # keep pixels within +- this of the object's median depth inside the box
     box_margin: float = 0.05  # grow the tracked box by this fraction per side before the depth test
     morph_kernel_px: int = 5  # opening/closing kernel of the refined mask
@@ -244,7 +244,7 @@ STAGES = ("mask", "scene", "object_model", "pose", "hand", "motion_prior")
 
 # Per stage: accepted names -> canonical backend.
 BACKEND_NAMES: dict[str, dict[str, str]] = {
-    "mask": {"cpu": "csrt", "csrt": "csrt", "kcf": "kcf", "foundation": "sam2", "sam2": "sam2"},
+    "mask": {"cpu": "kcf", "csrt": "csrt", "kcf": "kcf", "foundation": "sam2", "sam2": "sam2"},
     "scene": {"cpu": "rgbd_odometry", "rgbd_odometry": "rgbd_odometry", "foundation": "spatracker_v2",
               "spatracker_v2": "spatracker_v2"},
     "object_model": {"cpu": "cpu", "mesh_file": "mesh_file", "tsdf_fusion": "tsdf_fusion",

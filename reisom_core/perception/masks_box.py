@@ -4,8 +4,8 @@ Per frame the tracked box is grown a little, pixels within ``depth_band_m`` of t
 are kept, pixels on the support plane around the box are dropped, morphology cleans the mask and the connected
 large connected components are kept. Pixels whose hue-saturation is rare in the object's first-frame colours
 (a hand touching the object at the same depth) are dropped, as are pixels in an optional exclusion mask (the
-hand's region from the hand stage). The box tracker runs on a downscaled image (``track_width``). Loss of track (tracker failure, empty mask, a depth jump) is reported
-in ``MaskEstimate.lost``; the tracker then keeps the last box and tries again on the next frame.
+hand's region from the hand stage). The box tracker runs on a downscaled image (``track_width``). Loss of track (an empty mask or a depth jump) is reported in ``MaskEstimate.lost``; when the box tracker fails
+or drifts off the refined mask, the mask is searched around the last mask and the tracker restarted on it.
 """
 
 from __future__ import annotations
@@ -248,7 +248,9 @@ class BoxDepthMaskTracker:
             x, y, w, h = (r / sc for r in rect)
             self._box = _clip_box(np.array([x, y, x + w, y + h], dtype=np.float64), W, H)
         search = self._box.copy()
-        if self._mask_box is not None:  # also search around the last mask (the box tracker may drift)
+        if not ok and self._mask_box is not None:  # tracker failure: search around the last mask only
+            search = self._mask_box.copy()
+        elif self._mask_box is not None:  # also search around the last mask (the box tracker may drift)
             mb = self._mask_box
             g = 0.15 * np.array([-(mb[2] - mb[0]), -(mb[3] - mb[1]), mb[2] - mb[0], mb[3] - mb[1]])
             mb = _clip_box(mb + g, W, H)
@@ -259,13 +261,13 @@ class BoxDepthMaskTracker:
         area = int(mask.sum())
         new_depth = _median_depth(frame.depth_m, mask) if area else float("nan")
         jump = abs(new_depth - self._depth) if np.isfinite(new_depth) else np.inf
-        lost = (not ok) or area < self.config.min_area_px or jump > self.config.max_depth_jump_m
+        lost = area < self.config.min_area_px or jump > self.config.max_depth_jump_m
         if not lost:
             self._depth = new_depth
             vv, uu = np.nonzero(mask)
             mb = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], dtype=np.float64)
-            if _box_iou(mb, self._box) < 0.5 and (exclude_mask is None or not exclude_mask.any()):
-                self._reinit_tracker(frame, mb)  # the box tracker drifted off the object: restart it on the mask
+            if not ok or (_box_iou(mb, self._box) < 0.5 and (exclude_mask is None or not exclude_mask.any())):
+                self._reinit_tracker(frame, mb)  # the box tracker failed or drifted: restart it on the mask
             self._mask_box = mb
         box_area = max(1.0, float((self._box[2] - self._box[0]) * (self._box[3] - self._box[1])))
         score = 0.0 if lost else float(min(1.0, area / box_area / 0.5))

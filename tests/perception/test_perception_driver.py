@@ -38,7 +38,7 @@ def test_run_perception_static_camera_fused_object_tracked():
     run = run_perception_detailed(frames, prompt, cfg, with_hands=False)
     seq = run.sequence
     assert seq.num_frames == 10 and seq.masks.shape == (10, 240, 320)
-    assert run.backends["mask"] == "csrt_depth_band" and run.backends["object_model"] == "tsdf_fusion"
+    assert run.backends["mask"] == "kcf_depth_band" and run.backends["object_model"] == "tsdf_fusion"
     np.testing.assert_allclose(seq.T_scene_cam, np.eye(4)[None].repeat(10, 0), atol=1e-12)  # static camera
     assert any("static" in w for w in run.warnings)
     ious = [(m & g).sum() / (m | g).sum() for m, g in zip(seq.masks, masks)]
