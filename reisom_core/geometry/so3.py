@@ -95,7 +95,7 @@ def quaternion_to_axis_angle(q: Float[Tensor, "... 4"]) -> Float[Tensor, "... 3"
     s = torch.where(small, torch.ones_like(s2), s2).sqrt()
     th = 2.0 * torch.atan2(s, w)
     # th / s -> 2 / w (1 + s^2 / (3 w^2) ...) as s -> 0 (w -> 1).
-    scale = torch.where(small, 2.0 / w * (1.0 - s2 / (3.0 * w * w)) + 0 * s, th / s)
+    scale = torch.where(small, 2.0 / w * (1.0 - s2 / (3.0 * w * w)), th / s)
     return v * scale[..., None]
 
 
