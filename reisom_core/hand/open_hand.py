@@ -38,7 +38,6 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
-from jaxtyping import Float
 
 from reisom_core.errors import InputError
 from reisom_core.hand.contacts import CONTACT_ZONE_COUNTS

@@ -208,3 +208,23 @@ def test_pca_pose_conversion(fake_mano_dir, tmp_path):
     np.testing.assert_array_equal(full[:, :3].numpy(), glob.numpy())
     flat = m.full_hand_pose(glob, coeffs, add_mean=False)
     np.testing.assert_allclose(flat[:, 3:].numpy(), coeffs.numpy() @ arrays["hands_components"][:6], atol=1e-12)
+
+
+def test_matches_smplx_mano(fake_mano_dir, tmp_path):
+    """Cross-check against smplx.MANO (flat_hand_mean=True) on the same arrays (skipped without smplx)."""
+    smplx = pytest.importorskip("smplx")
+    arrays = load_mano_arrays(fake_mano_dir / "MANO_RIGHT.pkl", cache_dir=tmp_path)
+    npz = tmp_path / "MANO_RIGHT.npz"
+    np.savez(npz, **arrays)
+    ref = smplx.MANO(model_path=str(npz), is_rhand=True, ext="npz", use_pca=False, flat_hand_mean=True,
+                     num_betas=10, dtype=torch.float64)
+    ours = load_hand_model("right", kind="mano", mano_dir=fake_mano_dir, cache_dir=tmp_path, dtype=torch.float64)
+    g = torch.Generator().manual_seed(0)
+    pose = 0.5 * torch.randn(4, 48, generator=g, dtype=torch.float64)
+    betas = torch.randn(4, 10, generator=g, dtype=torch.float64)
+    transl = 0.1 * torch.randn(4, 3, generator=g, dtype=torch.float64)
+    r = ref(betas=betas, global_orient=pose[:, :3], hand_pose=pose[:, 3:], transl=transl)
+    o = ours(pose, betas, transl)
+    # smplx's Rodrigues adds 1e-8 to the axis-angle before its norm: agreement to 0.1 micrometre, not to 1e-12
+    torch.testing.assert_close(o.vertices, r.vertices, rtol=0, atol=1e-7)
+    torch.testing.assert_close(o.joints[:, :16], r.joints[:, :16], rtol=0, atol=1e-7)
