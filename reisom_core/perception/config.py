@@ -194,6 +194,7 @@ class MediaPipeHandConfig:
 
 @dataclass
 class HapticConfig:
+    results_dir: str | None = None  # folder of per-frame .pkl results written by HaPTIC's demo.py
     repo_dir: str | None = None  # a git clone of JudyYe/haptic, added to sys.path
     checkpoint: str | None = None
     mano_dir: str | None = None  # MANO_RIGHT.pkl

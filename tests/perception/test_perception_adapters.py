@@ -232,3 +232,39 @@ def test_egoallo_hand_rotmats_side():
     np.testing.assert_allclose(egoallo.hand_rotmats_to_finger_pose(R, "left"), aa[:, :15].reshape(2, 45), atol=1e-9)
     with pytest.raises(InputError):
         egoallo.hand_rotmats_to_finger_pose(R[:, :15], "right")
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_haptic_results_are_read_as_camera_frame_hands(tmp_path, side):
+    import pickle
+
+    import torch
+
+    from reisom_core.hand import load_hand_model
+    from reisom_core.hand.joints import MANO21_TO_MEDIAPIPE
+    from reisom_core.perception.config import HapticConfig
+
+    model = load_hand_model(side, kind="open")
+    torch.manual_seed(1)
+    pose = torch.randn(1, 48) * 0.3
+    transl = torch.tensor([[0.05, -0.02, 0.5]])
+    joints = model(pose, torch.zeros(10), transl).joints[0].double().numpy()
+    # what HaPTIC saves: right-hand rotations (mirrored back for a left hand), OpenPose-order camera joints
+    saved_pose = pose.double().numpy()
+    if side == "left":
+        saved_pose = (saved_pose.reshape(16, 3) * [1, -1, -1]).reshape(1, 48)
+    R = Rotation.from_rotvec(saved_pose.reshape(16, 3)).as_matrix()
+    res = {"right": [torch.tensor([side == "right"])], "cJoints": torch.as_tensor(joints[MANO21_TO_MEDIAPIPE][None]),
+           "global_orient": torch.as_tensor(R[None, :1]), "hand_pose": torch.as_tensor(R[None, 1:]),
+           "betas": torch.zeros(1, 10), "intr": torch.tensor([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])}
+    (tmp_path / "00000.jpg.pkl").write_bytes(pickle.dumps(res))
+    est = haptic.HapticHandEstimator(HapticConfig(results_dir=str(tmp_path)), side=side)
+    est._models[side] = model
+    intr = CameraIntrinsics(500.0, 500.0, 320, 240, 640, 480)
+    h = est.update(Frame(0, 0.0, np.zeros((480, 640, 3), np.uint8), None, intr))
+    assert h.valid and h.side == side and h.source == "haptic"
+    np.testing.assert_allclose(h.hand_pose, pose[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(h.transl_cam, transl[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(h.joints_cam, joints, atol=1e-9)
+    assert np.isfinite(h.keypoints_2d).all()
+    assert not est.update(Frame(1, 0.0, np.zeros((480, 640, 3), np.uint8), None, intr)).valid

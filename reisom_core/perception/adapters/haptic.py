@@ -5,7 +5,8 @@ MANO21 order (HaPTIC, built on HaMeR, outputs OpenPose/MediaPipe order), default
 with the principal point at the centre when none are known, window layout, depth chaining across windows (each
 window's depths re-based on the last depth of the previous one, as its demo does), and left hands (predicted as
 right hands in the x-flipped image: box centre u -> W - u, joints x -> -x, MANO parameters mirrored).
-Hand boxes come from MediaPipe (offline) instead of ViTDet + ViTPose.
+HaPTIC runs as its own program over whole clips on a GPU; ``HapticHandEstimator`` reads the per-frame results
+its demo.py saves.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import numpy as np
 from ...errors import ModelUnavailableError
 from ...hand.joints import MEDIAPIPE_TO_MANO21
 from ...types import CameraIntrinsics
-from ..config import HapticConfig, MediaPipeHandConfig
+from ..config import HapticConfig
 from ..protocols import CameraEstimate, Frame, HandEstimate
-from ._common import find_weights, import_upstream, torch_device
+from ._common import import_upstream
 
 INSTALL = ("git clone https://github.com/JudyYe/haptic, install it (pytorch3d, hydra) on a CUDA machine and set "
            "hand.haptic.repo_dir; put MANO_RIGHT.pkl in hand.haptic.mano_dir")
@@ -85,39 +86,94 @@ def openpose_to_mano21(joints: np.ndarray) -> np.ndarray:
     return np.asarray(joints)[..., MEDIAPIPE_TO_MANO21, :]
 
 
+def load_frame_result(path) -> dict:
+    """One per-frame pickle written by HaPTIC's demo.py (``save_as_frames``) as numpy arrays."""
+    import pickle
+
+    import torch  # noqa: F401  (the pickles hold torch tensors)
+
+    with open(path, "rb") as fh:
+        d = pickle.load(fh)
+    out = {}
+    for k, v in d.items():
+        if hasattr(v, "detach"):
+            v = v.detach().cpu().numpy()
+        elif isinstance(v, list) and v and hasattr(v[0], "detach"):
+            v = np.stack([x.detach().cpu().numpy() for x in v])
+        out[k] = v
+    return out
+
+
+def haptic_result_to_estimate(result: dict, index: int, fitter_for_side) -> HandEstimate:
+    """A HaPTIC per-frame result -> HandEstimate (camera frame, MANO21 joints, axis-angle hand_pose, transl).
+
+    ``cJoints`` (1, 21, 3) are camera-frame joints in OpenPose order, already x-flipped back for left hands;
+    ``global_orient`` / ``hand_pose`` are rotation matrices of the right hand predicted in the flipped image, so
+    left hands get mirrored parameters. HaPTIC saves no MANO translation (its camera translation applies to its
+    own MANO wrapper): ``transl`` is the least-squares one putting our hand model's joints on ``cJoints``.
+    """
+    import torch
+
+    right = bool(np.asarray(result.get("right", [True])).reshape(-1)[0])
+    side = "right" if right else "left"
+    joints = openpose_to_mano21(np.asarray(result["cJoints"], dtype=np.float64).reshape(21, 3))
+    hand_pose = rotmats_to_hand_pose(result["global_orient"], result["hand_pose"])  # (1, 48)
+    if not right:
+        _, hand_pose, _ = unflip_left(joints, hand_pose)
+    betas = np.asarray(result.get("betas", np.zeros((1, 10))), dtype=np.float64).reshape(-1)[:10]
+    model = fitter_for_side(side)
+    with torch.no_grad():
+        j0 = model(torch.as_tensor(hand_pose, dtype=torch.float32), torch.as_tensor(betas, dtype=torch.float32),
+                   torch.zeros(1, 3)).joints[0].double().numpy()
+    transl = (joints - j0).mean(0)
+    K = np.asarray(result.get("intr", np.eye(3)), dtype=np.float64).reshape(-1, 3)[-3:] if "intr" in result else None
+    kp = np.full((21, 2), np.nan)
+    if K is not None and K.shape == (3, 3):
+        uvz = joints @ K.T
+        kp = uvz[:, :2] / uvz[:, 2:]
+    return HandEstimate(index, side, True, 1.0, hand_pose[0], betas, transl, joints, kp,
+                        hand_model=model.name, source="haptic")
+
+
 class HapticHandEstimator:
-    """HandEstimator with HaPTIC (windows of 8 frames; ``update`` returns each frame once its window ran)."""
+    """HandEstimator reading HaPTIC's results. HaPTIC runs as its own program on a GPU over whole clips (8-frame
+    windows, overlap 1): run its demo.py on the video, then point ``hand.haptic.results_dir`` at the folder of
+    per-frame pickles it wrote (sorted file names = frame order); this estimator converts them per frame."""
 
     def __init__(self, config: HapticConfig | None = None, side: str = "auto", weights_dir: str | None = None) -> None:
+        from pathlib import Path
+
         self.config = config or HapticConfig()
         cfg = self.config
-        self._mod = import_upstream("haptic.models.haptic", "hand backend haptic", INSTALL, cfg.repo_dir)
-        ckpt = find_weights("hand backend haptic", cfg.checkpoint, weights_dir, "haptic", ("last.ckpt",),
-                            WEIGHTS_HINT)
-        from ...hand.model import find_mano_file
-
-        if find_mano_file("right", cfg.mano_dir) is None:
-            raise ModelUnavailableError("hand backend haptic: MANO_RIGHT.pkl not found (hand.haptic.mano_dir or "
-                                        "$REISOM_MANO_DIR); HaPTIC's MANO layer needs it")
-        self._device = torch_device("hand backend haptic", cfg.device)
-        from omegaconf import OmegaConf
-        import torch
-
-        conf = OmegaConf.load(str(ckpt).split("/checkpoints")[0] + "/config.yaml")
-        conf.MODEL.BACKBONE.pop("PRETRAINED_WEIGHTS", None)
-        self._model = getattr(self._mod, conf.MODEL.get("TARGET", "HAPTIC"))(conf)
-        self._model.load_state_dict(torch.load(str(ckpt), map_location="cpu")["state_dict"], strict=False)
-        self._model = self._model.to(self._device).eval()
-        from ..hands_mediapipe import MediaPipeHandEstimator
-
-        self._detector = MediaPipeHandEstimator(MediaPipeHandConfig(fit_mano=False), side=side)
+        if not cfg.results_dir:
+            import_upstream("haptic.models.haptic", "hand backend haptic", INSTALL, cfg.repo_dir)
+            raise ModelUnavailableError(
+                "hand backend haptic: HaPTIC runs over whole clips on a GPU (python demo.py in its repo, with its "
+                "checkpoint and MANO_RIGHT.pkl); then set hand.haptic.results_dir to the folder of per-frame .pkl "
+                "results it wrote")
+        d = Path(cfg.results_dir)
+        self._files = sorted(d.rglob("*.pkl")) if d.is_dir() else []
+        if not self._files:
+            raise ModelUnavailableError(f"hand backend haptic: no HaPTIC .pkl results in {d}")
         self.side = side
         self.name = "haptic"
+        self._models: dict[str, object] = {}
+
+    def _model(self, side: str):
+        if side not in self._models:
+            from ...hand import load_hand_model
+
+            self._models[side] = load_hand_model(side, kind="auto", mano_dir=self.config.mano_dir)
+        return self._models[side]
 
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
-        raise ModelUnavailableError(
-            "hand backend haptic: per-frame streaming is not supported by HaPTIC's windowed model; run it offline "
-            "through reisom perceive (which calls predict_windows) on a GPU machine")
+        if frame.index >= len(self._files):
+            return []
+        return [haptic_result_to_estimate(load_frame_result(self._files[frame.index]), frame.index, self._model)]
 
     def update(self, frame: Frame, camera: CameraEstimate | None = None) -> HandEstimate:
-        return self.update_all(frame, camera)[0]
+        hands = [h for h in self.update_all(frame, camera) if self.side not in ("right", "left") or h.side == self.side]
+        if not hands:
+            return HandEstimate.invalid(frame.index, self.side if self.side in ("right", "left") else "right",
+                                        self.name)
+        return hands[0]
