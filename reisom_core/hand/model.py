@@ -5,7 +5,9 @@ orientation, then the 15 finger joints in MANO order), with MANO's ``flat_hand_m
 the flat template hand. MANO's ``hands_mean`` is never added by ``forward``; a pose given relative to MANO's mean
 hand (smplx ``flat_hand_mean=False``, or PCA coefficients) converts with ``HandModel.full_hand_pose``.
 Vertices are ``LBS(hand_pose, betas) + transl``, the global rotation turning about the rest-pose root joint
-(``root_joint(betas)``), exactly as MANO/smplx.
+(``root_joint(betas)``), exactly as MANO/smplx. Rest layout (both kinds): MANO's, i.e. for the right hand the
+fingers point along -x, the palm faces -y and the thumb is toward +z; the left hand is its mirror image (fingers
+along +x). Flexing a finger joint of the right hand is a positive rotation about +z (``poses.flexion_axes``).
 """
 
 from __future__ import annotations
@@ -39,6 +41,10 @@ class HandOutput:
     vertices: Float[Tensor, "B V 3"]
     joints: Float[Tensor, "B 21 3"]
     rotations: Float[Tensor, "B 16 3 3"]  # global rotation of each skeleton joint's frame
+
+    def map(self, fn) -> "HandOutput":
+        """The same output with ``fn`` applied to every tensor (slice frames, detach, move device...)."""
+        return HandOutput(vertices=fn(self.vertices), joints=fn(self.joints), rotations=fn(self.rotations))
 
 
 class HandModel(torch.nn.Module):
@@ -122,6 +128,11 @@ class HandModel(torch.nn.Module):
         """Rest-pose wrist joint J0 of the shape (the centre of the global rotation): (3,) or (B,3)."""
         v = self.shaped_template(betas)
         return self.J_regressor[0] @ v if v.ndim == 2 else torch.einsum("v,bvc->bc", self.J_regressor[0], v)
+
+    def rest_joints(self, betas: Float[Tensor, "10"] | None = None) -> Float[Tensor, "21 3"]:
+        """The 21 MANO21 joints of the zero (flat) pose of shape ``betas``, without translation."""
+        pose = torch.zeros(1, 3 * self.num_joints, dtype=self.v_template.dtype, device=self.v_template.device)
+        return self.forward(pose, betas).joints[0]
 
     # ------------------------------------------------------------------ surface
     def vertex_normals(self, vertices: Float[Tensor, "B V 3"]) -> Float[Tensor, "B V 3"]:

@@ -211,3 +211,12 @@ def test_joint_regressor_convex_and_follows_shape(hand):
     assert (Jm[18] - Jm[4]).norm() / (rest[18] - rest[4]).norm() == pytest.approx(1.06, abs=0.01)
     others = [j for j in range(21) if j not in (5, 6, 18)]
     torch.testing.assert_close(Jm[others], rest[others], rtol=0, atol=3e-4)
+
+
+def test_rest_joints_and_output_map(hand):
+    betas = torch.randn(10, generator=torch.Generator().manual_seed(9), dtype=torch.float64)
+    rest = hand.rest_joints(betas)
+    torch.testing.assert_close(rest, hand(torch.zeros(1, 48, dtype=torch.float64), betas).joints[0], rtol=0, atol=0)
+    torch.testing.assert_close(rest[0], hand.root_joint(betas), rtol=0, atol=1e-12)
+    out = hand(_random_pose(4)).map(lambda x: x[1:3])
+    assert out.vertices.shape[0] == out.joints.shape[0] == out.rotations.shape[0] == 2
