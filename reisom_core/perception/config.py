@@ -181,6 +181,7 @@ class MediaPipeHandConfig:
     mirror_handedness: bool = True  # MediaPipe labels handedness for a mirrored (selfie) image: swap for a
     #                                 normal camera image (checked on the real samples, see hands_mediapipe.py)
     depth_patch_px: int = 5  # half-size of the depth patch around a keypoint (median)
+    joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     ik_iterations: int = 8  # Levenberg-Marquardt iterations on a cold start (a third when warm-started)
     ik_damping: float = 1e-3

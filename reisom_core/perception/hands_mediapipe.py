@@ -67,12 +67,12 @@ def patch_median_depth(depth_m: np.ndarray, uv: np.ndarray, half: int) -> np.nda
 
 def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
                    depth_m: np.ndarray | None, patch_half: int = 5,
-                   palm: np.ndarray = MP_PALM) -> tuple[np.ndarray, bool]:
+                   palm: np.ndarray = MP_PALM, joint_depth_offset_m: float = 0.0) -> tuple[np.ndarray, bool]:
     """Camera-frame 3D keypoints (N, 3) from pixels + metric relative 3D + depth; returns (points, used_depth).
 
-    Root depth z0 = median_k (D(u_k) - z_rel_k) over the ``palm`` keypoints with valid depth (the surface depth
-    at a joint's pixel is about a finger's half-thickness nearer than the joint; the median is robust to pixels
-    that miss the hand). Without depth, z0 comes from the hand's metric size against its pixel size
+    Root depth z0 = median_k (D(u_k) - z_rel_k) + ``joint_depth_offset_m`` over the ``palm`` keypoints with valid
+    depth (the skin seen at a joint's pixel is nearer than the joint inside the hand by about half the palm's
+    thickness: the offset; the median is robust to pixels that miss the hand). Without depth, z0 comes from the hand's metric size against its pixel size
     (weak perspective, f * size_m / size_px).
     """
     z_rel = world_m[:, 2] - world_m[palm, 2].mean()
@@ -82,7 +82,7 @@ def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
         d = patch_median_depth(depth_m, keypoints_px[palm], patch_half)
         ok = np.isfinite(d)
         if ok.sum() >= 2:
-            z0 = float(np.median(d[ok] - z_rel[palm][ok]))
+            z0 = float(np.median(d[ok] - z_rel[palm][ok])) + joint_depth_offset_m
             used_depth = True
     if not np.isfinite(z0):
         f = 0.5 * (K[0, 0] + K[1, 1])
@@ -283,7 +283,8 @@ class MediaPipeHandEstimator:
     def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
         depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
         K = frame.intrinsics.K
-        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, self.config.depth_patch_px)
+        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, self.config.depth_patch_px,
+                                            joint_depth_offset_m=self.config.joint_depth_offset_m)
         joints = pts_mp[MEDIAPIPE_TO_MANO21]
         kp = det.keypoints_px[MEDIAPIPE_TO_MANO21]
         conf = det.score * (1.0 if used_depth else 0.5)
