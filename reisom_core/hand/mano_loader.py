@@ -209,10 +209,10 @@ def read_mano_pkl(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
             raw = _RestrictedUnpickler(fh, path).load()
     except InputError:
         raise
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, IndexError) as exc:
-        raise InputError(f"{path}: not a readable MANO pkl ({type(exc).__name__}: {exc})") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - an untrusted file: whatever broke, report the file, not a traceback
+        raise InputError(f"{path}: not a readable MANO pkl ({type(exc).__name__}: {exc})") from None
     if not isinstance(raw, dict):
         raise InputError(f"{path}: a MANO pkl holds a dict, found {type(raw).__name__}")
     data = _to_array(raw, path, "")
