@@ -75,3 +75,20 @@ def test_bad_shapes_raise():
         transform_hand_params(np.zeros((3, 48)), np.zeros((3, 3)), np.zeros(3), np.eye(4)[None].repeat(2, 0))
     with pytest.raises(InputError, match="hand_pose"):
         transform_hand_params(np.zeros((3, 45)), np.zeros((3, 3)), np.zeros(3), np.eye(4))
+
+
+def test_transform_with_pose_correctives_and_left_hand(fake_mano_dir, tmp_path):
+    """Pose correctives depend only on the finger rotations, so the rigid-motion identity holds for MANO too."""
+    for side in ("right", "left"):
+        m = load_hand_model(side, kind="mano", mano_dir=fake_mano_dir, cache_dir=tmp_path, dtype=torch.float64)
+        assert m.has_pose_correctives
+        rng = np.random.default_rng(5)
+        pose = rng.normal(scale=0.5, size=(3, 48))
+        transl = rng.normal(scale=0.2, size=(3, 3))
+        T_b_a = _random_T(3, 6)
+        J0 = m.root_joint().numpy()
+        pose_b, transl_b = transform_hand_params(pose, transl, J0, T_b_a)
+        va = m(torch.tensor(pose), None, torch.tensor(transl)).vertices.numpy()
+        vb = m(torch.tensor(pose_b), None, torch.tensor(transl_b)).vertices.numpy()
+        np.testing.assert_allclose(vb, np.einsum("tij,tvj->tvi", T_b_a[:, :3, :3], va) + T_b_a[:, None, :3, 3],
+                                   atol=1e-10)
