@@ -11,7 +11,7 @@ import pytest
 import torch
 import trimesh
 
-from conftest import make_fake_mano, write_fake_mano_pkl
+from hand_fake_mano import make_fake_mano, write_fake_mano_pkl
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.hand import load_hand_model
 from reisom_core.hand.mano_loader import MANO_SHAPES, load_mano_arrays, load_mano_data, read_mano_pkl
