@@ -60,6 +60,10 @@ void main() {
         float c = mod(floor(q.x) + floor(q.y), 2.0);
         float g = 0.6 * vnoise(v_local.xy / 0.006) + 0.4 * vnoise(v_local.xy / 0.02);
         albedo *= mix(0.72, 1.0, c) * (0.8 + 0.35 * g);
+    } else if (u_pattern == 2) {  // soft large-scale blotches (room walls and floor)
+        vec3 p = v_local / 0.25;
+        float g = 0.6 * vnoise(p.xy + 3.1 * p.z) + 0.4 * vnoise(p.yz * 2.3 + 1.7 * p.x);
+        albedo *= 0.75 + 0.4 * g;
     }
     float head = max(dot(n, normalize(-v_cam)), 0.0);
     float key = max(dot(n, -u_light_cam), 0.0);

@@ -18,6 +18,7 @@ from reisom_core.types import CameraIntrinsics
 
 PATTERN_NONE = 0
 PATTERN_CHECKER = 1
+PATTERN_BLOTCHES = 2
 
 
 @dataclass(frozen=True)
@@ -124,13 +125,19 @@ def moving_camera(rng: np.random.Generator, intrinsics: CameraIntrinsics, focus_
 
 def build_scene(rng: np.random.Generator, table_z: float, keep_clear_xy: Float[np.ndarray, "N 2"],
                 keep_clear_radius: float) -> Scene:
-    """A 1.4 x 1.0 m textured table top at ``table_z`` and 2-4 clutter boxes placed away from ``keep_clear_xy``."""
+    """A 1.4 x 1.0 m textured table top at ``table_z``, 2-4 clutter boxes placed away from ``keep_clear_xy``, and
+    a 5 x 5 x 3 m room (floor 0.75 m below the table top) so that every pixel sees a surface."""
     table = trimesh.creation.box(extents=(1.4, 1.0, 0.03))
     table.apply_translation((rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), table_z - 0.015))
     hue = rng.uniform(0.05, 0.15)
     wood = np.array(_hsv(hue, 0.45, 0.75))
     meshes = [SceneMesh("table", np.asarray(table.vertices), np.asarray(table.faces, np.int64),
                         np.repeat(wood[None], len(table.vertices), 0), PATTERN_CHECKER)]
+    room = trimesh.creation.box(extents=(5.0, 5.0, 3.0))
+    room.apply_translation((rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), table_z - 0.75 + 1.5))
+    wall = np.array(_hsv(rng.uniform(0.0, 1.0), rng.uniform(0.05, 0.25), rng.uniform(0.55, 0.8)))
+    meshes.append(SceneMesh("room", np.asarray(room.vertices), np.asarray(room.faces, np.int64),
+                            np.repeat(wall[None], len(room.vertices), 0), PATTERN_BLOTCHES))
     centers = []
     n_clutter = int(rng.integers(2, 5))
     attempts = 0
