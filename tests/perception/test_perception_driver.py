@@ -84,3 +84,32 @@ def test_backend_selection_and_config():
     with pytest.raises(InputError, match="empty"):
         ObjectPrompt(box_xyxy=[5, 5, 5, 9])
     np.testing.assert_allclose(ObjectPrompt(points_uv=[[20, 30], [40, 35]]).bbox(), [10, 20, 50, 45])
+
+
+def test_hand_exclusion_follows_the_bones_not_the_hull():
+    from reisom_core.perception.driver import hand_exclusion_mask
+    from reisom_core.perception.protocols import HandEstimate
+
+    h = HandEstimate.invalid(0, "right", "test")
+    kp = np.zeros((21, 2))
+    kp[:, 0] = np.linspace(20, 100, 21)
+    kp[:, 1] = 50.0
+    kp[16:, 1] = 90.0  # fingertips far below: a wide hull
+    h.valid, h.keypoints_2d = True, kp
+    m = hand_exclusion_mask([h], (120, 160))
+    assert m[50, 60] and not m[70, 95] and not m[5, 5]  # (95, 70) is inside the keypoint hull, off the bones
+    assert not hand_exclusion_mask([HandEstimate.invalid(0, "right", "t")], (120, 160)).any()
+
+
+def test_close_sheet_makes_a_watertight_solid_with_the_seen_surface_in_front():
+    import trimesh
+
+    from reisom_core.perception.object_fusion import close_sheet
+
+    grid = trimesh.creation.box(extents=[0.1, 0.1, 0.02])
+    front = grid.faces[grid.face_normals[:, 2] < -0.5]  # the face towards a camera looking along +z
+    sheet = trimesh.Trimesh(grid.vertices, front, process=True)
+    v, f = close_sheet(np.asarray(sheet.vertices), np.asarray(sheet.faces), np.array([0, 0, 1.0]), 0.03)
+    solid = trimesh.Trimesh(v, f)
+    assert solid.is_watertight and solid.volume == pytest.approx(0.1 * 0.1 * 0.03, rel=1e-6)
+    assert solid.bounds[0][2] == pytest.approx(-0.01) and solid.bounds[1][2] == pytest.approx(0.02)
