@@ -151,7 +151,12 @@ class Graph:
         else:
             self._ensure_context()
             for spec in specs:
-                node = spec.node_class()(context=self.context, parameters=spec.parameters, node_name=spec.name)
+                try:
+                    node = spec.node_class()(context=self.context, parameters=spec.parameters, node_name=spec.name)
+                except ReisomError as exc:
+                    raise GraphError(f"node {spec.name} could not start: {exc}") from exc
+                except Exception as exc:
+                    raise GraphError(f"node {spec.name} could not start: {type(exc).__name__}: {exc}") from exc
                 self.nodes[spec.name] = node
                 self.executor.add_node(node)
         for spec in specs:

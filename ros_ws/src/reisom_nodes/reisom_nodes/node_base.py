@@ -141,7 +141,9 @@ class ReisomNode(Node):
 
     def __init__(self, name: str, *, context: Context | None = None, parameters: dict[str, Any] | None = None,
                  namespace: str | None = None, cli_args: list[str] | None = None) -> None:
-        overrides = [Parameter(k, value=_param_value(v)) for k, v in (parameters or {}).items()]
+        # an empty list has no ROS type (rclpy would guess a byte array): it means the declared empty default
+        overrides = [Parameter(k, value=_param_value(v)) for k, v in (parameters or {}).items()
+                     if not (isinstance(v, (list, tuple)) and len(v) == 0)]
         super().__init__(name, context=context, namespace=namespace, parameter_overrides=overrides,
                          cli_args=cli_args)
         self.fatal_error: str | None = None

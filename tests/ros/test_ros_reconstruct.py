@@ -1,0 +1,151 @@
+"""``reisom reconstruct`` through the real node graph (one process per node over loopback DDS) on a small
+synthetic sequence: the result beats the raw hand input; bad inputs and a node dying end with a clear message,
+a non-zero exit and no result directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ros_helpers import wait_for
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
+
+
+def reisom(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
+                          timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def synth_dir(tmp_path_factory) -> Path:
+    synth = pytest.importorskip("reisom_core.synth")
+    out = tmp_path_factory.mktemp("synth")
+    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
+                                                    seed=2, hand_model="open"))
+    synth.write_synth_dir(out, seq)
+    return out
+
+
+def _copy_bag(src: Path, dst: Path, drop_topics=(), drop=lambda topic, i: False) -> None:
+    from reisom_core.io import BagReader, BagWriter
+
+    counts: dict[str, int] = {}
+    with BagReader(src) as reader, BagWriter(dst) as writer:
+        for raw in reader.raw_messages():
+            i = counts.get(raw.topic, 0)
+            counts[raw.topic] = i + 1
+            if raw.topic in drop_topics or drop(raw.topic, i):
+                continue
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+
+
+def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
+    from reisom_core.io import BagReader
+    from reisom_core.synth.evaluate import evaluate_result_dir
+
+    out = tmp_path / "result"
+    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("result.mcap", "trajectory.npz", "summary.json"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["num_frames"] == 12
+    graph = summary["extra"]["graph"]
+    assert graph["mode"] == "processes" and graph["computed_stages"] == []  # every stage replayed from the bag
+    with BagReader(out / "result.mcap") as bag:
+        assert bag.topics["/reisom/hand/state"].count == 12
+        assert bag.topics["/reisom/hand/trajectory"].count == 1
+        assert bag.topics["/tf_static"].count == 1 and bag.topics["/reisom/viz/markers"].count >= 12
+        assert bag.topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
+    rows = evaluate_result_dir(out, synth_dir / "gt.npz")
+    assert np.isfinite(rows["reisom"]["mpjpe_mm"])
+    # the interaction stage removes hand-object penetration that the raw estimates have (same hand, GT wrist)
+    assert rows["reisom"]["iv_mean_cm3"] < rows["dagger"]["iv_mean_cm3"], rows
+    assert rows["reisom"]["id_mean_mm"] < rows["dagger"]["id_mean_mm"], rows
+    assert not list(tmp_path.glob(".result.*"))  # no temporary left behind
+
+
+def test_corrupt_bag_fails_cleanly(synth_dir, tmp_path):
+    data = (synth_dir / "input.mcap").read_bytes()
+    bad = tmp_path / "truncated.mcap"
+    bad.write_bytes(data[: len(data) // 2])
+    out = tmp_path / "out"
+    proc = reisom("reconstruct", str(bad), "--out", str(out), *FAST)
+    assert proc.returncode != 0
+    assert "truncated.mcap" in proc.stderr and ("truncated" in proc.stderr or "corrupt" in proc.stderr)
+    assert "Traceback" not in proc.stderr
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_missing_topic_names_it(synth_dir, tmp_path):
+    bag = tmp_path / "no_pose_no_depth.mcap"
+    _copy_bag(synth_dir / "input.mcap", bag, drop_topics=("/reisom/object/pose", "/camera/depth/image_raw"))
+    out = tmp_path / "out"
+    proc = reisom("reconstruct", str(bag), "--out", str(out), *FAST)
+    assert proc.returncode != 0
+    assert "/camera/depth/image_raw" in proc.stderr and "object_pose" in proc.stderr, proc.stderr
+    assert not out.exists()
+
+
+def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path):
+    bag = tmp_path / "pose_gap.mcap"
+    _copy_bag(synth_dir / "input.mcap", bag, drop=lambda topic, i: topic == "/reisom/object/pose" and i == 5)
+    out = tmp_path / "out"
+    proc = reisom("reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
+    assert proc.returncode != 0
+    assert "reisom_optimizer" in proc.stderr and "/reisom/object/pose" in proc.stderr and "5" in proc.stderr, \
+        proc.stderr[-2000:]
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def _children(pid: int) -> dict[int, str]:
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid == pid:
+                out[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def test_node_dying_fails_cleanly(synth_dir, tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct",
+                             str(synth_dir / "input.mcap"), "--out", str(out), "--set", "interaction.steps=100000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    try:
+        found: dict[int, str] = {}
+
+        def optimizer_running() -> bool:
+            found.update({p: c for p, c in _children(proc.pid).items() if "optimizer_node" in c})
+            return bool(found) or proc.poll() is not None
+
+        wait_for(optimizer_running, 60, "the optimizer node process")
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(2.0)
+        for pid in found:
+            os.kill(pid, signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode != 0
+    assert "reisom_optimizer" in stderr and "exited" in stderr, stderr[-2000:]
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))
