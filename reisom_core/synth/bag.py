@@ -24,9 +24,11 @@ def synth_prompt(seq: SynthSequence) -> SimpleNamespace:
                            points_uv=None, point_labels=None, frame_index=int(seq.prompt_frame))
 
 
-def write_synth_dir(out_dir: str | Path, seq: SynthSequence, raw_only: bool = False,
+def write_synth_dir(out_dir: str | Path, seq: SynthSequence, raw_only: bool | None = None,
                     compression: str = "zstd") -> tuple[Path, Path]:
-    """Write OUT/input.mcap and OUT/gt.npz; returns their paths."""
+    """Write OUT/input.mcap and OUT/gt.npz; returns their paths. ``raw_only`` None = ``seq.config.raw_only``."""
+    if raw_only is None:
+        raw_only = seq.config.raw_only
     from reisom_core.io import BagWriter
     from reisom_core.io.sequence_bag import write_perception_sequence, write_raw_frames
 

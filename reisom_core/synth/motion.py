@@ -81,8 +81,7 @@ def interpolate_keyframes(keys: list[Keyframe], num_frames: int) -> Float[np.nda
 
 
 def object_task_trajectory(rng: np.random.Generator, timeline: Timeline, task: str,
-                           T_world_obj0: Float[np.ndarray, "4 4"], rest_height: float,
-                           keep_clear_xy: Float[np.ndarray, "N 2"], approach_xy: Float[np.ndarray, "2"]
+                           T_world_obj0: Float[np.ndarray, "4 4"], keep_clear_xy: Float[np.ndarray, "N 2"], approach_xy: Float[np.ndarray, "2"]
                            ) -> Float[np.ndarray, "T 4 4"]:
     """T_world_obj (T, 4, 4) for ``task``: static until the grasp frame, then the task's keyframes.
 

@@ -201,8 +201,7 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
 
     # Object trajectory and hand trajectory (world).
     scene_keep = [np.zeros(2)]
-    T_world_obj = motion.object_task_trajectory(rng, timeline, task, T_world_obj0, obj.rest_height,
-                                                np.zeros((0, 2)), approach_xy)
+    T_world_obj = motion.object_task_trajectory(rng, timeline, task, T_world_obj0, np.zeros((0, 2)), approach_xy)
     scene_keep += list(T_world_obj[:, :2, 3][:: max(1, T // 8)])
     hand_pose_w, transl_w = _hand_trajectory(rng, hand_model, grasp, j_root, timeline, T_world_obj,
                                              approach_world, betas)
@@ -226,9 +225,9 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
     hand_mask = np.zeros((T, H, W), bool)
     hand_occ = np.zeros(T)
     obj_occ = np.zeros(T)
-    closed_v, closed_f = hand_model.closed_mesh(torch.as_tensor(verts_w[:1], dtype=torch.float32))
-    closed_f = closed_f.numpy()
-    all_closed = hand_model.closed_mesh(torch.as_tensor(verts_w, dtype=torch.float32))[0].numpy()
+    with torch.no_grad():
+        all_closed, closed_f = hand_model.closed_mesh(torch.as_tensor(verts_w, dtype=torch.float32))
+    all_closed, closed_f = all_closed.numpy(), closed_f.numpy()
     skin = np.array([0.86, 0.64, 0.52]) * (0.9 + 0.2 * rng.random((all_closed.shape[1], 1)))
     with Renderer(intr) as renderer:
         for i, m in enumerate(scene.meshes):
@@ -294,14 +293,12 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
 def hand_visibility(vertices_world: Float[np.ndarray, "T V 3"], T_world_cam: Float[np.ndarray, "T 4 4"],
                     intrinsics: CameraIntrinsics, min_fraction: float = 0.5) -> Bool[np.ndarray, "T"]:
     """True where at least ``min_fraction`` of the hand's vertices project inside the image, in front."""
+    from reisom_core.geometry.camera import in_image, project
+
     T_cam_world = np.linalg.inv(T_world_cam)
     p = np.einsum("tij,tvj->tvi", T_cam_world[:, :3, :3], vertices_world) + T_cam_world[:, None, :3, 3]
-    z = p[..., 2]
-    zs = np.where(z > 1e-6, z, 1.0)
-    u = intrinsics.fx * p[..., 0] / zs + intrinsics.cx
-    v = intrinsics.fy * p[..., 1] / zs + intrinsics.cy
-    inside = (z > 1e-6) & (u > -0.5) & (v > -0.5) & (u < intrinsics.width - 0.5) & (v < intrinsics.height - 0.5)
-    return inside.mean(1) >= min_fraction
+    uv, z = project(p, intrinsics)
+    return np.asarray(in_image(np.asarray(uv), np.asarray(z), intrinsics)).mean(1) >= min_fraction
 
 
 def _hand_trajectory(rng, hand_model, grasp, j_root, timeline: motion.Timeline, T_world_obj, approach_world, betas):
