@@ -42,29 +42,28 @@ def _box_iou(a: np.ndarray, b: np.ndarray) -> float:
 
 def fit_plane_lstsq(points: Float[np.ndarray, "N 3"], iters: int = 40, thresh_m: float = 0.008,
                     rng: np.random.Generator | None = None) -> tuple[np.ndarray, float, float] | None:
-    """A small RANSAC plane fit: (unit normal, offset d with n.p + d = 0, inlier fraction), or None."""
+    """A small vectorised RANSAC plane fit refined on its inliers: (unit normal, offset d with n.p + d = 0,
+    inlier fraction), or None."""
     if len(points) < 20:
         return None
     rng = rng or np.random.default_rng(0)
-    best = None
-    for _ in range(iters):
-        a, b, c = points[rng.choice(len(points), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        nn = np.linalg.norm(n)
-        if nn < 1e-9:
-            continue
-        n = n / nn
-        d = -float(n @ a)
-        frac = float(np.mean(np.abs(points @ n + d) < thresh_m))
-        if best is None or frac > best[2]:
-            best = (n, d, frac)
-    if best is None:
+    idx = rng.integers(0, len(points), size=(iters, 3))
+    a, b, c = points[idx[:, 0]], points[idx[:, 1]], points[idx[:, 2]]
+    n = np.cross(b - a, c - a)
+    nn = np.linalg.norm(n, axis=1)
+    ok = nn > 1e-9
+    if not ok.any():
         return None
+    n, a = n[ok] / nn[ok, None], a[ok]
+    d = -np.einsum("ij,ij->i", n, a)
+    frac = (np.abs(points @ n.T + d) < thresh_m).mean(0)
+    k = int(np.argmax(frac))
+    best = (n[k], float(d[k]), float(frac[k]))
     inl = points[np.abs(points @ best[0] + best[1]) < thresh_m]
     if len(inl) >= 3:  # refine on the inliers
-        c = inl.mean(0)
-        n = np.linalg.svd(inl - c, full_matrices=False)[2][-1]
-        best = (n, -float(n @ c), best[2])
+        cen = inl.mean(0)
+        nr = np.linalg.svd(inl - cen, full_matrices=False)[2][-1]
+        best = (nr, -float(nr @ cen), best[2])
     return best
 
 

@@ -31,8 +31,11 @@ def fit_support_plane(points: np.ndarray, distance_m: float,
                       towards: np.ndarray | None = None) -> tuple[np.ndarray, float] | None:
     """The dominant plane of a cloud as (unit normal, d) with n.p + d = 0, normal turned towards ``towards``."""
     try:
-        from ..geometry.plane import fit_plane_ransac  # the core's RANSAC when present
-        normal, offset = fit_plane_ransac(points, distance_m)
+        from ..geometry.plane import fit_plane_ransac  # the core's RANSAC when present (contract: points only)
+        try:
+            normal, offset = fit_plane_ransac(points, threshold_m=distance_m)
+        except TypeError:
+            normal, offset = fit_plane_ransac(points)
     except ImportError:
         fit = fit_plane_lstsq(points, iters=200, thresh_m=distance_m)
         if fit is None:
