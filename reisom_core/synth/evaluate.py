@@ -12,7 +12,9 @@ Frames and alignment (documented choices):
   image-to-3D mesh is), ``align="camera"`` makes its camera pose in frame 0 coincide instead (for object models
   with their own frame, e.g. a TSDF fusion).
 - MPJPE/MRPE on the frames where the ground-truth hand is visible, IV/ID/JM on the ground-truth interaction frames;
-  IV and ID are measured against the ground-truth object (as the paper does for HaPTIC-dagger). The input row
+  IV and ID are measured against the ground-truth object (as the paper does for HaPTIC-dagger). The input and
+  dagger rows use only the frames where the estimator gave an estimate (``valid``): its rows are undefined
+  elsewhere (JM over windows of 4 consecutive such frames). The input row
   has no object (IV/ID NaN, the paper's "-"), the dagger row's MRPE is NaN (aligned to zero by construction).
 """
 
@@ -78,11 +80,13 @@ def evaluate_against_gt(gt: GroundTruth, input_hand: HandObservations | None = N
 
     rows: dict[str, dict[str, float]] = {}
     v_in, j_in = input_hand_world(hand_model, gt, input_hand)
-    rows["input"] = compute_metrics(j_in, gt.joints_world, visible, inter, fps, None, None, None, None, None)
+    valid = np.asarray(input_hand.valid, bool)  # frames the estimator gave an estimate for
+    rows["input"] = compute_metrics(j_in, gt.joints_world, visible & valid, inter & valid, fps,
+                                    None, None, None, None, None)
     offset = gt.joints_world[:, :1] - j_in[:, :1]
     cv, cf = _closed(hand_model, v_in + offset)
-    rows["dagger"] = compute_metrics(j_in + offset, gt.joints_world, visible, inter, fps, cv, cf, *obj,
-                                     frame_stride=frame_stride)
+    rows["dagger"] = compute_metrics(j_in + offset, gt.joints_world, visible & valid, inter & valid, fps, cv, cf,
+                                     *obj, frame_stride=frame_stride)
     rows["dagger"]["mrpe_mm"] = float("nan")
     if result is not None:
         if result.num_frames != T:

@@ -54,7 +54,7 @@ class ObjectPoseProfile:
     trans_sigma_m: float = 0.002  # x, y in the camera frame
     depth_sigma_m: float = 0.004  # along the optical axis
     rot_sigma_rad: float = math.radians(1.0)
-    noise_smoothing_frames: float = 1.0
+    noise_smoothing_frames: float = 2.0  # tracking: the error is correlated over a few frames
     loss_probability: float = 0.01  # per-frame chance of a lost-track run starting
     loss_run_frames: tuple[int, int] = (1, 5)
     occluded_loss_fraction: float = 0.8
@@ -125,7 +125,7 @@ def preset(name: str) -> Preset:
         prof = PerceptionProfile(
             hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.12,
                                      miss_probability=0.03),
-            object_pose=ObjectPoseProfile(trans_sigma_m=0.003, depth_sigma_m=0.006, rot_sigma_rad=math.radians(1.5)),
+            object_pose=ObjectPoseProfile(trans_sigma_m=0.0025, depth_sigma_m=0.005, rot_sigma_rad=math.radians(1.5)),
             depth=DepthProfile(scale_sigma=0.04, noise_sigma_frac=0.008))
         return Preset("hoi4d", 133, "moving", 65.0, prof)
     raise ConfigError(f"unknown synth profile {name!r}; expected 'dexycb' or 'hoi4d'")
