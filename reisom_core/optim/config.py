@@ -108,6 +108,12 @@ class InteractionConfig:
     lr: float = 5e-3  # Adam learning rate
     losses: LossTermsConfig = field(default_factory=LossTermsConfig)
     translation_only: bool = False  # Table 1 row 2: optimize the translation only, the pose stays the estimate's
+    # start each frame from the translation that best closes its contact pairs (translation-only minimiser of
+    # sum |v - o|, frames without pairs interpolated), then optimize everything: without it the first Adam
+    # steps push a hand that starts inside the object out along the SDF gradient (the surface normal) instead
+    # of back along the camera ray, and hundreds of steps go into undoing that (not in the paper)
+    contact_init: bool = True
+    contact_init_smoothing_frames: float = 2.0  # Gaussian sigma (frames) over the per-frame initial offsets
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -121,6 +127,11 @@ class GraspingConfig:
     onto the grasp position.
     """
 
+    # grasp-frame alignment: "paper" shifts the approach so frame t* lands on the optimized frame t*+1,
+    # tau[0:t*] += tau*[t*+1] - tau^[t*] (the printed equation; it also adds the hand's motion between t* and
+    # t*+1); "correction" carries the interaction stage's correction at t*+1 to the approach,
+    # tau[0:t*] += tau*[t*+1] - tau^[t*+1] (the estimator's depth error at the grasp, without that motion)
+    alignment: Literal["paper", "correction"] = "paper"
     lambda_sdf: float = 2.0  # lambda5
     lambda_sm: float = 1.0  # lambda6
     lambda_reg: float = 5.0  # lambda7
@@ -143,6 +154,13 @@ class LossShapeConfig:
 
     sdf_vertex_normaliser: float = 778.0
     eps: float = 1e-9
+    # L_sm: the frame the interaction stage measures changes in ("scene": the paper's reading; "object": the
+    # hand relative to the moving object) and the difference order (1: the paper's frame-to-frame change,
+    # which pulls a moving hand towards standing still; 2: second differences, penalising jitter but not
+    # steady motion). Defaults "scene" + 2: on the synthetic DexYCB-like benchmark they gave the lowest jerk
+    # (JM 8 vs 16 for scene/1 and 36 for object/1) at equal MRPE and IV.
+    sm_frame: Literal["object", "scene"] = "scene"
+    sm_order: int = 2
 
 
 @dataclass

@@ -29,12 +29,15 @@ def align_and_complete(
     anchor_pose: Float[np.ndarray, "48"] | None = None,
     anchor_transl: Float[np.ndarray, "3"] | None = None,
     approach_dir: Float[np.ndarray, "3"] | None = None,
+    anchor_estimate_transl: Float[np.ndarray, "3"] | None = None,
 ) -> tuple[Float[np.ndarray, "G 48"], Float[np.ndarray, "G 3"], list[str]]:
     """Steps (1) and (2) of the module docstring for frames 0..t* (G = t* + 1 frames), scene frame.
 
     With an anchor (the optimized frame t*+1): the shift uses frame t* when it is observed, else the last
-    observed frame before it (its offset is then carried to all approach frames, a warning says so). Without an
-    anchor (no grasp) only the completion runs. Returns (hand_pose, transl, warnings).
+    observed frame before it (its offset is then carried to all approach frames, a warning says so). With
+    ``anchor_estimate_transl`` (the estimator's translation at t*+1; GraspingConfig.alignment "correction") the
+    shift is tau*[t*+1] - that estimate instead. Without an anchor (no grasp) only the completion runs.
+    Returns (hand_pose, transl, warnings).
     """
     warnings: list[str] = []
     observed = np.asarray(observed, dtype=bool)
@@ -43,7 +46,9 @@ def align_and_complete(
     G = pose.shape[0]
     obs = np.flatnonzero(observed)
     if anchor_transl is not None:
-        if obs.size:
+        if obs.size and anchor_estimate_transl is not None:
+            tr[observed] += np.asarray(anchor_transl) - np.asarray(anchor_estimate_transl)
+        elif obs.size:
             r = int(obs[-1])
             if r != G - 1:
                 warnings.append(f"grasp frame {G - 1} has no hand observation: the approach is aligned to the "
@@ -105,9 +110,10 @@ def optimize_grasping(
             t["sdf"] = sdf_loss(_to_obj(out.vertices, T_os), sdf, shape.sdf_vertex_normaliser)
         if terms.sm:
             if has_anchor:
-                t["sm"] = smoothness_loss(torch.cat([pose, a_pose], 0), torch.cat([out.joints, a_joints], 0), eps)
+                t["sm"] = smoothness_loss(torch.cat([pose, a_pose], 0), torch.cat([out.joints, a_joints], 0), eps,
+                                          order=shape.sm_order)
             else:
-                t["sm"] = smoothness_loss(pose, out.joints, eps)
+                t["sm"] = smoothness_loss(pose, out.joints, eps, order=shape.sm_order)
         if terms.reg:
             t["reg"] = regularization_loss(pose, ref_pose, None, transl, ref_transl, tw, eps)
         return t

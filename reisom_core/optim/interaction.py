@@ -45,6 +45,55 @@ def _to_obj(verts_scene: torch.Tensor, T_obj_scene: torch.Tensor) -> torch.Tenso
     return torch.einsum("bij,bvj->bvi", R, verts_scene) + t[:, None]
 
 
+def geometric_median(x: Float[np.ndarray, "N 3"], iters: int = 50, tol: float = 1e-7) -> Float[np.ndarray, "3"]:
+    """argmin_c sum_i |x_i - c| (Weiszfeld's iteration from the coordinate-wise median)."""
+    c = np.median(x, axis=0)
+    for _ in range(iters):
+        d = np.linalg.norm(x - c, axis=1)
+        w = 1.0 / np.maximum(d, 1e-9)
+        c_new = (w[:, None] * x).sum(0) / w.sum()
+        if np.linalg.norm(c_new - c) < tol:
+            return c_new
+        c = c_new
+    return c
+
+
+def contact_translation_init(
+    verts_obj: Float[np.ndarray, "B V 3"],
+    pairs: ContactPairs,
+    R_scene_obj: Float[np.ndarray, "B 3 3"],
+    smoothing_frames: float = 0.0,
+) -> tuple[Float[np.ndarray, "B 3"], Bool[np.ndarray, "B"]]:
+    """Per-frame translation (scene frame) that best closes the frame's contact pairs: the translation-only
+    minimiser of sum |v + d - o| over its pairs (geometric median of o - v). Frames without pairs get the
+    linear interpolation of their neighbours' (held at the ends); all zero when no frame has pairs. With
+    ``smoothing_frames`` > 0 the offsets are then averaged over time with a Gaussian of that sigma (frames),
+    weighted by each frame's pair count: an estimator's depth error drifts slowly, the per-frame matches are
+    noisy. Returns (offsets, frames_with_pairs)."""
+    B = verts_obj.shape[0]
+    off = np.zeros((B, 3))
+    has = np.zeros(B, bool)
+    for b in np.unique(pairs.frame):
+        sel = pairs.frame == b
+        d_obj = geometric_median(pairs.point_obj[sel] - verts_obj[b, pairs.vertex[sel]])
+        off[b] = R_scene_obj[b] @ d_obj
+        has[b] = True
+    if has.any() and smoothing_frames > 0:
+        t = np.arange(B)
+        w = np.exp(-0.5 * ((t[:, None] - t[None]) / smoothing_frames) ** 2) * np.bincount(pairs.frame, minlength=B)[None]
+        off = (w @ off) / np.maximum(w.sum(1, keepdims=True), 1e-12)
+        has_w = w.sum(1) > 1e-6
+        if not has_w.all():
+            idx = np.flatnonzero(has_w)
+            for k in range(3):
+                off[:, k] = np.interp(t, idx, off[idx, k])
+    elif has.any() and not has.all():
+        idx = np.flatnonzero(has)
+        for k in range(3):
+            off[:, k] = np.interp(np.arange(B), idx, off[idx, k])
+    return off, has
+
+
 def optimize_interaction(
     hand: FastHand,
     hand_pose0: Float[np.ndarray, "B 48"],
@@ -85,6 +134,16 @@ def optimize_interaction(
         return t
 
     state = {"pairs": pairs, "pt": pairs_t(pairs)}
+    if config.contact_init and pairs.num_pairs:
+        # start from the translations that close the contacts (see contact_translation_init)
+        with torch.no_grad():
+            v0 = _to_obj(hand(pose, transl).vertices, T_os).double().cpu().numpy()
+        local = ContactPairs(pairs.frame, hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy(),
+                             pairs.point_obj, pairs.front)
+        R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
+        off, _ = contact_translation_init(v0, local, R_so, config.contact_init_smoothing_frames)
+        with torch.no_grad():
+            transl += torch.as_tensor(off, dtype=dtype, device=device)
     params = [transl] if config.translation_only else [pose, transl]
     for p in params:
         p.requires_grad_(True)
@@ -98,7 +157,8 @@ def optimize_interaction(
         if terms.sdf and sdf is not None:
             t["sdf"] = sdf_loss(verts_obj, sdf, shape.sdf_vertex_normaliser)
         if terms.sm:
-            t["sm"] = smoothness_loss(pose, out.joints, eps, T_os)
+            t["sm"] = smoothness_loss(pose, out.joints, eps, T_os if shape.sm_frame == "object" else None,
+                                      shape.sm_order)
         if terms.reg:
             t["reg"] = regularization_loss(pose, ref, obs, eps=eps)
         return t

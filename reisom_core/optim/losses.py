@@ -75,6 +75,7 @@ def smoothness_loss(
     joints: Float[Tensor, "B 21 3"],
     eps: float = 1e-9,
     T_frame_scene: Float[Tensor, "B 4 4"] | None = None,
+    order: int = 1,
 ) -> Tensor:
     """L_sm = mean over consecutive pairs of |Delta theta| + mean over the 5 fingertips of |Delta j|.
 
@@ -87,6 +88,8 @@ def smoothness_loss(
     interaction stage passes T_obj_scene, so a hand carried rigidly by the moving object has no change: the
     smoothness acts on the hand-object motion, not on the manipulation itself, which a first-difference
     penalty in the scene frame would flatten). None = the frame of the inputs.
+    ``order`` 2 replaces the first differences by second differences (x_{t+1} - 2 x_t + x_{t-1}; for the
+    global rotation R_{t+1} - 2 R_t + R_{t-1}): it penalises jitter, not steady motion (not in the paper).
     """
     if hand_pose.shape[0] < 2:
         return hand_pose.sum() * 0.0
@@ -96,10 +99,20 @@ def smoothness_loss(
         Rf = T_frame_scene[:, :3, :3].to(R.dtype)
         R = Rf @ R
         tips = torch.einsum("bij,bkj->bki", Rf, tips) + T_frame_scene[:, None, :3, 3].to(R.dtype)
-    d_glob2 = ((R[1:] - R[:-1]) ** 2).sum((-1, -2)) * 0.5
-    d_fing = hand_pose[1:, 3:] - hand_pose[:-1, 3:]
+    fing = hand_pose[:, 3:]
+    if order == 2:
+        if hand_pose.shape[0] < 3:
+            return hand_pose.sum() * 0.0
+        dR = R[2:] - 2 * R[1:-1] + R[:-2]
+        d_fing = fing[2:] - 2 * fing[1:-1] + fing[:-2]
+        d_tip = tips[2:] - 2 * tips[1:-1] + tips[:-2]
+    else:
+        dR = R[1:] - R[:-1]
+        d_fing = fing[1:] - fing[:-1]
+        d_tip = tips[1:] - tips[:-1]
+    d_glob2 = (dR**2).sum((-1, -2)) * 0.5
     d_pose = torch.sqrt((d_fing * d_fing).sum(-1) + d_glob2 + eps)
-    d_tips = _norm(tips[1:] - tips[:-1], eps).mean(-1)
+    d_tips = _norm(d_tip, eps).mean(-1)
     return (d_pose + d_tips).mean()
 
 

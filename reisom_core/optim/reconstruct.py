@@ -190,7 +190,7 @@ def reconstruct(
     hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
 
     # --- interaction stage
-    anchor_pose = anchor_transl = None
+    anchor_pose = anchor_transl = anchor_estimate = None
     with _threads(config.num_threads):
         if t_star is not None:
             t0 = time.perf_counter()
@@ -230,6 +230,7 @@ def reconstruct(
             final_pose[I] = res.hand_pose
             final_transl[I] = res.transl
             anchor_pose, anchor_transl = res.hand_pose[0], res.transl[0]
+            anchor_estimate = tr0[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
             for k, val in res.losses.items():
                 losses[f"interaction/{k}"] = val
             for k, val in res.initial_losses.items():
@@ -246,7 +247,7 @@ def reconstruct(
             first = int(np.flatnonzero(observed)[0])
             approach_dir = transl_sc[first] - T_scene_cam[first, :3, 3]
             gp, gt, w = align_and_complete(pose_sc[G], transl_sc[G], obs_G, prior, anchor_pose, anchor_transl,
-                                           approach_dir)
+                                           approach_dir, anchor_estimate)
             warnings.extend(w)
             # continuity towards the fixed anchor: unwrap backwards from frame t*+1
             gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \

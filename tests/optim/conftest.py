@@ -128,7 +128,8 @@ def make_sequence(model, num_frames=24, grasp_frame=9, depth_shift_m=0.04, pose_
     # noisy estimator: shift along the camera ray through the wrist by a varying depth error, pose noise
     _, joints_cam = _forward(model, pose_cam, betas, transl_cam)
     ray = joints_cam[:, 0] / np.linalg.norm(joints_cam[:, 0], axis=1, keepdims=True)
-    depth_err = depth_shift_m * (0.75 + 0.25 * np.sin(np.arange(T) * 0.7))
+    # depth error: drifting over the sequence (as a window-chained estimator's depth does) with a small wobble
+    depth_err = depth_shift_m * (0.25 + 1.75 * np.arange(T) / T + 0.1 * np.sin(np.arange(T) * 0.7))
     noisy_transl = transl_cam + depth_err[:, None] * ray
     noisy_pose = pose_cam + rng.normal(scale=pose_noise_rad, size=pose_cam.shape) * np.r_[np.full(3, 0.3),
                                                                                              np.ones(45)]

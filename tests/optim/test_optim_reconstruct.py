@@ -1,0 +1,93 @@
+"""End to end: from noisy perception (hand shifted along the camera ray by several cm, pose noise) reconstruct
+improves the wrist trajectory (MRPE) and the penetration (IV, ID) over its inputs; plus input validation."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from reisom_core.errors import InputError
+from reisom_core.geometry import se3
+from reisom_core.hand.frames import transform_hand_params
+from reisom_core.metrics import compute_metrics
+from reisom_core.optim import ReconstructConfig, reconstruct
+from reisom_core.types import STAGE_INTERACTION
+
+
+def _fast_config() -> ReconstructConfig:
+    cfg = ReconstructConfig()
+    cfg.interaction.steps = 150
+    cfg.grasping.steps = 60
+    cfg.sdf_resolution = 48
+    cfg.num_threads = 1
+    return cfg
+
+
+def _metrics(model, gt, joints_sc, pose_sc, transl_sc):
+    dt = model.v_template.dtype
+    with torch.no_grad():
+        out = model(torch.as_tensor(pose_sc, dtype=dt), torch.zeros(10, dtype=dt), torch.as_tensor(transl_sc, dtype=dt))
+        vc, fc = model.closed_mesh(out.vertices)
+    s = gt.sequence
+    inter = np.arange(s.num_frames) > gt.grasp_frame
+    return compute_metrics(joints_sc, gt.joints_scene, s.hand.valid, inter, 15.0, vc.double().numpy(), fc.numpy(),
+                           s.obj.vertices_obj, s.obj.faces, gt.T_scene_obj)
+
+
+def test_reconstruct_improves_mrpe_and_penetration(hand_model, gt_sequence):
+    gt = gt_sequence
+    s = gt.sequence
+    root = hand_model.root_joint(torch.zeros(10)).double().numpy()
+    ip, it = transform_hand_params(s.hand.hand_pose, s.hand.transl_cam, root, s.T_scene_cam)
+    m_in = _metrics(hand_model, gt, gt.input_joints_scene, ip, it)
+    res = reconstruct(s, _fast_config(), hand_model)
+    T_scene_world = se3.invert_T(res.T_world_scene)
+    pp, tt = transform_hand_params(res.hand.hand_pose, res.hand.transl, root, T_scene_world)
+    joints_sc = se3.transform_points(T_scene_world, res.hand.joints)
+    m_out = _metrics(hand_model, gt, joints_sc, pp, tt)
+    print("\ninput :", {k: round(v, 2) for k, v in m_in.items()})
+    print("output:", {k: round(v, 2) for k, v in m_out.items()}, res.timings_s)
+    assert res.grasp_frame == gt.grasp_frame
+    assert (res.stage == STAGE_INTERACTION).sum() == s.num_frames - gt.grasp_frame - 1
+    assert m_out["mrpe_mm"] < 0.9 * m_in["mrpe_mm"]
+    assert m_out["iv_mean_cm3"] < 0.1 * m_in["iv_mean_cm3"]
+    assert m_out["id_max_mm"] < 0.2 * m_in["id_max_mm"]
+    # the interaction-stage wrist is much closer to the truth than the estimate (absolute, scene frame)
+    inter = slice(gt.grasp_frame + 1, None)
+    err_in = np.linalg.norm(gt.input_joints_scene[inter, 0] - gt.joints_scene[inter, 0], axis=1).mean()
+    err_out = np.linalg.norm(joints_sc[inter, 0] - gt.joints_scene[inter, 0], axis=1).mean()
+    print(f"interaction wrist error: input {err_in * 1000:.1f} mm, output {err_out * 1000:.1f} mm")
+    assert err_out < 0.6 * err_in
+    # frames and bookkeeping
+    assert np.allclose(res.T_world_cam, res.T_world_scene @ s.T_scene_cam)
+    assert res.hand.frame == "world" and res.hand.joints.shape == (s.num_frames, 21, 3)
+    z_world_in_scene = T_scene_world[:3, 2]
+    assert z_world_in_scene @ np.array([0, 0, 1.0]) > 0.999  # the table's normal is the world's z
+    assert np.isfinite(res.hand.hand_pose).all() and np.isfinite(res.hand.transl).all()
+    assert res.losses["interaction/steps"] > 0 and "grasping/sdf" in res.losses
+    assert res.observed.tolist() == s.hand.valid.tolist()
+
+
+def test_input_errors_name_field_and_frame(hand_model, gt_sequence):
+    s = gt_sequence.sequence
+    bad = s.hand.hand_pose.copy()
+    bad[5, 7] = np.nan
+    with pytest.raises(InputError, match=r"hand.hand_pose.*frame 5"):
+        reconstruct(replace(s, hand=replace(s.hand, hand_pose=bad)), _fast_config(), hand_model)
+    with pytest.raises(InputError, match="no hand"):
+        reconstruct(replace(s, hand=replace(s.hand, valid=np.zeros(s.num_frames, bool))), _fast_config(), hand_model)
+    with pytest.raises(InputError, match=r"T_scene_cam.*shape"):
+        reconstruct(replace(s, T_scene_cam=s.T_scene_cam[:-1]), _fast_config(), hand_model)
+
+
+def test_no_grasp_sequence_is_reported_not_crashed(hand_model, gt_sequence):
+    s = gt_sequence.sequence
+    still = np.repeat(s.obj.T_cam_obj[:1], s.num_frames, 0)
+    cfg = _fast_config()
+    cfg.grasping.steps = 20
+    res = reconstruct(replace(s, obj=replace(s.obj, T_cam_obj=still)), cfg, hand_model)
+    assert res.grasp_frame is None
+    assert (res.stage == 0).all()
+    assert any("no grasp" in w for w in res.warnings)
+    assert np.allclose(res.T_world_obj, res.T_world_obj[0])
