@@ -238,16 +238,18 @@ def _param_value(v: Any) -> Any:
     return v
 
 
-def run_node(node_factory: Callable[..., ReisomNode], args: Sequence[str] | None = None) -> int:
+def run_node(node_factory: Callable[..., ReisomNode], args: Sequence[str] | None = None,
+             on_tick: Callable[[ReisomNode], None] | None = None, domain_id: int | None = None) -> int:
     """Run one node in its own process until Ctrl-C, shutdown, or the node finishes/fails.
 
-    ``args`` are ROS command line arguments (``--ros-args --params-file FILE -p name:=value``). Returns the exit
-    code: 0 on a clean end, 1 when the node failed (the error was logged), 130 on Ctrl-C.
+    ``args`` are ROS command line arguments (``--ros-args --params-file FILE -p name:=value``); ``on_tick(node)``
+    runs about ten times a second (progress bars). Returns the exit code: 0 on a clean end, 1 when the node failed
+    (the error was logged), 130 on Ctrl-C.
     """
     ensure_loopback()
     argv = list(sys.argv if args is None else ["reisom_node", *args])
     context = Context()
-    rclpy.init(args=argv, context=context)
+    rclpy.init(args=argv, context=context, **({} if domain_id is None else {"domain_id": domain_id}))
     node: ReisomNode | None = None
     code = 0
     try:
@@ -257,6 +259,8 @@ def run_node(node_factory: Callable[..., ReisomNode], args: Sequence[str] | None
         executor.add_node(node)
         while context.ok() and not node.done.is_set():
             executor.spin_once(timeout_sec=0.1)
+            if on_tick is not None:
+                on_tick(node)
         code = 1 if node.fatal_error else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 1 if (node is not None and node.fatal_error) else 130

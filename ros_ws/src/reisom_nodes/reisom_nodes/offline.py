@@ -109,7 +109,9 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
     ``done_when(recorder, run)`` is true; write ``out_bag``."""
     domain = options.domain_id if options.domain_id is not None else private_domain_id()
     offline = {"offline": True}
-    specs = [NodeSpec(kind, parameters={**offline, **options.stage_parameters.get(kind, {})}) for kind in plan.run]
+    depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
+    specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
+                                        **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       **options.optimizer_parameters}))
@@ -122,7 +124,8 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
                                                      "stamp_source": "header"})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
-        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace})
+        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,
+        "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
     local = Graph([recorder_spec], "in_process", domain)

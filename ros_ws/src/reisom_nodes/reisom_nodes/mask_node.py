@@ -1,0 +1,75 @@
+"""The mask node: follows the prompted object through the video with the configured MaskTracker (SAM2 or the CPU
+box tracker + depth band) and publishes one mono8 mask per frame (empty before the prompt and when lost)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from reisom_core import topics as T
+from reisom_core.io import convert
+
+from reisom_nodes.node_base import main_for
+from reisom_nodes.perception_base import PerceptionNode, StampSync
+
+
+class MaskNode(PerceptionNode):
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
+    OUTPUTS = (T.OBJECT_MASK,)
+
+    def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
+        super().__init__(node_name, context=context, parameters=parameters)
+        use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} with the images"))
+        self.tracker = self.build_backend("mask")
+        self.prompt = None  # (stamp_ns, perception ObjectPrompt)
+        self.started = False
+        self.pub = self.raw_publisher(T.OBJECT_MASK)
+        self.msg_subscription(T.PROMPT, self._on_prompt)
+        from reisom_msgs.srv import SetObjectPrompts
+
+        self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
+        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
+        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
+
+    def _to_prompt(self, data: convert.PromptData):
+        from reisom_core.perception import ObjectPrompt
+
+        return ObjectPrompt(box_xyxy=data.box, points_uv=data.points if len(data.points) else None,
+                            point_labels=data.labels if len(data.labels) else None, object_id=data.object_id)
+
+    def _on_prompt(self, msg: Any) -> None:
+        data = convert.msg_to_prompt(msg, T.PROMPT.name)
+        self.prompt = (data.stamp_ns, self._to_prompt(data))
+        self.started = False
+
+    def _on_set_prompts(self, request: Any, response: Any) -> Any:
+        if not request.prompts:
+            response.success, response.message = False, "no prompt given"
+            return response
+        try:
+            data = convert.msg_to_prompt(request.prompts[0], "~/set_prompts")
+            self.prompt = (0, self._to_prompt(data))  # applies from the next frame on
+            self.started = False
+            response.success, response.message = True, f"tracking {data.object_id} from the next frame"
+        except Exception as exc:  # a bad prompt is the caller's error, not the node's
+            response.success, response.message = False, str(exc)
+        return response
+
+    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+        frame = self.frame_of(stamp_ns, parts)
+        if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
+            estimate = self.tracker.reset(frame, self.prompt[1])
+            self.started = True
+        elif self.started:
+            estimate = self.tracker.update(frame)
+        else:
+            estimate = None
+        mask = estimate.mask if estimate is not None and not estimate.lost else np.zeros(frame.rgb.shape[:2], bool)
+        self.pub.publish_msg(convert.mask_to_msg(mask, stamp_ns, T.FRAME_CAMERA))
+
+
+main = main_for(MaskNode)
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,54 @@
+"""The scene node: camera poses from the configured SceneReconstructor (RGB-D odometry or SpatialTrackerV2) as
+/tf scene -> camera optical frame per frame, and the scene point cloud (PointCloud2, scene frame) at the end of
+the sequence."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from reisom_core import topics as T
+from reisom_core.io import convert
+
+from reisom_nodes.node_base import main_for
+from reisom_nodes.perception_base import PerceptionNode, StampSync
+
+
+class SceneNode(PerceptionNode):
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
+    OUTPUTS = (T.TF, T.SCENE_CLOUD)
+
+    def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_scene") -> None:
+        super().__init__(node_name, context=context, parameters=parameters)
+        self.cloud_every = int(self.declare("cloud_every_frames", 0,
+                                            "also publish the scene cloud every N frames (0: only at the end)"))
+        self.reconstructor = self.build_backend("scene")
+        self.tf_pub = self.raw_publisher(T.TF)
+        self.cloud_pub = self.raw_publisher(T.SCENE_CLOUD)
+        self.last_stamp = -1
+        self.eos_stamp: int | None = None
+        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO], self.guarded(self._on_frame, "scene"))
+
+    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+        frame = self.frame_of(stamp_ns, parts)
+        estimate = self.reconstructor.update(frame)
+        self.tf_pub.publish_msg(convert.T_to_tf_message(estimate.T_scene_cam, stamp_ns, T.FRAME_SCENE,
+                                                        T.FRAME_CAMERA))
+        self.last_stamp = stamp_ns
+        if (self.cloud_every and self.frames_seen % self.cloud_every == 0) or \
+                (self.eos_stamp is not None and stamp_ns >= self.eos_stamp):
+            self._publish_cloud(stamp_ns)
+
+    def on_end_of_sequence(self, stamp_ns: int) -> None:
+        self.eos_stamp = stamp_ns
+        if self.last_stamp >= stamp_ns:
+            self.guarded(self._publish_cloud, "scene cloud")(self.last_stamp)
+
+    def _publish_cloud(self, stamp_ns: int) -> None:
+        points, colors = self.reconstructor.cloud()
+        self.cloud_pub.publish_msg(convert.points_to_cloud(points, colors, stamp_ns, T.FRAME_SCENE))
+
+
+main = main_for(SceneNode)
+
+if __name__ == "__main__":
+    main()
