@@ -133,9 +133,11 @@ class IcpPoseTracker:
     def _is_lost(self, fit: float, rmse: float) -> bool:
         return fit < self.config.lost_fitness or not np.isfinite(rmse) or rmse > self.config.lost_rmse_m
 
-    def coverage(self, T_cam_obj: np.ndarray, mask: np.ndarray, K: np.ndarray) -> float:
+    def coverage(self, T_cam_obj: np.ndarray, mask: np.ndarray, K: np.ndarray,
+                 depth_m: np.ndarray | None = None, occlusion_margin_m: float = 0.01) -> float:
         """Fraction of the model's camera-facing sample points at ``T_cam_obj`` that project into the mask
-        (dilated by 2 px): low when the model does not explain the mask's shape (e.g. fitted to a flat patch)."""
+        (dilated by 2 px), ignoring points hidden behind something nearer in ``depth_m`` (a hand in front): low
+        when the model does not explain the mask's shape (e.g. fitted to a flat patch)."""
         import cv2
 
         R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
@@ -152,7 +154,15 @@ class IcpPoseTracker:
         m = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
         hit = np.zeros(len(u), bool)
         hit[inside] = m[v[inside], u[inside]]
-        return float(hit.mean())
+        counted = np.ones(len(u), bool)
+        if depth_m is not None:  # z-buffer test: points behind a nearer surface are not expected in the mask
+            z = np.full(len(u), np.nan)
+            z[inside] = depth_m[v[inside], u[inside]]
+            occluded = np.isfinite(z) & (z > 0) & (z < p[:, 2] - occlusion_margin_m)
+            counted = ~occluded | hit
+        if counted.sum() < 10:
+            return 0.0
+        return float(hit[counted].mean())
 
     def update(self, frame: Frame, mask: MaskEstimate, model: ObjectModel,
                camera: CameraEstimate | None = None) -> PoseEstimate:
@@ -185,7 +195,8 @@ class IcpPoseTracker:
         lost = self._is_lost(fit, rmse)
         if not lost and self.config.lost_coverage > 0:
             K = (camera.intrinsics if (frame.depth_m is None and camera is not None) else frame.intrinsics).K
-            lost = self.coverage(T, mask.mask, K) < self.config.lost_coverage
+            depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
+            lost = self.coverage(T, mask.mask, K, depth) < self.config.lost_coverage
         if lost:
             self._lost_frames += 1
             return PoseEstimate(frame.index, last.copy(), lost=True, score=fit, rmse_m=rmse,
