@@ -96,3 +96,27 @@ def test_icp_registers_then_tracks_and_detects_loss():
     np.testing.assert_allclose(pe2.T_cam_obj, pe.T_cam_obj)
     # an empty / lost mask is lost too
     assert tr.update(Frame(9, 9 / 30, rgb, d, intr), MaskEstimate(9, np.zeros_like(obj), True, 0.0), model).lost
+
+
+def test_icp_keeps_tracking_through_an_occluder_in_front():
+    intr = default_intrinsics(320, 240)
+    bm = box_mesh(HALF)
+    model = ObjectModel(np.asarray(bm.vertices), np.asarray(bm.faces), "test")
+    Tc = look_at([0.0, -0.4, 0.35], [0, 0.1, 0.05])
+    tr = IcpPoseTracker(IcpPoseConfig())
+    for i in range(6):
+        T_wo = np.eye(4)
+        T_wo[:3, :3] = Rotation.from_euler("z", 20 + 2 * i, degrees=True).as_matrix()
+        T_wo[:3, 3] = [0.003 * i, 0.1, 0.05]
+        rgb, d, obj = render(Tc, intr, T_wo, HALF)
+        if i >= 2:  # a "hand" 10 cm in front covers the left 40 % of the object
+            vv, uu = np.nonzero(obj)
+            cut = uu.min() + 0.4 * (uu.max() - uu.min())
+            occ = np.zeros_like(obj)
+            occ[vv.min() - 5:vv.max() + 5, uu.min() - 5:int(cut)] = True
+            d = np.where(occ, d - 0.1, d).astype(np.float32)
+            obj = obj & ~occ
+        pe = tr.update(Frame(i, i / 30, rgb, d, intr), MaskEstimate(i, obj, False, 1.0), model)
+        dt, dr = pose_error(pe.T_cam_obj, np.linalg.inv(Tc) @ T_wo, BOX_SYMMETRIES)
+        # not lost; the box may slide along the edge of the two faces left visible: < 1 cm, not < 1 mm
+        assert not pe.lost and dt < 0.01 and dr < 4.0, (i, dt, dr, pe.score)
