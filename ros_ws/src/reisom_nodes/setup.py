@@ -23,6 +23,14 @@ setup(
     entry_points={
         "console_scripts": [
             "reisom = reisom_nodes.cli.main:main",
+            "player = reisom_nodes.player:main",
+            "recorder = reisom_nodes.recorder:main",
+            "mask_node = reisom_nodes.mask_node:main",
+            "scene_node = reisom_nodes.scene_node:main",
+            "object_model_node = reisom_nodes.object_model_node:main",
+            "object_pose_node = reisom_nodes.object_pose_node:main",
+            "hand_node = reisom_nodes.hand_node:main",
+            "optimizer_node = reisom_nodes.optimizer_node:main",
         ],
     },
 )

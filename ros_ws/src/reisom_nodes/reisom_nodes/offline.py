@@ -39,6 +39,7 @@ class OfflineOptions:
     progress: bool = True
     overwrite: bool = False
     log_dir: Path | None = None
+    previews: bool = True  # DIR/preview/ through reisom_core.viz (when importable)
 
 
 @dataclass
@@ -213,7 +214,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
         staging.commit()
         return run
     except BaseException:
@@ -221,7 +222,8 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
         raise
 
 
-def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None) -> None:
+def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
+                        previews: bool = True) -> None:
     from reisom_core.io.result_bag import read_result_bag
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
@@ -242,13 +244,16 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
              "recorded_messages": run.counts}
     write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
+    run.seconds["files"] = time.monotonic() - t0
+    if not previews:
+        return
     try:
         from reisom_core.viz.previews import write_previews
     except ImportError as exc:
         log.warning("previews skipped: reisom_core.viz is not available (%s)", exc)
         return
     write_previews(out, input_bag, out / "preview")
-    run.seconds["files"] = time.monotonic() - t0
+    run.seconds["previews"] = time.monotonic() - t0 - run.seconds["files"]
 
 
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
