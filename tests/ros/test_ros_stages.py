@@ -1,0 +1,82 @@
+"""Offline planning (which stages are replayed from the bag, which run), graph files, and the perception nodes
+end to end: ``reisom perceive`` runs all five of them on a raw camera bag and records one output per frame."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from reisom_core.errors import ConfigError, InputError
+
+RAW = {"/camera/color/image_raw": 10, "/camera/depth/image_raw": 10, "/camera/color/camera_info": 10,
+       "/reisom/prompt": 1}
+PERCEPTION = {"/tf": 10, "/reisom/scene/cloud": 1, "/reisom/object/mask": 10, "/reisom/object/model": 1,
+              "/reisom/object/pose": 10, "/reisom/hand/estimates": 10}
+
+
+def test_plan_replays_recorded_stages():
+    from reisom_nodes.stages import plan_offline
+
+    plan = plan_offline({**RAW, **PERCEPTION})
+    assert plan.run == [] and set(plan.replayed) == {"mask", "scene", "object_model", "object_pose", "hand"}
+    assert "/reisom/hand/estimates" in plan.player_topics
+
+
+def test_plan_computes_missing_stages_in_dependency_order():
+    from reisom_nodes.stages import plan_offline
+
+    only_hands = {**RAW, "/reisom/hand/estimates": 10}
+    plan = plan_offline(only_hands)
+    assert plan.run == ["scene", "mask", "object_model", "object_pose"]
+    assert plan.replayed == ["hand"]
+    assert "/tf" not in plan.player_topics and "/reisom/hand/estimates" in plan.player_topics
+    forced = plan_offline({**RAW, **PERCEPTION}, force=("hand",))
+    assert forced.run == ["hand"] and "/reisom/hand/estimates" not in forced.player_topics
+
+
+def test_plan_names_missing_raw_input():
+    from reisom_nodes.stages import plan_offline
+
+    no_depth = {k: v for k, v in RAW.items() if k != "/camera/depth/image_raw"}
+    with pytest.raises(InputError, match=r"/camera/depth/image_raw.*scene stage"):
+        plan_offline({**no_depth, "/reisom/hand/estimates": 10})
+    with pytest.raises(InputError, match="unknown stage"):
+        plan_offline(RAW, force=("nope",))
+
+
+def test_graph_file_errors(tmp_path):
+    from reisom_nodes.graph import load_graph_file
+
+    good = tmp_path / "g.yaml"
+    good.write_text("mode: in_process\nnodes:\n  - kind: optimizer\n    parameters: {window_frames: 5}\n")
+    specs, mode, domain = load_graph_file(good)
+    assert mode == "in_process" and domain is None and specs[0].name == "reisom_optimizer"
+    for text, match in (("nodes: []\n", "non-empty"), ("nodes:\n  - kind: teleport\n", "unknown node kind"),
+                        ("nodes:\n  - kind: hand\n    bogus: 1\n", "unknown key"),
+                        ("mode: fast\nnodes:\n  - kind: hand\n", "mode must be")):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_graph_file(bad)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_perceive_runs_every_perception_node(tmp_path):
+    synth = pytest.importorskip("reisom_core.synth")
+    from reisom_core.io import BagReader
+
+    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=128, height=96, task="lift",
+                                                    seed=4, hand_model="open", raw_only=True))
+    bag, _ = synth.write_synth_dir(tmp_path / "raw", seq, raw_only=True)
+    out = tmp_path / "perception.mcap"
+    proc = subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", "perceive", str(bag), "--out", str(out),
+                           "--in-process"], capture_output=True, text=True, timeout=240, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with BagReader(out) as reader:
+        counts = {t: i.count for t, i in reader.topics.items()}
+    for topic in ("/reisom/object/mask", "/reisom/object/pose", "/reisom/hand/estimates", "/tf"):
+        assert counts.get(topic) == 12, (topic, counts)
+    assert counts.get("/reisom/object/model") == 1 and counts.get("/reisom/scene/cloud") == 1, counts
