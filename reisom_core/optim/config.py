@@ -185,12 +185,13 @@ class WorldFrameConfig:
     """The output world frame: object-centred, z up = support-plane normal (supplementary, "Application of Egoallo").
 
     The plane is fitted (RANSAC) to the scene cloud; its normal is turned to agree with the camera's up vector
-    (image -y) of the first frame, and used only when within ``max_tilt_deg`` of it; otherwise, or without a
+    (image -y) of the first frame, and used only when within ``max_tilt_deg`` of it (a camera looking down 60 deg
+    sees the table 60 deg from its up vector; a wall is ~90); otherwise, or without a
     cloud, the camera's up vector is z (a warning says so).
     """
 
     use_scene_plane: bool = True
-    max_tilt_deg: float = 45.0
+    max_tilt_deg: float = 75.0
     ransac_threshold_m: float = 0.01
 
 

@@ -91,3 +91,19 @@ def test_no_grasp_sequence_is_reported_not_crashed(hand_model, gt_sequence):
     assert (res.stage == 0).all()
     assert any("no grasp" in w for w in res.warnings)
     assert np.allclose(res.T_world_obj, res.T_world_obj[0])
+
+
+def test_ablation_row2_translation_only_keeps_the_pose(hand_model, gt_sequence):
+    """Table 1 row 2: L_con only, translation only: the finger pose stays the estimator's."""
+    s = gt_sequence.sequence
+    cfg = _fast_config()
+    cfg.interaction.steps = 30
+    cfg.grasping.steps = 0
+    cfg.interaction.translation_only = True
+    for term in ("sdf", "sm", "reg"):
+        setattr(cfg.interaction.losses, term, False)
+    res = reconstruct(s, cfg, hand_model)
+    inter = res.stage == STAGE_INTERACTION
+    assert np.allclose(res.hand.hand_pose[inter, 3:], s.hand.hand_pose[inter, 3:], atol=1e-9)
+    assert "interaction/con" in res.losses and "interaction/sdf" not in res.losses
+    assert res.losses["interaction/con"] < res.losses["interaction/initial_con"]
