@@ -6,6 +6,7 @@ result against the exact mesh distance and push the hand out along the approach 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,7 +158,7 @@ def _attempt(rng, hand_model, obj, mesh, exact, sdf, frame: HandFrame, d: np.nda
         Rc = _rotation_aligning(frame.palm_normal, frame.finger_dir, -d, sign * across)
         if R is None or (Rc @ frame.thumb_dir) @ up > 0:  # thumb side up
             R = Rc
-    roll = rng.uniform(-0.4, 0.4) + (0.0 if attempt < 3 else rng.uniform(-0.6, 0.6))
+    roll = rng.uniform(-0.4, 0.4) + (attempt % 4) * (math.pi / 4)  # later attempts turn the fingers across
     R = _axis_angle(d * roll) @ R
     hit = _surface_point(mesh, d)
     palm_target = hit + d * config.palm_standoff_m

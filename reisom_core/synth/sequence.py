@@ -40,6 +40,7 @@ from reisom_core.types import (STAGE_GRASPING, STAGE_INTERACTION, CameraIntrinsi
 ID_OBJECT = 1
 ID_HAND = 2
 ID_SCENE = 10
+GRASP_DIRECTION_TRIES = 4
 
 
 @dataclass
@@ -187,16 +188,29 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
     T_world_obj0[:3, :3] = Rotation.from_rotvec([0.0, 0.0, yaw]).as_matrix()
     table_z = -obj.rest_height
     flat = float(np.ptp(obj.vertices[:, 2])) < 0.06
-    app_az = rng.uniform(0, 2 * math.pi)
-    app_el = rng.uniform(0.9, 1.25) if flat else rng.uniform(0.05, 0.5)
-    approach_world = np.array([math.cos(app_el) * math.cos(app_az), math.cos(app_el) * math.sin(app_az),
-                               math.sin(app_el)])
-    approach_xy = np.array([math.cos(app_az), math.sin(app_az)])
     betas = np.clip(rng.normal(0.0, 0.7, 10), -2.0, 2.0)
-
-    # Ground-truth grasp in the object frame.
     R_obj_world0 = T_world_obj0[:3, :3].T
-    grasp = plan_grasp(rng, hand_model, obj, R_obj_world0 @ approach_world, betas, table_z, config.grasp)
+    # Ground-truth grasp in the object frame; when no verified grasp exists from the sampled direction, the next
+    # tries sample another azimuth and alternate between side and top approaches.
+    grasp = None
+    for attempt in range(GRASP_DIRECTION_TRIES):
+        app_az = rng.uniform(0, 2 * math.pi)
+        top = flat if attempt % 2 == 0 else not flat
+        app_el = rng.uniform(0.9, 1.25) if top else rng.uniform(0.05, 0.5)
+        approach_world = np.array([math.cos(app_el) * math.cos(app_az), math.cos(app_el) * math.sin(app_az),
+                                   math.sin(app_el)])
+        try:
+            grasp = plan_grasp(rng, hand_model, obj, R_obj_world0 @ approach_world, betas, table_z, config.grasp)
+            break
+        except InputError:
+            if attempt == GRASP_DIRECTION_TRIES - 1:
+                raise
+    assert grasp is not None
+    approach_world = T_world_obj0[:3, :3] @ grasp.approach_obj
+    xy = approach_world[:2]
+    approach_xy = xy / np.linalg.norm(xy) if np.linalg.norm(xy) > 1e-3 else np.array([math.cos(app_az),
+                                                                                      math.sin(app_az)])
+    view_az0 = math.atan2(approach_xy[1], approach_xy[0])
     j_root = hand_model.root_joint(torch.as_tensor(betas, dtype=torch.float32)).numpy().astype(np.float64)
 
     # Object trajectory and hand trajectory (world).
@@ -208,7 +222,7 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
     verts_w, joints_w = hand_forward(hand_model, hand_pose_w, betas, transl_w)
     scene_keep += list(joints_w[:: max(1, T // 10), 0, :2])
 
-    view_az = app_az + rng.choice([-1.0, 1.0]) * rng.uniform(math.radians(60), math.radians(110))
+    view_az = view_az0 + rng.choice([-1.0, 1.0]) * rng.uniform(math.radians(60), math.radians(110))
     intr = default_intrinsics(config.width, config.height, pre.hfov_deg)
     if camera == "static":
         cam = static_camera(rng, intr, T, view_az)
