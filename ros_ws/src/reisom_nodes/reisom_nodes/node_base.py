@@ -25,7 +25,16 @@ def ensure_loopback() -> None:
         os.environ[LOOPBACK_ENV] = "LOCALHOST"
 
 
+def ensure_transport_defaults() -> None:
+    """Use reisom's Fast DDS profile (fast heartbeats, see fastdds_profile.xml) unless the user gave one."""
+    if not (os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE")):
+        profile = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fastdds_profile.xml")
+        if os.path.isfile(profile):
+            os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = profile
+
+
 ensure_loopback()
+ensure_transport_defaults()
 
 import rclpy  # noqa: E402  (after the loopback default, on purpose)
 from rclpy.context import Context  # noqa: E402

@@ -261,18 +261,16 @@ class OptimizerNode(ReisomNode):
                           object_faces=seq.obj.faces, object_colors=seq.obj.vertex_colors)
         for topic, msg, _ in result_messages(result, **kwargs):
             self.pubs[topic.name].publish_msg(msg)
-        for pub in self.pubs.values():
-            if pub.subscription_count() > 0:
-                pub.wait_for_all_acked(30.0)
 
     def _report(self, status: str, message: str, num_frames: int, stamp_ns: int, details: dict) -> None:
         msg = new_msg("reisom_msgs/msg/RunReport", header=convert.header(stamp_ns, ""),
                                      node=self.get_name(), status=status, message=message,
                                      num_frames=int(num_frames), details_json=json.dumps(details, default=_jsonable))
-        pub = self.pubs[T.RUN_REPORT.name]
-        pub.publish_msg(msg)
-        if pub.subscription_count() > 0:
-            pub.wait_for_all_acked(10.0)
+        self.pubs[T.RUN_REPORT.name].publish_msg(msg)
+        # stay until every subscriber has everything (ending now would drop what is still in flight)
+        for pub in self.pubs.values():
+            if pub.subscription_count() > 0:
+                pub.wait_for_all_acked(30.0)
 
 
 def _jsonable(value: Any) -> Any:

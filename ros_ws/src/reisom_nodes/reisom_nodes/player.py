@@ -173,15 +173,17 @@ class PlayerNode(ReisomNode):
             self.stats.last_stamp_ns = max(self.stats.last_stamp_ns, raw.stamp_ns)
             if self._progress is not None:
                 self._progress(self.stats.messages, self.total)
-        # every message must be delivered before the end marker (reliable topics)
-        for pub in self.publishers_by_topic.values():
-            if pub.subscription_count() > 0:
-                pub.wait_for_all_acked(self.ack_timeout_s)
         self.stats.seconds = time.monotonic() - t_wall0
+        # The end marker goes out at once: its readers wait for every topic to reach its stamp, so no ordering
+        # across topics is needed. Then stay until every subscriber acknowledged everything (leaving earlier
+        # would drop what is still in flight).
+        pubs = list(self.publishers_by_topic.values())
         if self.eos_pub is not None:
             self.eos_pub.publish_msg(header(self.stats.last_stamp_ns, T.FRAME_CAMERA))
-            if self.eos_pub.subscription_count() > 0:
-                self.eos_pub.wait_for_all_acked(self.ack_timeout_s)
+            pubs.append(self.eos_pub)
+        for pub in pubs:
+            if pub.subscription_count() > 0:
+                pub.wait_for_all_acked(self.ack_timeout_s)
         self.get_logger().info(f"played {self.stats.messages} messages ({self.stats.bytes / 1e6:.1f} MB) in "
                                f"{self.stats.seconds:.2f} s")
         self.done.set()
