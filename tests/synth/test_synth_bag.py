@@ -3,7 +3,6 @@ own reader; raw-only bags carry only the raw topics; the reisom synth command wr
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest

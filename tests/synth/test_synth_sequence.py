@@ -145,3 +145,19 @@ def test_gt_roundtrip(tmp_path, small_seq):
     assert not list(tmp_path.glob("*.tmp*"))
     with pytest.raises(InputError, match="not found"):
         load_gt(tmp_path / "missing.npz")
+
+
+@pytest.mark.parametrize("name", ["sample", "hoi4d_mug_raw"])
+def test_committed_sample_bags_match_the_current_hand_model(hand_model, name):
+    """The sample ground truth was made with today's open hand; regenerate bags/ (bags/README.md) if this fails."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "bags" / f"{name}.gt.npz"
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    gt = load_gt(path)
+    if gt.hand_model != hand_model.name:
+        pytest.skip(f"{path} was made with the {gt.hand_model} hand")
+    _, joints = hand_forward(hand_model, gt.hand_pose, gt.betas, gt.transl)
+    err = np.abs(joints - gt.joints_world).max()
+    assert err < 1e-5, f"{path}: joints differ by {err * 1e3:.3f} mm from the current hand model: regenerate bags/"
