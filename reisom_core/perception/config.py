@@ -145,6 +145,7 @@ class IcpPoseConfig:
     register_max_distance_m: float = 0.02
     track_max_distance_m: float = 0.01
     track_iterations: int = 20
+    track_point_to_plane: bool = True  # False: point-to-point (stops planes sliding under occlusion; worse on YCB)
     visible_only: bool = True  # match only the model points facing the camera (hidden-point removal)
     lost_fitness: float = 0.3  # fitness below this = lost (then re-registration)
     lost_rmse_m: float = 0.008

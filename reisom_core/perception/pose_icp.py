@@ -1,7 +1,8 @@
 """CPU object pose tracker: multi-start ICP registration on the first frame, then frame-to-frame ICP tracking.
 
-The observed cloud is the masked depth (camera frame); it is registered point-to-plane onto points sampled on the
-model mesh (with the mesh's normals), restricted to the side facing the camera at the current estimate. A fitness
+The observed cloud is the masked depth (camera frame); it is registered point-to-plane (tracking can use
+point-to-point: better when occlusion leaves only planes that slide, worse on the synthetic YCB suite) onto points
+sampled on the model mesh (with the mesh's normals), restricted to the side facing the camera at the current estimate. A fitness
 below ``lost_fitness`` or an inlier RMSE above ``lost_rmse_m`` marks the track lost: the last good pose is
 reported with ``lost=True`` and a fresh multi-start registration is tried every ``reregister_every`` frames.
 """
@@ -91,14 +92,16 @@ class IcpPoseTracker:
                 pts, nrm = pts[facing], nrm[facing]
         return _o3d_cloud(pts, nrm)
 
-    def _icp(self, obs: np.ndarray, T_cam_obj: np.ndarray, max_dist: float, iters: int):
+    def _icp(self, obs: np.ndarray, T_cam_obj: np.ndarray, max_dist: float, iters: int,
+             point_to_plane: bool = True):
         import open3d as o3d
 
         reg = o3d.pipelines.registration
         src = _o3d_cloud(obs)
         tgt = self._target(T_cam_obj)
-        res = reg.registration_icp(src, tgt, max_dist, np.linalg.inv(T_cam_obj),
-                                   reg.TransformationEstimationPointToPlane(),
+        est = reg.TransformationEstimationPointToPlane() if point_to_plane else \
+            reg.TransformationEstimationPointToPoint()
+        res = reg.registration_icp(src, tgt, max_dist, np.linalg.inv(T_cam_obj), est,
                                    reg.ICPConvergenceCriteria(max_iteration=iters))
         T_cam_obj_new = np.linalg.inv(np.asarray(res.transformation))
         # refine once more against the visible side at the new estimate
@@ -186,7 +189,8 @@ class IcpPoseTracker:
             T, fit, rmse = self.register(obs, hint)
             reregistered = True
         else:
-            T, fit, rmse = self._icp(obs, self._T, self.config.track_max_distance_m, self.config.track_iterations)
+            T, fit, rmse = self._icp(obs, self._T, self.config.track_max_distance_m, self.config.track_iterations,
+                                     point_to_plane=self.config.track_point_to_plane)
             if self._is_lost(fit, rmse) and (self._lost_frames % max(1, self.config.reregister_every) == 0):
                 T2, fit2, rmse2 = self.register(obs, self._T)
                 if fit2 - rmse2 / self.config.track_max_distance_m > fit - rmse / self.config.track_max_distance_m:

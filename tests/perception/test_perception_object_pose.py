@@ -109,14 +109,13 @@ def test_icp_keeps_tracking_through_an_occluder_in_front():
         T_wo[:3, :3] = Rotation.from_euler("z", 20 + 2 * i, degrees=True).as_matrix()
         T_wo[:3, 3] = [0.003 * i, 0.1, 0.05]
         rgb, d, obj = render(Tc, intr, T_wo, HALF)
-        if i >= 2:  # a "hand" 10 cm in front covers the left 40 % of the object
+        if i >= 2:  # a "hand" 10 cm in front covers the upper 40 % of the object
             vv, uu = np.nonzero(obj)
-            cut = uu.min() + 0.4 * (uu.max() - uu.min())
+            cut = vv.min() + 0.4 * (vv.max() - vv.min())
             occ = np.zeros_like(obj)
-            occ[vv.min() - 5:vv.max() + 5, uu.min() - 5:int(cut)] = True
+            occ[vv.min() - 5:int(cut), uu.min() - 5:uu.max() + 5] = True
             d = np.where(occ, d - 0.1, d).astype(np.float32)
             obj = obj & ~occ
         pe = tr.update(Frame(i, i / 30, rgb, d, intr), MaskEstimate(i, obj, False, 1.0), model)
         dt, dr = pose_error(pe.T_cam_obj, np.linalg.inv(Tc) @ T_wo, BOX_SYMMETRIES)
-        # not lost; the box may slide along the edge of the two faces left visible: < 1 cm, not < 1 mm
-        assert not pe.lost and dt < 0.01 and dr < 4.0, (i, dt, dr, pe.score)
+        assert not pe.lost and dt < 0.005 and dr < 3.0, (i, dt, dr, pe.score)
