@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -91,13 +92,27 @@ def run(args: argparse.Namespace) -> int:
         bag = Path(args.bag) if args.bag else _synth_bag(tmp, args.frames, args.size)
         figures["bag"] = str(bag)
 
-        t0 = time.monotonic()
-        seq = read_perception_sequence(bag)
-        result = reconstruct(seq, config)
-        direct = time.monotonic() - t0
-        figures["frames"] = result.num_frames
-        figures["in_process_s"] = round(direct, 2)
-        print(f"in-process reconstruct (read bag + optimize): {direct:.2f} s", flush=True)
+        def direct() -> float:
+            t0 = time.monotonic()
+            seq = read_perception_sequence(bag)
+            result = reconstruct(seq, config)
+            figures["frames"] = result.num_frames
+            return time.monotonic() - t0
+
+        # The optimizer node calls reconstruct() from a worker thread; torch's intra-op threads behave differently
+        # there than in the main thread (measured several times faster on a loaded 2-core machine), so the
+        # baseline is measured both ways and the graph is compared with the worker-thread call.
+        main_s = direct()
+        box: list[float] = []
+        worker = threading.Thread(target=lambda: box.append(direct()))
+        worker.start()
+        worker.join()
+        base = box[0]
+        figures["in_process_main_thread_s"] = round(main_s, 2)
+        figures["in_process_worker_thread_s"] = round(base, 2)
+        print(f"in-process reconstruct (read bag + optimize): main thread {main_s:.2f} s, worker thread "
+              f"{base:.2f} s", flush=True)
+        base_s = base
 
         for mode in ("processes", "in_process"):
             options = OfflineOptions(mode=mode, optimizer_parameters={"overrides": list(args.overrides)},
@@ -105,11 +120,11 @@ def run(args: argparse.Namespace) -> int:
             t0 = time.monotonic()
             run_ = reconstruct_offline(bag, tmp / f"result_{mode}", options, to_dict(config))
             wall = time.monotonic() - t0
-            overhead = 100.0 * (wall - direct) / direct
+            overhead = 100.0 * (wall - base_s) / base_s
             figures[f"graph_{mode}_s"] = round(wall, 2)
             figures[f"graph_{mode}_overhead_pct"] = round(overhead, 1)
             figures[f"graph_{mode}_phases_s"] = {k: round(v, 2) for k, v in run_.seconds.items()}
-            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs in-process "
+            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs the worker-thread call "
                   f"(startup {run_.seconds.get('startup', 0):.1f} s, files {run_.seconds.get('files', 0):.1f} s)",
                   flush=True)
 
