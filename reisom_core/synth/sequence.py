@@ -173,7 +173,17 @@ def _resolve(config: SynthConfig) -> tuple[profiles.Preset, int, str]:
 
 
 def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
-    """Generate one sequence; deterministic for ``config`` (one numpy Generator seeded with ``config.seed``)."""
+    """Generate one sequence; deterministic for ``config`` (one numpy Generator seeded with ``config.seed``; torch
+    runs single-threaded inside so floating-point reductions do not depend on the machine's core count)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _generate(config, hand_model)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     pre, T, camera = _resolve(config)
     rng = np.random.default_rng(config.seed)
     torch.manual_seed(config.seed)
