@@ -71,6 +71,8 @@ class EarlyStopConfig:
     patience: int = 60
     min_steps: int = 100
     check_every: int = 10
+    lr_decay: float = 0.5  # on a plateau: restart from the best point with lr * lr_decay ...
+    max_lr_decays: int = 0  # ... at most this many times before stopping (0: stop at the first plateau)
 
 
 @dataclass

@@ -37,8 +37,10 @@ def run_adam(
 
     Early stopping (when enabled): every ``check_every`` steps the current total is compared with the best seen;
     an improvement counts when it is below best * (1 - rel_tol). The run stops when none happened for
-    ``patience`` steps (after ``min_steps``). The parameters keep the values of the best checked step, so an
-    oscillating tail never makes the result worse than what was reached. ``on_step(step)`` runs before each
+    ``patience`` steps (after ``min_steps``): up to ``max_lr_decays`` times the run then restarts from the best
+    point with the step size multiplied by ``lr_decay`` (Adam at a constant step size ends on a noise floor set
+    by it), after that it stops. The parameters keep the values of the best checked step, so an oscillating
+    tail never makes the result worse than what was reached. ``on_step(step)`` runs before each
     step (contact re-matching). ``progress(stage, step, total)`` is called every ``check_every`` steps.
     """
     t0 = time.perf_counter()
@@ -47,6 +49,7 @@ def run_adam(
             value = float(loss_fn()) if params or steps <= 0 else float("nan")
         return SolveReport(0, False, value, time.perf_counter() - t0)
     opt = torch.optim.Adam(params, lr=lr)
+    decays = 0
     best = float("inf")
     best_params = [p.detach().clone() for p in params]
     last_improve = 0
@@ -72,8 +75,18 @@ def run_adam(
                 progress(stage, step, steps)
             if (early_stop.enabled and step >= early_stop.min_steps
                     and step - last_improve >= early_stop.patience):
-                stopped = True
-                break
+                if decays < early_stop.max_lr_decays:
+                    # a plateau at this step size: continue from the best point with a smaller step
+                    decays += 1
+                    last_improve = step
+                    with torch.no_grad():
+                        for p, b in zip(params, best_params):
+                            p.copy_(b)
+                    for group in opt.param_groups:
+                        group["lr"] *= early_stop.lr_decay
+                else:
+                    stopped = True
+                    break
         opt.step()
     # the final parameters after the last update are evaluated too
     with torch.no_grad():
