@@ -122,7 +122,17 @@ def reconstruct(
     hand_model: torch.nn.Module | None = None,
     progress: ProgressFn | None = None,
 ) -> ReconstructionResult:
-    """Run the two-stage optimization on one sequence; see the module docstring. Raises InputError on bad input."""
+    """Run the two-stage optimization on one sequence; see the module docstring. Raises InputError on bad input.
+
+    ``hand_model`` defaults to ``load_hand_model(sequence.hand.side)`` (MANO when its files are found, else the
+    open hand). ``progress(stage, step, total)`` is called during both optimizations ("interaction",
+    "grasping"). The result's ``losses`` hold, per stage ("interaction/...", "grasping/..."), the final
+    unweighted terms (con, sdf, sm, reg: only those enabled), the weighted ``total``, their ``initial_*`` values
+    (after the contact-closing initialization), ``steps`` run, and for the interaction stage the number of
+    contact ``pairs`` and ``frames_with_contacts``. ``timings_s``: split_s, sdf_s, contacts_s, interaction_s,
+    grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
+    frames without the hand, the world frame's fallback).
+    """
     config = config or ReconstructConfig()
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
