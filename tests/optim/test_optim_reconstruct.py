@@ -107,3 +107,15 @@ def test_ablation_row2_translation_only_keeps_the_pose(hand_model, gt_sequence):
     assert np.allclose(res.hand.hand_pose[inter, 3:], s.hand.hand_pose[inter, 3:], atol=1e-9)
     assert "interaction/con" in res.losses and "interaction/sdf" not in res.losses
     assert res.losses["interaction/con"] < res.losses["interaction/initial_con"]
+
+
+def test_contact_rematching_runs_and_keeps_pairs(hand_model, gt_sequence):
+    s = gt_sequence.sequence
+    cfg = _fast_config()
+    cfg.interaction.steps = 40
+    cfg.grasping.steps = 0
+    cfg.contacts.rematch_contacts = True
+    cfg.contacts.rematch_every = 15
+    res = reconstruct(s, cfg, hand_model)
+    assert res.losses["interaction/pairs"] > 0
+    assert res.losses["interaction/frames_with_contacts"] == (res.stage == STAGE_INTERACTION).sum()
