@@ -55,7 +55,7 @@ def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
     from reisom_core.synth.evaluate import evaluate_result_dir
 
     out = tmp_path / "result"
-    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST)
+    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes", *FAST)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("result.mcap", "trajectory.npz", "summary.json"):
         assert (out / name).is_file(), name
@@ -127,7 +127,8 @@ def _children(pid: int) -> dict[int, str]:
 def test_node_dying_fails_cleanly(synth_dir, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct",
-                             str(synth_dir / "input.mcap"), "--out", str(out), "--set", "interaction.steps=100000"],
+                             str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes",
+                             "--set", "interaction.steps=100000"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         found: dict[int, str] = {}

@@ -30,7 +30,7 @@ RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT) + T.PERCEPTION_TOPICS + T.RESUL
 
 @dataclass
 class OfflineOptions:
-    mode: GraphMode = "processes"
+    mode: GraphMode | str = "auto"  # auto: in_process when every stage is replayed (only the optimizer runs)
     domain_id: int | None = None  # None: a private domain per run
     stage_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)  # kind -> node parameters
     optimizer_parameters: dict[str, Any] = field(default_factory=dict)
@@ -80,6 +80,18 @@ class _Staging:
 
     def discard(self) -> None:
         shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _resolve_mode(options: OfflineOptions, plan: Plan) -> OfflineOptions:
+    """``auto``: one process when only the optimizer runs (no parallel stages to gain from, and no process
+    start-up to pay: measured by ``reisom bench graph``), one process per node when perception stages run."""
+    import dataclasses
+
+    if options.mode == "auto":
+        return dataclasses.replace(options, mode="processes" if plan.run else "in_process")
+    if options.mode not in ("processes", "in_process"):
+        raise InputError(f"graph mode must be auto, processes or in_process, got {options.mode!r}")
+    return options
 
 
 def _bag_summary(input_bag: Path) -> tuple[dict[str, int], int]:
@@ -197,6 +209,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
     counts, frames = _bag_summary(input_bag)
     plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
     log.info("%s", plan.describe())
+    options = _resolve_mode(options, plan)
     staging = _Staging(out_dir, options.overwrite)
     try:
         result_bag = staging.path / RESULT_BAG
@@ -267,6 +280,7 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
     stages = tuple(stages or STAGES)
     required = tuple(o for k in stages for o in STAGES[k].outputs)
     plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+    options = _resolve_mode(options, plan)
     per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
     once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))

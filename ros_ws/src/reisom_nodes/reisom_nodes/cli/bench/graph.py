@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -85,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
     from reisom_nodes.offline import OfflineOptions, reconstruct_offline
 
+    # One torch intra-op thread unless asked otherwise: with 2 threads on a busy 2-core machine the OpenMP
+    # threads contend and one reconstruction takes up to 10x longer (measured), which would drown the comparison.
+    if not any(o.startswith("num_threads=") for o in args.overrides):
+        args.overrides = [*args.overrides, "num_threads=1"]
     config = load_yaml(ReconstructConfig, None, args.overrides)
     figures: dict = {"config_overrides": args.overrides}
     with tempfile.TemporaryDirectory(prefix="reisom_bench_graph_") as tmp_name:
@@ -99,20 +102,10 @@ def run(args: argparse.Namespace) -> int:
             figures["frames"] = result.num_frames
             return time.monotonic() - t0
 
-        # The optimizer node calls reconstruct() from a worker thread; torch's intra-op threads behave differently
-        # there than in the main thread (measured several times faster on a loaded 2-core machine), so the
-        # baseline is measured both ways and the graph is compared with the worker-thread call.
-        main_s = direct()
-        box: list[float] = []
-        worker = threading.Thread(target=lambda: box.append(direct()))
-        worker.start()
-        worker.join()
-        base = box[0]
-        figures["in_process_main_thread_s"] = round(main_s, 2)
-        figures["in_process_worker_thread_s"] = round(base, 2)
-        print(f"in-process reconstruct (read bag + optimize): main thread {main_s:.2f} s, worker thread "
-              f"{base:.2f} s", flush=True)
-        base_s = base
+        # Baseline: the first reconstruct() of this process (cold, as the optimizer node's is), main thread.
+        base_s = direct()
+        figures["in_process_s"] = round(base_s, 2)
+        print(f"in-process reconstruct (read bag + optimize, cold): {base_s:.2f} s", flush=True)
 
         for mode in ("processes", "in_process"):
             options = OfflineOptions(mode=mode, optimizer_parameters={"overrides": list(args.overrides)},
@@ -124,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
             figures[f"graph_{mode}_s"] = round(wall, 2)
             figures[f"graph_{mode}_overhead_pct"] = round(overhead, 1)
             figures[f"graph_{mode}_phases_s"] = {k: round(v, 2) for k, v in run_.seconds.items()}
-            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs the worker-thread call "
+            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs in-process "
                   f"(startup {run_.seconds.get('startup', 0):.1f} s, files {run_.seconds.get('files', 0):.1f} s)",
                   flush=True)
 

@@ -23,7 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag", default=None, help="the sample bag (default: bags/sample.mcap or the first "
                                                     "bags/*.mcap)")
     parser.add_argument("--out", default="out/demo", help="result directory (replaced)")
-    parser.add_argument("--in-process", action="store_true", help="run every node in this process")
+    parser.add_argument("--mode", choices=["auto", "processes", "in_process"], default="auto",
+                        help="auto: all nodes in this process when only the optimizer runs, else one per node")
+    parser.add_argument("--in-process", action="store_true", help="same as --mode in_process")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="ReconstructConfig override (repeatable)")
 
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         bag = candidates[0]
     config = load_yaml(ReconstructConfig, None, args.overrides)
     print(f"reisom demo: reconstructing {bag} through the ROS 2 node graph into {args.out}/", flush=True)
-    options = OfflineOptions(mode="in_process" if args.in_process else "processes", overwrite=True,
+    options = OfflineOptions(mode="in_process" if args.in_process else args.mode, overwrite=True,
                              optimizer_parameters={"overrides": list(args.overrides)})
     run_ = reconstruct_offline(bag, args.out, options, to_dict(config))
     out = Path(args.out)

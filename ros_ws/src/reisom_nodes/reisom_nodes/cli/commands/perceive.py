@@ -20,7 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PerceptionConfig override, e.g. --set object_model.fusion.frames=6 (repeatable)")
     parser.add_argument("--stages", default="", help="only these stages (comma list of node kinds: mask, scene, "
                                                      "object_model, object_pose, hand; default all)")
-    parser.add_argument("--in-process", action="store_true", help="run every node in this process")
+    parser.add_argument("--mode", choices=["auto", "processes", "in_process"], default="auto",
+                        help="auto: all nodes in this process when only the optimizer runs, else one per node")
+    parser.add_argument("--in-process", action="store_true", help="same as --mode in_process")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS domain (default: a private one)")
     parser.add_argument("--timeout", type=float, default=3600.0)
     parser.add_argument("--overwrite", action="store_true")
@@ -32,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     stages = tuple(s for s in args.stages.split(",") if s) or None
-    options = OfflineOptions(mode="in_process" if args.in_process else "processes", domain_id=args.domain_id,
+    options = OfflineOptions(mode="in_process" if args.in_process else args.mode, domain_id=args.domain_id,
                              stage_parameters=stage_parameters(args.backend, args.perception_config, args.overrides),
                              timeout_s=args.timeout, overwrite=args.overwrite)
     run_ = perceive_offline(args.input, args.out, options, stages)

@@ -20,9 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="perception backends of computed stages: cpu, foundation or stage=choice,...")
     parser.add_argument("--recompute", default="", help="stages to compute even if the bag has their topics "
                                                          "(comma list of mask, scene, object_model, object_pose, hand)")
-    parser.add_argument("--in-process", action="store_true",
-                        help="run every node in this process on one executor (still over DDS) instead of one "
-                             "process per node")
+    parser.add_argument("--mode", choices=["auto", "processes", "in_process"], default="auto",
+                        help="auto: all nodes in this process when every perception stage is replayed from the bag, "
+                             "else one process per node (stages run in parallel)")
+    parser.add_argument("--in-process", action="store_true", help="same as --mode in_process")
     parser.add_argument("--hand-model", default="auto", choices=["auto", "mano", "open"])
     parser.add_argument("--mano-dir", default="", help="folder with MANO_RIGHT.pkl / MANO_LEFT.pkl")
     parser.add_argument("--domain-id", type=int, default=None,
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = load_yaml(ReconstructConfig, args.config, args.overrides)  # validate before starting anything
     options = OfflineOptions(
-        mode="in_process" if args.in_process else "processes", domain_id=args.domain_id,
+        mode="in_process" if args.in_process else args.mode, domain_id=args.domain_id,
         stage_parameters=stage_parameters(args.backend, args.perception_config),
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": args.mano_dir},
