@@ -108,8 +108,13 @@ class IcpPoseTracker:
         return T_cam_obj_new, float(res.fitness), float(res.inlier_rmse) if res.fitness > 0 else float("inf")
 
     # -- registration -------------------------------------------------------------------------------------------
-    def register(self, obs: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
-        """Global registration: multi-start ICP (or refinement from ``hint``) -> (T_cam_obj, fitness, rmse)."""
+    def register(self, obs: np.ndarray, hint: np.ndarray | None = None, mask: np.ndarray | None = None,
+                 K: np.ndarray | None = None, depth_m: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+        """Global registration: multi-start ICP (or refinement from ``hint``) -> (T_cam_obj, fitness, rmse).
+
+        Candidates are ranked by fitness, RMSE and, given ``mask`` and ``K``, silhouette coverage (how much of the
+        model's visible side projects into the mask): that separates poses that fit the depth equally well but
+        put part of the object where the mask is not (e.g. a flipped bottle)."""
         cfg = self.config
         candidates = []
         if hint is not None:
@@ -124,13 +129,20 @@ class IcpPoseTracker:
             T[:3, 3] = centre
             candidates.append(T)
         sub = obs if len(obs) <= 400 else obs[np.linspace(0, len(obs) - 1, 400).astype(int)]
-        best = None
+        scored = []
         for T0 in candidates:
             T1, fit, rmse = self._icp(sub, T0, cfg.register_max_distance_m, 30)
-            key = fit - 0.5 * rmse / cfg.register_max_distance_m
-            if best is None or key > best[0]:
-                best = (key, T1)
-        T, fit, rmse = self._icp(obs, best[1], cfg.track_max_distance_m, cfg.track_iterations)
+            scored.append((fit - 0.5 * rmse / cfg.register_max_distance_m, T1))
+        scored.sort(key=lambda x: -x[0])
+        if mask is not None and K is not None:  # re-rank the best few by silhouette coverage too
+            top = []
+            for key, T1 in scored[:6]:
+                T2, fit, rmse = self._icp(obs, T1, cfg.track_max_distance_m, cfg.track_iterations)
+                cov = self.coverage(T2, mask, K, depth_m)
+                top.append((fit - 0.5 * rmse / cfg.track_max_distance_m + cov, T2, fit, rmse))
+            _, T, fit, rmse = max(top, key=lambda x: x[0])
+            return T, fit, rmse
+        T, fit, rmse = self._icp(obs, scored[0][1], cfg.track_max_distance_m, cfg.track_iterations)
         return T, fit, rmse
 
     def _is_lost(self, fit: float, rmse: float) -> bool:
@@ -181,25 +193,25 @@ class IcpPoseTracker:
             self._lost_frames += 1
             return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
         reregistered = False
+        K = (camera.intrinsics if (frame.depth_m is None and camera is not None) else frame.intrinsics).K
+        depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
         if self._T is None:
             hint = model.T_cam_obj_ref
             if hint is not None and camera is not None and model.ref_frame_index is not None \
                     and model.ref_frame_index != frame.index:
                 hint = None  # the hint is for another frame
-            T, fit, rmse = self.register(obs, hint)
+            T, fit, rmse = self.register(obs, hint, mask.mask, K, depth)
             reregistered = True
         else:
             T, fit, rmse = self._icp(obs, self._T, self.config.track_max_distance_m, self.config.track_iterations,
                                      point_to_plane=self.config.track_point_to_plane)
             if self._is_lost(fit, rmse) and (self._lost_frames % max(1, self.config.reregister_every) == 0):
-                T2, fit2, rmse2 = self.register(obs, self._T)
+                T2, fit2, rmse2 = self.register(obs, self._T, mask.mask, K, depth)
                 if fit2 - rmse2 / self.config.track_max_distance_m > fit - rmse / self.config.track_max_distance_m:
                     T, fit, rmse = T2, fit2, rmse2
                     reregistered = True
         lost = self._is_lost(fit, rmse)
         if not lost and self.config.lost_coverage > 0:
-            K = (camera.intrinsics if (frame.depth_m is None and camera is not None) else frame.intrinsics).K
-            depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
             lost = self.coverage(T, mask.mask, K, depth) < self.config.lost_coverage
         if lost:
             self._lost_frames += 1
