@@ -163,6 +163,12 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
             if graph is not local:
                 local.check()
             counts = recorder.counts()
+            if counts and "first_message" not in run.seconds:
+                run.seconds["first_message"] = time.monotonic() - t0  # nodes up and discovered, player started
+            if counts.get(T.END_OF_SEQUENCE.name) and "played" not in run.seconds:
+                run.seconds["played"] = time.monotonic() - t0
+            if counts.get(T.RUN_REPORT.name) and "report" not in run.seconds:
+                run.seconds["report"] = time.monotonic() - t0
             if bar is not None:
                 n = min(frames, counts.get(T.HAND_ESTIMATES.name, 0))
                 if n > bar.n:

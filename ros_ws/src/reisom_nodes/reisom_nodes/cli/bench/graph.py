@@ -117,9 +117,8 @@ def run(args: argparse.Namespace) -> int:
             figures[f"graph_{mode}_s"] = round(wall, 2)
             figures[f"graph_{mode}_overhead_pct"] = round(overhead, 1)
             figures[f"graph_{mode}_phases_s"] = {k: round(v, 2) for k, v in run_.seconds.items()}
-            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs in-process "
-                  f"(startup {run_.seconds.get('startup', 0):.1f} s, files {run_.seconds.get('files', 0):.1f} s)",
-                  flush=True)
+            phases = ", ".join(f"{k} {v:.1f} s" for k, v in run_.seconds.items())
+            print(f"node graph ({mode}): {wall:.2f} s = {overhead:+.1f} % vs in-process ({phases})", flush=True)
 
         figures["play_record"] = _throughput(bag, tmp)
         tp = figures["play_record"]
