@@ -238,6 +238,9 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
         cam = static_camera(rng, intr, T, view_az)
     else:
         cam = moving_camera(rng, intr, T_world_obj[:, :3, 3], view_az, config.fps)
+    # Clutter stays off the line of sight from the camera to the object (the object is never hidden by it).
+    cam_xy = cam.T_world_cam[:, :2, 3].mean(0)
+    scene_keep += [f * cam_xy for f in np.linspace(0.0, 1.0, 12)]
     scene = build_scene(rng, table_z, np.array(scene_keep), keep_clear_radius=0.12)
     T_world_cam = cam.T_world_cam
 
@@ -308,7 +311,8 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     prompt_frame = int(np.argmax(obj_in_view)) if obj_in_view.any() else 0
     vv, uu = np.nonzero(obj_mask[prompt_frame])
     if len(uu) == 0:
-        raise InputError(f"synthetic sequence seed {config.seed}: the object is never visible")
+        raise InputError(f"synthetic sequence seed {config.seed}: object {obj.name} covers no pixel in any frame "
+                         f"at {config.width}x{config.height} (too small an image, or hidden): use a larger --size")
     box = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], np.float64)
     return SynthSequence(config=config, rgb=rgb, depth_m=depth, object_mask=obj_mask, hand_mask=hand_mask, gt=gt,
                          perception=perception, prompt_frame=prompt_frame, prompt_box_xyxy=box)
