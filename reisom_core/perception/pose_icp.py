@@ -117,7 +117,11 @@ class IcpPoseTracker:
         put part of the object where the mask is not (e.g. a flipped bottle)."""
         cfg = self.config
         candidates = []
-        if hint is not None:
+        if hint is not None:  # a known pose (fused model, last good pose): trust it when it still fits
+            T, fit, rmse = self._icp(obs, hint, cfg.track_max_distance_m, cfg.track_iterations)
+            if not self._is_lost(fit, rmse) and (mask is None or K is None or
+                                                 self.coverage(T, mask, K, depth_m) >= cfg.lost_coverage):
+                return T, fit, rmse
             candidates.append(hint)
         centroid = np.median(obs, axis=0)
         # the visible surface is in front of the object's centre: push the start back along the viewing ray
