@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="ReconstructConfig override (repeatable), e.g. interaction.steps=100")
     parser.add_argument("--json", default=None, help="also write the figures here")
+    parser.add_argument("--markers", action="store_true",
+                        help="let the optimizer node publish its mesh markers too (work the in-process call skips)")
 
 
 def _synth_bag(tmp: Path, frames: int, size: str) -> Path:
@@ -108,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"in-process reconstruct (read bag + optimize, cold): {base_s:.2f} s", flush=True)
 
         for mode in ("processes", "in_process"):
-            options = OfflineOptions(mode=mode, optimizer_parameters={"overrides": list(args.overrides)},
+            # markers off: the same work as the in-process call (mesh markers are extra output, timed below)
+            options = OfflineOptions(mode=mode, optimizer_parameters={"overrides": list(args.overrides),
+                                                                      "publish_markers": args.markers},
                                      progress=False, previews=False)
             t0 = time.monotonic()
             run_ = reconstruct_offline(bag, tmp / f"result_{mode}", options, to_dict(config))
