@@ -211,10 +211,11 @@ class ReconstructConfig:
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
     sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid
-    # L_sdf is evaluated on this many hand vertices spread over the surface (farthest-point sampling on the rest
-    # mesh) plus the contact candidates; 0 = every vertex. 778 = MANO's vertex count: MANO uses all of its
-    # vertices, the open hand (2540) a uniform subset at ~MANO density, 3x faster per step.
-    sdf_hand_vertices: int = 778
+    # L_sdf on all hand vertices (0, the paper) or on this many spread over the surface (farthest-point sampling
+    # on the rest mesh) plus the contact candidates: e.g. 778 (MANO's count) makes the open hand (2540 vertices)
+    # ~2x faster per step, but lets faces between the sampled vertices penetrate (synthetic 52-frame DexYCB-like
+    # sequence: IV mean 0.73 cm3 with 778 vs 0.34 with all, at equal MRPE)
+    sdf_hand_vertices: int = 0
     device: str = "cpu"  # torch device of the optimization
     dtype: Literal["float32", "float64"] = "float32"
     num_threads: int = 0  # torch intra-op threads during the optimization; 0 keeps torch's setting

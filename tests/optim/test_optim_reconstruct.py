@@ -21,6 +21,7 @@ def _fast_config() -> ReconstructConfig:
     cfg.grasping.steps = 60
     cfg.sdf_resolution = 48
     cfg.num_threads = 1
+    cfg.sdf_hand_vertices = 778  # the vertex-subset path, ~2x faster per step
     return cfg
 
 
