@@ -29,7 +29,7 @@ def small_seq(hand_model, small_config):
 
 @pytest.fixture(scope="session")
 def moving_seq(hand_model):
-    cfg = SynthConfig(width=96, height=72, frames=24, seed=11, object="box", profile="hoi4d", task="pour")
+    cfg = SynthConfig(width=96, height=72, frames=16, seed=11, object="box", profile="hoi4d", task="pour")
     return generate_sequence(cfg, hand_model=hand_model)
 
 

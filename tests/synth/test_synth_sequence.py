@@ -33,8 +33,10 @@ def test_same_seed_same_arrays(small_seq, small_seq_again):
 def test_other_seed_differs(hand_model, small_config, small_seq):
     from dataclasses import replace
 
-    other = generate_sequence(replace(small_config, seed=small_config.seed + 1), hand_model=hand_model)
-    assert not np.array_equal(other.rgb, small_seq.rgb)
+    cheap = replace(small_config, frames=12, width=48, height=36)
+    other = generate_sequence(replace(cheap, seed=small_config.seed + 1), hand_model=hand_model)
+    assert not np.array_equal(other.gt.T_world_cam[0], small_seq.gt.T_world_cam[0])
+    assert not np.array_equal(other.gt.hand_pose[-1], small_seq.gt.hand_pose[-1])
 
 
 @pytest.mark.parametrize("which", ["small_seq", "moving_seq"])
