@@ -268,3 +268,20 @@ def test_haptic_results_are_read_as_camera_frame_hands(tmp_path, side):
     np.testing.assert_allclose(h.joints_cam, joints, atol=1e-9)
     assert np.isfinite(h.keypoints_2d).all()
     assert not est.update(Frame(1, 0.0, np.zeros((480, 640, 3), np.uint8), None, intr)).valid
+
+
+def test_weight_lookup_explicit_then_weights_dir(tmp_path, monkeypatch):
+    from reisom_core.perception.adapters._common import find_weights, resolve_hf_weights
+
+    monkeypatch.delenv("REISOM_WEIGHTS_DIR", raising=False)
+    with pytest.raises(ModelUnavailableError, match="no weights_dir configured"):
+        find_weights("x", None, None, "sam2", ("a.pt",), "get a.pt")
+    with pytest.raises(ModelUnavailableError, match="get a.pt"):
+        find_weights("x", str(tmp_path / "missing.pt"), None, "sam2", ("a.pt",), "get a.pt")
+    (tmp_path / "sam2").mkdir()
+    (tmp_path / "sam2" / "a.pt").write_bytes(b"0")
+    assert find_weights("x", None, str(tmp_path), "sam2", ("a.pt",), "") == tmp_path / "sam2" / "a.pt"
+    monkeypatch.setenv("REISOM_WEIGHTS_DIR", str(tmp_path))
+    assert find_weights("x", None, None, "sam2", ("b.pt", "a.pt"), "") == tmp_path / "sam2" / "a.pt"
+    (tmp_path / "spatracker_v2").mkdir()
+    assert resolve_hf_weights("x", "Org/Model", None, "spatracker_v2", "") == str(tmp_path / "spatracker_v2")
