@@ -76,25 +76,33 @@ def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
     assert not list(tmp_path.glob(".result.*"))  # no temporary left behind
 
 
-def test_corrupt_bag_fails_cleanly(synth_dir, tmp_path):
+def reisom_here(capsys, *args: str) -> tuple[int, str]:
+    """Run the CLI in this process (errors before any node starts: no import cost of a new interpreter)."""
+    from reisom_nodes.cli.main import main
+
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
+def test_corrupt_bag_fails_cleanly(synth_dir, tmp_path, capsys):
     data = (synth_dir / "input.mcap").read_bytes()
     bad = tmp_path / "truncated.mcap"
     bad.write_bytes(data[: len(data) // 2])
     out = tmp_path / "out"
-    proc = reisom("reconstruct", str(bad), "--out", str(out), *FAST)
-    assert proc.returncode != 0
-    assert "truncated.mcap" in proc.stderr and ("truncated" in proc.stderr or "corrupt" in proc.stderr)
-    assert "Traceback" not in proc.stderr
+    code, err = reisom_here(capsys, "reconstruct", str(bad), "--out", str(out), *FAST)
+    assert code != 0
+    assert "truncated.mcap" in err and ("truncated" in err or "corrupt" in err)
+    assert "Traceback" not in err
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
 
 
-def test_missing_topic_names_it(synth_dir, tmp_path):
+def test_missing_topic_names_it(synth_dir, tmp_path, capsys):
     bag = tmp_path / "no_pose_no_depth.mcap"
     _copy_bag(synth_dir / "input.mcap", bag, drop_topics=("/reisom/object/pose", "/camera/depth/image_raw"))
     out = tmp_path / "out"
-    proc = reisom("reconstruct", str(bag), "--out", str(out), *FAST)
-    assert proc.returncode != 0
-    assert "/camera/depth/image_raw" in proc.stderr and "object_pose" in proc.stderr, proc.stderr
+    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), *FAST)
+    assert code != 0
+    assert "/camera/depth/image_raw" in err and "object_pose" in err, err
     assert not out.exists()
 
 
