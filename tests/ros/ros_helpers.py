@@ -39,3 +39,20 @@ def wait_for(condition: Callable[[], bool], timeout_s: float, what: str, period_
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
         time.sleep(period_s)
+
+
+def children(pid: int) -> dict[int, str]:
+    """Child processes of ``pid``: {pid: command line} (from /proc)."""
+    from pathlib import Path
+
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out[int(entry.name)] = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
