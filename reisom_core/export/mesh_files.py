@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
-from reisom_core.export.atomic import atomic_write_bytes
+from reisom_core.io.atomic import atomic_write_bytes
 
 
 def write_mesh(path: str | Path, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None = None) -> Path:

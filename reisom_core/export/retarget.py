@@ -189,7 +189,7 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
 def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None,
                       observed: np.ndarray | None = None) -> Path:
     """OUT.npz with the keys of :class:`RetargetResult` (strings as unicode arrays), written atomically."""
-    from reisom_core.export.atomic import atomic_save_npz
+    from reisom_core.io.atomic import atomic_write_npz
 
     arrays = dict(robot=np.array(res.robot), urdf_path=np.array(res.urdf_path),
                   joint_names=np.array(res.joint_names), qpos=res.qpos, joint_limits=res.joint_limits,
@@ -201,4 +201,4 @@ def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarra
         arrays["stamps_s"] = np.asarray(stamps_s, dtype=np.float64)
     if observed is not None:  # False: the human hand was not seen, its pose is the reconstruction's completion
         arrays["observed"] = np.asarray(observed, dtype=bool)
-    return atomic_save_npz(path, arrays)
+    return atomic_write_npz(path, **arrays)

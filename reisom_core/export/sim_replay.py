@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
-from reisom_core.export.atomic import atomic_save_npz, atomic_write_json, atomic_write_text
+from reisom_core.io.atomic import atomic_write_npz, atomic_write_json, atomic_write_text
 from reisom_core.export.mesh_files import write_mesh
 from reisom_core.export.source import ExportSource
 from reisom_core.export.wrist_frame import wrist_pose_from_joints
@@ -79,7 +79,7 @@ def export_sim(src: ExportSource, out_dir: str | Path) -> dict[str, Path]:
         raise InputError(f"sim export writes a folder: give --out DIR (got {out_dir})")
     arrays = sim_arrays(src)
     written = {"mesh": write_mesh(out_dir / "object.obj", src.object_vertices_obj, src.object_faces),
-               "npz": atomic_save_npz(out_dir / "object_trajectory.npz", arrays),
+               "npz": atomic_write_npz(out_dir / "object_trajectory.npz", **arrays),
                "json": atomic_write_json(out_dir / "object_trajectory.json",
                                          {k: (v.item() if v.ndim == 0 else v.tolist()) for k, v in arrays.items()}),
                "readme": atomic_write_text(out_dir / "README.md", README.format(fmt=FORMAT, version=VERSION))}

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
-from reisom_core.export.atomic import atomic_save_npz, atomic_write_json, atomic_write_text
+from reisom_core.io.atomic import atomic_write_npz, atomic_write_json, atomic_write_text
 from reisom_core.export.mesh_files import write_mesh
 from reisom_core.export.source import ExportSource
 from reisom_core.export.wrist_frame import mano_root_pose, wrist_pose_from_joints
@@ -215,7 +215,7 @@ def export_trajectory(src: ExportSource, out_path: str | Path, fmt: str | None =
         written["object_mesh"] = mesh_path
     arrays = trajectory_arrays(src, with_vertices=with_vertices, object_mesh_name=mesh_name)
     if fmt == "npz":
-        written["trajectory"] = atomic_save_npz(out_path, arrays)
+        written["trajectory"] = atomic_write_npz(out_path, **arrays)
     else:
         doc = {k: (v.item() if v.ndim == 0 else v.tolist()) for k, v in arrays.items()}
         written["trajectory"] = atomic_write_json(out_path, doc)

@@ -4,7 +4,8 @@
 Frames and alignment follow ``reisom_core.synth.evaluate`` (the table's rows): the input hand is placed in the
 ground-truth world with the ground-truth cameras; the reconstruction is moved into it by one rigid transform
 (``align``). The root error is MRPE's per-frame term (translation aligned at the first visible frame; NaN where the
-ground-truth hand is not visible); penetration is the deepest hand vertex inside the ground-truth object (mm).
+ground-truth hand is not visible, and for the input also where the estimator gave no estimate, as the table scores
+it); penetration is the deepest hand vertex inside the ground-truth object (mm).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def per_frame_errors_vs_gt(result_dir: str | Path, gt_path: str | Path, align: s
     v_r = v_r @ A[:3, :3].T + A[:3, 3]
     j_r = j_r @ A[:3, :3].T + A[:3, 3]
     offset = gt.joints_world[:, :1] - j_in[:, :1]  # the table's dagger row: input with the GT wrist
-    rows = {"input": {"root_error_mm": _root_error_mm(j_in[:, 0], gt.joints_world[:, 0], visible),
+    input_scored = visible & np.asarray(files.input_hand.valid, bool)  # the table's input rows: estimated frames
+    rows = {"input": {"root_error_mm": _root_error_mm(j_in[:, 0], gt.joints_world[:, 0], input_scored),
                       "penetration_mm": _penetration_mm(v_in, gt)},
             "input, GT wrist": {"penetration_mm": _penetration_mm(v_in + offset, gt)},
             "reisom": {"root_error_mm": _root_error_mm(j_r[:, 0], gt.joints_world[:, 0], visible),

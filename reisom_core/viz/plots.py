@@ -25,7 +25,7 @@ def plot_per_frame_errors(per_frame: Mapping[str, Mapping[str, np.ndarray]], out
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from reisom_core.export.atomic import atomic_write
+    from reisom_core.io.atomic import atomic_write
 
     if not per_frame:
         raise InputError("plot_per_frame_errors: no methods given")

@@ -41,7 +41,7 @@ def write_previews(result_dir: str | Path, input_bag: str | Path | None, out_dir
     """
     import cv2
 
-    from reisom_core.export.atomic import atomic_write_bytes
+    from reisom_core.io.atomic import atomic_write_bytes
 
     result_dir, out_dir = Path(result_dir), Path(out_dir)
     src = load_export_source(result_dir, with_vertices=True, hand_model=hand_model)

@@ -22,7 +22,7 @@ def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, code
     """Encode uint8 RGB frames (all the same even size) to ``path``; returns the number of frames written."""
     import av
 
-    from reisom_core.export.atomic import atomic_write
+    from reisom_core.io.atomic import atomic_write
 
     count = 0
 
