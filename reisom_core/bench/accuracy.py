@@ -215,8 +215,9 @@ _HEAD = "MPJPE ↓ | MRPE ↓ | IV-mean ↓ | IV-max ↓ | ID-mean ↓ | ID-max 
 
 def tables_markdown(results: dict) -> str:
     """The comparison and ablation tables, each cell 'ours (paper)'."""
-    lines = [f"# Accuracy benchmark ({results['suite']} suite, synthetic ground truth, hand model "
-             f"{results['hand_model']})", "",
+    overridden = results["config"].get("sequences") is not None
+    suite = f"{results['suite']} suite" + (" with overridden counts" if overridden else "")
+    lines = [f"# Accuracy benchmark ({suite}, synthetic ground truth, hand model {results['hand_model']})", "",
              "Each cell: ours (the paper's value). Units: MPJPE mm, MRPE mm, IV cm³, ID mm, JM in 10 m/s³ "
              "(reisom_core.metrics). Sequences per preset: "
              + ", ".join(f"{p} {n}" for p, n in results["counts"].items()) + ".", "",
