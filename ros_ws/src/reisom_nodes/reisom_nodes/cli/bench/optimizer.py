@@ -11,7 +11,9 @@ HELP = "time reconstruct on synthetic 52/133-frame sequences, default vs the pap
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", default=None, help="write the report as JSON to this file")
     parser.add_argument("--frames", default="52,133", help="comma-separated sequence lengths")
-    parser.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch intra-op threads (1: on this 2-core machine 2 threads were 2-3x slower, contending "
+                             "with the second core's other work)")
     parser.add_argument("--no-full-budget", action="store_true", help="skip the 8000 + 2000 step runs")
     parser.add_argument("--seed", type=int, default=0, help="synthetic sequence seed")
     parser.add_argument("--config", default=None, help="ReconstructConfig YAML")
