@@ -10,7 +10,6 @@ root-relative); latency (ms per frame, median) per stage and frames/s of masks +
 from __future__ import annotations
 
 import json
-import os
 import tempfile
 import time
 from dataclasses import dataclass
@@ -19,7 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-REAL_DIR = Path(os.environ.get("REISOM_REAL_DATA", "/work/shared/data/real"))
+from reisom_core.shared_data import real_data_dir
+
+REAL_DIR = real_data_dir()
 
 # MediaPipe index j -> InterHand2.6M index (its order: thumb4..1, forefinger4..1, middle4..1, ring4..1, pinky4..1,
 # wrist); FreiHAND / OneHand10K / Panoptic are already in MediaPipe order.

@@ -14,8 +14,9 @@ pin = pytest.importorskip("pinocchio", reason="pinocchio not installed (requirem
 
 from reisom_core.export.retarget import retarget_keypoints  # noqa: E402
 from reisom_core.export.robots import find_tip_links, named_robot, urdf_robot  # noqa: E402
+from reisom_core.shared_data import real_data_dir  # noqa: E402
 
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+SHARED = real_data_dir()
 # Mean fingertip error bound on the demo's simple reach-and-lift trajectory, robot fingertips vs the human's
 # (scale 1: robot hands are larger than the human's and have 4 or 5 fingers, so this is a few cm at worst).
 DEMO_BOUND_MM = 30.0

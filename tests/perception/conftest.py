@@ -8,7 +8,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-REAL = Path("/work/shared/data/real")
+from reisom_core.shared_data import real_data_dir  # noqa: E402
+
+REAL = real_data_dir()
 
 
 @pytest.fixture(autouse=True)
