@@ -159,3 +159,19 @@ def voxel_downsample(
         out_c = np.stack([np.bincount(inv, colors[:, k], minlength=M) for k in range(colors.shape[-1])], -1)
         out_c /= counts[:, None]
     return out, out_c
+
+
+def look_at(eye: Float[np.ndarray, "3"], target: Float[np.ndarray, "3"],
+            up: Float[np.ndarray, "3"] = (0.0, 0.0, 1.0)) -> Float[np.ndarray, "4 4"]:
+    """T_frame_cam of an optical-frame camera (x right, y down, z forward) at ``eye`` looking at ``target``, with
+    ``up`` (in the same frame) pointing up in the image; any right vector when looking along ``up``."""
+    eye, target, up = (np.asarray(a, dtype=np.float64) for a in (eye, target, up))
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
+    x = x / np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, eye
+    return T

@@ -14,6 +14,7 @@ import numpy as np
 import trimesh
 from jaxtyping import Float, Int
 
+from reisom_core.geometry.camera import look_at
 from reisom_core.types import CameraIntrinsics
 
 PATTERN_NONE = 0
@@ -57,19 +58,6 @@ def default_intrinsics(width: int, height: int, hfov_deg: float) -> CameraIntrin
                             height=int(height))
 
 
-def look_at(eye: Float[np.ndarray, "3"], target: Float[np.ndarray, "3"],
-            up: Float[np.ndarray, "3"] = np.array([0.0, 0.0, 1.0])) -> Float[np.ndarray, "4 4"]:
-    """T_world_cam of an OpenCV camera at ``eye`` looking at ``target`` (x right, y down, z forward)."""
-    z = np.asarray(target, float) - np.asarray(eye, float)
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
-    return T
 
 
 def _spherical(azimuth: float, elevation: float, distance: float) -> np.ndarray:

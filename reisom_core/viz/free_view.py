@@ -7,24 +7,13 @@ import numpy as np
 
 from reisom_core.export.source import ExportSource
 from reisom_core.types import CameraIntrinsics
+from reisom_core.geometry.camera import look_at
 from reisom_core.viz.mesh_render import MeshLayer, SceneRenderer
 from reisom_core.viz.overlay import layers_at
 from reisom_core.viz.projection import project_world, splat_points
 
 EARLY_COLOR, LATE_COLOR = np.array([0.25, 0.45, 0.95]), np.array([0.95, 0.35, 0.25])
 
-
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
-    """T_world_cam of an optical-frame camera (z forward, y down) at ``eye`` looking at ``target``."""
-    z = target - eye
-    z = z / np.linalg.norm(z)
-    x = np.cross(-up, z)
-    if np.linalg.norm(x) < 1e-6:  # looking along up: pick any right vector
-        x = np.cross(np.array([0.0, 1.0, 0.0]), z)
-    x = x / np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, eye
-    return T
 
 
 def pick_instants(src: ExportSource, count: int = 4) -> list[int]:

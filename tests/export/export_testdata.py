@@ -13,7 +13,7 @@ import torch
 from reisom_core.geometry import se3, so3
 from reisom_core.types import (STAGE_GRASPING, STAGE_INTERACTION, CameraIntrinsics, HandObservations,
                                HandTrajectory, ObjectObservations, PerceptionSequence, ReconstructionResult)
-from reisom_core.viz.free_view import look_at
+from reisom_core.geometry.camera import look_at
 
 NUM_FRAMES = 10
 FPS = 10.0

@@ -80,3 +80,16 @@ def test_voxel_downsample():
     for k, i in enumerate(order):
         np.testing.assert_allclose(out[i], pts[k * 100:(k + 1) * 100].mean(0), atol=1e-12)
         np.testing.assert_allclose(oc[i], k / 3.0)
+
+
+def test_look_at_puts_the_target_on_the_optical_axis_with_up_up():
+    from reisom_core.geometry.camera import look_at
+    from reisom_core.geometry.se3 import invert_T, transform_points
+
+    eye, target = np.array([0.5, -0.4, 0.6]), np.array([0.0, 0.1, 0.05])
+    T_world_cam = look_at(eye, target)
+    assert np.allclose(T_world_cam[:3, :3].T @ T_world_cam[:3, :3], np.eye(3)) and np.linalg.det(T_world_cam[:3, :3]) > 0
+    p_cam = transform_points(invert_T(T_world_cam), target[None])[0]
+    assert np.allclose(p_cam[:2], 0.0, atol=1e-12) and np.isclose(p_cam[2], np.linalg.norm(target - eye))
+    # a point above the target (world +z) appears above it in the image (camera -y)
+    assert transform_points(invert_T(T_world_cam), (target + [0, 0, 0.1])[None])[0, 1] < 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from reisom_core.geometry.camera import look_at  # noqa: F401  (the scenes use it)
 from reisom_core.types import CameraIntrinsics
 
 
@@ -22,19 +23,6 @@ def _texture(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     out = 0.5 + 0.08 * out + 0.25 * (checker - 0.5)
     return np.clip(out, 0, 1)
 
-
-def look_at(eye, target, up=(0, 0, 1)) -> np.ndarray:
-    """T_world_cam of an optical-frame camera at ``eye`` looking at ``target`` (z forward, y down)."""
-    eye, target, up = (np.asarray(a, float) for a in (eye, target, up))
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z], 1)
-    T[:3, 3] = eye
-    return T
 
 
 def box_mesh(half):
