@@ -25,6 +25,15 @@ class StageSplitConfig:
     eps_o_m: float = 0.005  # translational threshold epsilon_o (metres per frame)
     eps_r_rad: float = math.radians(2.0)  # rotational threshold epsilon_r (radians per frame)
     m: int = 3  # consecutive frames the change must exceed the thresholds
+    # onset refinement (not in the paper): from the detected t*, step back while frame t* is already away from
+    # where the object rested just before it (position more than ``onset_eps_o_m`` from the median of the
+    # ``onset_window`` previous frames, or rotation more than ``onset_eps_r_rad`` from their mean), at most
+    # ``onset_backtrack_frames`` frames (0 = off, the paper's rule). The per-frame thresholds sit above the
+    # tracker's jitter, so an accelerating lift crossed them 5-6 frames after it began on the synthetic data.
+    onset_backtrack_frames: int = 8
+    onset_window: int = 5
+    onset_eps_o_m: float = 0.003
+    onset_eps_r_rad: float = math.radians(1.5)
 
 
 @dataclass
@@ -96,6 +105,11 @@ class ContactConfig:
     # drop pairs whose depth offset along the ray differs from their frame's median by more than this (m);
     # a depth error of the hand moves all pairs of a frame alike (not in the paper; 0 = off)
     consensus_m: float = 0.02
+    # with interaction.contact_init_mode "global": a first matching keeps pairs up to this distance (m), their
+    # geometric-median offset moves the whole interaction stage, and the pairs are then matched again with
+    # max_pair_distance_m around the moved hand (a hand estimate 20+ cm off in depth kept ~3 pairs per frame
+    # under the 0.15 m filter; not in the paper; <= max_pair_distance_m = off)
+    init_pair_distance_m: float = 0.4
 
 
 @dataclass
@@ -116,6 +130,26 @@ class InteractionConfig:
     # of back along the camera ray, and hundreds of steps go into undoing that (not in the paper)
     contact_init: bool = True
     contact_init_smoothing_frames: float = 2.0  # Gaussian sigma (frames) over the per-frame initial offsets
+    # "global" (default): one sequence-level offset, the geometric median of o - v over all frames' pairs (the
+    # estimator's depth error moves every frame alike; per-frame medians of 2-5 changing pairs jump and made the
+    # result jerky); "per_frame": per-frame medians smoothed with contact_init_smoothing_frames (not in the paper)
+    contact_init_mode: Literal["global", "per_frame"] = "global"
+    # temporal parametrisation of the per-frame corrections (not in the paper, which optimizes every frame's 48 +
+    # 3 parameters freely): pose and translation = initialisation + the first ``temporal_basis`` orthonormal DCT
+    # cosines over the interaction frames times optimized coefficients + a per-frame residual r (optimized as
+    # residual_step_scale * r': Adam moves every parameter by about lr per step whatever its gradient, so the
+    # scale sets the residual's step against the coefficients') with the extra loss term
+    # lambda_residual * (1e4 mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2 + 1e2 mean_t |r_t|^2) (m and rad;
+    # 0 = no residual). The hand moves rigidly with the object while grasped, so the correction of the
+    # estimate is slow; free per-frame parameters let each frame's few contact pairs pull it on its own
+    # (synthetic DexYCB-like seed 1000: JM 28.7 against the input's 0.59). 0 = the paper's free parameters.
+    temporal_basis: int = 6
+    lambda_residual: float = 1.0
+    residual_step_scale: float = 1.0
+    # smooth the initial global rotation and translation of the hand relative to the (processed) object
+    # trajectory over the interaction frames with a Gaussian of this sigma (frames) before optimizing: the
+    # grasped hand moves rigidly with the object (not in the paper; 0 = off)
+    object_frame_sigma_frames: float = 3.0
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -209,6 +243,15 @@ class ReconstructConfig:
     loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
+    # express the observed hand relative to the raw object pose of its frame (hand and object come from the same
+    # image, so the camera-pose estimate's jitter cancels) and carry it by the processed object trajectory (the
+    # stationary mean before t*, the One-Euro-smoothed one after), with a light Gaussian smoothing of its global
+    # rotation and translation (sigma in frames, 0 = none). Not in the paper, which maps the observation by the
+    # camera trajectory. Off by default: it removes the camera estimate's jitter from the approach, but the
+    # tracker's rotation noise, amplified by the approaching hand's distance from the object, and the One-Euro
+    # lag at the grasp moved the anchor of the grasping stage (synthetic DexYCB-like seed 1000: MRPE 31 vs 11 mm)
+    object_relative_hand: bool = False
+    object_relative_sigma_frames: float = 1.0
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
     sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid
     # L_sdf on all hand vertices (0, the paper) or on this many spread over the surface (farthest-point sampling
@@ -228,6 +271,9 @@ class ReconstructConfig:
                 raise ConfigError(f"{name}.steps must be >= 0, got {st.steps}")
             if st.lr <= 0:
                 raise ConfigError(f"{name}.lr must be > 0, got {st.lr}")
+        if self.interaction.temporal_basis < 0 or self.interaction.lambda_residual < 0:
+            raise ConfigError("interaction.temporal_basis and interaction.lambda_residual must be >= 0, got "
+                              f"{self.interaction.temporal_basis}, {self.interaction.lambda_residual}")
         if self.sdf_resolution < 8:
             raise ConfigError(f"sdf_resolution must be >= 8, got {self.sdf_resolution}")
         if self.one_euro.rate_hz <= 0:

@@ -3,7 +3,9 @@
 The hand is optimized in the ``scene`` frame (camera motion removed, so smoothness is physical); for the contact
 and SDF terms its vertices are mapped into the object frame of each frame with ``T_obj_scene = inv(T_scene_obj)``
 (the smoothed object trajectory). Minimises lambda1 L_con + lambda2 L_sdf + lambda3 L_sm + lambda4 L_reg over
-``hand_pose`` (B, 48) and ``transl`` (B, 3) with Adam (lr 5e-3, up to 8000 steps) and early stopping.
+``hand_pose`` (B, 48) and ``transl`` (B, 3) with Adam (lr 5e-3, up to 8000 steps) and early stopping; by default
+(not in the paper) the unknowns are a smooth temporal correction of the initialisation: a few DCT coefficients
+plus a per-frame residual held by a second-difference penalty (``InteractionConfig.temporal_basis``).
 """
 
 from __future__ import annotations
@@ -94,6 +96,37 @@ def contact_translation_init(
     return off, has
 
 
+def dct_basis(B: int, K: int) -> Float[torch.Tensor, "B K"]:
+    """The first K DCT-II cosines over B frames, cos(pi k (t + 1/2) / B), k = 0..K-1, scaled to orthonormal
+    columns: a smooth temporal basis for the per-frame corrections (K = B spans every sequence). Orthonormal,
+    so an Adam step of lr on every coefficient moves a frame by about K sqrt(2/B) lr, not K lr."""
+    t = torch.arange(B, dtype=torch.float64)[:, None] + 0.5
+    k = torch.arange(K, dtype=torch.float64)[None]
+    phi = torch.cos(np.pi * k * t / B)
+    return phi / phi.norm(dim=0, keepdim=True)
+
+
+def global_contact_offset(
+    hand: FastHand,
+    pose: Float[torch.Tensor, "B 48"],
+    transl: Float[torch.Tensor, "B 3"],
+    T_obj_scene: Float[np.ndarray, "B 4 4"],
+    pairs: ContactPairs,
+) -> Float[np.ndarray, "3"]:
+    """The one scene-frame translation that best closes all frames' contact pairs together: the geometric
+    median over every pair of (o - v) in the scene frame (robust to the few gross mismatches; an estimator's
+    depth error moves all frames alike, while per-frame medians of 2-5 pairs jump from frame to frame)."""
+    if pairs.num_pairs == 0:
+        return np.zeros(3)
+    T_os = torch.as_tensor(T_obj_scene, dtype=pose.dtype, device=pose.device)
+    v_obj = _to_obj(hand(pose, transl).vertices, T_os).double().cpu().numpy()
+    local = hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy()
+    R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
+    d_obj = pairs.point_obj - v_obj[pairs.frame, local]
+    d_scene = np.einsum("nij,nj->ni", R_so[pairs.frame], d_obj)
+    return geometric_median(d_scene)
+
+
 def optimize_interaction(
     hand: FastHand,
     hand_pose0: Float[np.ndarray, "B 48"],
@@ -134,7 +167,12 @@ def optimize_interaction(
         return t
 
     state = {"pairs": pairs, "pt": pairs_t(pairs)}
-    if config.contact_init and pairs.num_pairs:
+    if config.contact_init and pairs.num_pairs and config.contact_init_mode == "global":
+        # one sequence-level offset (scene frame): the geometric median over all pairs of o - v
+        with torch.no_grad():
+            off = global_contact_offset(hand, pose, transl, np.asarray(T_obj_scene), pairs)
+            transl += torch.as_tensor(off, dtype=dtype, device=device)
+    elif config.contact_init and pairs.num_pairs:
         # start from the translations that close the contacts (see contact_translation_init)
         with torch.no_grad():
             v0 = _to_obj(hand(pose, transl).vertices, T_os).double().cpu().numpy()
@@ -144,11 +182,30 @@ def optimize_interaction(
         off, _ = contact_translation_init(v0, local, R_so, config.contact_init_smoothing_frames)
         with torch.no_grad():
             transl += torch.as_tensor(off, dtype=dtype, device=device)
-    params = [transl] if config.translation_only else [pose, transl]
-    for p in params:
-        p.requires_grad_(True)
+    K = min(int(config.temporal_basis), B)
+    base = torch.cat([pose, transl], 1)  # (B, 51): the initialisation the corrections are added to
+    free = slice(48, 51) if config.translation_only else slice(0, 51)
+    if K > 0:
+        phi = dct_basis(B, K).to(dtype=dtype, device=device)
+        coef = torch.zeros(K, 51, dtype=dtype, device=device, requires_grad=True)
+        resid = torch.zeros(B, 51, dtype=dtype, device=device, requires_grad=config.lambda_residual > 0)
+        params = [coef, resid] if config.lambda_residual > 0 else [coef]
+        mask = torch.zeros(51, dtype=dtype, device=device)
+        mask[free] = 1.0
+
+        def params_now() -> tuple[torch.Tensor, torch.Tensor]:
+            x = base + (phi @ coef + config.residual_step_scale * resid) * mask
+            return x[:, :48], x[:, 48:]
+    else:
+        params = [transl] if config.translation_only else [pose, transl]
+        for p in params:
+            p.requires_grad_(True)
+
+        def params_now() -> tuple[torch.Tensor, torch.Tensor]:
+            return pose, transl
 
     def terms_of() -> dict[str, torch.Tensor]:
+        pose, transl = params_now()
         out = hand(pose, transl)
         verts_obj = _to_obj(out.vertices, T_os)
         t: dict[str, torch.Tensor] = {}
@@ -161,9 +218,13 @@ def optimize_interaction(
                                       shape.sm_order)
         if terms.reg:
             t["reg"] = regularization_loss(pose, ref, obs, eps=eps)
+        if K > 0 and config.lambda_residual > 0 and B >= 3:
+            r = config.residual_step_scale * resid * mask
+            t["res"] = ((r[2:] - 2 * r[1:-1] + r[:-2]) ** 2).sum(-1).mean() * 1e4 + (r * r).sum(-1).mean() * 1e2
         return t
 
-    weights = {"con": config.lambda_con, "sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg}
+    weights = {"con": config.lambda_con, "sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg,
+               "res": config.lambda_residual}
 
     def total() -> torch.Tensor:
         t = terms_of()
@@ -182,7 +243,9 @@ def optimize_interaction(
 
     def on_step(step: int) -> None:
         if rematch is not None and rematch_every > 0 and step > 1 and step % rematch_every == 0:
-            new = rematch(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy())
+            with torch.no_grad():
+                pn, tn = params_now()
+            new = rematch(pn.detach().cpu().numpy().astype(np.float64), tn.detach().cpu().numpy().astype(np.float64))
             state["pairs"] = new
             state["pt"] = pairs_t(new)
 
@@ -190,5 +253,7 @@ def optimize_interaction(
     report = run_adam(params, total, config.steps, config.lr, config.early_stop, "interaction", progress,
                       on_step if rematch is not None else None)
     final = summary()
+    with torch.no_grad():
+        pose, transl = params_now()
     return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
                        final, report, state["pairs"], initial)

@@ -30,8 +30,9 @@ from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
-from .interaction import optimize_interaction
+from .interaction import global_contact_offset, optimize_interaction
 from .motion_prior import KinematicCompletion, build_motion_prior
+from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
 from .world_frame import world_from_scene
@@ -190,6 +191,13 @@ def reconstruct(
     transl_sc = np.asarray(transl_sc, dtype=np.float64)
     if (~observed).any():
         warnings.append(f"hand not observed in {int((~observed).sum())} of {T} frames: completed")
+    if config.object_relative_hand:
+        # hand and object come from the same image: relative to the raw object pose the camera-pose estimate's
+        # error cancels; carried by the processed object trajectory instead of the camera trajectory
+        pose_sc, transl_sc = smooth_hand_in_object_frame(pose_sc, transl_sc, observed, root,
+                                                         se3.invert_T(T_scene_obj_raw), T_scene_obj,
+                                                         config.object_relative_sigma_frames)
+        pose_sc[obs_idx] = unwrap_hand_pose(pose_sc[obs_idx])
 
     ids = farthest_point_subset(hand_model.v_template, config.sdf_hand_vertices,
                                 torch.cat([hand_model.contact_vertex_ids, hand_model.fingertip_vertex_ids]))
@@ -214,20 +222,40 @@ def reconstruct(
                 warnings.append(f"hand not observed in any interaction frame: initialised from frame {near}")
                 p0 = np.repeat(pose_sc[near][None], I.size, 0)
                 tr0 = np.repeat(transl_sc[near][None], I.size, 0)
+            if config.interaction.object_frame_sigma_frames > 0:
+                # smoothed relative to the processed object trajectory (relative to the raw object poses, which
+                # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag: MRPE 31 vs 12 mm
+                # on the synthetic DexYCB-like seed 1000)
+                p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, root, T_obj_scene[I],
+                                                      T_scene_obj[I], config.interaction.object_frame_sigma_frames)
+                p0 = unwrap_hand_pose(p0)
             cand = hand_model.contact_vertex_ids.cpu().numpy()
             from reisom_core.geometry.raycast import MeshRaycaster
 
             caster = MeshRaycaster(obj_v, obj_f)
 
-            def match(pose_scene: np.ndarray, transl_scene: np.ndarray) -> ContactPairs:
+            def match(pose_scene: np.ndarray, transl_scene: np.ndarray, max_dist: float | None = None) -> ContactPairs:
                 pc, tc = transform_hand_params(pose_scene, transl_scene, root, T_cam_scene[I])
                 v, n, _ = _forward_np(hand_model, np.asarray(pc), betas, np.asarray(tc), normals=True)
                 use = np.flatnonzero(obs_I)  # contacts only where the estimator saw the hand
                 pairs = match_contacts(v[use], n[use], cand, obj_v, obj_f, T_cam_obj[I][use], sequence.intrinsics,
-                                       config.contacts.side_rule, config.contacts.max_pair_distance_m, caster,
+                                       config.contacts.side_rule,
+                                       config.contacts.max_pair_distance_m if max_dist is None else max_dist, caster,
                                        config.contacts.consensus_m)
                 return ContactPairs(use[pairs.frame], pairs.vertex, pairs.point_obj, pairs.front)
 
+            tr_est = tr0
+            ic, cc = config.interaction, config.contacts
+            if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
+                    and cc.init_pair_distance_m > cc.max_pair_distance_m:
+                # wide first matching -> one sequence-level offset -> the real matching around the shifted hand
+                wide = match(p0, tr0, cc.init_pair_distance_m)
+                if wide.num_pairs:
+                    with torch.no_grad():
+                        off = global_contact_offset(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
+                                                    torch.as_tensor(tr0, dtype=dtype, device=dev), T_obj_scene[I], wide)
+                    tr0 = tr0 + off[None]
+                    losses["interaction/global_offset_m"] = float(np.linalg.norm(off))
             pairs = match(p0, tr0) if config.interaction.losses.con else ContactPairs.empty()
             timings["contacts_s"] = time.perf_counter() - t0
             if config.interaction.losses.con and pairs.num_pairs == 0:
@@ -240,7 +268,7 @@ def reconstruct(
             final_pose[I] = res.hand_pose
             final_transl[I] = res.transl
             anchor_pose, anchor_transl = res.hand_pose[0], res.transl[0]
-            anchor_estimate = tr0[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
+            anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
             for k, val in res.losses.items():
                 losses[f"interaction/{k}"] = val
             for k, val in res.initial_losses.items():

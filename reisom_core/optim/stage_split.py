@@ -56,6 +56,28 @@ def _first_run_end(moving: np.ndarray, m: int) -> int | None:
     return None
 
 
+def _backtrack_onset(T: np.ndarray, grasp: int, config: StageSplitConfig) -> int:
+    """Move t* back to where the motion really starts: from the detected t*, step back while frame g is already
+    away from where the object rested just before it, i.e. its position differs from the median position of
+    the ``onset_window`` frames before g by more than ``onset_eps_o_m`` (or its rotation from their mean
+    rotation by more than ``onset_eps_r_rad``), at most ``onset_backtrack_frames`` frames. The per-frame
+    thresholds sit above a tracker's jitter, so an accelerating lift crosses them frames after it began."""
+    import torch
+
+    w = max(1, int(config.onset_window))
+    lo = max(w, grasp - int(config.onset_backtrack_frames))
+    g = grasp
+    while g > lo:
+        prev = T[g - w : g]
+        d_o = np.linalg.norm(T[g, :3, 3] - np.median(prev[:, :3, 3], axis=0))
+        R_mean = so3.project_to_so3(torch.as_tensor(prev[:, :3, :3].mean(0))).numpy()
+        d_r = float(so3.geodesic_angle(R_mean, T[g, :3, :3]))
+        if d_o <= config.onset_eps_o_m and d_r <= config.onset_eps_r_rad:
+            break
+        g -= 1
+    return g
+
+
 def split_stages(
     T_scene_obj: Float[np.ndarray, "T 4 4"],
     valid: Bool[np.ndarray, "T"] | None,
@@ -88,6 +110,8 @@ def split_stages(
         )
         return StageSplit(None, t_o, t_r, d_o, d_r, warnings)
     grasp = min(ends) - m
+    if config.onset_backtrack_frames > 0 and grasp > 0:
+        grasp = _backtrack_onset(T, grasp, config)
     if grasp == 0:
         warnings.append("the object moves from the first frames on (grasp frame t* = 0): its resting pose is frame 0")
     return StageSplit(grasp, t_o, t_r, d_o, d_r, warnings)
