@@ -32,7 +32,7 @@ class StageSplitConfig:
     # tracker's jitter, so an accelerating lift crossed them 5-6 frames after it began on the synthetic data.
     onset_backtrack_frames: int = 8
     onset_window: int = 5
-    onset_eps_o_m: float = 0.003
+    onset_eps_o_m: float = 0.002
     onset_eps_r_rad: float = math.radians(1.5)
 
 
