@@ -31,6 +31,11 @@ class StageSplitConfig:
     # ``onset_backtrack_frames`` frames (0 = off, the paper's rule). The per-frame thresholds sit above the
     # tracker's jitter, so an accelerating lift crossed them 5-6 frames after it began on the synthetic data.
     onset_backtrack_frames: int = 8
+    # lost object poses (not in the paper): when the object moved by more than m times the per-frame thresholds
+    # across a run of lost poses, the grasp frame is at most the last valid frame before that run (linear
+    # interpolation over the gap spreads the lift below the per-frame thresholds; synthetic HOI4D-like seed
+    # 20001: pose lost for frames 52-93, grasp at 57, detected at 86 without this rule)
+    gap_rule: bool = True
     onset_window: int = 5
     onset_eps_o_m: float = 0.002
     onset_eps_r_rad: float = math.radians(1.5)

@@ -162,9 +162,7 @@ def reconstruct(
     obj_valid = np.asarray(o.valid, dtype=bool)
     T_cam_obj_in = np.where(obj_valid[:, None, None], np.asarray(o.T_cam_obj, dtype=np.float64), np.eye(4))
     T_scene_obj_raw = fill_invalid_poses(T_scene_cam @ T_cam_obj_in, obj_valid)
-    split = split_stages(T_scene_obj_raw, None, config.stage_split)
-    if not obj_valid.all():
-        warnings.append(f"object pose lost in {int((~obj_valid).sum())} of {T} frames: interpolated")
+    split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split)  # warns about lost poses itself
     warnings.extend(split.warnings)
     t_star = split.grasp_frame
     T_scene_obj = smooth_object_trajectory(T_scene_obj_raw, t_star, config.one_euro, sequence.stamps_s)

@@ -78,6 +78,28 @@ def _backtrack_onset(T: np.ndarray, grasp: int, config: StageSplitConfig) -> int
     return g
 
 
+def _moved_across_gap(T: np.ndarray, valid: np.ndarray, config: StageSplitConfig) -> int | None:
+    """The last valid frame before the first run of lost poses across which the object moved by more than m
+    times the per-frame thresholds (the interpolation spreads that motion over the gap, below the per-frame
+    thresholds), or None."""
+    n = valid.shape[0]
+    t = 0
+    while t < n:
+        if valid[t]:
+            t += 1
+            continue
+        a = t
+        while t < n and not valid[t]:
+            t += 1
+        if a == 0 or t >= n:
+            continue
+        d_o = np.linalg.norm(T[t, :3, 3] - T[a - 1, :3, 3])
+        d_r = float(so3.geodesic_angle(T[a - 1, :3, :3], T[t, :3, :3]))
+        if d_o > config.m * config.eps_o_m or d_r > config.m * config.eps_r_rad:
+            return a - 1
+    return None
+
+
 def split_stages(
     T_scene_obj: Float[np.ndarray, "T 4 4"],
     valid: Bool[np.ndarray, "T"] | None,
@@ -101,7 +123,12 @@ def split_stages(
     m = int(config.m)
     t_o = _first_run_end(d_o > config.eps_o_m, m)
     t_r = _first_run_end(d_r > config.eps_r_rad, m)
+    gap = _moved_across_gap(T, valid, config) if config.gap_rule else None
+    if gap is not None:
+        warnings.append(f"the object moved while its pose was lost after frame {gap}: the grasp frame is at most {gap}")
     ends = [t for t in (t_o, t_r) if t is not None]
+    if gap is not None and (not ends or gap < min(ends) - m):
+        return StageSplit(gap, t_o, t_r, d_o, d_r, warnings)
     if not ends:
         warnings.append(
             f"no grasp detected: the object never moved more than {config.eps_o_m * 1000:.1f} mm or "

@@ -108,3 +108,23 @@ def test_onset_refinement_finds_a_slow_start_the_per_frame_rule_detects_late():
     assert late is not None and refined is not None
     assert abs(refined - start) < abs(late - start)
     assert abs(refined - start) <= 2
+
+
+def test_motion_across_lost_poses_bounds_the_grasp_frame():
+    n = 40
+    tr = np.zeros((n, 3)) + [0.1, 0.0, 0.6]
+    tr[22:, 2] += 0.003 * np.arange(1, n - 21)  # a slow 3 mm/frame lift from frame 21 on
+    T = np.tile(np.eye(4), (n, 1, 1))
+    T[:, :3, 3] = tr
+    valid = np.ones(n, bool)
+    valid[18:36] = False  # pose lost from 18 to 35: the lift happens in the gap
+    split = split_stages(T, valid, StageSplitConfig())
+    assert split.grasp_frame == 17
+    assert any("while its pose was lost" in w for w in split.warnings)
+    # the paper's per-frame rule alone sees the interpolated 2.6 mm/frame ramp as rest
+    assert split_stages(T, valid, StageSplitConfig(gap_rule=False)).grasp_frame is None
+    # a gap at rest changes nothing
+    valid_rest = np.ones(n, bool)
+    valid_rest[5:12] = False
+    assert split_stages(T, valid_rest, StageSplitConfig()).grasp_frame == split_stages(
+        T, None, StageSplitConfig()).grasp_frame
