@@ -266,7 +266,11 @@ class ReconstructConfig:
     sdf_hand_vertices: int = 0
     device: str = "cpu"  # torch device of the optimization
     dtype: Literal["float32", "float64"] = "float32"
-    num_threads: int = 0  # torch intra-op threads during the optimization; 0 keeps torch's setting
+    # torch intra-op threads during the optimization; 0 keeps torch's setting. Default 1: the problem is small
+    # (batched over frames, a few thousand vertices) and on a 2-core machine OpenMP threads contending with
+    # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
+    # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
+    num_threads: int = 1
 
     def __post_init__(self) -> None:
         if self.stage_split.m < 1:
