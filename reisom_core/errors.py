@@ -4,7 +4,12 @@ from __future__ import annotations
 
 
 class ReisomError(Exception):
-    """Base class of every error reisom raises on purpose (bad input, missing model, lost track...)."""
+    """Base class of every error reisom raises on purpose (bad input, missing model, lost track...).
+
+    ``exit_code``: the CLI's exit status for it (README "Exit codes": 0 ok, 2 error, 3 poor quality, 130
+    interrupted)."""
+
+    exit_code = 2
 
 
 class ConfigError(ReisomError):
@@ -17,3 +22,10 @@ class InputError(ReisomError):
 
 class ModelUnavailableError(ReisomError):
     """A foundation model's code or weights are not installed here; the message says what to install where."""
+
+
+class PoorQualityError(ReisomError):
+    """The run finished but its result is below the quality gates (reisom_core.quality); the message names each
+    failed gate and the way out (``--accept-poor``)."""
+
+    exit_code = 3

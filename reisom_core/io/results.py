@@ -31,10 +31,16 @@ input_transl_cam            (T, 3) f32
 input_joints_cam            (T, 21, 3) f32  NaN when the estimator gave none
 input_valid                 (T,) bool       == observed
 input_source                () str          hand estimator name
+frame_valid                 (T,) bool       the frame passed the per-frame quality checks (optional key; absent in
+                                            results written before the quality gates)
+frame_flags                 (T,) int64      why a frame is not valid, bits: 1 hand unobserved (completed far from
+                                            any observation), 2 object pose lost (likewise), 4 wrist jump
+                                            (reisom_core.quality)
 ==========================  ==============  =======================================================================
 
 summary.json: ``schema_version``, ``sequence``, ``num_frames``, ``side``, ``hand_model``, ``grasp_frame`` (null =
-none), ``grasp_stamp_s``, ``losses``, ``timings_s``, ``warnings``, ``config`` and ``extra`` (caller's dict).
+none), ``grasp_stamp_s``, ``losses``, ``timings_s``, ``warnings``, ``config``, ``quality`` (the quality gates'
+block, reisom_core.quality.QualityReport.as_dict; absent when not assessed) and ``extra`` (caller's dict).
 Both files are written atomically.
 """
 
@@ -57,6 +63,7 @@ SCHEMA_VERSION = 1
 TRAJECTORY_FILE = "trajectory.npz"
 SUMMARY_FILE = "summary.json"
 
+_OPTIONAL_SHAPES = {"frame_valid": ("T",), "frame_flags": ("T",)}  # checked when present
 _SHAPES = {  # key -> shape with T = frames, V / F free (None)
     "stamps_s": ("T",), "hand_pose": ("T", 48), "betas": (10,), "transl": ("T", 3), "joints_world": ("T", 21, 3),
     "observed": ("T",), "stage": ("T",), "grasp_frame": (), "T_world_obj": ("T", 4, 4), "T_world_cam": ("T", 4, 4),
@@ -87,8 +94,10 @@ def _joints_world(result: ReconstructionResult, warnings: list[str]) -> np.ndarr
 
 
 def write_result_dir(out_dir: str | Path, result: ReconstructionResult, sequence: PerceptionSequence,
-                     config: dict | None = None, extra: dict | None = None) -> tuple[Path, Path]:
-    """Write ``out_dir/trajectory.npz`` and ``out_dir/summary.json``; returns their paths."""
+                     config: dict | None = None, extra: dict | None = None, quality: Any = None
+                     ) -> tuple[Path, Path]:
+    """Write ``out_dir/trajectory.npz`` and ``out_dir/summary.json``; returns their paths. ``quality``: a
+    reisom_core.quality.QualityReport (its block goes to summary.json, its per-frame flags to trajectory.npz)."""
     out_dir = Path(out_dir)
     n = result.num_frames
     if sequence.num_frames != n:
@@ -118,6 +127,9 @@ def write_result_dir(out_dir: str | Path, result: ReconstructionResult, sequence
         "input_transl_cam": np.asarray(hand_in.transl_cam, dtype=np.float32), "input_joints_cam": input_joints,
         "input_valid": np.asarray(hand_in.valid, dtype=bool), "input_source": np.array(hand_in.source),
     }
+    if quality is not None:
+        arrays["frame_flags"] = np.asarray(quality.frame_flags, dtype=np.int64)
+        arrays["frame_valid"] = arrays["frame_flags"] == 0
     _check_shapes(arrays, out_dir / TRAJECTORY_FILE)
     grasp = result.grasp_frame
     summary = {
@@ -127,6 +139,8 @@ def write_result_dir(out_dir: str | Path, result: ReconstructionResult, sequence
         "losses": dict(result.losses), "timings_s": dict(result.timings_s), "warnings": warnings,
         "config": config or {}, "extra": extra or {},
     }
+    if quality is not None:
+        summary["quality"] = quality.as_dict()
     trajectory = atomic_write_npz(out_dir / TRAJECTORY_FILE, **arrays)
     summary_path = atomic_write_json(out_dir / SUMMARY_FILE, summary)
     return trajectory, summary_path
@@ -134,8 +148,10 @@ def write_result_dir(out_dir: str | Path, result: ReconstructionResult, sequence
 
 def _check_shapes(arrays: dict[str, np.ndarray], where: Path) -> None:
     n = int(np.shape(arrays["stamps_s"])[0]) if np.ndim(arrays.get("stamps_s", 0)) == 1 else -1
-    for key, spec in _SHAPES.items():
+    for key, spec in list(_SHAPES.items()) + list(_OPTIONAL_SHAPES.items()):
         if key not in arrays:
+            if key in _OPTIONAL_SHAPES:
+                continue
             raise InputError(f"{where}: missing key {key!r}")
         shape = np.shape(arrays[key])
         want = tuple(n if d == "T" else d for d in spec)

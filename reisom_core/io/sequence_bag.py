@@ -238,6 +238,37 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
                               scene_colors=scene_colors, masks=masks, name=name or Path(path).stem)
 
 
+def read_hand_detections(path: str | Path, stamps_s: Sequence[float]) -> list[list[convert.HandFrame]]:
+    """Every hand on /reisom/hand/estimates (both sides, valid or not) at each of ``stamps_s`` ([] where none)."""
+    wanted = {convert.seconds_to_ns(s): i for i, s in enumerate(stamps_s)}
+    out: list[list[convert.HandFrame]] = [[] for _ in wanted]
+    with BagReader(path) as reader:
+        if not reader.has_topic(T.HAND_ESTIMATES.name):
+            return out
+        for _, _, msg in reader.messages(T.HAND_ESTIMATES.name):
+            i = wanted.get(convert.header_stamp_ns(msg))
+            if i is not None:
+                out[i] = convert.msg_to_hand_estimates(msg, T.HAND_ESTIMATES.name)
+    return out
+
+
+def read_depth_at(path: str | Path, stamps_s: Sequence[float], frames: Iterable[int]
+                  ) -> list[np.ndarray | None] | None:
+    """The sensor depth (m) of the frames ``frames`` (indices into ``stamps_s``) from the bag's depth topic; None
+    when the bag has no depth (RGB-only input); None entries for frames without a depth image."""
+    stamps = [convert.seconds_to_ns(s) for s in stamps_s]
+    want = {stamps[i]: i for i in frames}
+    out: list[np.ndarray | None] = [None] * len(stamps)
+    with BagReader(path) as reader:
+        if not reader.has_topic(T.DEPTH.name):
+            return None
+        for _, _, msg in reader.messages(T.DEPTH.name):
+            i = want.get(convert.header_stamp_ns(msg))
+            if i is not None:
+                out[i] = convert.msg_to_depth(msg, T.DEPTH.name)
+    return out
+
+
 def _per_frame(by_stamp: dict[int, Any], stamps: list[int], topic: str, where: str) -> list[Any]:
     missing = [i for i, s in enumerate(stamps) if s not in by_stamp]
     if missing:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from reisom_core.errors import ConfigError
+from reisom_core.quality import QualityConfig
 
 
 @dataclass
@@ -271,6 +272,9 @@ class ReconstructConfig:
     # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
     # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
     num_threads: int = 1
+    # quality gates applied by `reisom reconstruct` to the finished result (reisom_core.quality; not used by
+    # reconstruct() itself): below them the run exits with code 3 unless --accept-poor
+    quality: QualityConfig = field(default_factory=QualityConfig)
 
     def __post_init__(self) -> None:
         if self.stage_split.m < 1:

@@ -40,6 +40,8 @@ class OfflineOptions:
     overwrite: bool = False
     log_dir: Path | None = None
     previews: bool = True  # DIR/preview/ through reisom_core.viz (when importable)
+    quality: Any = None  # reisom_core.quality.QualityConfig (None: its defaults)
+    accept_poor: bool = False  # a result below the quality gates is accepted (flagged in summary.json)
 
 
 @dataclass
@@ -53,6 +55,7 @@ class OfflineRun:
     seconds: dict[str, float] = field(default_factory=dict)
     mode: str = "processes"
     domain_id: int = 0
+    quality: Any = None  # reisom_core.quality.QualityReport of the result
 
 
 class _Staging:
@@ -233,7 +236,8 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, options.quality,
+                            options.accept_poor)
         staging.commit()
         return run
     except BaseException:
@@ -242,8 +246,9 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
 
 
 def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
-                        previews: bool = True) -> None:
+                        previews: bool = True, quality_config: Any = None, accept_poor: bool = False) -> None:
     from reisom_core.io.result_bag import read_result_bag
+    from reisom_core.quality import QualityConfig, assess_quality, quality_inputs_from_bags
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
 
@@ -262,7 +267,14 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
              "recorded_messages": run.counts}
-    write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
+    t1 = time.monotonic()
+    qcfg = quality_config or QualityConfig()
+    report = assess_quality(sequence, result, quality_inputs_from_bags(sequence, result_bag, input_bag, details, qcfg),
+                            qcfg)
+    report.accepted_poor = bool(accept_poor and not report.passed)
+    run.quality = report
+    run.seconds["quality"] = time.monotonic() - t1
+    write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra, quality=report)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:
         return

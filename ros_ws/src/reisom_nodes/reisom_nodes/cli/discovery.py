@@ -20,10 +20,14 @@ def command_modules(package: str) -> list[ModuleType]:
     return modules
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults in the option help; a command's EPILOG (e.g. its exit codes) printed as written."""
+
+
 def attach(subparsers: argparse._SubParsersAction, package: str) -> None:
     for module in command_modules(package):
         parser = subparsers.add_parser(module.NAME, help=module.HELP, description=module.HELP,
-                                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                       epilog=getattr(module, "EPILOG", None), formatter_class=_Formatter)
         if hasattr(module, "add_arguments"):
             module.add_arguments(parser)
         parser.set_defaults(_run=module.run, _parser=parser)

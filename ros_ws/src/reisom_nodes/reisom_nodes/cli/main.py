@@ -8,10 +8,19 @@ import sys
 from reisom_nodes.cli.discovery import attach
 
 
+EXIT_CODES = """exit codes (every command):
+  0    success
+  2    error: bad input, configuration, missing model or a failed stage (the message names what and where)
+  3    poor quality: reconstruct finished, but the result is below the quality gates (summary.json 'quality'
+       names each one); --accept-poor accepts it, flagged
+  130  interrupted (Ctrl-C)"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="reisom",
-        description="Reconstruct in-scene hand-object manipulation from RGB-D video (ROS 2 Jazzy + reisom_core).")
+        description="Reconstruct in-scene hand-object manipulation from RGB-D video (ROS 2 Jazzy + reisom_core).",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     attach(sub, "reisom_nodes.cli.commands")
@@ -26,8 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except ReisomError as exc:
-        print(f"reisom {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"reisom {args.command}: {'poor quality' if exc.exit_code == 3 else 'error'}: {exc}", file=sys.stderr)
+        return int(exc.exit_code)
     except KeyboardInterrupt:
         print(f"reisom {args.command}: interrupted", file=sys.stderr)
         return 130

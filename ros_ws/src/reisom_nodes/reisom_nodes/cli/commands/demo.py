@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     config = load_yaml(ReconstructConfig, None, args.overrides)
     print(f"reisom demo: reconstructing {bag} through the ROS 2 node graph into {args.out}/", flush=True)
     options = OfflineOptions(mode="in_process" if args.in_process else args.mode, overwrite=True,
-                             optimizer_parameters={"overrides": list(args.overrides)})
+                             optimizer_parameters={"overrides": list(args.overrides)}, quality=config.quality)
     run_ = reconstruct_offline(bag, args.out, options, to_dict(config))
     out = Path(args.out)
     print(f"\n{run_.plan.describe()}; {run_.frames} frames; graph {run_.seconds.get('graph', 0):.1f} s")
@@ -67,4 +67,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"\nevaluation against {gt}:\n")
             print(format_table(evaluate_result_dir(out, gt)))
     print(f"\nopen {out / 'result.mcap'} in Foxglove; previews in {out / 'preview'}/")
+    if run_.quality is not None:
+        print("\n".join(run_.quality.console_lines()))
+        if not run_.quality.passed:
+            from reisom_core.errors import PoorQualityError
+
+            raise PoorQualityError(run_.quality.message())
     return 0

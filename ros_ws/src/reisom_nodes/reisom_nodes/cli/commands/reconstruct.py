@@ -7,6 +7,17 @@ import logging
 
 NAME = "reconstruct"
 HELP = "reconstruct a bag through the ROS 2 node graph into DIR (result.mcap, trajectory.npz, summary.json, preview/)"
+EPILOG = """quality gates (reisom_core.quality.QualityConfig, --set quality.KEY=VALUE): hand coverage of the
+interaction, object-track coverage, mask-hand overlap, contact pairs, posed mesh vs mask and sensor depth, wrist
+speed, the hand stage's confidence in which hand it reconstructed. They are printed and written to summary.json
+('quality'); per-frame validity goes to trajectory.npz (frame_valid, frame_flags).
+
+exit codes:
+  0    success (quality gates passed, or failed and accepted with --accept-poor)
+  2    error: bad input, configuration, missing model or a failed stage; no result directory is written
+  3    poor quality: the result is below the quality gates; DIR is written for inspection, its summary.json
+       names each failed gate, and exports refuse it
+  130  interrupted"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,10 +41,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS domain of the run (default: a private one, so a live graph is not disturbed)")
     parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    parser.add_argument("--accept-poor", action="store_true",
+                        help="accept a result below the quality gates (exit 0; flagged in summary.json, exports "
+                             "take it)")
 
 
 def run(args: argparse.Namespace) -> int:
     from reisom_core.configio import load_yaml, to_dict
+    from reisom_core.errors import PoorQualityError
     from reisom_core.optim import ReconstructConfig
 
     from reisom_nodes.offline import OfflineOptions, reconstruct_offline
@@ -47,9 +62,14 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": args.mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-        overwrite=args.overwrite)
+        overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor)
     run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
     print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
           f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
           f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
+    report = run_.quality
+    if report is not None:
+        print("\n".join(report.console_lines()))
+        if not report.passed and not report.accepted_poor:
+            raise PoorQualityError(report.message())
     return 0
