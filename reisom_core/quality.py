@@ -16,11 +16,13 @@ outputs (no ROS):
 - ``mesh``: the posed object mesh against the object mask and the sensor depth on sampled tracked frames: the
   extent ratio (silhouette bounding-box diagonal / mask bounding-box diagonal, median), and the free-space
   violation: the fraction of the silhouette where the sensor sees more than ``free_space_tol_m`` behind the mesh
-  surface (a mesh larger than the object, or one that fused a hand that then moved away; needs depth). The masked
+  surface, once the mesh's depth is aligned to the masked depth (median offset: a pose's depth error is not a
+  wrong mesh) (a mesh larger than the object, or one that fused a hand that then moved away; needs depth). The masked
   depth's extent in the object frame is reported beside the mesh's.
 - ``camera``: static or moving (path length and rotation of T_scene_cam) - reported, not gated.
-- ``wrist_speed``: the largest frame-to-frame speed of the reconstructed wrist (a jump of 0.2 m in one frame at
-  30 frames/s is 6 m/s, beyond a human hand).
+- ``wrist_jump``: the largest excess of one frame-to-frame wrist step over the median step of its neighbours
+  (two frames each side): a jump of 0.2 m in one frame amid steady motion is a failed fit or a switched hand, not
+  motion; a fast but smooth reach is not a jump. The largest wrist speed is reported beside it.
 - ``hand_choice``: which hand was reconstructed and why. The hand stage reports it (``details["hand_choice"]`` of
   the optimizer's RunReport: ``{"side", "reason", "confident"?, ...}``); without that report it is derived here
   from the detections (the side seen most often). ``confident: false`` from the hand stage fails the gate.
@@ -51,7 +53,7 @@ QUALITY_VERSION = 1
 # frame_flags bits
 FLAG_HAND_UNOBSERVED = 1  # the hand was completed far from any observation
 FLAG_OBJECT_LOST = 2  # the object pose was interpolated far from any tracked pose
-FLAG_WRIST_JUMP = 4  # the wrist moved faster than max_wrist_speed_m_s into this frame
+FLAG_WRIST_JUMP = 4  # the wrist jumped into this frame (step exceeds its neighbours' by max_wrist_jump_m)
 FLAG_NAMES = {FLAG_HAND_UNOBSERVED: "hand_unobserved", FLAG_OBJECT_LOST: "object_lost",
               FLAG_WRIST_JUMP: "wrist_jump"}
 
@@ -63,7 +65,7 @@ class QualityConfig:
     The defaults are set on what a result needs to be usable, not tuned to a sequence: half of the interaction
     must be seen; the object tracked in most frames; a hand mostly outside the object's mask; at least one contact
     for a grasp; a posed mesh no larger than 1.5x the object's mask, solid where the sensor sees free space in
-    at most 15 % of its silhouette; no wrist faster than 4 m/s (twice the peak of fast human reaching, ~2 m/s).
+    at most 15 % of its silhouette; no wrist step 10 cm longer than the steps around it (3 m/s of sudden extra speed at 30 frames/s).
     """
 
     enabled: bool = True  # False: measure and report only, never fail
@@ -74,7 +76,7 @@ class QualityConfig:
     max_mesh_extent_ratio: float = 1.5  # posed mesh silhouette / object mask, bounding-box diagonals (median)
     max_free_space_violation: float = 0.15  # median fraction of the mesh silhouette where depth sees behind it
     free_space_tol_m: float = 0.02  # depth behind the mesh surface counted as seen-through
-    max_wrist_speed_m_s: float = 4.0
+    max_wrist_jump_m: float = 0.1  # a wrist step this much longer than its neighbours' median step: a jump
     max_completed_gap_frames: int = 5  # a hand / object pose filled in farther than this from an observation: invalid
     mesh_frames: int = 16  # frames sampled for the mesh/depth comparison (evenly over the tracked frames)
     static_camera_m: float = 0.02  # camera never farther than this from its first pose, turned < 1 deg: static
@@ -127,7 +129,7 @@ class QualityReport:
             return "FAIL" if failed & set(gates) else "ok  "
 
         hc, oc, ov, cp = m["hand_coverage"], m["object_coverage"], m["mask_hand_overlap"], m["contact_pairs"]
-        me, cam, ws, ch = m["mesh"], m["camera"], m["wrist_speed"], m["hand_choice"]
+        me, cam, ws, ch = m["mesh"], m["camera"], m["wrist_jump"], m["hand_choice"]
 
         def pct(x: float | None) -> str:
             return "n/a" if x is None else f"{100 * x:.1f} %"
@@ -145,8 +147,9 @@ class QualityReport:
             f"  {mark('contact_pairs')} contact pairs: {cp['pairs']} (grasp frame {hc['grasp_frame']})",
             f"  {mark('mesh_extent', 'mesh_free_space')} object mesh {_cm(me['mesh_extent_m'])} cm ({me['source']}): "
             f"{me['extent_ratio']}x the mask's extent, sensor sees through {pct(me['free_space_violation'])}",
-            f"  {mark('wrist_speed')} wrist speed max {ws['max_m_s']} m/s (frame {ws['at_frame']}, "
-            f"{None if ws['jump_m'] is None else round(1000 * ws['jump_m'])} mm)",
+            f"  {mark('wrist_jump')} wrist: largest jump {round(1000 * (ws['max_excess_m'] or 0))} mm over its "
+            f"neighbours (frame {ws['at_frame']}, step {round(1000 * (ws['step_m'] or 0))} mm); max speed "
+            f"{ws['max_speed_m_s']} m/s",
             f"  info camera: {'static' if cam['static'] else 'moving'} (at most {cam['max_displacement_m']} m from its "
             f"first pose, path {cam['path_m']} m, "
             f"rotation {cam['max_rotation_deg']} deg)",
@@ -201,6 +204,20 @@ def _wrist(result: ReconstructionResult) -> np.ndarray:
     if result.hand.joints is not None:
         return np.asarray(result.hand.joints, dtype=np.float64)[:, 0]
     return np.asarray(result.hand.transl, dtype=np.float64)
+
+
+def _wrist_steps(result: ReconstructionResult) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) step length into each frame (m; 0 for frame 0) and its excess over the median of the neighbouring
+    steps (two each side)."""
+    w = _wrist(result)
+    step = np.zeros(len(w))
+    if len(w) > 1:
+        step[1:] = np.nan_to_num(np.linalg.norm(np.diff(w, axis=0), axis=1))
+    excess = np.zeros(len(w))
+    for t in range(1, len(w)):
+        near = [step[i] for i in range(max(1, t - 2), min(len(w), t + 3)) if i != t]
+        excess[t] = step[t] - (float(np.median(near)) if near else 0.0)
+    return step, excess
 
 
 def _wrist_speeds(result: ReconstructionResult) -> np.ndarray:
@@ -293,8 +310,11 @@ def _mesh_vs_depth(seq: PerceptionSequence, depth: list | None, cfg: QualityConf
             pts_obj.append(p)
         rendered, hit = render_depth_posed(caster, T_cam_obj, seq.intrinsics, mask=sil)
         seen = hit & np.isfinite(d) & (d > 0)
-        if seen.sum() >= 20:
-            violations.append(float((d[seen] > rendered[seen] + cfg.free_space_tol_m).mean()))
+        both = seen & seq.masks[t]
+        if seen.sum() >= 20 and both.sum() >= 10:
+            # the pose's depth error is not the mesh's: align the mesh's front to the masked depth first
+            offset = float(np.median(d[both] - rendered[both]))
+            violations.append(float((d[seen] > rendered[seen] + offset + cfg.free_space_tol_m).mean()))
     out["frames"] = len(frames)
     if ratios:
         out["extent_ratio"] = _round(float(np.median(ratios)), 3)
@@ -315,14 +335,14 @@ def _far_from(valid: np.ndarray, max_gap: int) -> np.ndarray:
 
 
 def frame_flags(seq: PerceptionSequence, result: ReconstructionResult, cfg: QualityConfig,
-                speeds: np.ndarray | None = None) -> Int[np.ndarray, "T"]:
+                excess: np.ndarray | None = None) -> Int[np.ndarray, "T"]:
     """Per-frame validity bits (0 = valid): see the module docstring."""
     T = result.num_frames
     flags = np.zeros(T, dtype=np.int64)
     flags[_far_from(np.asarray(result.observed, dtype=bool), cfg.max_completed_gap_frames)] |= FLAG_HAND_UNOBSERVED
     flags[_far_from(np.asarray(seq.obj.valid, dtype=bool), cfg.max_completed_gap_frames)] |= FLAG_OBJECT_LOST
-    speeds = _wrist_speeds(result) if speeds is None else speeds
-    flags[speeds > cfg.max_wrist_speed_m_s] |= FLAG_WRIST_JUMP
+    excess = _wrist_steps(result)[1] if excess is None else excess
+    flags[excess > cfg.max_wrist_jump_m] |= FLAG_WRIST_JUMP
     return flags
 
 
@@ -410,16 +430,18 @@ def assess_quality(seq: PerceptionSequence, result: ReconstructionResult, inputs
 
     # wrist speed
     speeds = _wrist_speeds(result)
-    k = int(np.argmax(speeds)) if speeds.size else 0
-    vmax = float(speeds[k]) if speeds.size else 0.0
-    jump = float(np.linalg.norm(_wrist(result)[k] - _wrist(result)[k - 1])) if k > 0 else 0.0
-    m["wrist_speed"] = {"max_m_s": _round(vmax, 3), "at_frame": k, "jump_m": _round(jump),
-                        "frames_over": int((speeds > cfg.max_wrist_speed_m_s).sum())}
-    if vmax > cfg.max_wrist_speed_m_s:
-        fail("wrist_speed", f"the reconstructed wrist jumps {1000 * jump:.0f} mm into frame {k} "
-                            f"({vmax:.1f} m/s > {cfg.max_wrist_speed_m_s:.1f} m/s)")
+    step, excess = _wrist_steps(result)
+    k = int(np.argmax(excess)) if excess.size else 0
+    m["wrist_jump"] = {"max_excess_m": _round(float(excess[k]) if excess.size else 0.0), "at_frame": k,
+                       "step_m": _round(float(step[k]) if step.size else 0.0),
+                       "frames_over": int((excess > cfg.max_wrist_jump_m).sum()),
+                       "max_speed_m_s": _round(float(speeds.max()) if speeds.size else 0.0, 3)}
+    if excess.size and excess[k] > cfg.max_wrist_jump_m:
+        fail("wrist_jump", f"the reconstructed wrist jumps {1000 * step[k]:.0f} mm into frame {k}, "
+                           f"{1000 * excess[k]:.0f} mm more than the steps around it (> "
+                           f"{1000 * cfg.max_wrist_jump_m:.0f} mm)")
 
-    flags = frame_flags(seq, result, cfg, speeds)
+    flags = frame_flags(seq, result, cfg, excess)
     report = QualityReport(measures=m, failures=fails if cfg.enabled else [], frame_flags=flags,
                            enabled=cfg.enabled)
     if not cfg.enabled:
