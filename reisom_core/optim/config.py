@@ -33,8 +33,8 @@ class StageSplitConfig:
     onset_backtrack_frames: int = 8
     # lost object poses (not in the paper): when the object moved by more than m times the per-frame thresholds
     # across a run of lost poses, the grasp frame is at most the last valid frame before that run (linear
-    # interpolation over the gap spreads the lift below the per-frame thresholds; synthetic HOI4D-like seed
-    # 20001: pose lost for frames 52-93, grasp at 57, detected at 86 without this rule)
+    # interpolation over the gap spreads the lift below the per-frame thresholds, so without this rule a lift
+    # during a long loss of track is detected only where the track resumes)
     gap_rule: bool = True
     onset_window: int = 5
     onset_eps_o_m: float = 0.002
@@ -144,12 +144,15 @@ class InteractionConfig:
     # cosines over the interaction frames times optimized coefficients + a per-frame residual r (optimized as
     # residual_step_scale * r': Adam moves every parameter by about lr per step whatever its gradient, so the
     # scale sets the residual's step against the coefficients') with the extra loss term
-    # lambda_residual * (1e4 mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2 + 1e2 mean_t |r_t|^2) (m and rad;
-    # 0 = no residual). The hand moves rigidly with the object while grasped, so the correction of the
-    # estimate is slow; free per-frame parameters let each frame's few contact pairs pull it on its own
-    # (synthetic DexYCB-like seed 1000: JM 28.7 against the input's 0.59). 0 = the paper's free parameters.
+    # lambda_residual * L_res, L_res = residual_curvature_weight mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2
+    # + residual_magnitude_weight mean_t |r_t|^2 (losses.residual_loss; m and rad; 0 = no residual). The hand
+    # moves rigidly with the object while grasped, so the correction of the estimate is slow; free per-frame
+    # parameters let each frame's few contact pairs pull it on its own (jerk tens of times the input's on the
+    # synthetic DexYCB-like suite). 0 = the paper's free parameters.
     temporal_basis: int = 6
     lambda_residual: float = 1.0
+    residual_curvature_weight: float = 1e4  # of L_res: second differences of the residual (per m^2 / rad^2)
+    residual_magnitude_weight: float = 1e2  # of L_res: the residual's size
     residual_step_scale: float = 1.0
     # smooth the initial global rotation and translation of the hand relative to the (processed) object
     # trajectory over the interaction frames with a Gaussian of this sigma (frames) before optimizing: the
@@ -254,7 +257,7 @@ class ReconstructConfig:
     # rotation and translation (sigma in frames, 0 = none). Not in the paper, which maps the observation by the
     # camera trajectory. Off by default: it removes the camera estimate's jitter from the approach, but the
     # tracker's rotation noise, amplified by the approaching hand's distance from the object, and the One-Euro
-    # lag at the grasp moved the anchor of the grasping stage (synthetic DexYCB-like seed 1000: MRPE 31 vs 11 mm)
+    # lag at the grasp moved the anchor of the grasping stage (about 3x the MRPE on a synthetic DexYCB-like case)
     object_relative_hand: bool = False
     object_relative_sigma_frames: float = 1.0
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)

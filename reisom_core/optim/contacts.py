@@ -37,29 +37,44 @@ from reisom_core.geometry.rasterize import render_mask
 from reisom_core.types import CameraIntrinsics
 
 
-@dataclass
+@dataclass(frozen=True)
 class ContactPairs:
-    """P matched pairs over a batch of frames; ``frame`` indexes the batch given to ``match_contacts``."""
+    """P matched pairs over a batch of frames; ``frame`` indexes the batch given to ``match_contacts``.
 
-    frame: Int[np.ndarray, "P"]
-    vertex: Int[np.ndarray, "P"]  # hand vertex id
-    point_obj: Float[np.ndarray, "P 3"]  # object surface point, object frame
-    front: Bool[np.ndarray, "P"]  # the paper's V_f: hand normal faces the camera (n_z < 0)
+    One type on both sides of the optimizer: the matching fills it with numpy arrays, ``to_torch`` gives the
+    same pairs as tensors (what ``contact_loss`` and the objectives read), ``local`` re-indexes the hand
+    vertices into a subset's positions (FastHand.local_index).
+    """
+
+    frame: Int[np.ndarray, "P"] | Int[torch.Tensor, "P"]
+    vertex: Int[np.ndarray, "P"] | Int[torch.Tensor, "P"]  # hand vertex id
+    point_obj: Float[np.ndarray, "P 3"] | Float[torch.Tensor, "P 3"]  # object surface point, object frame
+    front: Bool[np.ndarray, "P"] | Bool[torch.Tensor, "P"]  # the paper's V_f: hand normal faces the camera
 
     @property
     def num_pairs(self) -> int:
         return int(self.frame.shape[0])
 
     def per_frame_counts(self, num_frames: int) -> Int[np.ndarray, "B"]:
-        return np.bincount(self.frame, minlength=num_frames)
+        return np.bincount(np.asarray(self.frame), minlength=num_frames)
 
-    def to_torch(self, dtype: torch.dtype = torch.float32, device: str = "cpu") -> dict[str, torch.Tensor]:
-        return {
-            "pair_frame": torch.as_tensor(self.frame, dtype=torch.long, device=device),
-            "pair_vertex": torch.as_tensor(self.vertex, dtype=torch.long, device=device),
-            "pair_point_obj": torch.as_tensor(self.point_obj, dtype=dtype, device=device),
-            "pair_front": torch.as_tensor(self.front, dtype=torch.bool, device=device),
-        }
+    def to_torch(self, dtype: torch.dtype = torch.float32, device: str = "cpu",
+                 local_index: Int[torch.Tensor, "V"] | None = None) -> "ContactPairs":
+        """The same pairs as tensors (long indices, ``dtype`` points, bool flags) on ``device``; with
+        ``local_index`` (hand vertex id -> position in a vertex subset, FastHand.local_index, -1 = absent) the
+        vertices are re-indexed into the subset (ValueError when one is not in it)."""
+        vertex = torch.as_tensor(self.vertex, dtype=torch.long, device=device)
+        if local_index is not None:
+            vertex = local_index.to(device)[vertex]
+            if bool((vertex < 0).any()):
+                raise ValueError("a contact vertex is not among the vertices FastHand computes")
+        return ContactPairs(torch.as_tensor(self.frame, dtype=torch.long, device=device), vertex,
+                            torch.as_tensor(self.point_obj, dtype=dtype, device=device),
+                            torch.as_tensor(self.front, dtype=torch.bool, device=device))
+
+    def subset(self, keep: Bool[np.ndarray, "P"]) -> "ContactPairs":
+        """The pairs where ``keep`` (numpy pairs)."""
+        return ContactPairs(self.frame[keep], self.vertex[keep], self.point_obj[keep], self.front[keep])
 
     @staticmethod
     def empty() -> "ContactPairs":
@@ -155,4 +170,4 @@ def match_contacts(
             if sel.size >= 3:
                 med = np.median(delta[sel])
                 keep[sel[np.abs(delta[sel] - med) > consensus_m]] = False
-    return ContactPairs(frame[keep], vertex[keep], point[keep], front[keep])
+    return ContactPairs(frame, vertex, point, front).subset(keep)

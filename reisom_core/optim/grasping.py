@@ -15,9 +15,9 @@ from jaxtyping import Bool, Float
 
 from .config import GraspingConfig, LossShapeConfig
 from .fast_hand import FastHand
-from .interaction import SdfFn, StageResult, _to_obj
-from .losses import regularization_loss, sdf_loss, smoothness_loss
+from .interaction import StageResult
 from .motion_prior import MotionPrior
+from .objectives import GraspAnchor, SdfFn, grasping_objective, grasping_weights, weighted_total
 from .solver import ProgressFn, run_adam
 
 
@@ -85,49 +85,36 @@ def optimize_grasping(
     the pose and, with ``reg_translation``, on the translation (see GraspingConfig).
     """
     shape = shape or LossShapeConfig()
-    eps = shape.eps
     terms = config.losses
     pose = torch.tensor(np.asarray(hand_pose0), dtype=dtype, device=device)
     transl = torch.tensor(np.asarray(transl0), dtype=dtype, device=device)
     ref_pose = pose.detach().clone()
     ref_transl = transl.detach().clone()
     T_os = torch.as_tensor(np.asarray(T_obj_scene), dtype=dtype, device=device)
-    has_anchor = anchor_pose is not None and anchor_transl is not None
-    if has_anchor:
+    anchor = None
+    if anchor_pose is not None and anchor_transl is not None:
         a_pose = torch.as_tensor(np.asarray(anchor_pose), dtype=dtype, device=device)[None]
         a_tr = torch.as_tensor(np.asarray(anchor_transl), dtype=dtype, device=device)[None]
         with torch.no_grad():
-            a_joints = hand(a_pose, a_tr).joints
+            anchor = GraspAnchor(a_pose, hand(a_pose, a_tr).joints)
     pose.requires_grad_(True)
     transl.requires_grad_(True)
-    weights = {"sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg}
+    weights = grasping_weights(config)
     tw = config.reg_translation_weight if config.reg_translation else 0.0
 
     def terms_of() -> dict[str, torch.Tensor]:
-        out = hand(pose, transl)
-        t: dict[str, torch.Tensor] = {}
-        if terms.sdf and sdf is not None:
-            t["sdf"] = sdf_loss(_to_obj(out.vertices, T_os), sdf, shape.sdf_vertex_normaliser)
-        if terms.sm:
-            if has_anchor:
-                t["sm"] = smoothness_loss(torch.cat([pose, a_pose], 0), torch.cat([out.joints, a_joints], 0), eps,
-                                          order=shape.sm_order)
-            else:
-                t["sm"] = smoothness_loss(pose, out.joints, eps, order=shape.sm_order)
-        if terms.reg:
-            t["reg"] = regularization_loss(pose, ref_pose, None, transl, ref_transl, tw, eps)
-        return t
+        return grasping_objective(hand, pose, transl, T_os, sdf, ref_pose, ref_transl, terms, shape, tw, anchor)
 
     def total() -> torch.Tensor:
         t = terms_of()
         if not t:
             return pose.sum() * 0.0 + transl.sum() * 0.0
-        return sum(weights[k] * v for k, v in t.items())  # type: ignore[return-value]
+        return weighted_total(t, weights)
 
     def summary() -> dict[str, float]:
         with torch.no_grad():
             vals = {k: float(v) for k, v in terms_of().items()}
-            vals["total"] = float(sum(weights[k] * v for k, v in vals.items()))
+            vals["total"] = float(weighted_total(vals, weights))
         return vals
 
     initial = summary()

@@ -20,10 +20,9 @@ from jaxtyping import Bool, Float
 from .config import InteractionConfig, LossShapeConfig
 from .contacts import ContactPairs
 from .fast_hand import FastHand
-from .losses import contact_loss, regularization_loss, sdf_loss, smoothness_loss
+from .losses import to_object_frame
+from .objectives import SdfFn, interaction_objective, interaction_weights, weighted_total
 from .solver import ProgressFn, SolveReport, run_adam
-
-SdfFn = Callable[[torch.Tensor], torch.Tensor]
 
 
 @dataclass
@@ -36,15 +35,6 @@ class StageResult:
     report: SolveReport
     pairs: ContactPairs | None = None
     initial_losses: dict[str, float] = field(default_factory=dict)
-
-
-def _to_obj(verts_scene: torch.Tensor, T_obj_scene: torch.Tensor) -> torch.Tensor:
-    """Points (B, V, 3) in the scene frame -> object frame with T_obj_scene (B, 4, 4) or (4, 4)."""
-    R = T_obj_scene[..., :3, :3]
-    t = T_obj_scene[..., :3, 3]
-    if R.ndim == 2:
-        return verts_scene @ R.T + t
-    return torch.einsum("bij,bvj->bvi", R, verts_scene) + t[:, None]
 
 
 def geometric_median(x: Float[np.ndarray, "N 3"], iters: int = 50, tol: float = 1e-7) -> Float[np.ndarray, "3"]:
@@ -119,7 +109,7 @@ def global_contact_offset(
     if pairs.num_pairs == 0:
         return np.zeros(3)
     T_os = torch.as_tensor(T_obj_scene, dtype=pose.dtype, device=pose.device)
-    v_obj = _to_obj(hand(pose, transl).vertices, T_os).double().cpu().numpy()
+    v_obj = to_object_frame(hand(pose, transl).vertices, T_os).double().cpu().numpy()
     local = hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy()
     R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
     d_obj = pairs.point_obj - v_obj[pairs.frame, local]
@@ -151,7 +141,6 @@ def optimize_interaction(
     ``rematch_every`` steps when given. ``sdf`` samples the object's SDF at object-frame points (None: no L_sdf).
     """
     shape = shape or LossShapeConfig()
-    eps = shape.eps
     terms = config.losses
     B = hand_pose0.shape[0]
     pose = torch.tensor(np.asarray(hand_pose0), dtype=dtype, device=device)
@@ -159,12 +148,9 @@ def optimize_interaction(
     ref = torch.as_tensor(np.asarray(ref_pose), dtype=dtype, device=device)
     obs = torch.as_tensor(np.asarray(observed, dtype=bool), device=device)
     T_os = torch.as_tensor(np.asarray(T_obj_scene), dtype=dtype, device=device)
-    def pairs_t(pr: ContactPairs) -> dict[str, torch.Tensor]:
-        t = pr.to_torch(dtype, device)
-        t["pair_vertex"] = hand.local_index[t["pair_vertex"]]
-        if bool((t["pair_vertex"] < 0).any()):
-            raise ValueError("a contact vertex is not among the vertices FastHand computes")
-        return t
+
+    def pairs_t(pr: ContactPairs) -> ContactPairs:
+        return pr.to_torch(dtype, device, hand.local_index)
 
     state = {"pairs": pairs, "pt": pairs_t(pairs)}
     if config.contact_init and pairs.num_pairs and config.contact_init_mode == "global":
@@ -175,7 +161,7 @@ def optimize_interaction(
     elif config.contact_init and pairs.num_pairs:
         # start from the translations that close the contacts (see contact_translation_init)
         with torch.no_grad():
-            v0 = _to_obj(hand(pose, transl).vertices, T_os).double().cpu().numpy()
+            v0 = to_object_frame(hand(pose, transl).vertices, T_os).double().cpu().numpy()
         local = ContactPairs(pairs.frame, hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy(),
                              pairs.point_obj, pairs.front)
         R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
@@ -204,39 +190,25 @@ def optimize_interaction(
         def params_now() -> tuple[torch.Tensor, torch.Tensor]:
             return pose, transl
 
+    weights = interaction_weights(config)
+    with_residual = K > 0 and config.lambda_residual > 0
+
     def terms_of() -> dict[str, torch.Tensor]:
         pose, transl = params_now()
-        out = hand(pose, transl)
-        verts_obj = _to_obj(out.vertices, T_os)
-        t: dict[str, torch.Tensor] = {}
-        if terms.con:
-            t["con"] = contact_loss(verts_obj, eps=eps, **state["pt"])
-        if terms.sdf and sdf is not None:
-            t["sdf"] = sdf_loss(verts_obj, sdf, shape.sdf_vertex_normaliser)
-        if terms.sm:
-            t["sm"] = smoothness_loss(pose, out.joints, eps, T_os if shape.sm_frame == "object" else None,
-                                      shape.sm_order)
-        if terms.reg:
-            t["reg"] = regularization_loss(pose, ref, obs, eps=eps)
-        if K > 0 and config.lambda_residual > 0 and B >= 3:
-            r = config.residual_step_scale * resid * mask
-            t["res"] = ((r[2:] - 2 * r[1:-1] + r[:-2]) ** 2).sum(-1).mean() * 1e4 + (r * r).sum(-1).mean() * 1e2
-        return t
-
-    weights = {"con": config.lambda_con, "sdf": config.lambda_sdf, "sm": config.lambda_sm, "reg": config.lambda_reg,
-               "res": config.lambda_residual}
+        r = config.residual_step_scale * resid * mask if with_residual else None
+        return interaction_objective(hand, pose, transl, T_os, state["pt"], sdf, ref, obs, terms, shape, r, config)
 
     def total() -> torch.Tensor:
         t = terms_of()
         if not t:
             return pose.sum() * 0.0 + transl.sum() * 0.0
-        return sum(weights[k] * v for k, v in t.items())  # type: ignore[return-value]
+        return weighted_total(t, weights)
 
     def summary() -> dict[str, float]:
         with torch.no_grad():
             t = terms_of()
             vals = {k: float(v) for k, v in t.items()}
-            vals["total"] = float(sum(weights[k] * v for k, v in vals.items()))
+            vals["total"] = float(weighted_total(vals, weights))
             vals["pairs"] = float(state["pairs"].num_pairs)
             vals["frames_with_contacts"] = float((state["pairs"].per_frame_counts(B) > 0).sum())
         return vals

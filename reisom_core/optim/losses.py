@@ -1,4 +1,5 @@
-"""The optimization's loss terms (paper 3.3.2-3.3.3), vectorized over frames: L_con, L_sdf, L_sm, L_reg.
+"""The optimization's loss terms (paper 3.3.2-3.3.3), vectorized over frames: L_con, L_sdf, L_sm, L_reg, and the
+temporal residual's penalty L_res (not in the paper). ``objectives`` combines them into the two stages' objectives.
 
 Conventions. Batches are frames B; hand vertices (B, V, 3) and joints (B, 21, 3) in metres; poses (B, 48)
 axis-angle. Norms are Euclidean (not squared) as printed in the paper, computed as sqrt(x.x + eps) so a zero
@@ -16,6 +17,16 @@ from torch import Tensor
 from reisom_core.geometry.so3 import axis_angle_to_matrix
 
 FINGERTIP_JOINTS = (16, 17, 18, 19, 20)  # MANO21 order: thumb, index, middle, ring, pinky tips
+
+
+def to_object_frame(verts_scene: Float[Tensor, "B V 3"], T_obj_scene: Float[Tensor, "B 4 4"] | Float[Tensor, "4 4"]
+                    ) -> Float[Tensor, "B V 3"]:
+    """Points (B, V, 3) in the scene frame -> the object frame with T_obj_scene, per frame (B, 4, 4) or one (4, 4)."""
+    R = T_obj_scene[..., :3, :3]
+    t = T_obj_scene[..., :3, 3]
+    if R.ndim == 2:
+        return verts_scene @ R.T + t
+    return torch.einsum("bij,bvj->bvi", R, verts_scene) + t[:, None]
 
 
 def _norm(x: Tensor, eps: float) -> Tensor:
@@ -139,3 +150,16 @@ def regularization_loss(
             return per.sum() * 0.0
         per = per[mask]
     return per.mean()
+
+
+def residual_loss(
+    residual: Float[Tensor, "B D"],
+    curvature_weight: float = 1e4,
+    magnitude_weight: float = 1e2,
+) -> Tensor:
+    """L_res = curvature_weight mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2 + magnitude_weight mean_t |r_t|^2 (not in the
+    paper): holds the per-frame residual of the interaction stage's temporal parametrisation smooth and small
+    (units: m and rad of the 51 hand parameters; see InteractionConfig.temporal_basis). Needs B >= 3."""
+    r = residual
+    return ((r[2:] - 2 * r[1:-1] + r[:-2]) ** 2).sum(-1).mean() * curvature_weight \
+        + (r * r).sum(-1).mean() * magnitude_weight

@@ -1,9 +1,16 @@
 """``reconstruct``: the paper's pipeline from a PerceptionSequence to a scene-aligned hand trajectory (3.3).
 
-Order: validate -> split the stages (t*) on the object trajectory in the scene frame -> stationary mean / One-Euro
-object trajectory -> object SDF grid (once) -> hand observations into the scene frame -> interaction stage
-(frames t*+1..T-1: contacts, L_con + L_sdf + L_sm + L_reg) -> grasping stage (frames 0..t*: alignment to t*+1,
-motion completion, L_sdf + L_sm + L_reg) -> everything expressed in the object-centred, z-up ``world`` frame.
+``reconstruct`` runs these named steps, one function each (paper section in brackets):
+
+1. ``object_trajectory_step`` [3.3.1 "Stage split" + supplementary "Object pose processing"]: the grasp frame t*
+   on the object trajectory in the scene frame, the stationary mean before it, One-Euro after it;
+2. ``hand_in_scene_step`` [3.3]: the hand estimator's observations mapped into the scene frame;
+3. ``interaction_stage_step`` [3.3.2]: frames t*+1..T-1, contacts (``ContactMatcher``), the interaction objective
+   lambda1 L_con + lambda2 L_sdf + lambda3 L_sm + lambda4 L_reg;
+4. ``grasping_stage_step`` [3.3.3]: frames 0..t*, alignment to t*+1, motion completion, the grasping objective
+   lambda5 L_sdf + lambda6 L_sm + lambda7 L_reg;
+5. ``world_frame_step`` [supplementary "Application of Egoallo"]: everything in the object-centred, z-up
+   ``world`` frame.
 """
 
 from __future__ import annotations
@@ -11,15 +18,22 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from jaxtyping import Bool, Float
 
 from reisom_core.errors import InputError
 from reisom_core.geometry import se3
+from reisom_core.geometry.raycast import MeshRaycaster
+from reisom_core.geometry.sdf import SdfGrid
+from reisom_core.hand import load_hand_model
+from reisom_core.hand.frames import transform_hand_params
 from reisom_core.types import (
     STAGE_GRASPING,
     STAGE_INTERACTION,
+    CameraIntrinsics,
     HandTrajectory,
     PerceptionSequence,
     ReconstructionResult,
@@ -30,7 +44,7 @@ from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
-from .interaction import global_contact_offset, optimize_interaction
+from .interaction import StageResult, global_contact_offset, optimize_interaction
 from .motion_prior import KinematicCompletion, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
@@ -117,6 +131,244 @@ def _threads(n: int):
         torch.set_num_threads(old)
 
 
+@dataclass
+class ObjectTrack:
+    """Step 1's output: the object trajectory the optimizer trusts (scene frame) and the grasp frame t*."""
+
+    T_scene_obj_raw: Float[np.ndarray, "T 4 4"]  # tracker poses, lost ones interpolated
+    T_scene_obj: Float[np.ndarray, "T 4 4"]  # stationary mean before t*, One-Euro after
+    T_obj_scene: Float[np.ndarray, "T 4 4"]
+    T_cam_obj: Float[np.ndarray, "T 4 4"]  # the processed trajectory seen from each camera
+    grasp_frame: int | None  # t*
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class HandInScene:
+    """Step 2's output: the estimator's hand in the scene frame (unobserved rows zero) and its fixed shape."""
+
+    hand_pose: Float[np.ndarray, "T 48"]
+    transl: Float[np.ndarray, "T 3"]
+    observed: Bool[np.ndarray, "T"]
+    betas: Float[np.ndarray, "10"]
+    root: Float[np.ndarray, "3"]  # the root joint of the rest hand with these betas (hand-parameter transforms)
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class InteractionOutcome:
+    """Step 3's output: the optimized interaction frames and the anchor the grasping stage joins."""
+
+    frames: np.ndarray  # t*+1 .. T-1
+    result: StageResult
+    anchor_pose: Float[np.ndarray, "48"]
+    anchor_transl: Float[np.ndarray, "3"]
+    anchor_estimate: Float[np.ndarray, "3"] | None  # the estimator's translation at t*+1 ("correction" alignment)
+    losses: dict[str, float] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+def object_trajectory_step(sequence: PerceptionSequence, config: ReconstructConfig) -> ObjectTrack:
+    """Step 1 (3.3.1 + "Object pose processing"): lost poses filled, t* found on the scene-frame trajectory, the
+    stationary mean before t* and the One-Euro filter after it."""
+    o = sequence.obj
+    T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
+    obj_valid = np.asarray(o.valid, dtype=bool)
+    T_cam_obj_in = np.where(obj_valid[:, None, None], np.asarray(o.T_cam_obj, dtype=np.float64), np.eye(4))
+    T_scene_obj_raw = fill_invalid_poses(T_scene_cam @ T_cam_obj_in, obj_valid)
+    split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split)  # warns about lost poses itself
+    t_star = split.grasp_frame
+    T_scene_obj = smooth_object_trajectory(T_scene_obj_raw, t_star, config.one_euro, sequence.stamps_s)
+    return ObjectTrack(T_scene_obj_raw, T_scene_obj, se3.invert_T(T_scene_obj),
+                       se3.invert_T(T_scene_cam) @ T_scene_obj, t_star, list(split.warnings))
+
+
+def hand_in_scene_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, track: ObjectTrack,
+                       config: ReconstructConfig) -> HandInScene:
+    """Step 2: the camera-frame hand estimates mapped into the scene frame by T_scene_cam (axis-angle unwrapped
+    over the observed frames); with ``config.object_relative_hand`` carried by the object trajectory instead."""
+    h = sequence.hand
+    T = sequence.num_frames
+    dtype = hand_model.v_template.dtype
+    observed = np.asarray(h.valid, dtype=bool)
+    betas = np.asarray(h.betas, dtype=np.float64)
+    T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
+    warnings: list[str] = []
+    root = hand_model.root_joint(torch.as_tensor(betas, dtype=dtype)).detach().double().numpy()
+    pose_cam = _rows_ok(h.hand_pose, observed)
+    transl_cam = _rows_ok(h.transl_cam, observed)
+    pose_sc, transl_sc = transform_hand_params(pose_cam, transl_cam, root, T_scene_cam)
+    pose_sc = np.asarray(pose_sc, dtype=np.float64)
+    obs_idx = np.flatnonzero(observed)
+    pose_sc[obs_idx] = unwrap_hand_pose(pose_sc[obs_idx])
+    transl_sc = np.asarray(transl_sc, dtype=np.float64)
+    if (~observed).any():
+        warnings.append(f"hand not observed in {int((~observed).sum())} of {T} frames: completed")
+    if config.object_relative_hand:
+        # hand and object come from the same image: relative to the raw object pose the camera-pose estimate's
+        # error cancels; carried by the processed object trajectory instead of the camera trajectory
+        pose_sc, transl_sc = smooth_hand_in_object_frame(pose_sc, transl_sc, observed, root,
+                                                         se3.invert_T(track.T_scene_obj_raw), track.T_scene_obj,
+                                                         config.object_relative_sigma_frames)
+        pose_sc[obs_idx] = unwrap_hand_pose(pose_sc[obs_idx])
+    return HandInScene(pose_sc, transl_sc, observed, betas, root, warnings)
+
+
+class ContactMatcher:
+    """Contact matching of the interaction frames (3.3.2, Fig. 3) for scene-frame hand parameters: the hand is
+    posed in each frame's camera, matched against the object at its processed pose; only frames where the
+    estimator saw the hand get pairs. Pair frames index the interaction frames."""
+
+    def __init__(self, hand_model: torch.nn.Module, hand: HandInScene, frames: np.ndarray, T_cam_scene: np.ndarray,
+                 track: ObjectTrack, obj_vertices: np.ndarray, obj_faces: np.ndarray, intrinsics: CameraIntrinsics,
+                 config: ReconstructConfig):
+        self.hand_model = hand_model
+        self.hand = hand
+        self.T_cam_scene = T_cam_scene[frames]
+        self.T_cam_obj = track.T_cam_obj[frames]
+        self.use = np.flatnonzero(hand.observed[frames])  # contacts only where the estimator saw the hand
+        self.candidates = hand_model.contact_vertex_ids.cpu().numpy()
+        self.obj_vertices = obj_vertices
+        self.obj_faces = obj_faces
+        self.caster = MeshRaycaster(obj_vertices, obj_faces)
+        self.intrinsics = intrinsics
+        self.config = config.contacts
+
+    def __call__(self, pose_scene: np.ndarray, transl_scene: np.ndarray, max_dist: float | None = None
+                 ) -> ContactPairs:
+        """Pairs for (B, 48) / (B, 3) scene-frame parameters; ``max_dist`` overrides the pair-distance filter."""
+        cc = self.config
+        pc, tc = transform_hand_params(pose_scene, transl_scene, self.hand.root, self.T_cam_scene)
+        v, n, _ = _forward_np(self.hand_model, np.asarray(pc), self.hand.betas, np.asarray(tc), normals=True)
+        use = self.use
+        pairs = match_contacts(v[use], n[use], self.candidates, self.obj_vertices, self.obj_faces, self.T_cam_obj[use],
+                               self.intrinsics, cc.side_rule, cc.max_pair_distance_m if max_dist is None else max_dist,
+                               self.caster, cc.consensus_m)
+        return ContactPairs(use[pairs.frame], pairs.vertex, pairs.point_obj, pairs.front)
+
+
+def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
+                           hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
+                           progress: ProgressFn | None = None) -> InteractionOutcome:
+    """Step 3 (3.3.2) on frames t*+1..T-1: the initialisation (held through unobserved frames, smoothed relative
+    to the object), the global contact offset from a wide first matching, the contacts, then the interaction
+    objective minimised (``optimize_interaction``)."""
+    t0 = time.perf_counter()
+    dtype = hand_model.v_template.dtype
+    dev = config.device
+    T = sequence.num_frames
+    t_star = track.grasp_frame
+    assert t_star is not None
+    warnings: list[str] = []
+    losses: dict[str, float] = {}
+    timings: dict[str, float] = {}
+    observed, pose_sc, transl_sc = hand.observed, hand.hand_pose, hand.transl
+    hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
+    I = np.arange(t_star + 1, T)
+    obs_I = observed[I]
+    if obs_I.any():
+        p0, tr0 = hold.complete(obs_I, pose_sc[I], transl_sc[I])
+        p0 = unwrap_hand_pose(p0)
+    else:
+        near = int(np.flatnonzero(observed)[-1])
+        warnings.append(f"hand not observed in any interaction frame: initialised from frame {near}")
+        p0 = np.repeat(pose_sc[near][None], I.size, 0)
+        tr0 = np.repeat(transl_sc[near][None], I.size, 0)
+    if config.interaction.object_frame_sigma_frames > 0:
+        # smoothed relative to the processed object trajectory (relative to the raw object poses, which
+        # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag)
+        p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, hand.root, track.T_obj_scene[I],
+                                              track.T_scene_obj[I], config.interaction.object_frame_sigma_frames)
+        p0 = unwrap_hand_pose(p0)
+    T_cam_scene = se3.invert_T(np.asarray(sequence.T_scene_cam, dtype=np.float64))
+    match = ContactMatcher(hand_model, hand, I, T_cam_scene, track, np.asarray(sequence.obj.vertices_obj, np.float64),
+                           np.asarray(sequence.obj.faces, np.int64), sequence.intrinsics, config)
+    tr_est = tr0
+    ic, cc = config.interaction, config.contacts
+    if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
+            and cc.init_pair_distance_m > cc.max_pair_distance_m:
+        # wide first matching -> one sequence-level offset -> the real matching around the shifted hand
+        wide = match(p0, tr0, cc.init_pair_distance_m)
+        if wide.num_pairs:
+            with torch.no_grad():
+                off = global_contact_offset(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
+                                            torch.as_tensor(tr0, dtype=dtype, device=dev), track.T_obj_scene[I], wide)
+            tr0 = tr0 + off[None]
+            losses["interaction/global_offset_m"] = float(np.linalg.norm(off))
+    pairs = match(p0, tr0) if ic.losses.con else ContactPairs.empty()
+    timings["contacts_s"] = time.perf_counter() - t0
+    if ic.losses.con and pairs.num_pairs == 0:
+        warnings.append("no hand-object contact candidates fell on the object in the interaction stage")
+    res = optimize_interaction(
+        fast, p0, tr0, p0, obs_I, track.T_obj_scene[I], sdf if ic.losses.sdf else None,
+        pairs, ic, config.loss_shape,
+        rematch=match if cc.rematch_contacts else None,
+        rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev)
+    anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
+    for k, val in res.losses.items():
+        losses[f"interaction/{k}"] = val
+    for k, val in res.initial_losses.items():
+        losses[f"interaction/initial_{k}"] = val
+    losses["interaction/steps"] = float(res.report.steps)
+    timings["interaction_s"] = time.perf_counter() - t0
+    return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings)
+
+
+def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, T_scene_cam: np.ndarray, sdf,
+                        interaction: InteractionOutcome | None, config: ReconstructConfig,
+                        progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32
+                        ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float]]:
+    """Step 3.3.3 on frames 0..t* (all frames without a grasp): the approach aligned to the interaction stage's
+    first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``).
+    Returns (frames, result or None when there is nothing to optimize, warnings, losses)."""
+    T = hand.observed.shape[0]
+    t_star = track.grasp_frame
+    G = np.arange(0, (t_star + 1) if t_star is not None else T)
+    observed = hand.observed
+    obs_G = observed[G]
+    prior = build_motion_prior(config.motion_prior)
+    anchor_pose = interaction.anchor_pose if interaction is not None else None
+    anchor_transl = interaction.anchor_transl if interaction is not None else None
+    anchor_estimate = interaction.anchor_estimate if interaction is not None else None
+    warnings: list[str] = []
+    losses: dict[str, float] = {}
+    if not (obs_G.any() or anchor_transl is not None):
+        return G, None, warnings, losses
+    first = int(np.flatnonzero(observed)[0])
+    approach_dir = hand.transl[first] - T_scene_cam[first, :3, 3]
+    gp, gt, w = align_and_complete(hand.hand_pose[G], hand.transl[G], obs_G, prior, anchor_pose, anchor_transl,
+                                   approach_dir, anchor_estimate)
+    warnings.extend(w)
+    # continuity towards the fixed anchor: unwrap backwards from frame t*+1
+    gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
+        if anchor_pose is not None else unwrap_hand_pose(gp)
+    res = optimize_grasping(
+        fast, gp, gt, track.T_obj_scene[0], sdf if config.grasping.losses.sdf else None,
+        config.grasping, anchor_pose, anchor_transl, config.loss_shape, progress, dtype, config.device)
+    for k, val in res.losses.items():
+        losses[f"grasping/{k}"] = val
+    for k, val in res.initial_losses.items():
+        losses[f"grasping/initial_{k}"] = val
+    losses["grasping/steps"] = float(res.report.steps)
+    return G, res, warnings, losses
+
+
+def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, hand: HandInScene,
+                     track: ObjectTrack, hand_pose_scene: np.ndarray, transl_scene: np.ndarray,
+                     config: ReconstructConfig):
+    """Step 5 (supplementary, "Application of Egoallo"): the object-centred, z-up world frame from the support
+    plane; returns (T_world_scene, hand pose, translation and joints in the world frame, warnings)."""
+    T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
+    T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], sequence.scene_points,
+                                        config.world)
+    pose_w, transl_w = transform_hand_params(hand_pose_scene, transl_scene, hand.root, T_world_scene)
+    pose_w = np.asarray(pose_w, dtype=np.float64)
+    transl_w = np.asarray(transl_w, dtype=np.float64)
+    _, _, joints_w = _forward_np(hand_model, pose_w, hand.betas, transl_w)
+    return T_world_scene, pose_w, transl_w, joints_w, list(w)
+
+
 def reconstruct(
     sequence: PerceptionSequence,
     config: ReconstructConfig | None = None,
@@ -140,186 +392,75 @@ def reconstruct(
     warnings: list[str] = []
     losses: dict[str, float] = {}
     validate_sequence(sequence)
-    from reisom_core.geometry.sdf import SdfGrid
-    from reisom_core.hand import load_hand_model
-    from reisom_core.hand.frames import transform_hand_params
-
     if hand_model is None:
         hand_model = load_hand_model(sequence.hand.side, dtype=getattr(torch, config.dtype))
     if getattr(hand_model, "side", sequence.hand.side) != sequence.hand.side:
         raise InputError(f"hand model is a {hand_model.side} hand but the sequence's hand is {sequence.hand.side}")
     dtype = hand_model.v_template.dtype
-    dev = config.device
     T = sequence.num_frames
-    h, o = sequence.hand, sequence.obj
-    observed = np.asarray(h.valid, dtype=bool)
-    betas = np.asarray(h.betas, dtype=np.float64)
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
-    T_cam_scene = se3.invert_T(T_scene_cam)
 
-    # --- stage split and object trajectory (scene frame)
+    # 1. object trajectory and stage split (3.3.1)
     t0 = time.perf_counter()
-    obj_valid = np.asarray(o.valid, dtype=bool)
-    T_cam_obj_in = np.where(obj_valid[:, None, None], np.asarray(o.T_cam_obj, dtype=np.float64), np.eye(4))
-    T_scene_obj_raw = fill_invalid_poses(T_scene_cam @ T_cam_obj_in, obj_valid)
-    split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split)  # warns about lost poses itself
-    warnings.extend(split.warnings)
-    t_star = split.grasp_frame
-    T_scene_obj = smooth_object_trajectory(T_scene_obj_raw, t_star, config.one_euro, sequence.stamps_s)
-    T_obj_scene = se3.invert_T(T_scene_obj)
-    T_cam_obj = T_cam_scene @ T_scene_obj
+    track = object_trajectory_step(sequence, config)
+    warnings.extend(track.warnings)
+    t_star = track.grasp_frame
     timings["split_s"] = time.perf_counter() - t0
 
-    # --- object SDF grid, once
+    # the object's SDF grid, once (both stages' L_sdf)
     t0 = time.perf_counter()
-    obj_v = np.asarray(o.vertices_obj, dtype=np.float64)
-    obj_f = np.asarray(o.faces, dtype=np.int64)
-    grid = SdfGrid.from_mesh(obj_v, obj_f, resolution=config.sdf_resolution, padding_m=config.sdf_padding_m)
+    grid = SdfGrid.from_mesh(np.asarray(sequence.obj.vertices_obj, dtype=np.float64),
+                             np.asarray(sequence.obj.faces, dtype=np.int64),
+                             resolution=config.sdf_resolution, padding_m=config.sdf_padding_m)
     sdf = grid.sample
     timings["sdf_s"] = time.perf_counter() - t0
 
-    # --- hand observations in the scene frame
-    root = hand_model.root_joint(torch.as_tensor(betas, dtype=dtype)).detach().double().numpy()
-    pose_cam = _rows_ok(h.hand_pose, observed)
-    transl_cam = _rows_ok(h.transl_cam, observed)
-    pose_sc, transl_sc = transform_hand_params(pose_cam, transl_cam, root, T_scene_cam)
-    pose_sc = np.asarray(pose_sc, dtype=np.float64)
-    obs_idx = np.flatnonzero(observed)
-    pose_sc[obs_idx] = unwrap_hand_pose(pose_sc[obs_idx])
-    transl_sc = np.asarray(transl_sc, dtype=np.float64)
-    if (~observed).any():
-        warnings.append(f"hand not observed in {int((~observed).sum())} of {T} frames: completed")
-    if config.object_relative_hand:
-        # hand and object come from the same image: relative to the raw object pose the camera-pose estimate's
-        # error cancels; carried by the processed object trajectory instead of the camera trajectory
-        pose_sc, transl_sc = smooth_hand_in_object_frame(pose_sc, transl_sc, observed, root,
-                                                         se3.invert_T(T_scene_obj_raw), T_scene_obj,
-                                                         config.object_relative_sigma_frames)
-        pose_sc[obs_idx] = unwrap_hand_pose(pose_sc[obs_idx])
-
+    # 2. the hand in the scene frame
+    hand = hand_in_scene_step(sequence, hand_model, track, config)
+    warnings.extend(hand.warnings)
     ids = farthest_point_subset(hand_model.v_template, config.sdf_hand_vertices,
                                 torch.cat([hand_model.contact_vertex_ids, hand_model.fingertip_vertex_ids]))
-    fast = FastHand(hand_model, torch.as_tensor(betas, dtype=dtype), vertex_ids=ids)
+    fast = FastHand(hand_model, torch.as_tensor(hand.betas, dtype=dtype), vertex_ids=ids)
+    final_pose = hand.hand_pose.copy()
+    final_transl = hand.transl.copy()
 
-    final_pose = pose_sc.copy()
-    final_transl = transl_sc.copy()
-    hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
-
-    # --- interaction stage
-    anchor_pose = anchor_transl = anchor_estimate = None
     with _threads(config.num_threads):
+        # 3. interaction stage (3.3.2)
+        inter = None
         if t_star is not None:
-            t0 = time.perf_counter()
-            I = np.arange(t_star + 1, T)
-            obs_I = observed[I]
-            if obs_I.any():
-                p0, tr0 = hold.complete(obs_I, pose_sc[I], transl_sc[I])
-                p0 = unwrap_hand_pose(p0)
-            else:
-                near = int(np.flatnonzero(observed)[-1])
-                warnings.append(f"hand not observed in any interaction frame: initialised from frame {near}")
-                p0 = np.repeat(pose_sc[near][None], I.size, 0)
-                tr0 = np.repeat(transl_sc[near][None], I.size, 0)
-            if config.interaction.object_frame_sigma_frames > 0:
-                # smoothed relative to the processed object trajectory (relative to the raw object poses, which
-                # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag: MRPE 31 vs 12 mm
-                # on the synthetic DexYCB-like seed 1000)
-                p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, root, T_obj_scene[I],
-                                                      T_scene_obj[I], config.interaction.object_frame_sigma_frames)
-                p0 = unwrap_hand_pose(p0)
-            cand = hand_model.contact_vertex_ids.cpu().numpy()
-            from reisom_core.geometry.raycast import MeshRaycaster
-
-            caster = MeshRaycaster(obj_v, obj_f)
-
-            def match(pose_scene: np.ndarray, transl_scene: np.ndarray, max_dist: float | None = None) -> ContactPairs:
-                pc, tc = transform_hand_params(pose_scene, transl_scene, root, T_cam_scene[I])
-                v, n, _ = _forward_np(hand_model, np.asarray(pc), betas, np.asarray(tc), normals=True)
-                use = np.flatnonzero(obs_I)  # contacts only where the estimator saw the hand
-                pairs = match_contacts(v[use], n[use], cand, obj_v, obj_f, T_cam_obj[I][use], sequence.intrinsics,
-                                       config.contacts.side_rule,
-                                       config.contacts.max_pair_distance_m if max_dist is None else max_dist, caster,
-                                       config.contacts.consensus_m)
-                return ContactPairs(use[pairs.frame], pairs.vertex, pairs.point_obj, pairs.front)
-
-            tr_est = tr0
-            ic, cc = config.interaction, config.contacts
-            if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
-                    and cc.init_pair_distance_m > cc.max_pair_distance_m:
-                # wide first matching -> one sequence-level offset -> the real matching around the shifted hand
-                wide = match(p0, tr0, cc.init_pair_distance_m)
-                if wide.num_pairs:
-                    with torch.no_grad():
-                        off = global_contact_offset(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
-                                                    torch.as_tensor(tr0, dtype=dtype, device=dev), T_obj_scene[I], wide)
-                    tr0 = tr0 + off[None]
-                    losses["interaction/global_offset_m"] = float(np.linalg.norm(off))
-            pairs = match(p0, tr0) if config.interaction.losses.con else ContactPairs.empty()
-            timings["contacts_s"] = time.perf_counter() - t0
-            if config.interaction.losses.con and pairs.num_pairs == 0:
-                warnings.append("no hand-object contact candidates fell on the object in the interaction stage")
-            res = optimize_interaction(
-                fast, p0, tr0, p0, obs_I, T_obj_scene[I], sdf if config.interaction.losses.sdf else None,
-                pairs, config.interaction, config.loss_shape,
-                rematch=match if config.contacts.rematch_contacts else None,
-                rematch_every=config.contacts.rematch_every, progress=progress, dtype=dtype, device=dev)
-            final_pose[I] = res.hand_pose
-            final_transl[I] = res.transl
-            anchor_pose, anchor_transl = res.hand_pose[0], res.transl[0]
-            anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
-            for k, val in res.losses.items():
-                losses[f"interaction/{k}"] = val
-            for k, val in res.initial_losses.items():
-                losses[f"interaction/initial_{k}"] = val
-            losses["interaction/steps"] = float(res.report.steps)
-            timings["interaction_s"] = time.perf_counter() - t0
-
-        # --- grasping stage
+            inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress)
+            final_pose[inter.frames] = inter.result.hand_pose
+            final_transl[inter.frames] = inter.result.transl
+            losses.update(inter.losses)
+            timings.update(inter.timings_s)
+            warnings.extend(inter.warnings)
+        # 4. grasping stage (3.3.3)
         t0 = time.perf_counter()
-        G = np.arange(0, (t_star + 1) if t_star is not None else T)
-        obs_G = observed[G]
-        prior = build_motion_prior(config.motion_prior)
-        if obs_G.any() or anchor_transl is not None:
-            first = int(np.flatnonzero(observed)[0])
-            approach_dir = transl_sc[first] - T_scene_cam[first, :3, 3]
-            gp, gt, w = align_and_complete(pose_sc[G], transl_sc[G], obs_G, prior, anchor_pose, anchor_transl,
-                                           approach_dir, anchor_estimate)
-            warnings.extend(w)
-            # continuity towards the fixed anchor: unwrap backwards from frame t*+1
-            gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
-                if anchor_pose is not None else unwrap_hand_pose(gp)
-            res_g = optimize_grasping(
-                fast, gp, gt, T_obj_scene[0], sdf if config.grasping.losses.sdf else None,
-                config.grasping, anchor_pose, anchor_transl, config.loss_shape, progress, dtype, dev)
+        G, res_g, w, gl = grasping_stage_step(fast, hand, track, T_scene_cam, sdf, inter, config, progress, dtype)
+        warnings.extend(w)
+        if res_g is not None:
             final_pose[G] = res_g.hand_pose
             final_transl[G] = res_g.transl
-            for k, val in res_g.losses.items():
-                losses[f"grasping/{k}"] = val
-            for k, val in res_g.initial_losses.items():
-                losses[f"grasping/initial_{k}"] = val
-            losses["grasping/steps"] = float(res_g.report.steps)
+            losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
 
-    # --- world frame
-    T_world_scene, w = world_from_scene(T_scene_cam[0], T_scene_obj[0, :3, 3], sequence.scene_points, config.world)
+    # 5. world frame
+    T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,
+                                                                    final_transl, config)
     warnings.extend(w)
-    pose_w, transl_w = transform_hand_params(final_pose, final_transl, root, T_world_scene)
-    pose_w = np.asarray(pose_w, dtype=np.float64)
-    transl_w = np.asarray(transl_w, dtype=np.float64)
-    _, _, joints_w = _forward_np(hand_model, pose_w, betas, transl_w)
     stage = np.full(T, STAGE_GRASPING, dtype=np.int64)
     if t_star is not None:
         stage[t_star + 1 :] = STAGE_INTERACTION
     timings["total_s"] = time.perf_counter() - t_start
     return ReconstructionResult(
         stamps_s=np.asarray(sequence.stamps_s, dtype=np.float64).copy(),
-        hand=HandTrajectory(h.side, pose_w, betas.copy(), transl_w, frame="world", joints=joints_w),
-        T_world_obj=T_world_scene @ T_scene_obj,
+        hand=HandTrajectory(sequence.hand.side, pose_w, hand.betas.copy(), transl_w, frame="world", joints=joints_w),
+        T_world_obj=T_world_scene @ track.T_scene_obj,
         T_world_cam=T_world_scene @ T_scene_cam,
         T_world_scene=T_world_scene,
         grasp_frame=t_star,
         stage=stage,
-        observed=observed.copy(),
+        observed=hand.observed.copy(),
         hand_model=str(getattr(hand_model, "name", "unknown")),
         losses=losses,
         timings_s=timings,
