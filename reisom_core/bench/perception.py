@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from reisom_core.geometry import so3
 from reisom_core.shared_data import real_data_dir
 
 REAL_DIR = real_data_dir()
@@ -28,7 +28,7 @@ MP_TO_INTERHAND = np.array([20, 3, 2, 1, 0, 7, 6, 5, 4, 11, 10, 9, 8, 15, 14, 13
 
 
 def _rot_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    return float(np.degrees(Rotation.from_matrix(R_a @ R_b.T).magnitude()))
+    return float(np.degrees(so3.geodesic_angle(np.asarray(R_b, dtype=np.float64), np.asarray(R_a, dtype=np.float64))))
 
 
 def _median_ms(x: list[float]) -> float:

@@ -7,8 +7,7 @@ from .plane import fit_plane_ransac, rotation_normal_to_z
 from .rasterize import render_depth, render_depth_posed, render_mask
 from .raycast import MeshRaycaster, RayHits
 from .sdf import MeshDistance, SdfGrid, signed_distance_exact
-from .se3 import SE3, invert_T, make_T, transform_points, transform_vectors
-from .so3 import SO3
+from .se3 import invert_T, make_T, transform_points, transform_vectors
 
 __all__ = [
     "camera", "plane", "rasterize", "raycast", "sdf", "se3", "so3",
@@ -17,6 +16,5 @@ __all__ = [
     "render_depth", "render_depth_posed", "render_mask",
     "MeshRaycaster", "RayHits",
     "MeshDistance", "SdfGrid", "signed_distance_exact",
-    "SE3", "invert_T", "make_T", "transform_points", "transform_vectors",
-    "SO3",
+    "invert_T", "make_T", "transform_points", "transform_vectors",
 ]

@@ -79,7 +79,7 @@ def se3_exp(xi: Float[Tensor, "... 6"]) -> Float[Tensor, "... 4 4"]:
     """Exponential of a twist (v, w) (translation part first): T = [[exp(w), V v], [0, 1]]."""
     v, w = xi[..., :3], xi[..., 3:]
     th2 = (w * w).sum(-1)
-    small = th2 < 1e-10
+    small = th2 < so3.SMALL_ANGLE**2
     th2s = torch.where(small, torch.ones_like(th2), th2)
     th = th2s.sqrt()
     b = torch.where(small, 0.5 - th2 / 24.0, (1 - torch.cos(th)) / th2s)
@@ -95,7 +95,7 @@ def se3_log(T: Float[Tensor, "... 4 4"]) -> Float[Tensor, "... 6"]:
     """Logarithm of a transform as a twist (v, w), inverse of ``se3_exp``."""
     w = so3.matrix_to_axis_angle(T[..., :3, :3])
     th2 = (w * w).sum(-1)
-    small = th2 < 1e-10
+    small = th2 < so3.SMALL_ANGLE**2
     th2s = torch.where(small, torch.ones_like(th2), th2)
     th = th2s.sqrt()
     # V^-1 = I - K/2 + (1/th^2)(1 - (th/2) cot(th/2)) K^2
@@ -105,44 +105,3 @@ def se3_log(T: Float[Tensor, "... 4 4"]) -> Float[Tensor, "... 6"]:
     eye = torch.eye(3, dtype=T.dtype, device=T.device).expand(K.shape)
     Vinv = eye - 0.5 * K + d[..., None, None] * (K @ K)
     return torch.cat([(Vinv @ T[..., :3, 3:4])[..., 0], w], -1)
-
-
-class SE3:
-    """A batch of rigid transforms (matrices (..., 4, 4), torch or numpy) with ``@``, ``inverse()``, ``log()``."""
-
-    __slots__ = ("T",)
-
-    def __init__(self, T):
-        self.T = T
-
-    @classmethod
-    def from_rt(cls, R, t) -> "SE3":
-        return cls(make_T(R, t))
-
-    @classmethod
-    def exp(cls, xi) -> "SE3":
-        return cls(se3_exp(xi))
-
-    def log(self):
-        return se3_log(self.T)
-
-    @property
-    def rotation(self):
-        return self.T[..., :3, :3]
-
-    @property
-    def translation(self):
-        return self.T[..., :3, 3]
-
-    def inverse(self) -> "SE3":
-        return SE3(invert_T(self.T))
-
-    def apply(self, p):
-        """Transform points (..., N, 3)."""
-        return transform_points(self.T, p)
-
-    def __matmul__(self, other: "SE3") -> "SE3":
-        return SE3(self.T @ other.T)
-
-    def __repr__(self) -> str:
-        return f"SE3(shape={tuple(self.T.shape[:-2])})"

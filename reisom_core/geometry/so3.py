@@ -1,8 +1,11 @@
 """Rotations (SO(3)): axis-angle, quaternion (w, x, y, z), 6D and matrix forms, geodesic angle, mean and slerp.
 
-Every function is written once in torch (differentiable, stable near angle 0 and near pi) and accepts numpy
-arrays as well, returning numpy then (see ``_backend.numpy_compatible``). Leading dimensions broadcast.
-Quaternions are Hamilton, scalar first (w, x, y, z), unit norm; ``matrix_to_quaternion`` returns w >= 0.
+The one rotation module of reisom: the hand's skinning, the optimizer's losses, exports and perception all call
+these functions (rigid transforms built on them are in ``se3``). Every function is written once in torch
+(differentiable, stable near angle 0 and near pi) and accepts numpy arrays as well, returning numpy then (see
+``_backend.numpy_compatible``); torch inputs go straight to the torch code, so hot loops pay no conversion.
+Leading dimensions broadcast. Quaternions are Hamilton, scalar first (w, x, y, z), unit norm;
+``matrix_to_quaternion`` returns w >= 0.
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ from ._backend import numpy_compatible
 
 Tensor = torch.Tensor
 
-_SMALL = 1e-6  # below this angle (rad) Taylor series replace the closed forms
+# Below this angle (rad) truncated Taylor series replace the closed forms. The omitted terms are O(th^4) ~ 1e-16
+# relative, exact in float64, and in float32 the closed forms' 1 - cos(th) has already lost all its digits here.
+SMALL_ANGLE = 1e-4
+_SMALL = SMALL_ANGLE
 
 
 def _skew(v: Float[Tensor, "... 3"]) -> Float[Tensor, "... 3 3"]:
@@ -238,43 +244,3 @@ def rotation_between_vectors(a: Float[Tensor, "... 3"], b: Float[Tensor, "... 3"
     safe_s = torch.where(s < 1e-12, torch.ones_like(s), s)
     unit_axis = torch.where((s < 1e-9)[..., None], perp, axis / safe_s[..., None])
     return axis_angle_to_matrix(unit_axis * ang[..., None])
-
-
-class SO3:
-    """A batch of rotations (matrices (..., 3, 3), torch or numpy) with ``@``, ``inverse()``, ``log()``/``exp()``."""
-
-    __slots__ = ("R",)
-
-    def __init__(self, R):
-        self.R = R
-
-    @classmethod
-    def exp(cls, aa) -> "SO3":
-        return cls(axis_angle_to_matrix(aa))
-
-    @classmethod
-    def from_quaternion(cls, wxyz) -> "SO3":
-        return cls(quaternion_to_matrix(wxyz))
-
-    def log(self):
-        return matrix_to_axis_angle(self.R)
-
-    def quaternion(self):
-        return matrix_to_quaternion(self.R)
-
-    def inverse(self) -> "SO3":
-        return SO3(self.R.swapaxes(-1, -2) if not isinstance(self.R, Tensor) else self.R.transpose(-1, -2))
-
-    def apply(self, p):
-        """Rotate points (..., N, 3)."""
-        if isinstance(self.R, Tensor):
-            return torch.einsum("...ij,...nj->...ni", self.R, p)
-        import numpy as np
-
-        return np.einsum("...ij,...nj->...ni", self.R, p)
-
-    def __matmul__(self, other: "SO3") -> "SO3":
-        return SO3(self.R @ other.R)
-
-    def __repr__(self) -> str:
-        return f"SO3(shape={tuple(self.R.shape[:-2])})"

@@ -10,37 +10,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 from jaxtyping import Float
-from scipy.spatial.transform import Rotation
 from torch import Tensor
 
 from reisom_core.errors import InputError
-from reisom_core.hand.lbs import axis_angle_to_matrix
-
-
-def _matrix_to_axis_angle_torch(R: Float[Tensor, "... 3 3"]) -> Float[Tensor, "... 3"]:
-    """Rotation matrices to axis-angle (angle in [0, pi]) through a unit quaternion (stable at 0 and pi)."""
-    m = R
-    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
-    cands = torch.stack([
-        torch.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
-        torch.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                     m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
-        torch.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0],
-                     1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
-        torch.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1],
-                     1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
-    ], dim=-2)  # (...,4,4): row k is 4 q_k q (unnormalized)
-    diag = torch.stack([1 + tr, 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
-                        1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1)
-    best = diag.argmax(-1)
-    q = torch.gather(cands, -2, best[..., None, None].expand(*best.shape, 1, 4))[..., 0, :]
-    q = q / q.norm(dim=-1, keepdim=True)
-    q = torch.where(q[..., :1] < 0, -q, q)  # w >= 0: angle in [0, pi]
-    w, xyz = q[..., 0], q[..., 1:]
-    s = xyz.norm(dim=-1)
-    angle = 2 * torch.atan2(s, w)
-    scale = torch.where(s > 1e-8, angle / s.clamp_min(1e-12), 2.0 / w.clamp_min(1e-12))
-    return xyz * scale[..., None]
+from reisom_core.geometry.so3 import axis_angle_to_matrix, matrix_to_axis_angle
 
 
 def transform_hand_params(hand_pose, transl, root_joint, T_b_a):
@@ -58,9 +31,9 @@ def transform_hand_params(hand_pose, transl, root_joint, T_b_a):
     _check(hand_pose.shape, transl.shape, T.shape)
     T = np.broadcast_to(T, (hand_pose.shape[0], 4, 4))
     R_ba, t_ba = T[:, :3, :3], T[:, :3, 3]
-    R = Rotation.from_rotvec(hand_pose[:, :3]).as_matrix()
+    R = axis_angle_to_matrix(hand_pose[:, :3])
     out = hand_pose.copy()
-    out[:, :3] = Rotation.from_matrix(R_ba @ R).as_rotvec()
+    out[:, :3] = matrix_to_axis_angle(R_ba @ R)
     transl_b = np.einsum("tij,tj->ti", R_ba, J0 + transl) + t_ba - J0
     return out, transl_b
 
@@ -72,7 +45,7 @@ def _transform_torch(hand_pose: Tensor, transl: Tensor, root_joint: Tensor, T_b_
     T = T.expand(hand_pose.shape[0], 4, 4)
     R_ba, t_ba = T[:, :3, :3], T[:, :3, 3]
     R = axis_angle_to_matrix(hand_pose[:, :3])
-    glob = _matrix_to_axis_angle_torch(R_ba @ R)
+    glob = matrix_to_axis_angle(R_ba @ R)
     transl_b = (R_ba @ (J0 + transl)[..., None])[..., 0] + t_ba - J0
     return torch.cat([glob, hand_pose[:, 3:]], dim=1), transl_b
 

@@ -5,6 +5,7 @@ P = (J-1)*9 (smplx's flattened form of MANO's (V,3,P) array), ``J_regressor`` (J
 ``parents`` (J,) with parents[j] < j. The pose is the *full* axis-angle per joint (flat_hand_mean=True: a zero
 pose is the flat template hand; MANO's ``hands_mean`` is not added here). The global rotation turns the hand about
 the rest-pose root joint J0 and ``transl`` is added last: v = R (v_rest - J0) + J0 + ... + transl, as MANO does.
+Joint rotations come from ``reisom_core.geometry.so3.axis_angle_to_matrix`` (the one rotation implementation).
 """
 
 from __future__ import annotations
@@ -15,20 +16,7 @@ import torch
 from jaxtyping import Float, Int
 from torch import Tensor
 
-
-def axis_angle_to_matrix(axis_angle: Float[Tensor, "... 3"]) -> Float[Tensor, "... 3 3"]:
-    """Rodrigues' formula, exact to float precision near zero and with finite gradients at exactly zero."""
-    theta2 = (axis_angle * axis_angle).sum(-1, keepdim=True)[..., None]  # (...,1,1)
-    small = theta2 < 1e-8
-    safe_theta2 = torch.where(small, torch.ones_like(theta2), theta2)
-    safe_theta = torch.sqrt(safe_theta2)
-    a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(safe_theta) / safe_theta)
-    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(safe_theta)) / safe_theta2)
-    x, y, z = axis_angle.unbind(-1)
-    zero = torch.zeros_like(x)
-    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*axis_angle.shape[:-1], 3, 3)
-    eye = torch.eye(3, dtype=axis_angle.dtype, device=axis_angle.device)
-    return eye + a * K + b * (K @ K)
+from reisom_core.geometry.so3 import axis_angle_to_matrix
 
 
 def kinematic_levels(parents: list[int]) -> list[list[int]]:

@@ -16,6 +16,7 @@ import torch
 from jaxtyping import Float
 from torch import Tensor
 
+from reisom_core.geometry.so3 import axis_angle_to_matrix
 from reisom_core.hand.lbs import lbs
 
 
@@ -102,8 +103,6 @@ class FastHand:
         Ab = A.permute(1, 0, 2, 3).reshape(self.num_joints, B * 12)
         feat = None
         if self.posedirs is not None:
-            from reisom_core.hand.lbs import axis_angle_to_matrix
-
             eye = torch.eye(3, dtype=self.dtype, device=hand_pose.device)
             feat = (axis_angle_to_matrix(hand_pose.reshape(B, -1, 3))[:, 1:] - eye).reshape(B, -1)
         verts = self._skin(Ab, B, self.v_shaped, self.weights_dense, self.posedirs, feat) + transl[:, None]

@@ -20,6 +20,7 @@ import torch
 from jaxtyping import Float
 
 from ..errors import ModelUnavailableError
+from ..geometry import so3
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
 from .protocols import CameraEstimate, Frame, HandEstimate
@@ -163,11 +164,9 @@ class ManoIkFitter:
 
     def init_from_palm(self, joints_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Global orientation (axis-angle) and transl aligning the rest hand's palm joints to the observed ones."""
-        from scipy.spatial.transform import Rotation
-
         R, t = kabsch(self.rest_joints[MANO21_PALM], joints_cam[MANO21_PALM])
         transl = t - self.root + R @ self.root  # MANO rotates about the root joint
-        return Rotation.from_matrix(R).as_rotvec(), transl
+        return so3.matrix_to_axis_angle(np.asarray(R, dtype=np.float64)), transl
 
     def _residuals(self, X: torch.Tensor, target: torch.Tensor, target_px: torch.Tensor, K: torch.Tensor,
                    prev_pose: torch.Tensor | None) -> torch.Tensor:

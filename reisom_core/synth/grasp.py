@@ -15,6 +15,7 @@ import trimesh
 from jaxtyping import Float
 
 from reisom_core.errors import InputError
+from reisom_core.geometry import so3
 from reisom_core.synth.objects import ObjectAsset
 
 FINGER_ZONES = (5, 1, 2, 3, 4)  # contact zones of thumb, index, middle, ring, pinky (zone 0 = palm)
@@ -159,7 +160,7 @@ def _attempt(rng, hand_model, obj, mesh, exact, sdf, frame: HandFrame, d: np.nda
         if R is None or (Rc @ frame.thumb_dir) @ up > 0:  # thumb side up
             R = Rc
     roll = rng.uniform(-0.4, 0.4) + (attempt % 4) * (math.pi / 4)  # later attempts turn the fingers across
-    R = _axis_angle(d * roll) @ R
+    R = so3.axis_angle_to_matrix(d * roll) @ R
     hit = _surface_point(mesh, d)
     palm_target = hit + d * config.palm_standoff_m
     root0 = palm_target - R @ (frame.palm_center - frame.root)
@@ -182,9 +183,9 @@ def _attempt(rng, hand_model, obj, mesh, exact, sdf, frame: HandFrame, d: np.nda
     finger_ids = [cand[zone == z] for z in FINGER_ZONES]
 
     def pose_of() -> torch.Tensor:
-        Rg = _axis_angle_t(omega) @ R0
+        Rg = so3.axis_angle_to_matrix(omega) @ R0
         fingers = flex[:, None] * axes + resid
-        return torch.cat([_matrix_to_axis_angle_t(Rg), fingers.reshape(-1)])[None]
+        return torch.cat([so3.matrix_to_axis_angle(Rg), fingers.reshape(-1)])[None]
 
     def forward():
         pose = pose_of()
@@ -244,21 +245,3 @@ def _surface_point(mesh: trimesh.Trimesh, d: np.ndarray) -> np.ndarray:
     if len(locs) == 0:
         return mesh.vertices[np.argmax(mesh.vertices @ d)]
     return locs[np.argmin(np.linalg.norm(locs - far, axis=1))]
-
-
-def _axis_angle(aa: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec(aa).as_matrix()
-
-
-def _axis_angle_t(aa: torch.Tensor) -> torch.Tensor:
-    from reisom_core.geometry import so3
-
-    return so3.axis_angle_to_matrix(aa)
-
-
-def _matrix_to_axis_angle_t(R: torch.Tensor) -> torch.Tensor:
-    from reisom_core.geometry import so3
-
-    return so3.matrix_to_axis_angle(R)

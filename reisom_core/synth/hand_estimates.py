@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from jaxtyping import Bool, Float
 
+from reisom_core.geometry import so3
 from reisom_core.hand import transform_hand_params
 from reisom_core.synth.profiles import HandEstimateProfile, dropout_runs, sample_depth_scale_path, smooth_noise
 from reisom_core.types import CameraIntrinsics, HandObservations
@@ -88,8 +89,8 @@ def simulate_hand_estimates(rng: np.random.Generator, hand_model, profile: HandE
 
 def _compose(pose: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """Add axis-angle noise to the finger joints; left-compose it onto the global orientation."""
-    from scipy.spatial.transform import Rotation
-
     out = pose + noise
-    out[:, :3] = (Rotation.from_rotvec(noise[:, :3]) * Rotation.from_rotvec(pose[:, :3])).as_rotvec()
+    R = so3.axis_angle_to_matrix(np.asarray(noise[:, :3], dtype=np.float64)) @ so3.axis_angle_to_matrix(
+        np.asarray(pose[:, :3], dtype=np.float64))
+    out[:, :3] = so3.matrix_to_axis_angle(R)
     return out

@@ -158,14 +158,9 @@ def test_se3_ops_and_broadcasting():
     np.testing.assert_allclose(se3.pose7_to_T(se3.T_to_pose7(T)), T, atol=1e-12)
     xi = rng.normal(size=(7, 6))
     np.testing.assert_allclose(se3.se3_log(se3.se3_exp(xi)), xi, atol=1e-9)
-    A, B = se3.SE3(T[0]), se3.SE3(T[1])
-    np.testing.assert_allclose((A @ B).T, T[0] @ T[1])
-    np.testing.assert_allclose((A @ A.inverse()).T, np.eye(4), atol=1e-12)
-    np.testing.assert_allclose(A.apply(p[0]), se3.transform_points(T[0], p[0]))
-    S = so3.SO3.exp(np.array([0.1, 0.2, 0.3]))
-    np.testing.assert_allclose(S.log(), [0.1, 0.2, 0.3], atol=1e-12)
-    np.testing.assert_allclose((S @ S.inverse()).R, np.eye(3), atol=1e-12)
-
+    np.testing.assert_allclose(se3.invert_T(T[0]) @ T[0], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(se3.transform_points(se3.invert_T(T[0]), se3.transform_points(T[0], p[0])), p[0],
+                               atol=1e-12)
 
 def test_se3_torch_differentiable():
     aa = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64, requires_grad=True)

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from reisom_core.errors import InputError
 from reisom_core.hand import load_hand_model, transform_hand_params
-from reisom_core.hand.frames import _matrix_to_axis_angle_torch
+from reisom_core.geometry.so3 import matrix_to_axis_angle
 
 
 def _random_T(n: int, seed: int) -> np.ndarray:
@@ -65,7 +65,7 @@ def test_torch_transform_matches_numpy_and_has_gradients(hand):
 def test_matrix_to_axis_angle_round_trip():
     rv = np.concatenate([Rotation.random(50, random_state=4).as_rotvec(),
                          [[0, 0, 0], [1e-9, 0, 0], [np.pi - 1e-6, 0, 0], [0, 0, np.pi - 1e-7]]])
-    got = _matrix_to_axis_angle_torch(torch.tensor(Rotation.from_rotvec(rv).as_matrix()))
+    got = matrix_to_axis_angle(torch.tensor(Rotation.from_rotvec(rv).as_matrix()))
     np.testing.assert_allclose(Rotation.from_rotvec(got.numpy()).as_matrix(), Rotation.from_rotvec(rv).as_matrix(),
                                atol=1e-9)
 

@@ -8,7 +8,7 @@ import torch
 import trimesh
 
 from reisom_core.hand import load_hand_model, mirror_hand_params
-from reisom_core.hand.lbs import axis_angle_to_matrix
+from reisom_core.geometry.so3 import axis_angle_to_matrix
 from reisom_core.hand.joints import MANO16_PARENTS
 
 

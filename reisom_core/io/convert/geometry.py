@@ -11,9 +11,9 @@ from typing import Any, Iterable
 
 import numpy as np
 from jaxtyping import Float
-from scipy.spatial.transform import Rotation
 
 from reisom_core.errors import InputError
+from reisom_core.geometry import so3
 from reisom_core.io.convert.stamps import header, stamp_to_ns
 from reisom_core.io.messages import new_msg
 
@@ -39,8 +39,8 @@ def _check_T(T: np.ndarray) -> np.ndarray:
 
 def quat_xyzw_from_matrix(R: Float[np.ndarray, "3 3"]) -> Float[np.ndarray, "4"]:
     """Unit quaternion (x, y, z, w) of a rotation matrix, w >= 0."""
-    q = Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_quat()
-    return -q if q[3] < 0 else q
+    wxyz = so3.matrix_to_quaternion(np.asarray(R, dtype=np.float64))  # w >= 0
+    return np.concatenate([wxyz[1:], wxyz[:1]])
 
 
 def matrix_from_quat_xyzw(q: Float[np.ndarray, "4"], where: str = "") -> Float[np.ndarray, "3 3"]:
@@ -49,7 +49,7 @@ def matrix_from_quat_xyzw(q: Float[np.ndarray, "4"], where: str = "") -> Float[n
     norm = float(np.linalg.norm(q))
     if not np.isfinite(norm) or abs(norm - 1.0) > _QUAT_TOLERANCE:
         raise InputError(f"quaternion {q.tolist()}{' ' + where if where else ''} is not unit length (|q| = {norm})")
-    return Rotation.from_quat(q / norm).as_matrix()
+    return so3.quaternion_to_matrix(np.concatenate([q[3:], q[:3]]) / norm)
 
 
 def T_to_pose(T: Float[np.ndarray, "4 4"]) -> Any:

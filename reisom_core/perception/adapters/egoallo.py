@@ -11,9 +11,9 @@ runs where those are installed.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ...errors import InputError
+from ...geometry import so3
 from ..config import EgoAlloConfig
 from ._common import import_upstream
 
@@ -40,16 +40,14 @@ def turn_toward(T_world_cpf: np.ndarray, target_world: np.ndarray, max_turn_deg:
     a_t = np.arctan2(to[:, 1], to[:, 0])
     delta = (a_t - a_f + np.pi) % (2 * np.pi) - np.pi
     delta = np.clip(delta, -np.radians(max_turn_deg), np.radians(max_turn_deg))
-    Rz = Rotation.from_rotvec(np.stack([np.zeros_like(delta), np.zeros_like(delta), delta], -1)).as_matrix()
+    Rz = so3.axis_angle_to_matrix(np.stack([np.zeros_like(delta), np.zeros_like(delta), delta], -1))
     T[:, :3, :3] = Rz @ T[:, :3, :3]
     return T
 
 
 def to_wxyz_xyz(T: np.ndarray) -> np.ndarray:
     """(T, 4, 4) -> (T, 7) [qw, qx, qy, qz, x, y, z] (EgoAllo's SE3 layout), qw >= 0."""
-    q = Rotation.from_matrix(T[:, :3, :3]).as_quat()  # xyzw
-    q = np.concatenate([q[:, 3:], q[:, :3]], 1)
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    q = so3.matrix_to_quaternion(np.asarray(T[:, :3, :3], dtype=np.float64))  # wxyz, w >= 0
     return np.concatenate([q, T[:, :3, 3]], 1)
 
 
@@ -67,7 +65,7 @@ def hand_rotmats_to_finger_pose(hand_rotmats: np.ndarray, side: str) -> np.ndarr
     if R.shape[1:] != (30, 3, 3):
         raise InputError(f"egoallo: hand_rotmats must be (T, 30, 3, 3), got {R.shape}")
     sel = R[:, 15:] if side == "right" else R[:, :15]
-    return Rotation.from_matrix(sel.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[0], 45)
+    return so3.matrix_to_axis_angle(sel.reshape(-1, 3, 3)).reshape(R.shape[0], 45)
 
 
 class EgoAlloMotionPrior:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import ModelUnavailableError
+from ...geometry import so3
 from ...hand.joints import MEDIAPIPE_TO_MANO21
 from ...types import CameraIntrinsics
 from ..config import HapticConfig
@@ -33,12 +34,10 @@ def default_intrinsics(width: int, height: int) -> CameraIntrinsics:
 
 def rotmats_to_hand_pose(global_orient: np.ndarray, hand_pose: np.ndarray) -> np.ndarray:
     """(B, 1, 3, 3) global orientation + (B, 15, 3, 3) joint rotations -> (B, 48) axis-angle."""
-    from scipy.spatial.transform import Rotation
-
     R = np.concatenate([np.asarray(global_orient).reshape(-1, 1, 3, 3), np.asarray(hand_pose).reshape(-1, 15, 3, 3)],
                        1)
     B = R.shape[0]
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(B, 48)
+    return so3.matrix_to_axis_angle(R.reshape(-1, 3, 3).astype(np.float64)).reshape(B, 48)
 
 
 def window_ranges(num_frames: int, size: int = 8, overlap: int = 1) -> list[tuple[int, int]]:
