@@ -2,7 +2,7 @@
 
 from .config import ReconstructConfig
 from .contacts import ContactPairs, match_contacts
-from .motion_prior import InitialHandPose, KinematicCompletion, MotionPrior, build_motion_prior
+from .motion_prior import InitialHandPose, KinematicCompletion, MotionContext, MotionPrior, build_motion_prior
 from .object_trajectory import fill_invalid_poses, one_euro_filter, smooth_object_trajectory, stationary_pose
 from .reconstruct import reconstruct, validate_sequence
 from .stage_split import StageSplit, split_stages
@@ -12,6 +12,7 @@ __all__ = [
     "ContactPairs",
     "InitialHandPose",
     "KinematicCompletion",
+    "MotionContext",
     "MotionPrior",
     "ReconstructConfig",
     "StageSplit",

@@ -205,11 +205,30 @@ class LossShapeConfig:
 
 
 @dataclass
+class EgoAlloConfig:
+    """The EgoAllo motion prior (brentyi/egoallo): where its code and weights are, and how it is conditioned.
+
+    The head (central pupil frame) trajectory it is guided by is synthesised from the camera trajectory, turned
+    about world z toward the grasping hand by at most ``max_turn_deg`` (paper supplementary, "Application of
+    EgoAllo"). EgoAllo needs Python >= 3.12, JAX and the SMPL-H model; nothing is downloaded at run time.
+    """
+
+    repo_dir: str | None = None  # a git clone of brentyi/egoallo, added to sys.path
+    checkpoint_dir: str | None = None  # EgoAllo's denoiser checkpoint folder
+    smplh_path: str | None = None  # smplh/neutral/model.npz
+    max_turn_deg: float = 30.0
+    guidance_mode: str = "hamer_wrist"
+    device: str = "cuda"
+
+
+@dataclass
 class MotionPriorConfig:
     """Completion of frames without a hand observation (paper 3.3.3, "Motion completion").
 
-    ``kind``: ``kinematic`` (this package: per-joint slerp + minimum-jerk translation) or ``egoallo`` (the
-    EgoAllo adapter of reisom_core.perception; raises ModelUnavailableError where it is not installed).
+    ``kind``: ``kinematic`` (per-joint slerp + minimum-jerk translation, reisom_core.optim.motion_prior) or
+    ``egoallo`` (reisom_core.optim.motion_prior_egoallo, configured by ``egoallo``; raises ModelUnavailableError
+    naming what to install where it is not installed). The one configuration of the motion prior: ``kind`` picks
+    it for ``reisom reconstruct`` (``--set motion_prior.kind=egoallo``).
     Leading unobserved frames start from a prescribed initial pose: the first observed pose with the fingers
     relaxed by ``relax_fingers`` (0 = as observed, 1 = flat hand), ``approach_distance_m`` back along the
     approach direction (the direction of the first observed motion, else the camera ray), reaching the first
@@ -219,6 +238,7 @@ class MotionPriorConfig:
     kind: Literal["kinematic", "egoallo"] = "kinematic"
     approach_distance_m: float = 0.10
     relax_fingers: float = 0.3
+    egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
 
 
 @dataclass

@@ -1,15 +1,18 @@
-"""Completion of hand frames the estimator did not see (paper 3.3.3): a small protocol and a kinematic default.
+"""Completion of hand frames the estimator did not see (paper 3.3.3): the motion-prior protocol, its builder and
+the kinematic default.
 
-``MotionPrior.complete`` returns a full trajectory that equals the input on observed frames. The default
-``KinematicCompletion`` interpolates rotations per joint by quaternion slerp and translations by the minimum-jerk
-(quintic) curve matching position and velocity at the observed keyframes; leading unobserved frames start from
-a prescribed initial pose (see ``MotionPriorConfig``). The EgoAllo adapter is built by
-``reisom_core.perception`` and found by name (``kind: egoallo``).
+The one place of the motion-prior concept: ``MotionPriorConfig`` (optim.config) configures it, ``MotionPrior`` is
+its protocol, ``build_motion_prior(config, context)`` builds the configured one. ``MotionPrior.complete``
+returns a full trajectory that equals the input on observed frames. The default ``KinematicCompletion``
+interpolates rotations per joint by quaternion slerp and translations by the minimum-jerk (quintic) curve
+matching position and velocity at the observed keyframes; leading unobserved frames start from a prescribed
+initial pose (see ``MotionPriorConfig``). ``kind: egoallo`` builds the EgoAllo adapter
+(``motion_prior_egoallo``), which needs the sequence's camera trajectory: the ``MotionContext`` the optimizer
+passes to the builder.
 """
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -20,6 +23,7 @@ from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.geometry import so3
 
 from .config import MotionPriorConfig
+from .motion_prior_egoallo import EgoAlloMotionPrior  # imports EgoAllo itself only when built
 
 
 @dataclass
@@ -28,6 +32,17 @@ class InitialHandPose:
 
     hand_pose: Float[np.ndarray, "48"]
     transl: Float[np.ndarray, "3"]
+
+
+@dataclass
+class MotionContext:
+    """What a prior may condition on besides the hand: the sequence's camera trajectory (frame 0 = the first frame
+    of every segment ``complete`` is called with), the hand's side and, when known, the scene cloud (its support
+    plane gives the gravity direction)."""
+
+    T_scene_cam: Float[np.ndarray, "T 4 4"]
+    side: str = "right"
+    scene_points: Float[np.ndarray, "N 3"] | None = None
 
 
 @runtime_checkable
@@ -153,19 +168,12 @@ class KinematicCompletion:
         return hand_pose, transl
 
 
-def build_motion_prior(config: MotionPriorConfig | None = None) -> MotionPrior:
-    """The configured prior: ``kinematic`` here, ``egoallo`` from reisom_core.perception.adapters.egoallo."""
+def build_motion_prior(config: MotionPriorConfig | None = None, context: MotionContext | None = None) -> MotionPrior:
+    """The configured prior: ``kinematic`` (this module) or ``egoallo`` (``motion_prior_egoallo``, which needs
+    ``context``; ModelUnavailableError naming what to install where EgoAllo is not installed)."""
     config = config or MotionPriorConfig()
     if config.kind == "kinematic":
         return KinematicCompletion(config)
     if config.kind == "egoallo":
-        try:
-            module = importlib.import_module("reisom_core.perception.adapters.egoallo")
-            cls = getattr(module, "EgoAlloMotionPrior")
-        except (ImportError, AttributeError) as exc:
-            raise ModelUnavailableError(
-                "motion_prior.kind=egoallo: the EgoAllo adapter (reisom_core.perception.adapters.egoallo."
-                f"EgoAlloMotionPrior) is not available here ({exc}); use motion_prior.kind=kinematic"
-            ) from exc
-        return cls(config)
-    raise ModelUnavailableError(f"unknown motion prior {config.kind!r}")
+        return EgoAlloMotionPrior(config, context, KinematicCompletion(config))
+    raise ModelUnavailableError(f"motion_prior.kind: unknown motion prior {config.kind!r} (kinematic, egoallo)")

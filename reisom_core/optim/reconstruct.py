@@ -31,7 +31,7 @@ from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
 from .interaction import global_contact_offset, optimize_interaction
-from .motion_prior import KinematicCompletion, build_motion_prior
+from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
@@ -278,7 +278,7 @@ def reconstruct(
         t0 = time.perf_counter()
         G = np.arange(0, (t_star + 1) if t_star is not None else T)
         obs_G = observed[G]
-        prior = build_motion_prior(config.motion_prior)
+        prior = build_motion_prior(config.motion_prior, MotionContext(T_scene_cam, h.side, sequence.scene_points))
         if obs_G.any() or anchor_transl is not None:
             first = int(np.flatnonzero(observed)[0])
             approach_dir = transl_sc[first] - T_scene_cam[first, :3, 3]

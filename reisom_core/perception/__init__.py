@@ -10,7 +10,6 @@ from .protocols import (
     HandEstimator,
     MaskEstimate,
     MaskTracker,
-    MotionPrior,
     ObjectModel,
     ObjectModeler,
     ObjectPoseTracker,
@@ -23,7 +22,7 @@ from .protocols import (
 __all__ = [
     "Backends", "build_backends", "require_depth_source", "scene_estimates_depth", "PerceptionConfig",
     "select_backends", "CameraEstimate", "Frame", "HandEstimate", "HandEstimator", "MaskEstimate", "MaskTracker",
-    "MotionPrior", "ObjectModel", "ObjectModeler", "ObjectPoseTracker", "ObjectPrompt", "PoseEstimate",
+    "ObjectModel", "ObjectModeler", "ObjectPoseTracker", "ObjectPrompt", "PoseEstimate",
     "SceneReconstructor", "hand_observations_from_estimates", "run_perception", "run_perception_detailed",
     "PerceptionRun",
 ]

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 from ..errors import InputError
 from .config import PerceptionConfig, canonical_backend
-from .protocols import HandEstimator, MaskTracker, MotionPrior, ObjectModeler, ObjectPoseTracker, SceneReconstructor
+from .protocols import HandEstimator, MaskTracker, ObjectModeler, ObjectPoseTracker, SceneReconstructor
 
 STAGE_NAMES_FOR_USER = {"mask": "mask tracker", "scene": "scene reconstructor", "object_model": "object modeler",
-                        "pose": "object pose tracker", "hand": "hand estimator", "motion_prior": "motion prior"}
+                        "pose": "object pose tracker", "hand": "hand estimator"}
 
 
 @dataclass
@@ -25,11 +25,10 @@ class Backends:
     object_model: ObjectModeler | None
     pose: ObjectPoseTracker | None
     hand: HandEstimator | None
-    motion_prior: MotionPrior | None
 
     def names(self) -> dict[str, str | None]:
         return {k: (getattr(self, k).name if getattr(self, k) is not None else None)
-                for k in ("mask", "scene", "object_model", "pose", "hand", "motion_prior")}
+                for k in ("mask", "scene", "object_model", "pose", "hand")}
 
 
 def build_mask_tracker(config: PerceptionConfig) -> MaskTracker:
@@ -87,17 +86,8 @@ def build_hand_estimator(config: PerceptionConfig) -> HandEstimator:
     return HapticHandEstimator(config.hand.haptic, side=config.hand.side, weights_dir=config.weights_dir)
 
 
-def build_motion_prior(config: PerceptionConfig) -> MotionPrior:
-    kind = canonical_backend("motion_prior", config.motion_prior.backend)
-    if kind == "kinematic":
-        from ..optim.motion_prior import KinematicCompletion  # the core's kinematic completion
-        return KinematicCompletion()
-    from .adapters.egoallo import EgoAlloMotionPrior
-    return EgoAlloMotionPrior(config.motion_prior.egoallo, weights_dir=config.weights_dir)
-
-
 _BUILDERS = {"mask": build_mask_tracker, "scene": build_scene_reconstructor, "object_model": build_object_modeler,
-             "pose": build_pose_tracker, "hand": build_hand_estimator, "motion_prior": build_motion_prior}
+             "pose": build_pose_tracker, "hand": build_hand_estimator}
 
 
 def build_backends(config: PerceptionConfig | None = None, stages: tuple[str, ...] | None = None,

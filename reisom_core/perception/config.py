@@ -213,22 +213,6 @@ class HandConfig:
     haptic: HapticConfig = field(default_factory=HapticConfig)
 
 
-# ---------------------------------------------------------------------------------------------------- motion prior
-@dataclass
-class EgoAlloConfig:
-    repo_dir: str | None = None  # a git clone of brentyi/egoallo (Python >= 3.12)
-    checkpoint_dir: str | None = None
-    smplh_path: str | None = None
-    max_turn_deg: float = 30.0  # CPF turned about world z toward the grasping hand by at most this (paper supp.)
-    guidance_mode: str = "hamer_wrist"
-
-
-@dataclass
-class MotionPriorConfig:
-    backend: str = "cpu"  # "cpu" | "kinematic" | "foundation" | "egoallo"
-    egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
-
-
 # ------------------------------------------------------------------------------------------------------------ all
 @dataclass
 class PerceptionConfig:
@@ -239,11 +223,10 @@ class PerceptionConfig:
     object_model: ObjectModelConfig = field(default_factory=ObjectModelConfig)
     pose: PoseConfig = field(default_factory=PoseConfig)
     hand: HandConfig = field(default_factory=HandConfig)
-    motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     weights_dir: str | None = None  # default root for weights ($REISOM_WEIGHTS_DIR when unset)
 
 
-STAGES = ("mask", "scene", "object_model", "pose", "hand", "motion_prior")
+STAGES = ("mask", "scene", "object_model", "pose", "hand")
 
 # Per stage: accepted names -> canonical backend.
 BACKEND_NAMES: dict[str, dict[str, str]] = {
@@ -254,12 +237,14 @@ BACKEND_NAMES: dict[str, dict[str, str]] = {
                      "foundation": "generative", "generative": "generative"},
     "pose": {"cpu": "icp", "icp": "icp", "foundation": "foundationpose", "foundationpose": "foundationpose"},
     "hand": {"cpu": "mediapipe", "mediapipe": "mediapipe", "foundation": "haptic", "haptic": "haptic"},
-    "motion_prior": {"cpu": "kinematic", "kinematic": "kinematic", "foundation": "egoallo", "egoallo": "egoallo"},
 }
 
 
 def canonical_backend(stage: str, name: str) -> str:
     """The backend a stage's ``backend`` value selects; ConfigError naming the choices when unknown."""
+    if stage == "motion_prior":
+        raise ConfigError("perception: the motion prior is the optimizer's (ReconstructConfig.motion_prior), not a "
+                          "perception stage: choose it with --set motion_prior.kind=egoallo on reisom reconstruct")
     if stage not in BACKEND_NAMES:
         raise ConfigError(f"perception: unknown stage {stage!r}; stages: {list(STAGES)}")
     choices = BACKEND_NAMES[stage]

@@ -280,16 +280,3 @@ class HandEstimator(Protocol):
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
         """Every hand detected in ``frame`` (possibly empty)."""
 
-
-@runtime_checkable
-class MotionPrior(Protocol):
-    """Completes the hand trajectory where the hand is unobserved: the same protocol as
-    reisom_core.optim.motion_prior.MotionPrior (the core's kinematic completion, or the EgoAllo adapter)."""
-
-    name: str
-
-    def complete(self, observed_mask: Bool[np.ndarray, "T"], hand_pose: Float[np.ndarray, "T 48"],
-                 transl: Float[np.ndarray, "T 3"], initial_pose=None, stamps_s: Float[np.ndarray, "T"] | None = None,
-                 approach_dir: Float[np.ndarray, "3"] | None = None,
-                 ) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]:
-        """(hand_pose, transl) with the unobserved frames filled in; observed frames unchanged."""

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.perception import PerceptionConfig, build_backends, select_backends
-from reisom_core.perception.adapters import egoallo, foundationpose, generative, haptic, spatracker
+from reisom_core.perception.adapters import foundationpose, generative, haptic, spatracker
 from reisom_core.perception.protocols import Frame, ObjectPrompt
 from reisom_core.types import CameraIntrinsics
 
@@ -51,7 +51,7 @@ def test_sam2_without_checkpoint_names_the_download():
         build_backends(cfg, stages=("mask",))
 
 
-@pytest.mark.parametrize("stage", ["scene", "object_model", "pose", "hand", "motion_prior"])
+@pytest.mark.parametrize("stage", ["scene", "object_model", "pose", "hand"])
 def test_foundation_backends_missing_code_raise_one_clear_error(stage):
     cfg = select_backends(PerceptionConfig(), "foundation")
     with pytest.raises(ModelUnavailableError, match="git clone"):
@@ -200,40 +200,6 @@ def test_haptic_conversions():
     assert m21[0, 0] == 0 and m21[16, 0] == 4 and m21[17, 0] == 8 and m21[1, 0] == 5 and m21[13, 0] == 1
 
 
-# ------------------------------------------------------------------------------------------------------ EgoAllo
-def test_egoallo_head_trajectory():
-    T_wc = np.eye(4)[None].repeat(3, 0)
-    # camera looking along world +x, level: optical z = world x, optical y = world -z
-    T_wc[:, :3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
-    T_wc[:, :3, 3] = [[0, 0, 1.5], [0.1, 0, 1.5], [0.2, 0, 1.5]]
-    cpf = egoallo.cpf_from_camera(T_wc)
-    np.testing.assert_allclose(cpf[0, :3, 2], [1, 0, 0])  # forward
-    np.testing.assert_allclose(cpf[0, :3, 1], [0, 0, 1])  # up
-    np.testing.assert_allclose(cpf[0, :3, 0], [0, 1, 0])  # left
-    hand = np.array([[1.0, 1.0, 0.8]] * 3)  # 45 deg to the left of the heading at frame 0
-    turned = egoallo.turn_toward(cpf, hand, 30.0)
-    heading = np.degrees(np.arctan2(turned[0, 1, 2], turned[0, 0, 2]))
-    assert heading == pytest.approx(30.0)  # clipped at 30 deg
-    near = egoallo.turn_toward(cpf, np.array([1.0, np.tan(np.radians(10)), 1.5]), 30.0)
-    assert np.degrees(np.arctan2(near[0, 1, 2], near[0, 0, 2])) == pytest.approx(10.0)
-    np.testing.assert_allclose(turned[:, :3, 3], cpf[:, :3, 3])
-    traj = egoallo.head_trajectory(T_wc, hand)
-    assert traj.shape == (4, 7) and np.allclose(traj[0], traj[1])
-    q = traj[1, :4]
-    R = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
-    np.testing.assert_allclose(R, turned[0, :3, :3], atol=1e-9)
-    np.testing.assert_allclose(traj[1:, 4:], T_wc[:, :3, 3])
-
-
-def test_egoallo_hand_rotmats_side():
-    aa = Rotation.random(2 * 30, random_state=3).as_rotvec().reshape(2, 30, 3) * 0.3
-    R = Rotation.from_rotvec(aa.reshape(-1, 3)).as_matrix().reshape(2, 30, 3, 3)
-    np.testing.assert_allclose(egoallo.hand_rotmats_to_finger_pose(R, "right"), aa[:, 15:].reshape(2, 45), atol=1e-9)
-    np.testing.assert_allclose(egoallo.hand_rotmats_to_finger_pose(R, "left"), aa[:, :15].reshape(2, 45), atol=1e-9)
-    with pytest.raises(InputError):
-        egoallo.hand_rotmats_to_finger_pose(R[:, :15], "right")
-
-
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_haptic_results_are_read_as_camera_frame_hands(tmp_path, side):
     import pickle
@@ -271,7 +237,7 @@ def test_haptic_results_are_read_as_camera_frame_hands(tmp_path, side):
 
 
 def test_weight_lookup_explicit_then_weights_dir(tmp_path, monkeypatch):
-    from reisom_core.perception.adapters._common import find_weights, resolve_hf_weights
+    from reisom_core.upstream import find_weights, resolve_hf_weights
 
     monkeypatch.delenv("REISOM_WEIGHTS_DIR", raising=False)
     with pytest.raises(ModelUnavailableError, match="no weights_dir configured"):

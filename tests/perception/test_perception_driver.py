@@ -77,8 +77,10 @@ def test_backend_selection_and_config():
         select_backends(cfg, "mask=grabcut")
     with pytest.raises(ConfigError):
         build_backends(load_yaml(PerceptionConfig, None, ["pose.backend=nope"]))
-    b = build_backends(select_backends(PerceptionConfig(), "mask=kcf"), stages=("mask", "motion_prior"))
-    assert b.mask.name == "kcf_depth_band" and b.motion_prior.name == "kinematic" and b.scene is None
+    b = build_backends(select_backends(PerceptionConfig(), "mask=kcf"), stages=("mask",))
+    assert b.mask.name == "kcf_depth_band" and b.scene is None
+    with pytest.raises(ConfigError, match="motion_prior.kind"):  # the motion prior is the optimizer's
+        select_backends(cfg, "motion_prior=egoallo")
     with pytest.raises(InputError, match="prompt"):
         ObjectPrompt()
     with pytest.raises(InputError, match="empty"):

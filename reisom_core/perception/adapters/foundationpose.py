@@ -18,7 +18,7 @@ from ...errors import InputError, ModelUnavailableError
 from ...types import CameraIntrinsics
 from ..config import FoundationPoseConfig
 from ..protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
-from ._common import import_upstream, torch_device
+from ...upstream import import_upstream, torch_device
 
 INSTALL = ("git clone https://github.com/NVlabs/FoundationPose, build its CUDA extensions (build_all.sh, "
            "nvdiffrast, or its Docker image) and set pose.foundationpose.repo_dir")

@@ -19,7 +19,7 @@ from ...hand.joints import MEDIAPIPE_TO_MANO21
 from ...types import CameraIntrinsics
 from ..config import HapticConfig
 from ..protocols import CameraEstimate, Frame, HandEstimate
-from ._common import import_upstream
+from ...upstream import import_upstream
 
 INSTALL = ("git clone https://github.com/JudyYe/haptic, install it (pytorch3d, hydra) on a CUDA machine and set "
            "hand.haptic.repo_dir; put MANO_RIGHT.pkl in hand.haptic.mano_dir")

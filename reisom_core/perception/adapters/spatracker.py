@@ -18,7 +18,7 @@ from ...errors import InputError
 from ...types import CameraIntrinsics
 from ..config import OdometryConfig, SpaTrackerV2Config
 from ..protocols import CameraEstimate, Frame
-from ._common import import_upstream, resolve_hf_weights, torch_device
+from ...upstream import import_upstream, resolve_hf_weights, torch_device
 
 INSTALL = ("git clone https://github.com/henry123-boy/SpaTrackerV2, install its requirements on a CUDA machine "
            "(keep torch), and set scene.spatracker.repo_dir to the clone")

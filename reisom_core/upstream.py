@@ -1,4 +1,7 @@
-"""Shared helpers of the foundation-model adapters: lazy upstream imports and weight lookup with clear errors."""
+"""Loading foundation models that are not installed here: lazy upstream imports and weight lookup with clear errors.
+
+Used by every adapter (reisom_core.perception.adapters and the EgoAllo motion prior in reisom_core.optim); nothing here
+downloads anything."""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from ...errors import ModelUnavailableError
+from reisom_core.errors import ModelUnavailableError
 
 WEIGHTS_ENV = "REISOM_WEIGHTS_DIR"
 

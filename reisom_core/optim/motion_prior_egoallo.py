@@ -1,6 +1,11 @@
 """EgoAllo adapter (brentyi/egoallo) as a MotionPrior: a head (central pupil frame, CPF) trajectory synthesised
 from third-person camera poses, as the paper's supplementary describes.
 
+Built by ``motion_prior.build_motion_prior`` for ``motion_prior.kind: egoallo`` with the optimizer's
+``MotionContext`` (camera trajectory, hand side, scene cloud). The wrist (global orientation and translation) of
+unobserved frames is completed kinematically (EgoAllo's body output has no MANO wrist here); EgoAllo's sampled
+hand joint rotations replace the fingers of the unobserved frames.
+
 Conversions (pure functions, tested): CPF from the camera (Aria's CPF axes: x left, y up, z forward; the optical
 camera's x right, y down, z forward: a 180 deg turn about z), turned about world z toward the grasping hand by at
 most 30 deg, in EgoAllo's ``wxyz_xyz`` layout with T + 1 poses; EgoAllo's hand rotations (T, 30, 3, 3: 15 left then
@@ -12,10 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import InputError
-from ...geometry import so3
-from ..config import EgoAlloConfig
-from ._common import import_upstream
+from reisom_core.errors import InputError, ModelUnavailableError
+from reisom_core.geometry import se3, so3
+from reisom_core.upstream import import_upstream, torch_device
+
+from .config import MotionPriorConfig, WorldFrameConfig
+from .world_frame import world_from_scene
 
 INSTALL = ("EgoAllo needs Python >= 3.12: git clone https://github.com/brentyi/egoallo, pip install -e it (with "
            "jax, jaxls), download its checkpoint and the SMPL-H model (smplh/neutral/model.npz), and set "
@@ -69,46 +76,62 @@ def hand_rotmats_to_finger_pose(hand_rotmats: np.ndarray, side: str) -> np.ndarr
 
 
 class EgoAlloMotionPrior:
-    """MotionPrior running EgoAllo's guided sampler; needs ``set_context`` with the camera poses first."""
+    """MotionPrior running EgoAllo's guided sampler, conditioned on the camera trajectory of ``context``.
+
+    ``config`` is the whole MotionPriorConfig (its ``egoallo`` section says where EgoAllo is; the kinematic
+    settings complete the wrist); ``wrist_completion`` is the MotionPrior that fills the wrist (the kinematic one).
+    """
 
     name = "egoallo"
 
-    def __init__(self, config=None, weights_dir: str | None = None) -> None:
-        cfg = config if isinstance(config, EgoAlloConfig) else EgoAlloConfig()
-        self.config = cfg
+    def __init__(self, config: MotionPriorConfig, context, wrist_completion) -> None:
+        self.config = config
+        cfg = config.egoallo
         self._inference = import_upstream("egoallo.inference_utils", "motion prior egoallo", INSTALL, cfg.repo_dir)
         self._sampling = import_upstream("egoallo.sampling", "motion prior egoallo", INSTALL, cfg.repo_dir)
         self._fncsmpl = import_upstream("egoallo.fncsmpl", "motion prior egoallo", INSTALL, cfg.repo_dir)
         if not cfg.checkpoint_dir or not cfg.smplh_path:
-            from ...errors import ModelUnavailableError
-
-            raise ModelUnavailableError(f"motion prior egoallo: set checkpoint_dir and smplh_path. {INSTALL}")
-        self._T_world_cam: np.ndarray | None = None
-        self._side = "right"
-
-    def set_context(self, T_world_cam: np.ndarray, side: str = "right") -> None:
-        self._T_world_cam = np.asarray(T_world_cam, dtype=np.float64)
-        self._side = side
+            raise ModelUnavailableError("motion prior egoallo: set motion_prior.egoallo.checkpoint_dir and "
+                                        f"motion_prior.egoallo.smplh_path. {INSTALL}")
+        if context is None:
+            raise InputError("motion prior egoallo: it needs the camera trajectory (a MotionContext); "
+                             "reisom_core.optim.reconstruct passes it")
+        self.device = torch_device("motion prior egoallo", cfg.device)
+        self.context = context
+        self.wrist_completion = wrist_completion
+        self.T_world_scene = scene_world_frame(context.T_scene_cam[0], context.scene_points)
 
     def complete(self, observed_mask, hand_pose, transl, initial_pose=None, stamps_s=None, approach_dir=None):
         import torch
 
-        if self._T_world_cam is None or len(self._T_world_cam) != len(hand_pose):
-            raise InputError("motion prior egoallo: call set_context(T_world_cam, side) with one camera pose per "
-                             "frame before complete()")
         obs = np.asarray(observed_mask, bool)
+        n = obs.shape[0]
+        T_scene_cam = np.asarray(self.context.T_scene_cam, dtype=np.float64)
+        if len(T_scene_cam) < n:
+            raise InputError(f"motion prior egoallo: {n} frames to complete but the camera trajectory has only "
+                             f"{len(T_scene_cam)} poses")
         if not obs.any():
             raise InputError("motion prior egoallo: no observed hand frame to guide the sampler")
-        hand_world = transl.copy()
-        idx = np.flatnonzero(obs)
-        hand_world[~obs] = transl[idx[np.clip(np.searchsorted(idx, np.flatnonzero(~obs)), 0, len(idx) - 1)]]
-        Ts = torch.from_numpy(head_trajectory(self._T_world_cam, hand_world, self.config.max_turn_deg)).float()
-        denoiser = self._inference.load_denoiser(self.config.checkpoint_dir)
-        body = self._fncsmpl.SmplhModel.load(self.config.smplh_path)
-        traj = self._sampling.run_sampling_with_stitching(denoiser, body_model=body, guidance_mode=
-                                                          self.config.guidance_mode, Ts_world_cpf=Ts,
-                                                          num_samples=1, device=torch.device("cuda"))
-        fingers = hand_rotmats_to_finger_pose(traj.hand_rotmats[0].cpu().numpy(), self._side)
-        out_pose = np.array(hand_pose, dtype=np.float64, copy=True)
+        out_pose, out_transl = self.wrist_completion.complete(obs, hand_pose, transl, initial_pose, stamps_s,
+                                                              approach_dir)
+        T_world_cam = self.T_world_scene @ T_scene_cam[:n]
+        hand_world = se3.transform_points(self.T_world_scene, np.asarray(out_transl, dtype=np.float64))
+        Ts = torch.from_numpy(head_trajectory(T_world_cam, hand_world, self.config.egoallo.max_turn_deg)).float()
+        denoiser = self._inference.load_denoiser(self.config.egoallo.checkpoint_dir)
+        body = self._fncsmpl.SmplhModel.load(self.config.egoallo.smplh_path)
+        traj = self._sampling.run_sampling_with_stitching(denoiser, body_model=body,
+                                                          guidance_mode=self.config.egoallo.guidance_mode,
+                                                          Ts_world_cpf=Ts, num_samples=1, device=self.device)
+        fingers = hand_rotmats_to_finger_pose(np.asarray(traj.hand_rotmats[0].cpu().numpy()), self.context.side)
+        if fingers.shape[0] != n:
+            raise InputError(f"motion prior egoallo: the sampler returned {fingers.shape[0]} frames for {n}")
+        out_pose = np.array(out_pose, dtype=np.float64, copy=True)
         out_pose[~obs, 3:] = fingers[~obs]
-        return out_pose, np.array(transl, dtype=np.float64, copy=True)
+        return out_pose, np.array(out_transl, dtype=np.float64, copy=True)
+
+
+def scene_world_frame(T_scene_cam0: np.ndarray, scene_points: np.ndarray | None) -> np.ndarray:
+    """A gravity-aligned (z up) frame for EgoAllo, T_world_scene: the optimizer's world frame rule (support plane,
+    else the first camera's up direction), with its origin at the scene origin."""
+    T_world_scene, _ = world_from_scene(T_scene_cam0, np.zeros(3), scene_points, WorldFrameConfig())
+    return T_world_scene
