@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -63,3 +64,53 @@ nodes:
         assert reader.topics["/camera/color/camera_info"].count == 20
         assert reader.topics["/reisom/object/pose"].count == 20
         assert reader.start_ns == 1_000_000_000
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_signal_to_launch_leaves_no_process_behind(tmp_path, ros_domain_id, sig):
+    """SIGTERM (what systemd, docker, supervisors send) stops every node with a message; even SIGKILL of the
+    launcher takes its nodes with it (PR_SET_PDEATHSIG)."""
+    graph = tmp_path / "graph.yaml"
+    graph.write_text(f"""mode: processes
+domain_id: {ros_domain_id}
+nodes:
+  - kind: recorder
+    parameters: {{output: "{tmp_path / 'rec.mcap'}", topics: ["/camera/color/camera_info"]}}
+  - kind: optimizer
+""")
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "launch", str(graph)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    nodes: dict[int, str] = {}
+    try:
+        def both_running() -> bool:
+            nodes.update(children(proc.pid))
+            return len([c for c in nodes.values() if "reisom_nodes." in c]) >= 2 or proc.poll() is not None
+
+        wait_for(both_running, 60, "the two launched nodes")
+        time.sleep(1.0)  # let them get past start-up
+        assert proc.poll() is None
+        t0 = time.monotonic()
+        os.kill(proc.pid, sig)  # the launcher only, as a supervisor does: not its process group
+        output, _ = proc.communicate(timeout=30)
+        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"the nodes to end after {sig.name}")
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for pid in nodes:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert elapsed < 10.0
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 0, output[-2000:]
+        assert "terminated by SIGTERM: stopping 2 node(s)" in output and "every node stopped" in output, output

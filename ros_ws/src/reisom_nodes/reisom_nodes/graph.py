@@ -8,9 +8,10 @@ has ``mode``, optional ``domain_id`` and ``nodes: [{kind, name, parameters}]``.
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import os
-import random
+import signal
 import subprocess
 import sys
 import tempfile
@@ -103,9 +104,46 @@ def load_graph_file(path: str | Path) -> tuple[list[NodeSpec], GraphMode | None,
     return specs, mode, domain
 
 
-def private_domain_id() -> int:
-    """A ROS domain for an offline run, away from the default 0 so it does not mix with a live graph."""
-    return random.Random(os.getpid() ^ time.time_ns()).randrange(101, 201)
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> Any:
+    """A ``preexec_fn``: the child gets SIGKILL when the process that started it dies (PR_SET_PDEATHSIG), so no
+    node outlives ``reisom launch``/``reconstruct``, even when that one is SIGKILLed."""
+
+    try:  # resolved here, in the parent: the child runs only the call (no dlopen between fork and exec)
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # not Linux: the process-group stop in Graph.stop still applies
+        return None
+
+    def setup() -> None:
+        prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
+            os._exit(1)
+
+    return setup
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like KeyboardInterrupt (every ``finally`` runs), then exits 143."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(f"terminated by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+def raise_on_sigterm() -> None:
+    """In the main thread: SIGTERM (what systemd, docker and supervisors send) raises ``Terminated`` so a run
+    stops as Ctrl-C stops it: nodes stopped, staging directory removed, a message, exit 143."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated(signum)
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def _ros_param_value(v: Any) -> Any:
@@ -117,10 +155,11 @@ class Graph:
     failed), ``done(name)`` to ask whether a node finished its job, and ``stop()`` (always, in a finally)."""
 
     def __init__(self, specs: list[NodeSpec], mode: GraphMode = "processes", domain_id: int | None = None,
-                 log_dir: str | Path | None = None) -> None:
+                 log_dir: str | Path | None = None, scope: Any = None) -> None:
         self.specs = list(specs)
         self.mode: GraphMode = mode
-        self.domain_id = domain_id
+        self.scope = scope  # a run_scope.RunScope: its domain, partition profile and lock go to every process
+        self.domain_id = scope.domain_id if scope is not None else domain_id
         self._tmp = tempfile.TemporaryDirectory(prefix="reisom_graph_")
         self.log_dir = Path(log_dir) if log_dir else Path(self._tmp.name)
         self.procs: dict[str, subprocess.Popen] = {}
@@ -138,6 +177,8 @@ class Graph:
             env[LOOPBACK_ENV] = "LOCALHOST"
         if self.domain_id is not None:
             env["ROS_DOMAIN_ID"] = str(self.domain_id)
+        if self.scope is not None:
+            env.update(self.scope.env())
         env.setdefault("PYTHONUNBUFFERED", "1")
         return env
 
@@ -196,7 +237,9 @@ class Graph:
         cmd = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}",
                "--params-file", str(params_file)]
         self.procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                                 env=self.child_env(), start_new_session=True)
+                                                 env=self.child_env(), start_new_session=True,
+                                                 pass_fds=self.scope.pass_fds if self.scope is not None else (),
+                                                 preexec_fn=_die_with_parent(os.getpid()))
         log.close()
         self._logs[spec.name] = log_path
 
@@ -241,9 +284,7 @@ class Graph:
         return node is not None and not node.done.is_set() and node.fatal_error is None
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop every node: SIGINT (Ctrl-C) to each process, then SIGTERM/SIGKILL after ``timeout_s``."""
-        import signal
-
+        """Stop every node: SIGINT (Ctrl-C) to each process group, then SIGTERM/SIGKILL after ``timeout_s``."""
         for name, proc in self.procs.items():
             if proc.poll() is None:
                 try:
@@ -290,7 +331,9 @@ class Graph:
 
 
 def run_graph(specs: list[NodeSpec], mode: GraphMode = "processes", domain_id: int | None = None) -> int:
-    """Run a graph until Ctrl-C or until every node has ended; 0 when all ended cleanly."""
+    """Run a graph until Ctrl-C / SIGTERM or until every node has ended; 0 when all ended cleanly (also after
+    Ctrl-C or SIGTERM: every node was stopped)."""
+    raise_on_sigterm()
     graph = Graph(specs, mode, domain_id)
     try:
         graph.start()
@@ -302,7 +345,12 @@ def run_graph(specs: list[NodeSpec], mode: GraphMode = "processes", domain_id: i
             if all(graph.done(s.name) for s in specs):
                 return 0
             time.sleep(0.2)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
+        why = "Ctrl-C" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the stop short
+        print(f"reisom launch: {why}: stopping {len(graph.specs)} node(s)", flush=True)
+        graph.stop()
+        print("reisom launch: every node stopped", flush=True)
         return 0
     finally:
         graph.stop()

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 LOOPBACK_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+nodes_created = 0  # reisom nodes made in this process (run_scope: the DDS profile is fixed once one exists)
 
 
 def ensure_loopback() -> None:
@@ -151,6 +152,8 @@ class ReisomNode(Node):
     def __init__(self, name: str, *, context: Context | None = None, parameters: dict[str, Any] | None = None,
                  namespace: str | None = None, cli_args: list[str] | None = None) -> None:
         # an empty list has no ROS type (rclpy would guess a byte array): it means the declared empty default
+        global nodes_created
+        nodes_created += 1
         overrides = [Parameter(k, value=_param_value(v)) for k, v in (parameters or {}).items()
                      if not (isinstance(v, (list, tuple)) and len(v) == 0)]
         super().__init__(name, context=context, namespace=namespace, parameter_overrides=overrides,

@@ -17,7 +17,8 @@ from typing import Any
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
 
-from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec, private_domain_id
+from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
+from reisom_nodes.run_scope import RunScope
 from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
 
 log = logging.getLogger("reisom.offline")
@@ -120,7 +121,16 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
                with_optimizer: bool, done_when: Any) -> OfflineRun:
     """Start the graph (computed stages [+ optimizer]), a recorder in this process and the player; wait until
     ``done_when(recorder, run)`` is true; write ``out_bag``."""
-    domain = options.domain_id if options.domain_id is not None else private_domain_id()
+    scope = RunScope.acquire(options.domain_id)  # a domain no other run holds, this process's DDS partition
+    try:
+        return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when)
+    finally:
+        scope.release()
+
+
+def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, frames: int,
+                  options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
+    domain = scope.domain_id
     offline = {"offline": True}
     depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
     specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
@@ -141,8 +151,8 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
-    local = Graph([recorder_spec], "in_process", domain)
-    graph = Graph(specs, options.mode, domain, log_dir=options.log_dir) if options.mode == "processes" else local
+    local = Graph([recorder_spec], "in_process", scope=scope)
+    graph = Graph(specs, options.mode, log_dir=options.log_dir, scope=scope) if options.mode == "processes" else local
     bar = None
     try:
         local.start()

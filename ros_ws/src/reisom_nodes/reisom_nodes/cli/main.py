@@ -31,6 +31,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"reisom {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BaseException as exc:
+        from reisom_nodes.graph import Terminated
+
+        if not isinstance(exc, Terminated):
+            raise
+        print(f"reisom {args.command}: {exc}; stopped (no partial output kept)", file=sys.stderr)
+        return 128 + int(exc.signum)
 
 
 if __name__ == "__main__":

@@ -39,17 +39,18 @@ def _throughput(bag: Path, tmp: Path) -> dict:
     """Player (child process, rate 0) -> recorder (this process) of every topic of ``bag``."""
     from reisom_core.io import BagReader
 
-    from reisom_nodes.graph import Graph, NodeSpec, private_domain_id
+    from reisom_nodes.graph import Graph, NodeSpec
+    from reisom_nodes.run_scope import RunScope
 
     with BagReader(bag) as reader:
         topics = [t for t, info in reader.topics.items() if info.count]
         total = sum(reader.topics[t].count for t in topics)
         size = sum(len(m.data) for m in reader.raw_messages(topics))
-    domain = private_domain_id()
+    scope = RunScope.acquire()
     out = tmp / "throughput.mcap"
     local = Graph([NodeSpec("recorder", parameters={"output": str(out), "topics": topics, "offline": True,
-                                                    "stamp_source": "header"})], "in_process", domain)
-    graph = Graph([], "processes", domain)
+                                                    "stamp_source": "header"})], "in_process", scope=scope)
+    graph = Graph([], "processes", scope=scope)
     try:
         local.start()
         recorder = local.nodes["reisom_recorder"]
@@ -72,6 +73,7 @@ def _throughput(bag: Path, tmp: Path) -> dict:
     finally:
         graph.stop()
         local.stop()
+        scope.release()
     span = t_end - (first[0] or t_start)
     return {"messages": total, "megabytes": round(size / 1e6, 2), "seconds": round(span, 3),
             "msgs_per_s": round(total / span, 1), "mb_per_s": round(size / 1e6 / span, 1),

@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from reisom_nodes.graph import raise_on_sigterm
+
+    raise_on_sigterm()  # SIGTERM stops the run as Ctrl-C does (nodes stopped, staging removed)
     from reisom_nodes.offline import OfflineOptions, perceive_offline
     from reisom_nodes.perception_params import stage_parameters
 

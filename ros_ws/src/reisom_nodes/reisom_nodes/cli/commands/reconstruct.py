@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from reisom_nodes.graph import raise_on_sigterm
+
+    raise_on_sigterm()  # SIGTERM stops the run as Ctrl-C does (nodes stopped, staging removed)
     from reisom_core.configio import load_yaml, to_dict
     from reisom_core.optim import ReconstructConfig
 

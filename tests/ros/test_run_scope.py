@@ -1,0 +1,110 @@
+"""Offline runs get a ROS domain no other run holds (a flocked lock file that every process of the run keeps
+open) and a DDS partition token of their own, so concurrent or stale runs cannot exchange a message."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def test_domains_are_exclusive_and_named_when_taken():
+    from reisom_core.errors import InputError
+    from reisom_nodes.run_scope import RunScope, domain_is_held
+
+    a = RunScope.acquire()
+    b = RunScope.acquire()
+    try:
+        assert a.domain_id != b.domain_id
+        assert domain_is_held(a.domain_id) and domain_is_held(b.domain_id)
+        with pytest.raises(InputError, match=f"ROS domain {a.domain_id} is in use by another reisom run"):
+            RunScope.acquire(a.domain_id)
+        assert b.env()["ROS_DOMAIN_ID"] == str(b.domain_id)
+    finally:
+        a.release()
+        b.release()
+    assert not domain_is_held(a.domain_id)
+    with RunScope.acquire(a.domain_id) as again:  # free once released
+        assert again.domain_id == a.domain_id
+    with pytest.raises(InputError, match="0..232"):
+        RunScope.acquire(400)
+
+
+def test_a_domain_stays_held_while_any_process_of_the_run_lives():
+    from reisom_nodes.run_scope import RunScope, domain_is_held
+
+    scope = RunScope.acquire()
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"], pass_fds=scope.pass_fds)
+    try:
+        scope.release()  # the parent is done, a (stale) node of its run is not
+        assert domain_is_held(scope.domain_id)
+    finally:
+        child.kill()
+        child.wait()
+    assert not domain_is_held(scope.domain_id)
+
+
+_PUB = textwrap.dedent("""
+    import sys, time, rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import String
+    import reisom_nodes.node_base
+    c = Context(); rclpy.init(context=c)
+    n = rclpy.create_node("pub_" + sys.argv[1], context=c)
+    p = n.create_publisher(String, "/scope_test", 10)
+    t0 = time.time()
+    while time.time() - t0 < float(sys.argv[2]):
+        p.publish(String(data=sys.argv[1])); time.sleep(0.05)
+""")
+_SUB = textwrap.dedent("""
+    import sys, time, rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    import reisom_nodes.node_base
+    c = Context(); rclpy.init(context=c)
+    n = rclpy.create_node("sub", context=c)
+    got = set()
+    n.create_subscription(String, "/scope_test", lambda m: got.add(m.data), 10)
+    e = SingleThreadedExecutor(context=c); e.add_node(n)
+    t0 = time.time()
+    while time.time() - t0 < float(sys.argv[1]):
+        e.spin_once(timeout_sec=0.05)
+    print(",".join(sorted(got)))
+""")
+
+
+@pytest.mark.slow
+def test_another_runs_partition_cannot_enter(tmp_path):
+    from reisom_nodes import run_scope
+
+    domain = 150 + os.getpid() % 40
+
+    def env(token: str | None) -> dict[str, str]:
+        e = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        e.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+        e.pop(run_scope.PROFILE_ENV, None)
+        if token is not None:
+            path = tmp_path / f"reisom-run-0-{token}.fastdds.xml"
+            path.write_text(run_scope._profile_with_partition(token))
+            e[run_scope.PROFILE_ENV] = str(path)
+        return e
+
+    pubs = [subprocess.Popen([sys.executable, "-c", _PUB, name, "8"], env=env(token), stdin=subprocess.DEVNULL)
+            for name, token in (("mine", "aaaa"), ("other", "bbbb"), ("plain", None))]
+    try:
+        time.sleep(0.5)
+        sub = subprocess.run([sys.executable, "-c", _SUB, "5"], env=env("aaaa"), capture_output=True, text=True,
+                             timeout=60, stdin=subprocess.DEVNULL)
+    finally:
+        for p in pubs:
+            p.kill()
+            p.wait()
+    assert sub.returncode == 0, sub.stderr[-2000:]
+    assert sub.stdout.strip() == "mine"  # only the publisher with this run's token reached it
