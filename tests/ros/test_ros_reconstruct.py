@@ -158,3 +158,51 @@ def test_node_dying_fails_cleanly(synth_dir, tmp_path):
     assert proc.returncode != 0
     assert "reisom_optimizer" in stderr and "exited" in stderr, stderr[-2000:]
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
+    """SIGTERM is handled like Ctrl-C (message, staging dir removed, exit 143); even SIGKILL of the CLI takes
+    its nodes with it (no orphan keeps publishing), and the next run clears the dead run's staging dir."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct",
+                             str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes",
+                             "--set", "interaction.steps=100000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    nodes: dict[int, str] = {}
+    try:
+        def optimizer_running() -> bool:
+            nodes.update(_children(proc.pid))
+            return any("optimizer_node" in c for c in nodes.values()) or proc.poll() is not None
+
+        wait_for(optimizer_running, 60, "the optimizer node process")
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=30)
+        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"every node to end after {sig.name}")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in nodes:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert not out.exists()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143, stderr[-2000:]
+        assert "terminated by SIGTERM" in stderr and "Traceback" not in stderr, stderr[-2000:]
+        assert not list(tmp_path.glob(".out.*"))
+    else:
+        from reisom_nodes.offline import _Staging
+
+        assert list(tmp_path.glob(".out.*"))  # a SIGKILLed process cannot clean up ...
+        _Staging(out, overwrite=False).discard()  # ... the next run into the same DIR does
+        assert not list(tmp_path.glob(".out.*"))

@@ -4,6 +4,7 @@ bag (``reisom perceive``). Everything goes to a temporary name first and is move
 
 from __future__ import annotations
 
+import glob
 import json
 import logging
 import os
@@ -57,7 +58,8 @@ class OfflineRun:
 
 
 class _Staging:
-    """A temporary directory next to ``final`` that replaces it only by ``commit()``."""
+    """A temporary directory next to ``final`` that replaces it only by ``commit()``. Its name carries the owning
+    process id, so a later run into the same ``final`` removes what a killed run (SIGKILL) left behind."""
 
     def __init__(self, final: Path, overwrite: bool) -> None:
         self.final = final
@@ -65,8 +67,24 @@ class _Staging:
             raise InputError(f"output {final} exists and is not a directory")
         if final.is_dir() and any(final.iterdir()) and not overwrite:
             raise InputError(f"output directory {final} is not empty (use --overwrite to replace it)")
+        prefix = f".{final.name}.{os.getpid()}-"
+        max_name = os.pathconf(final.parent if final.parent.is_dir() else ".", "PC_NAME_MAX") \
+            if hasattr(os, "pathconf") else 255
+        if len(os.fsencode(prefix)) + 12 > max_name:  # + mkdtemp's random part and ".tmp"
+            raise InputError(f"output name {final.name[:40]}... is {len(os.fsencode(final.name))} bytes long: with "
+                             f"the staging prefix it would pass this file system's {max_name}-byte name limit; "
+                             "choose a shorter --out name")
         final.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+        self._remove_stale(final)
+        self.path = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=final.parent))
+
+    @staticmethod
+    def _remove_stale(final: Path) -> None:
+        for old in final.parent.glob(f".{glob.escape(final.name)}.*-*.tmp"):
+            pid = old.name[len(final.name) + 2:].split("-", 1)[0]
+            if pid.isdigit() and int(pid) != os.getpid() and not Path(f"/proc/{pid}").exists():
+                log.info("removing %s, left by a run that was killed (process %s)", old, pid)
+                shutil.rmtree(old, ignore_errors=True)
 
     def commit(self) -> Path:
         os.chmod(self.path, 0o755)
