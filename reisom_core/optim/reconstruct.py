@@ -45,7 +45,7 @@ from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
 from .interaction import StageResult, global_contact_offset, optimize_interaction
-from .motion_prior import KinematicCompletion, build_motion_prior
+from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
@@ -315,7 +315,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings)
 
 
-def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, T_scene_cam: np.ndarray, sdf,
+def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, sequence: PerceptionSequence, sdf,
                         interaction: InteractionOutcome | None, config: ReconstructConfig,
                         progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32
                         ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float]]:
@@ -323,11 +323,13 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, T
     first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``).
     Returns (frames, result or None when there is nothing to optimize, warnings, losses)."""
     T = hand.observed.shape[0]
+    T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
+    side, scene_points = sequence.hand.side, sequence.scene_points
     t_star = track.grasp_frame
     G = np.arange(0, (t_star + 1) if t_star is not None else T)
     observed = hand.observed
     obs_G = observed[G]
-    prior = build_motion_prior(config.motion_prior)
+    prior = build_motion_prior(config.motion_prior, MotionContext(T_scene_cam, side, scene_points))
     anchor_pose = interaction.anchor_pose if interaction is not None else None
     anchor_transl = interaction.anchor_transl if interaction is not None else None
     anchor_estimate = interaction.anchor_estimate if interaction is not None else None
@@ -436,7 +438,7 @@ def reconstruct(
             warnings.extend(inter.warnings)
         # 4. grasping stage (3.3.3)
         t0 = time.perf_counter()
-        G, res_g, w, gl = grasping_stage_step(fast, hand, track, T_scene_cam, sdf, inter, config, progress, dtype)
+        G, res_g, w, gl = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress, dtype)
         warnings.extend(w)
         if res_g is not None:
             final_pose[G] = res_g.hand_pose
