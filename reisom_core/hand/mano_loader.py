@@ -1,23 +1,28 @@
-"""Loading the user's MANO_RIGHT.pkl / MANO_LEFT.pkl without chumpy, through an allow-listed unpickler, cached as npz.
+"""Loading the user's MANO_RIGHT.pkl / MANO_LEFT.pkl without chumpy, memory-safe, cached as npz.
 
-A pkl is code: ``pickle`` calls whatever callables the file names. ``_RestrictedUnpickler.find_class`` resolves
-only the classes the official MANO files use (numpy array/dtype/scalar reconstruction, scipy.sparse csc/csr
-matrices, chumpy ``Ch`` and ``Select``, ``copy_reg._reconstructor``, latin-1 ``_codecs.encode``, and the inert
-``set``/``frozenset``/``slice`` builtins), mapping the
-scipy and chumpy ones to small stand-in classes that only record their pickled state; anything else raises
-``InputError`` naming the class and the file before it can run. Stand-ins are then turned into arrays: a ``Ch``
-becomes its ``x``, a ``Select`` becomes ``a.ravel()[idxs].reshape(preferred_shape)``, a sparse matrix becomes the
-dense array of its (data, indices, indptr, shape).
+A pkl is code: ``pickle`` calls whatever callables the file names, and numpy's own reconstructors trust the
+bytes they are given (a tampered dtype state turns raw bytes into object pointers; a sparse matrix with an
+out-of-range index writes past its buffer). So ``_RestrictedUnpickler.find_class`` resolves only the names the
+official MANO files use (numpy ``_reconstruct``/``dtype``/``scalar``, scipy.sparse csc/csr, chumpy ``Ch`` and
+``Select``, ``copy_reg._reconstructor``, latin-1 ``_codecs.encode``, inert ``set``/``frozenset``/``slice``) and
+maps EVERY one of them to a small stand-in that only records its arguments and pickled state: pickle never builds
+a numpy or scipy object. Anything else raises ``InputError`` naming the class and the file before it can run.
 
-Every array's shape is validated (error naming the key and the file). The arrays are cached as npz in
-``cache_dir`` ($REISOM_MANO_CACHE_DIR, default ~/.cache/reisom/mano) keyed by the pkl's sha256, and the cache is
-read with ``allow_pickle=False``.
+Each required array is then rebuilt from validated primitives (``_Builder``): a dtype from an allow-list of
+plain numeric dtypes, a bounded shape, a byte count that matches, sparse indices/indptr bounds-checked before a
+dense matrix is filled, Select indices in range, finite values, faces and kinematic tree that index what they
+should; the file is read whole (size-capped) and unpickled from memory. Every failure is an ``InputError``
+naming the file and the key.
+
+The arrays are cached as npz in ``cache_dir`` ($REISOM_MANO_CACHE_DIR, default ~/.cache/reisom/mano) keyed by
+the pkl's sha256, and the cache is read with ``allow_pickle=False`` and the same dtype/shape/finiteness checks.
 """
 
 from __future__ import annotations
 
 import codecs
 import hashlib
+import io
 import logging
 import os
 import pickle
@@ -87,6 +92,29 @@ class _CsrStandIn(_SparseStandIn):
     fmt = "csr"
 
 
+class _NdarrayClass:
+    """Stands for ``numpy.ndarray`` as the first argument of ``_reconstruct``; never instantiated."""
+
+
+class _ArrayStandIn(_StandIn):
+    """numpy.core.multiarray._reconstruct(ndarray, shape, typecode) + BUILD state (version, shape, dtype,
+    is_fortran, rawdata): recorded only; numpy builds nothing until ``_array_of`` validated every part."""
+
+
+class _DtypeStandIn(_StandIn):
+    """numpy.dtype(spec, align, copy) + BUILD state (version, byteorder, subarray, names, fields, ...)."""
+
+
+class _ScalarStandIn(_StandIn):
+    """numpy.core.multiarray.scalar(dtype, bytes)."""
+
+
+def _reconstruct_standin(cls: Any, shape: Any = None, typecode: Any = None) -> _ArrayStandIn:
+    if cls is not _NdarrayClass:
+        raise pickle.UnpicklingError(f"_reconstruct of {cls!r} is not allowed (only numpy.ndarray)")
+    return _ArrayStandIn(cls, shape, typecode)
+
+
 def _safe_reconstructor(cls: Any, base: Any, state: Any) -> Any:
     """copy_reg._reconstructor restricted to the stand-ins (protocol 0/1 pickles of new-style objects)."""
     if not (isinstance(cls, type) and issubclass(cls, _StandIn)) or base is not object:
@@ -98,30 +126,15 @@ def _safe_reconstructor(cls: Any, base: Any, state: Any) -> Any:
 
 def _latin1_encode(text: str, encoding: str = "utf-8") -> bytes:
     """_codecs.encode as protocol-2 pickles use it for bytes: only latin-1 of a str."""
-    if not isinstance(text, str) or codecs.lookup(encoding).name != "iso8859-1":
+    if not isinstance(text, str) or not isinstance(encoding, str) or codecs.lookup(encoding).name != "iso8859-1":
         raise pickle.UnpicklingError(f"_codecs.encode({type(text).__name__}, {encoding!r}) is not allowed")
     return text.encode("latin-1")
 
 
-def _numpy_reconstruct() -> Any:
-    try:
-        from numpy._core.multiarray import _reconstruct
-    except ImportError:  # numpy < 2
-        from numpy.core.multiarray import _reconstruct  # type: ignore[no-redef]
-    return _reconstruct
-
-
-def _numpy_scalar() -> Any:
-    try:
-        from numpy._core.multiarray import scalar
-    except ImportError:  # numpy < 2
-        from numpy.core.multiarray import scalar  # type: ignore[no-redef]
-    return scalar
-
-
+# Nothing here is a numpy or scipy callable: pickle only ever builds stand-ins and inert builtins.
 _ALLOWED: dict[tuple[str, str], Any] = {
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
+    ("numpy", "ndarray"): _NdarrayClass,
+    ("numpy", "dtype"): _DtypeStandIn,
     ("copy_reg", "_reconstructor"): _safe_reconstructor,
     ("copyreg", "_reconstructor"): _safe_reconstructor,
     ("__builtin__", "object"): object,
@@ -139,12 +152,19 @@ _ALLOWED: dict[tuple[str, str], Any] = {
     ("chumpy.reordering", "Select"): _SelectStandIn,
 }
 for _mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
-    _ALLOWED[(_mod, "_reconstruct")] = _numpy_reconstruct()
-    _ALLOWED[(_mod, "scalar")] = _numpy_scalar()
+    _ALLOWED[(_mod, "_reconstruct")] = _reconstruct_standin
+    _ALLOWED[(_mod, "scalar")] = _ScalarStandIn
 for _mod in ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse"):
     _ALLOWED[(_mod, "csc_matrix")] = _CscStandIn
 for _mod in ("scipy.sparse.csr", "scipy.sparse._csr", "scipy.sparse"):
     _ALLOWED[(_mod, "csr_matrix")] = _CsrStandIn
+
+# Limits checked before anything is allocated (the official files are ~4 MB with arrays of <= 315k elements).
+MAX_FILE_BYTES = 64 << 20
+MAX_ELEMENTS = 4_000_000  # per array, dense sparse matrices included
+_MAX_DEPTH = 16
+# Plain numeric dtypes an array may have (no object, void/structured, string, complex or datetime).
+_ALLOWED_DTYPES = frozenset({"b1", "i1", "u1", "i2", "u2", "i4", "u4", "i8", "u8", "f4", "f8"})
 
 
 class _RestrictedUnpickler(pickle.Unpickler):
@@ -157,7 +177,7 @@ class _RestrictedUnpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str) -> Any:
         try:
             return _ALLOWED[(module, name)]
-        except KeyError:
+        except (KeyError, TypeError):
             raise InputError(f"{self._path}: refusing to unpickle {module}.{name} (not on the MANO allow-list: "
                              "numpy arrays, scipy.sparse csc/csr, chumpy Ch/Select); is this a genuine MANO "
                              "file?") from None
@@ -166,68 +186,201 @@ class _RestrictedUnpickler(pickle.Unpickler):
         raise InputError(f"{self._path}: persistent ids are not allowed in a MANO file")
 
 
-def _to_array(obj: Any, path: Path, key: str) -> Any:
-    """Turn stand-ins (recursively) into numpy arrays; other values pass through."""
-    if isinstance(obj, _ChStandIn):
-        state = obj.state if isinstance(obj.state, dict) else {}
-        if "x" not in state:
-            raise InputError(f"{path}: {key}: chumpy Ch without an 'x' array")
-        return np.asarray(_to_array(state["x"], path, key))
-    if isinstance(obj, _SelectStandIn):
+class _Builder:
+    """Turns the stand-ins of one key into a numpy array, validating every primitive first."""
+
+    def __init__(self, path: Path, key: str) -> None:
+        self.path, self.key = path, key
+
+    def fail(self, what: str) -> InputError:
+        return InputError(f"{self.path}: {self.key}: {what}")
+
+    def dtype(self, obj: Any) -> np.dtype:
+        if not isinstance(obj, _DtypeStandIn) or not obj.args or not isinstance(obj.args[0], str):
+            raise self.fail(f"array dtype is not a numpy dtype ({type(obj).__name__})")
+        spec = obj.args[0]
+        code = spec.lstrip("<>|=")
+        if code not in _ALLOWED_DTYPES:
+            raise self.fail(f"dtype {spec!r} is not allowed (plain numeric dtypes only: "
+                            f"{', '.join(sorted(_ALLOWED_DTYPES))})")
+        order = "="
+        st = obj.state
+        if st is not None:
+            if not isinstance(st, tuple) or len(st) < 5:
+                raise self.fail("malformed dtype state")
+            if st[2] is not None or st[3] is not None or st[4] is not None:
+                raise self.fail(f"dtype {spec!r} with sub-arrays or fields is not allowed")
+            if st[1] not in ("<", ">", "|", "="):
+                raise self.fail(f"dtype byte order {st[1]!r} is not valid")
+            order = st[1]
+        dt = np.dtype(code)
+        return dt.newbyteorder(order) if order in ("<", ">") and dt.itemsize > 1 else dt
+
+    def shape(self, value: Any, what: str = "shape") -> tuple[int, ...]:
+        if not isinstance(value, (tuple, list)) or len(value) > 8 or \
+                not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_ELEMENTS for v in value):
+            raise self.fail(f"{what} {value!r:.80} is not a tuple of at most 8 sizes in 0..{MAX_ELEMENTS}")
+        n = 1
+        for v in value:
+            n *= v
+        if n > MAX_ELEMENTS:
+            raise self.fail(f"{what} {tuple(value)} has {n} elements, more than the {MAX_ELEMENTS} allowed")
+        return tuple(value)
+
+    def raw_array(self, obj: _ArrayStandIn) -> np.ndarray:
+        st = obj.state
+        if not isinstance(st, tuple) or len(st) not in (4, 5):
+            raise self.fail("malformed ndarray state")
+        if len(st) == 5:
+            st = st[1:]  # (version, shape, dtype, is_fortran, rawdata)
+        shape, dtype, fortran, raw = self.shape(st[0]), self.dtype(st[1]), st[2], st[3]
+        if isinstance(raw, str):
+            raw = raw.encode("latin-1")  # Python 2 str read with encoding="latin1"
+        if not isinstance(raw, (bytes, bytearray)) or not isinstance(fortran, (bool, int)):
+            raise self.fail(f"ndarray data is {type(raw).__name__}, not bytes (object arrays are not allowed)")
+        n = 1
+        for v in shape:
+            n *= v
+        if len(raw) != n * dtype.itemsize:
+            raise self.fail(f"ndarray of shape {shape} {dtype} needs {n * dtype.itemsize} bytes, the file has "
+                            f"{len(raw)}")
+        arr = np.frombuffer(bytes(raw), dtype=dtype).reshape(shape, order="F" if fortran else "C")
+        return arr.astype(dtype.newbyteorder("="), copy=True)
+
+    def array(self, obj: Any, depth: int = 0) -> np.ndarray:
+        if depth > _MAX_DEPTH:
+            raise self.fail(f"nested deeper than {_MAX_DEPTH} levels")
+        if isinstance(obj, _ArrayStandIn):
+            return self.raw_array(obj)
+        if isinstance(obj, _ChStandIn):
+            state = obj.state if isinstance(obj.state, dict) else {}
+            if "x" not in state:
+                raise self.fail("chumpy Ch without an 'x' array")
+            return self.array(state["x"], depth + 1)
+        if isinstance(obj, _SelectStandIn):
+            return self.select(obj, depth)
+        if isinstance(obj, _SparseStandIn):
+            return self.sparse(obj, depth)
+        if isinstance(obj, _ScalarStandIn):
+            if len(obj.args) != 2:
+                raise self.fail("malformed numpy scalar")
+            dtype, raw = self.dtype(obj.args[0]), obj.args[1]
+            raw = raw.encode("latin-1") if isinstance(raw, str) else raw
+            if not isinstance(raw, bytes) or len(raw) != dtype.itemsize:
+                raise self.fail(f"numpy scalar of {dtype} needs {dtype.itemsize} bytes")
+            return np.frombuffer(raw, dtype=dtype).astype(dtype.newbyteorder("="))
+        if isinstance(obj, _StandIn):
+            raise self.fail(f"unexpected object {type(obj).__name__}")
+        raise self.fail(f"is a {type(obj).__name__}, not an array")
+
+    def select(self, obj: _SelectStandIn, depth: int) -> np.ndarray:
         state = obj.state if isinstance(obj.state, dict) else {}
         if "a" not in state or "idxs" not in state:
-            raise InputError(f"{path}: {key}: chumpy Select without 'a'/'idxs'")
-        a = np.asarray(_to_array(state["a"], path, key))
-        out = a.ravel()[np.asarray(_to_array(state["idxs"], path, key)).ravel()]
+            raise self.fail("chumpy Select without 'a'/'idxs'")
+        a = self.array(state["a"], depth + 1).ravel()
+        idxs = self.array(state["idxs"], depth + 1).ravel()
+        if idxs.dtype.kind not in "iu":
+            raise self.fail(f"chumpy Select indices are {idxs.dtype}, not integers")
+        if idxs.size and (int(idxs.min()) < 0 or int(idxs.max()) >= a.size):
+            raise self.fail(f"chumpy Select index out of range 0..{a.size - 1} "
+                            f"(min {int(idxs.min())}, max {int(idxs.max())})")
+        out = a[idxs.astype(np.int64)]
         shape = state.get("preferred_shape")
-        return out.reshape(tuple(shape)) if shape is not None else out
-    if isinstance(obj, _SparseStandIn):
-        import scipy.sparse as sp
+        if shape is None:
+            return out
+        shape = self.shape(tuple(shape) if isinstance(shape, (list, tuple)) else shape, "preferred_shape")
+        if int(np.prod(shape)) != out.size:
+            raise self.fail(f"chumpy Select preferred_shape {shape} does not hold its {out.size} values")
+        return out.reshape(shape)
 
+    def sparse(self, obj: _SparseStandIn, depth: int) -> np.ndarray:
         st = obj.state if isinstance(obj.state, dict) else {}
-        try:
-            shape = tuple(st.get("_shape", st.get("shape")))
-            parts = (np.asarray(st["data"]), np.asarray(st["indices"]), np.asarray(st["indptr"]))
-        except (KeyError, TypeError) as exc:
-            raise InputError(f"{path}: {key}: sparse matrix state lacks {exc}") from None
-        cls = sp.csc_matrix if obj.fmt == "csc" else sp.csr_matrix
-        return np.asarray(cls(parts, shape=shape).toarray())
-    if isinstance(obj, _StandIn):
-        raise InputError(f"{path}: {key}: unexpected object {type(obj).__name__}")
-    if isinstance(obj, dict):
-        return {k: _to_array(v, path, f"{key}.{k}" if key else str(k)) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_to_array(v, path, key) for v in obj)
-    return obj
+        missing = [k for k in ("data", "indices", "indptr") if k not in st]
+        if missing or ("_shape" not in st and "shape" not in st):
+            raise self.fail(f"sparse matrix state lacks {missing or ['shape']}")
+        shape = self.shape(st.get("_shape", st.get("shape")), "sparse shape")
+        if len(shape) != 2:
+            raise self.fail(f"sparse shape {shape} is not 2-D")
+        data = self.array(st["data"], depth + 1).ravel()
+        indices = self.array(st["indices"], depth + 1).ravel()
+        indptr = self.array(st["indptr"], depth + 1).ravel()
+        if indices.dtype.kind not in "iu" or indptr.dtype.kind not in "iu":
+            raise self.fail("sparse indices/indptr are not integers")
+        major, minor = (shape[1], shape[0]) if obj.fmt == "csc" else shape
+        if indptr.size != major + 1:
+            raise self.fail(f"sparse indptr has {indptr.size} entries, a {obj.fmt} matrix of shape {shape} needs "
+                            f"{major + 1}")
+        indptr = indptr.astype(np.int64)
+        if indptr[0] != 0 or np.any(np.diff(indptr) < 0) or indptr[-1] != indices.size or indices.size != data.size:
+            raise self.fail(f"sparse indptr is not 0..nnz non-decreasing (nnz {data.size}, {indices.size} indices)")
+        if indices.size and (int(indices.min()) < 0 or int(indices.max()) >= minor):
+            raise self.fail(f"sparse index out of range 0..{minor - 1} (min {int(indices.min())}, "
+                            f"max {int(indices.max())})")
+        dense = np.zeros(shape, dtype=np.result_type(data.dtype, np.float64) if data.dtype.kind == "f"
+                         else data.dtype)
+        majors = np.repeat(np.arange(major), np.diff(indptr))
+        rows, cols = (indices.astype(np.int64), majors) if obj.fmt == "csc" else (majors, indices.astype(np.int64))
+        np.add.at(dense, (rows, cols), data)  # duplicates sum, as scipy's toarray does
+        return dense
 
 
 def read_mano_pkl(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
-    """The validated MANO arrays of a pkl (keys of ``MANO_SHAPES``), read with the restricted unpickler."""
+    """The validated MANO arrays of a pkl (keys of ``MANO_SHAPES``), read with the restricted unpickler.
+
+    Memory-safe by construction: the file is read whole (size-capped) and unpickled from memory; pickle builds
+    only stand-ins that record primitives; each required array is then made by ``numpy.frombuffer`` from bytes
+    whose count matches its allow-listed dtype and bounded shape, sparse indices are bounds-checked before the
+    dense matrix is filled, and values must be finite. Every failure is an InputError naming the file and key.
+    """
     path = Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise InputError(f"{path}: {size} bytes, more than a MANO file's {MAX_FILE_BYTES} limit")
         with open(path, "rb") as fh:
-            raw = _RestrictedUnpickler(fh, path).load()
-    except InputError:
-        raise
+            blob = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc})") from None
+    try:
+        raw = _RestrictedUnpickler(io.BytesIO(blob), path).load()
+    except InputError:
+        raise
     except Exception as exc:  # noqa: BLE001 - an untrusted file: whatever broke, report the file, not a traceback
-        raise InputError(f"{path}: not a readable MANO pkl ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{path}: not a readable MANO pkl ({type(exc).__name__}: {str(exc)[:200]})") from None
     if not isinstance(raw, dict):
         raise InputError(f"{path}: a MANO pkl holds a dict, found {type(raw).__name__}")
-    data = _to_array(raw, path, "")
     out: dict[str, np.ndarray] = {}
     for key, shape in MANO_SHAPES.items():
-        if key not in data:
-            raise InputError(f"{path}: key {key!r} is missing (keys: {sorted(map(str, data))})")
+        if key not in raw:
+            raise InputError(f"{path}: key {key!r} is missing (keys: {sorted(map(str, raw))[:20]})")
         try:
-            arr = np.asarray(data[key])
-        except Exception as exc:  # noqa: BLE001 - any conversion failure is a malformed file
-            raise InputError(f"{path}: key {key!r} is not an array ({exc})") from None
-        if arr.dtype == object or tuple(arr.shape) != shape:
+            arr = _Builder(path, key).array(raw[key])
+        except InputError:
+            raise
+        except (RecursionError, MemoryError, ValueError, TypeError, IndexError, OverflowError) as exc:
+            raise InputError(f"{path}: {key}: malformed ({type(exc).__name__}: {str(exc)[:200]})") from None
+        if tuple(arr.shape) != shape:
             raise InputError(f"{path}: key {key!r} has shape {arr.shape} ({arr.dtype}), expected {shape}")
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            raise InputError(f"{path}: key {key!r} has {int((~np.isfinite(arr)).sum())} non-finite values")
         out[key] = arr
+    _check_topology(out, path)
     return out
+
+
+def _check_topology(arrays: dict[str, np.ndarray], path: Path) -> None:
+    """Index arrays must index: faces into the vertices, kintree parents before their children."""
+    f = arrays["f"]
+    if f.dtype.kind not in "iu" or int(f.min()) < 0 or int(f.max()) >= MANO_SHAPES["v_template"][0]:
+        raise InputError(f"{path}: key 'f' must hold vertex indices 0..{MANO_SHAPES['v_template'][0] - 1} "
+                         f"({f.dtype}, range {f.min()}..{f.max()})")
+    kin = arrays["kintree_table"]
+    if kin.dtype.kind not in "iu":
+        raise InputError(f"{path}: key 'kintree_table' must be integers, got {kin.dtype}")
+    parents = kin[0, 1:].astype(np.int64)
+    if np.any(parents < 0) or np.any(parents >= np.arange(1, kin.shape[1])):
+        raise InputError(f"{path}: key 'kintree_table' row 0 must name each joint's parent before it, got "
+                         f"{kin[0].tolist()}")
 
 
 def _sha256(path: Path) -> str:
@@ -255,9 +408,10 @@ def load_mano_arrays(path: str | os.PathLike[str], cache_dir: str | os.PathLike[
         try:
             with np.load(cached, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-            if str(arrays.get("sha256")) == digest and all(
-                    tuple(arrays[k].shape) == s for k, s in MANO_SHAPES.items() if k in arrays) \
-                    and set(MANO_SHAPES) <= set(arrays):
+            if str(arrays.get("sha256")) == digest and set(MANO_SHAPES) <= set(arrays) and all(
+                    tuple(arrays[k].shape) == s and arrays[k].dtype.kind in "biuf"
+                    and (arrays[k].dtype.kind != "f" or np.all(np.isfinite(arrays[k])))
+                    for k, s in MANO_SHAPES.items()):
                 return {k: arrays[k] for k in MANO_SHAPES}
             log.warning("ignoring stale MANO cache %s", cached)
         except (OSError, ValueError) as exc:

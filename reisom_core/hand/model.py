@@ -178,6 +178,35 @@ def find_mano_file(side: HandSide, mano_dir: str | os.PathLike[str] | None = Non
     return None
 
 
+def check_mano_files(kind: str = "auto", mano_dir: str | os.PathLike[str] | None = None) -> Path | None:
+    """Before a run starts: the folder whose MANO files the run will use (``mano_dir``, else $REISOM_MANO_DIR),
+    with every MANO_*.pkl in it loaded and validated (memory-safe loader, npz cache), so a missing or hostile
+    file stops the run up front with an error naming it. None when the open hand will be used."""
+    if kind not in ("auto", "mano", "open"):
+        raise InputError(f"hand model kind must be 'auto', 'mano' or 'open', got {kind!r}")
+    if kind == "open":
+        return None
+    if mano_dir and not Path(mano_dir).is_dir():
+        raise InputError(f"MANO folder {mano_dir} does not exist or is not a directory")
+    found = [p for p in (find_mano_file(side, mano_dir) for side in ("right", "left")) if p is not None]
+    if not found:
+        if kind == "mano" or mano_dir:
+            where = f"{mano_dir}" if mano_dir else f"${MANO_DIR_ENV} ({os.environ.get(MANO_DIR_ENV, 'unset')})"
+            raise ModelUnavailableError(
+                f"neither MANO_RIGHT.pkl nor MANO_LEFT.pkl is in {where} (nor in its models/ or mano/ folder): "
+                f"download the MANO model from {MANO_URL} (licence required) and put the files there, or use "
+                "the open hand (hand model 'open')")
+        return None
+    from reisom_core.hand.mano_loader import load_mano_arrays
+
+    for path in found:
+        load_mano_arrays(path)
+    for d in (mano_dir, os.environ.get(MANO_DIR_ENV)):
+        if d and Path(d).resolve() in found[0].resolve().parents:
+            return Path(d).resolve()
+    return found[0].parent.resolve()
+
+
 def load_hand_model(side: HandSide = "right", kind: str = "auto", mano_dir: str | os.PathLike[str] | None = None,
                     cache_dir: str | os.PathLike[str] | None = None, dtype: torch.dtype = torch.float32) -> HandModel:
     """The hand model to use: ``kind`` "mano" (the user's MANO_{RIGHT,LEFT}.pkl), "open" (the project's procedural

@@ -206,3 +206,42 @@ def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
         assert list(tmp_path.glob(".out.*"))  # a SIGKILLed process cannot clean up ...
         _Staging(out, overwrite=False).discard()  # ... the next run into the same DIR does
         assert not list(tmp_path.glob(".out.*"))
+
+
+def test_mano_dir_checked_before_the_graph_starts(synth_dir, tmp_path, capsys):
+    """A missing folder, a folder without MANO files, or a hostile pkl stop the run before any node starts,
+    naming what; nothing is left behind."""
+    from reisom_core.bench.faults.pickle_mutants import crafted_cases
+
+    out = tmp_path / "out"
+    bag = str(synth_dir / "input.mcap")
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--mano-dir", str(tmp_path / "nope"))
+    assert code == 2 and "nope does not exist" in err, err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--hand-model", "mano",
+                            "--mano-dir", str(empty))
+    assert code == 2 and "MANO_RIGHT.pkl" in err and str(empty) in err, err
+    hostile = tmp_path / "hostile"
+    hostile.mkdir()
+    (hostile / "MANO_RIGHT.pkl").write_bytes(crafted_cases(tmp_path / "marker")["dtype_fields_object_pointers"])
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--hand-model", "mano",
+                            "--mano-dir", str(hostile))
+    assert code == 2 and "MANO_RIGHT.pkl: v_template: dtype 'V8' is not allowed" in err, err
+    assert "Traceback" not in err and not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
+    from reisom_core.bench.faults.fake_mano import make_fake_mano, write_fake_mano_pkl
+
+    mano = tmp_path / "mano"
+    mano.mkdir()
+    write_fake_mano_pkl(mano / "MANO_RIGHT.pkl", make_fake_mano(0))
+    monkeypatch.delenv("REISOM_MANO_DIR", raising=False)
+    monkeypatch.setenv("REISOM_MANO_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--hand-model", "mano",
+                  "--mano-dir", str(mano), *FAST)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["hand_model"] == "mano", summary.get("hand_model")

@@ -44,11 +44,12 @@ def run(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = load_yaml(ReconstructConfig, args.config, args.overrides)  # validate before starting anything
+    mano_dir = _checked_mano_dir(args.hand_model, args.mano_dir)
     options = OfflineOptions(
         mode="in_process" if args.in_process else args.mode, domain_id=args.domain_id,
         stage_parameters=stage_parameters(args.backend, args.perception_config),
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
-                              "hand_model": args.hand_model, "mano_dir": args.mano_dir},
+                              "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
         overwrite=args.overwrite)
     run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
@@ -56,3 +57,17 @@ def run(args: argparse.Namespace) -> int:
           f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
           f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
     return 0
+
+
+def _checked_mano_dir(kind: str, mano_dir: str) -> str:
+    """Validate the MANO files before any node starts, and make the folder the one every step uses (the
+    optimizer node, and the result files and previews written in this process): $REISOM_MANO_DIR is set to it."""
+    import os
+
+    from reisom_core.hand.model import MANO_DIR_ENV, check_mano_files
+
+    folder = check_mano_files(kind, mano_dir or None)
+    if folder is None:
+        return ""
+    os.environ[MANO_DIR_ENV] = str(folder)
+    return str(folder)
