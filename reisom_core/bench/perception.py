@@ -271,7 +271,7 @@ def bench_real_video(max_frames: int | None = None, log=print) -> dict:
 
     from ..perception.config import MediaPipeHandConfig
     from ..perception.hands_mediapipe import MediaPipeHandEstimator
-    from ..perception.protocols import Frame
+    from reisom_core.types import Frame
     from ..perception.adapters.haptic import default_intrinsics
 
     folder = REAL_DIR / "dexretargeting_human_hand_video"

@@ -3,7 +3,7 @@ datasets and simulator replays (see docs/export_schema.md for the frames and uni
 
 from reisom_core.export.lerobot_dataset import LeRobotEpisode, load_lerobot_dataset, write_lerobot_dataset
 from reisom_core.export.mesh_files import read_mesh, write_mesh
-from reisom_core.export.source import ExportSource, build_export_source, load_export_source
+from reisom_core.io.export_source import ExportSource, build_export_source, load_export_source
 from reisom_core.export.trajectory_file import export_trajectory, read_trajectory, schema_markdown
 from reisom_core.export.wrist_frame import mano_root_pose, wrist_pose_from_joints
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
-from reisom_core.export.source import ExportSource, load_export_source
+from reisom_core.io.export_source import ExportSource, load_export_source
 from reisom_core.export.wrist_frame import wrist_pose_from_joints
 from reisom_core.hand.joints import MANO16_JOINT_NAMES, MANO21_TO_MEDIAPIPE
 

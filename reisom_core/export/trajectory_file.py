@@ -16,7 +16,7 @@ import numpy as np
 from reisom_core.errors import InputError
 from reisom_core.io.atomic import atomic_write_npz, atomic_write_json, atomic_write_text
 from reisom_core.export.mesh_files import write_mesh
-from reisom_core.export.source import ExportSource
+from reisom_core.io.export_source import ExportSource
 from reisom_core.export.wrist_frame import mano_root_pose, wrist_pose_from_joints
 from reisom_core.geometry import se3
 from reisom_core.hand.joints import MANO21_TO_MEDIAPIPE, MEDIAPIPE_JOINT_NAMES

@@ -21,7 +21,7 @@ from reisom_core.errors import InputError
 from reisom_core.io import convert
 from reisom_core.io.bag_reader import BagReader
 from reisom_core.io.bag_writer import BagWriter
-from reisom_core.types import CameraIntrinsics, ObjectObservations, PerceptionSequence
+from reisom_core.types import CameraIntrinsics, Frame, ObjectObservations, ObjectPrompt, PerceptionSequence
 
 # Which stage publishes each perception topic (for "missing topic" errors).
 PRODUCER = {
@@ -268,8 +268,6 @@ class RawFrames:
 
 def read_raw_frames(path: str | Path) -> RawFrames:
     """The raw camera frames of a bag (rgb8/bgr8 Image, 32FC1/16UC1 depth if present, CameraInfo) + prompt."""
-    from reisom_core.perception.protocols import ObjectPrompt
-
     with BagReader(path) as reader:
         require_stage_topics(reader, (T.RGB.name, T.CAMERA_INFO.name))
         stamps: list[int] = []
@@ -295,7 +293,6 @@ def read_raw_frames(path: str | Path) -> RawFrames:
 
 
 def _iter_raw_frames(frames: RawFrames) -> Iterator[Any]:
-    from reisom_core.perception.protocols import Frame
 
     index_of = {s: i for i, s in enumerate(frames.stamps_ns)}
     pending_rgb: dict[int, np.ndarray] = {}

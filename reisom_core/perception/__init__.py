@@ -3,21 +3,9 @@
 from .backends import Backends, build_backends, require_depth_source, scene_estimates_depth
 from .config import PerceptionConfig, select_backends
 from .driver import PerceptionRun, run_perception, run_perception_detailed
-from .protocols import (
-    CameraEstimate,
-    Frame,
-    HandEstimate,
-    HandEstimator,
-    MaskEstimate,
-    MaskTracker,
-    ObjectModel,
-    ObjectModeler,
-    ObjectPoseTracker,
-    ObjectPrompt,
-    PoseEstimate,
-    SceneReconstructor,
-    hand_observations_from_estimates,
-)
+from ..types import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectModel, ObjectPrompt, PoseEstimate,
+                     hand_observations_from_estimates)
+from .protocols import HandEstimator, MaskTracker, ObjectModeler, ObjectPoseTracker, SceneReconstructor
 
 __all__ = [
     "Backends", "build_backends", "require_depth_source", "scene_estimates_depth", "PerceptionConfig",

@@ -16,11 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..types import ObjectObservations, PerceptionSequence
+from ..types import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectModel, ObjectObservations, ObjectPrompt,
+                     PerceptionSequence, PoseEstimate, hand_observations_from_estimates)
 from .backends import Backends, build_backends, require_depth_source
 from .config import PerceptionConfig
-from .protocols import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectModel, ObjectPrompt, PoseEstimate,
-                        hand_observations_from_estimates)
 
 
 @dataclass

@@ -23,7 +23,7 @@ from ..errors import ModelUnavailableError
 from ..geometry import so3
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
-from .protocols import CameraEstimate, Frame, HandEstimate
+from ..types import CameraEstimate, Frame, HandEstimate
 
 log = logging.getLogger(__name__)
 

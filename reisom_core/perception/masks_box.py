@@ -16,7 +16,7 @@ from jaxtyping import Bool, Float
 
 from ..errors import ConfigError, InputError
 from .config import BoxMaskConfig
-from .protocols import Frame, MaskEstimate, ObjectPrompt
+from ..types import Frame, MaskEstimate, ObjectPrompt
 
 
 def _create_tracker(kind: str):

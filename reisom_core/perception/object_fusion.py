@@ -15,7 +15,7 @@ from ..errors import InputError
 from ..geometry.camera import depth_to_points
 from .config import FusionConfig
 from .object_mesh import make_watertight
-from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel
+from ..types import CameraEstimate, Frame, MaskEstimate, ObjectModel
 
 
 def close_sheet(vertices: np.ndarray, faces: np.ndarray, view_dir: np.ndarray,

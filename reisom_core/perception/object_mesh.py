@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from .config import MeshFileConfig
-from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel
+from ..types import CameraEstimate, Frame, MaskEstimate, ObjectModel
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import InputError
 from ..geometry.camera import depth_to_points, voxel_downsample
 from .config import IcpPoseConfig
-from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
+from ..types import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
 
 
 def start_rotations(n: int, seed: int = 0) -> np.ndarray:

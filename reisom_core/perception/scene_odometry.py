@@ -16,7 +16,7 @@ from ..errors import ConfigError, InputError
 from ..geometry.camera import depth_to_points, voxel_downsample
 from .config import OdometryConfig
 from .masks_box import fit_plane_lstsq
-from .protocols import CameraEstimate, Frame
+from ..types import CameraEstimate, Frame
 
 _ODOMETRY_TYPES = {"rgbd": "OdometryType_RGB_DEPTH", "depth": "OdometryType_DEPTH", "rgb": "OdometryType_RGB"}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reisom_core.export.source import ExportSource
+from reisom_core.io.export_source import ExportSource
 from reisom_core.types import CameraIntrinsics
 from reisom_core.geometry.camera import look_at
 from reisom_core.viz.mesh_render import MeshLayer, SceneRenderer

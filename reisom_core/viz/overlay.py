@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from reisom_core.export.source import ExportSource
+from reisom_core.io.export_source import ExportSource
 from reisom_core.types import STAGE_INTERACTION, CameraIntrinsics
 from reisom_core.viz.mesh_render import HAND_COLOR, HAND_ID, OBJECT_COLOR, OBJECT_ID, MeshLayer, SceneRenderer
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
-from reisom_core.export.source import load_export_source
+from reisom_core.io.export_source import load_export_source
 from reisom_core.geometry import se3
 from reisom_core.viz.free_view import pick_instants, render_free_view
 from reisom_core.viz.input_frames import InputFrames, bag_has_rgb, depth_cloud_world, read_input_frames

@@ -9,7 +9,7 @@ import pytest
 from reisom_core.errors import InputError
 from reisom_core.export import load_lerobot_dataset, read_mesh
 from reisom_core.export.export_result import ExportOptions, export_result, hand_state
-from reisom_core.export.source import load_export_source
+from reisom_core.io.export_source import load_export_source
 from reisom_core.geometry import se3
 from reisom_core.viz import read_video
 

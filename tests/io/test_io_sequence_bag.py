@@ -86,7 +86,7 @@ def test_full_input_bag_with_raw_frames(tmp_path):
 
 
 def test_raw_frames_16uc1_prompt_frame_and_rgb_only(tmp_path):
-    from reisom_core.perception.protocols import ObjectPrompt
+    from reisom_core.types import ObjectPrompt
 
     rgb, depth = raw_images()
     stamps = np.arange(N) * 0.1

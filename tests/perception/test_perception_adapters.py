@@ -10,8 +10,7 @@ from scipy.spatial.transform import Rotation
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.perception import PerceptionConfig, build_backends, select_backends
 from reisom_core.perception.adapters import foundationpose, generative, haptic, spatracker
-from reisom_core.perception.protocols import Frame, ObjectPrompt
-from reisom_core.types import CameraIntrinsics
+from reisom_core.types import CameraIntrinsics, Frame, ObjectPrompt
 
 
 # ------------------------------------------------------------------------------------------------------------ SAM2

@@ -90,7 +90,7 @@ def test_backend_selection_and_config():
 
 def test_hand_exclusion_follows_the_bones_not_the_hull():
     from reisom_core.perception.driver import hand_exclusion_mask
-    from reisom_core.perception.protocols import HandEstimate
+    from reisom_core.types import HandEstimate
 
     h = HandEstimate.invalid(0, "right", "test")
     kp = np.zeros((21, 2))

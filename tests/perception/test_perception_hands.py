@@ -12,8 +12,7 @@ from reisom_core.hand import load_hand_model
 from reisom_core.perception.config import MediaPipeHandConfig
 from reisom_core.perception.hands_mediapipe import (JointSkeleton, ManoIkFitter, MediaPipeHandEstimator, MP_PALM,
                                                     lift_keypoints, true_side)
-from reisom_core.perception.protocols import Frame
-from reisom_core.types import CameraIntrinsics
+from reisom_core.types import CameraIntrinsics, Frame
 
 
 def test_handedness_mirror_convention():

@@ -5,7 +5,7 @@ from scenes import default_intrinsics, look_at, render
 
 from reisom_core.perception.config import BoxMaskConfig, OdometryConfig
 from reisom_core.perception.masks_box import BoxDepthMaskTracker
-from reisom_core.perception.protocols import Frame, ObjectPrompt
+from reisom_core.types import Frame, ObjectPrompt
 from reisom_core.perception.scene_odometry import RgbdOdometryScene, motion_magnitude
 
 

@@ -11,7 +11,7 @@ from reisom_core.perception.config import FusionConfig, IcpPoseConfig, MeshFileC
 from reisom_core.perception.object_fusion import TsdfFusionModeler
 from reisom_core.perception.object_mesh import MeshFileModeler, load_object_mesh
 from reisom_core.perception.pose_icp import IcpPoseTracker
-from reisom_core.perception.protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel
+from reisom_core.types import CameraEstimate, Frame, MaskEstimate, ObjectModel
 
 HALF = (0.04, 0.03, 0.05)
 BOX_SYMMETRIES = [np.eye(3)] + [Rotation.from_euler(a, 180, degrees=True).as_matrix() for a in "xyz"]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from reisom_core.errors import InputError
-from reisom_core.export.source import load_export_source
+from reisom_core.io.export_source import load_export_source
 from reisom_core.types import CameraIntrinsics
 from reisom_core.viz import (look_at, overlay_frames, plot_per_frame_errors, project_world, read_video,
                              write_previews)

@@ -15,9 +15,8 @@ import cv2
 import numpy as np
 
 from ...errors import InputError, ModelUnavailableError
-from ...types import CameraIntrinsics
+from ...types import CameraEstimate, CameraIntrinsics, Frame, MaskEstimate, ObjectModel, PoseEstimate
 from ..config import FoundationPoseConfig
-from ..protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
 from ...upstream import import_upstream, torch_device
 
 INSTALL = ("git clone https://github.com/NVlabs/FoundationPose, build its CUDA extensions (build_all.sh, "

@@ -14,7 +14,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..config import GenerativeModelConfig, IcpPoseConfig
-from ..protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel
+from ...types import CameraEstimate, Frame, MaskEstimate, ObjectModel
 from ...upstream import import_upstream, resolve_hf_weights, torch_device
 
 HI3DGEN_INSTALL = ("git clone https://github.com/Stable-X/Hi3DGen, install its requirements on a CUDA machine "

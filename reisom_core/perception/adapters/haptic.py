@@ -16,9 +16,8 @@ import numpy as np
 from ...errors import ModelUnavailableError
 from ...geometry import so3
 from ...hand.joints import MEDIAPIPE_TO_MANO21
-from ...types import CameraIntrinsics
+from ...types import CameraEstimate, CameraIntrinsics, Frame, HandEstimate
 from ..config import HapticConfig
-from ..protocols import CameraEstimate, Frame, HandEstimate
 from ...upstream import import_upstream
 
 INSTALL = ("git clone https://github.com/JudyYe/haptic, install it (pytorch3d, hydra) on a CUDA machine and set "

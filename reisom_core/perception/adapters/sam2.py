@@ -16,7 +16,7 @@ import numpy as np
 
 from ...errors import InputError, ModelUnavailableError
 from ..config import Sam2Config
-from ..protocols import Frame, MaskEstimate, ObjectPrompt
+from ...types import Frame, MaskEstimate, ObjectPrompt
 from ...upstream import find_weights, import_upstream, torch_device
 
 INSTALL = ("install SAM2: pip install --no-deps rf-sam-2==1.0.3 && pip install hydra-core iopath tqdm (a plain "

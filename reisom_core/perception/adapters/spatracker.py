@@ -15,9 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import InputError
-from ...types import CameraIntrinsics
+from ...types import CameraEstimate, CameraIntrinsics, Frame
 from ..config import OdometryConfig, SpaTrackerV2Config
-from ..protocols import CameraEstimate, Frame
 from ...upstream import import_upstream, resolve_hf_weights, torch_device
 
 INSTALL = ("git clone https://github.com/henry123-boy/SpaTrackerV2, install its requirements on a CUDA machine "

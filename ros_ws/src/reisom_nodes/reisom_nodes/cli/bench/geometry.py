@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from reisom_core.geometry.benchmark import run_geometry_benchmark
+    from reisom_core.bench.geometry import run_geometry_benchmark
 
     res = run_geometry_benchmark(args.object, tuple(int(r) for r in args.resolutions.split(",")),
                                  repeats=args.repeats)

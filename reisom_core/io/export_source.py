@@ -1,5 +1,6 @@
 """Everything an export or a picture needs from one reconstruction, gathered once: the result, hand joints and
 (optionally) vertices from the hand model, the object mesh, the camera intrinsics and the scene cloud, in world.
+Read by the exporters (reisom_core.export) and the pictures (reisom_core.viz) alike, so it lives in io below both.
 """
 
 from __future__ import annotations
