@@ -13,7 +13,7 @@ EXIT_CODES = """exit codes (every command):
   2    error: bad input, configuration, missing model or a failed stage (the message names what and where)
   3    poor quality: reconstruct finished, but the result is below the quality gates (summary.json 'quality'
        names each one); --accept-poor accepts it, flagged
-  130  interrupted (Ctrl-C)"""
+  130  interrupted (Ctrl-C); 128+N: stopped by signal N (e.g. 143 for SIGTERM)"""
 
 
 def build_parser() -> argparse.ArgumentParser:
