@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
+from reisom_core.export.validity import apply_invalid_frames, check_quality
 from reisom_core.io.export_source import ExportSource, load_export_source
 from reisom_core.export.wrist_frame import wrist_pose_from_joints
 from reisom_core.hand.joints import MANO16_JOINT_NAMES, MANO21_TO_MEDIAPIPE
@@ -33,6 +34,9 @@ class ExportOptions:
     task: str = ""  # lerobot: the task description
     camera: str = "camera"  # lerobot: observation.images.<camera>
     overwrite: bool = False  # lerobot: replace an existing dataset folder
+    invalid_frames: str = "refuse"  # frames that failed the quality checks: refuse, cut (longest valid run), keep
+    accept_poor: bool = False  # export a result below its quality gates
+    robot_side: str | None = None  # --urdf: the robot hand's side when its geometry and name cannot tell
 
 
 @dataclass
@@ -45,13 +49,16 @@ class ExportReport:
 
 
 def _robot(options: ExportOptions, side: str):
-    from reisom_core.export.robots import named_robot, urdf_robot
+    from reisom_core.export.robots import check_robot_side, named_robot, urdf_robot
 
     if bool(options.robot) == bool(options.urdf):
         raise InputError("give exactly one of --robot NAME or --urdf PATH")
     if options.robot:
-        return named_robot(options.robot, side=side, robot_dirs=options.robot_dirs)
-    return urdf_robot(options.urdf, tip_links=options.tip_links, wrist_link=options.wrist_link)
+        robot = named_robot(options.robot, side=side, robot_dirs=options.robot_dirs)
+    else:
+        robot = urdf_robot(options.urdf, tip_links=options.tip_links, wrist_link=options.wrist_link)
+    robot.side = check_robot_side(robot, side, options.robot_side)
+    return robot
 
 
 def retarget_source(src: ExportSource, options: ExportOptions):
@@ -134,6 +141,14 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         raise InputError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}")
     src = load_export_source(result_dir, with_vertices=fmt in ("npz", "json") and options.vertices,
                              hand_model=hand_model)
+    notes = check_quality(src, options.accept_poor)
+    src, cut = apply_invalid_frames(src, options.invalid_frames)
+    report = _export(fmt, src, out, options)
+    report.lines[:0] = notes + cut
+    return report
+
+
+def _export(fmt: str, src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
     if fmt in ("npz", "json"):
         from reisom_core.export.trajectory_file import export_trajectory
 
@@ -147,7 +162,8 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         if out.suffix != ".npz":
             out = out.with_name(out.name + ".npz")
         rt = retarget_source(src, options)
-        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s, observed=src.result.observed)
+        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s, observed=src.result.observed,
+                                 frame_index=src.frame_indices, frame_valid=src.frame_valid)
         lim = rt.joint_limits
         inside = bool(np.all((rt.qpos >= lim[:, 0]) & (rt.qpos <= lim[:, 1])))
         mean_mm = 1000 * rt.mean_fingertip_error_m

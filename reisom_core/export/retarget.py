@@ -187,7 +187,8 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
 
 
 def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None,
-                      observed: np.ndarray | None = None) -> Path:
+                      observed: np.ndarray | None = None, frame_index: np.ndarray | None = None,
+                      frame_valid: np.ndarray | None = None) -> Path:
     """OUT.npz with the keys of :class:`RetargetResult` (strings as unicode arrays), written atomically."""
     from reisom_core.io.atomic import atomic_write_npz
 
@@ -201,4 +202,8 @@ def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarra
         arrays["stamps_s"] = np.asarray(stamps_s, dtype=np.float64)
     if observed is not None:  # False: the human hand was not seen, its pose is the reconstruction's completion
         arrays["observed"] = np.asarray(observed, dtype=bool)
+    if frame_index is not None:  # index of each frame in the input video (an export cut to valid frames)
+        arrays["frame_index"] = np.asarray(frame_index, dtype=np.int64)
+    if frame_valid is not None:  # the frame passed the reconstruction's per-frame quality checks
+        arrays["frame_valid"] = np.asarray(frame_valid, dtype=bool)
     return atomic_write_npz(path, **arrays)

@@ -59,6 +59,7 @@ class RobotHand:
     wrist_link_name: str  # the link whose world pose is exported (the URDF root unless given)
     target_joint_names: list[str] | None = None  # None: every movable joint (dex-retargeting's default)
     extra_config: dict = field(default_factory=dict)
+    side: str | None = None  # "right" / "left" (None: not known yet, see urdf_side)
 
 
 def dexretargeting_config_dir() -> Path:
@@ -97,33 +98,52 @@ def find_urdf(stem: str, dirs: list[Path]) -> Path | None:
 
 
 def named_robot(name: str, side: str = "right", robot_dirs: list[str | Path] | None = None) -> RobotHand:
-    """A robot reisom knows by name (``NAMED_ROBOTS``), with its URDF found offline."""
-    import yaml
+    """A robot reisom knows by name (``NAMED_ROBOTS``), with its URDF found offline, for a ``side`` hand.
 
+    When only the other side's URDF is found (Ability, Inspire and Schunk ship right hands only), it is mirrored
+    (reisom_core.export.urdf_mirror) and retargeted with that side's config: mirroring keeps link names."""
     key = name.lower()
     if key not in NAMED_ROBOTS:
         raise ConfigError(f"unknown robot {name!r}; known: {sorted(NAMED_ROBOTS)} (or give --urdf PATH)")
-    cfg_stem, urdf_stem = (s.format(side=side) for s in NAMED_ROBOTS[key])
-    cfg_path = dexretargeting_config_dir() / f"{cfg_stem}.yml"
-    if not cfg_path.is_file():
-        raise ConfigError(f"dex-retargeting has no position-retargeting config for {key} {side} ({cfg_path})")
+    if side not in ("right", "left"):
+        raise ConfigError(f"robot hand side must be 'right' or 'left', got {side!r}")
     dirs = robot_search_dirs(robot_dirs)
-    urdf = find_urdf(urdf_stem, dirs)
-    if urdf is None:
+    stem = NAMED_ROBOTS[key][1].format(side=side)
+    urdf = find_urdf(stem, dirs)
+    if urdf is not None:
+        return _named(key, side, urdf, side)
+    other = "left" if side == "right" else "right"
+    other_urdf = find_urdf(NAMED_ROBOTS[key][1].format(side=other), dirs)
+    if other_urdf is None:
         raise ModelUnavailableError(
-            f"{urdf_stem}.urdf not found in {[str(d) for d in dirs] or 'no robot dirs'}; give --robot-dir DIR "
-            f"(a dex-urdf checkout) or set REISOM_ROBOT_DIR, or use --urdf PATH")
+            f"{stem}.urdf (nor {NAMED_ROBOTS[key][1].format(side=other)}.urdf to mirror) not found in "
+            f"{[str(d) for d in dirs] or 'no robot dirs'}; give --robot-dir DIR (a dex-urdf checkout) or set "
+            f"REISOM_ROBOT_DIR, or use --urdf PATH")
+    from reisom_core.export.urdf_mirror import mirrored_urdf
+
+    robot = _named(key, other, mirrored_urdf(other_urdf, stem), side)
+    robot.name = f"{key}_{side}_mirrored"
+    return robot
+
+
+def _named(key: str, cfg_side: str, urdf: Path, side: str) -> RobotHand:
+    """RobotHand of named robot ``key`` from its ``cfg_side`` retargeting config and ``urdf`` (a ``side`` hand)."""
+    import yaml
+
+    cfg_path = dexretargeting_config_dir() / f"{NAMED_ROBOTS[key][0].format(side=cfg_side)}.yml"
+    if not cfg_path.is_file():
+        raise ConfigError(f"dex-retargeting has no position-retargeting config for {key} {cfg_side} ({cfg_path})")
     cfg = yaml.safe_load(cfg_path.read_text())["retargeting"]
     if cfg.get("type") != "position":
         raise ConfigError(f"{cfg_path} is not a position-retargeting config")
-    prefix = "right" if side == "right" else "left"
-    tips = [t.format(p=prefix) for t in NAMED_TIP_LINKS[key]]
+    tips = [t.format(p=cfg_side) for t in NAMED_TIP_LINKS[key]]
     extra = {k: cfg[k] for k in ("ignore_mimic_joint",) if k in cfg}
-    return RobotHand(name=key, urdf_path=urdf, target_link_names=list(cfg["target_link_names"]),
+    return RobotHand(name=f"{key}_{side}" if side == "left" else key, urdf_path=urdf,
+                     target_link_names=list(cfg["target_link_names"]),
                      target_human_indices=[int(i) for i in cfg["target_link_human_indices"]],
                      tip_link_names=tips, tip_human_indices=list(MEDIAPIPE_TIPS[:len(tips)]),
                      wrist_link_name=urdf_root_link(urdf), target_joint_names=cfg.get("target_joint_names"),
-                     extra_config=extra)
+                     extra_config=extra, side=side)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -232,3 +252,61 @@ def urdf_robot(urdf: str | Path, tip_links: list[str] | None = None, wrist_link:
     return RobotHand(name=urdf.stem, urdf_path=urdf, target_link_names=tips, target_human_indices=human,
                      tip_link_names=tips, tip_human_indices=human, wrist_link_name=wrist_link or urdf_root_link(urdf),
                      target_joint_names=targets)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Which hand a URDF is.
+
+CHIRALITY_MIN_M3 = 1e-5  # |det| below this: the fingertips are too close to a plane to tell
+
+
+def urdf_chirality(urdf: str | Path, tip_links: list[str]) -> float:
+    """det[index tip - root, last tip - root, thumb tip - root] at the mid-range configuration (m^3): positive
+    for every right hand reisom knows (Allegro, LEAP, Ability, Inspire, Schunk SVH), negative for their mirrors."""
+    pos = _fk_positions(Path(urdf), [urdf_root_link(Path(urdf))] + list(tip_links))
+    w, thumb, index, last = pos[0], pos[1], pos[2], pos[-1]
+    return float(np.linalg.det(np.stack([index - w, last - w, thumb - w])))
+
+
+def _side_from_name(urdf: Path) -> str | None:
+    try:
+        robot_name = ET.parse(urdf).getroot().get("name", "")
+    except (ET.ParseError, OSError):
+        robot_name = ""
+    words = set()
+    for text in (urdf.stem, robot_name):
+        words |= set(text.lower().replace("-", "_").replace(".", "_").split("_"))
+    sides = {s for s in ("left", "right") if s in words}
+    return sides.pop() if len(sides) == 1 else None
+
+
+def urdf_side(robot: RobotHand) -> tuple[str | None, str]:
+    """(side, how it was told) of a robot hand: its fingertips' chirality when clear (see urdf_chirality), else
+    its file / robot name; (None, why) when neither tells."""
+    if robot.side:
+        return robot.side, "named robot"
+    if len(robot.tip_link_names) >= 3:
+        try:
+            c = urdf_chirality(robot.urdf_path, robot.tip_link_names)
+        except Exception:  # noqa: BLE001 - pinocchio could not build it: fall back to the name
+            c = 0.0
+        if abs(c) >= CHIRALITY_MIN_M3:
+            return ("right" if c > 0 else "left"), "its fingertips' chirality"
+    by_name = _side_from_name(Path(robot.urdf_path))
+    if by_name:
+        return by_name, "its name"
+    return None, "neither its fingertips' chirality nor its name tells"
+
+
+def check_robot_side(robot: RobotHand, hand_side: str, robot_side: str | None = None) -> str:
+    """Refuse to retarget a ``hand_side`` human hand onto a robot of the other side; returns the robot's side."""
+    side, how = (robot_side, "given") if robot_side else urdf_side(robot)
+    if side is None:
+        raise InputError(f"cannot tell whether {robot.urdf_path} is a right or a left hand ({how}); give "
+                         f"--robot-side right|left")
+    if side != hand_side:
+        raise InputError(f"{robot.urdf_path} is a {side} robot hand ({how}) but the reconstructed hand is "
+                         f"{hand_side}: a {hand_side} hand retargeted onto a {side} robot has no meaning. Give a "
+                         f"{hand_side}-hand URDF, or --robot NAME (reisom mirrors a named robot's URDF for the other "
+                         f"side)")
+    return side

@@ -68,6 +68,10 @@ FIELDS: tuple[Field, ...] = (
           "constant offset from MANO's root frame to the wrist frame (depends on the shape only)"),
     Field("observed", "(T,)", "bool", "-", "-", "the hand estimator saw the hand in this frame (else the pose is "
           "the optimizer's completion)"),
+    Field("frame_valid", "(T,)", "bool", "-", "-", "the frame passed the reconstruction's per-frame quality checks "
+          "(see frame_flags); exports refuse invalid frames unless cut (--invalid-frames cut) or kept (keep)"),
+    Field("frame_flags", "(T,)", "int64", "-", "-", "why a frame is not valid, bits: 1 hand unobserved (completed "
+          "far from any observation), 2 object pose lost likewise, 4 wrist jump; 0 = valid"),
     Field("stage", "(T,)", "int64", "-", "-", "0 = grasping (approach, up to and including grasp_frame), "
           "1 = interaction"),
     Field("grasp_frame", "()", "int64", "-", "-", "t*, the first frame the object is held; -1 if it never moves"),
@@ -166,7 +170,7 @@ def trajectory_arrays(src: ExportSource, with_vertices: bool = False, object_mes
     T_root_wrist = np.asarray(se3.invert_T(T_world_root[0])) @ T_world_wrist[0]
     out = {
         "format": np.array(FORMAT), "version": np.array(VERSION, dtype=np.int64), "sequence": np.array(src.name),
-        "stamps_s": np.asarray(res.stamps_s, dtype=np.float64), "frame_index": np.arange(T, dtype=np.int64),
+        "stamps_s": np.asarray(res.stamps_s, dtype=np.float64), "frame_index": src.frame_indices,
         "hand_side": np.array(src.side), "hand_model": np.array(res.hand_model),
         "hand_pose": np.asarray(res.hand.hand_pose, dtype=np.float64),
         "betas": np.asarray(res.hand.betas, dtype=np.float64).reshape(10),
@@ -175,7 +179,10 @@ def trajectory_arrays(src: ExportSource, with_vertices: bool = False, object_mes
                             else np.asarray(src.root_joint_rest, dtype=np.float64)),
         "joint_names": np.array(MEDIAPIPE_JOINT_NAMES), "joints_world": joints[:, MANO21_TO_MEDIAPIPE],
         "T_world_wrist": T_world_wrist, "T_world_mano_root": T_world_root, "T_mano_root_wrist": T_root_wrist,
-        "observed": np.asarray(res.observed, dtype=bool), "stage": np.asarray(res.stage, dtype=np.int64),
+        "observed": np.asarray(res.observed, dtype=bool), "frame_valid": src.frame_valid,
+        "frame_flags": (np.zeros(T, np.int64) if src.frame_flags is None
+                        else np.asarray(src.frame_flags, dtype=np.int64)),
+        "stage": np.asarray(res.stage, dtype=np.int64),
         "grasp_frame": np.array(-1 if res.grasp_frame is None else int(res.grasp_frame), dtype=np.int64),
         "T_world_obj": np.asarray(res.T_world_obj, dtype=np.float64), "object_mesh": np.array(object_mesh_name),
         "T_world_cam": np.asarray(res.T_world_cam, dtype=np.float64),

@@ -35,10 +35,25 @@ class ExportSource:
     scene_colors: Float[np.ndarray, "N 3"] | None = None
     name: str = "sequence"
     result_dir: Path | None = None
+    frame_index: Int[np.ndarray, "T"] | None = None  # index of each frame in the input video (None: 0..T-1)
+    frame_flags: Int[np.ndarray, "T"] | None = None  # reisom_core.quality per-frame flags (None: not assessed)
+    quality: dict | None = None  # summary.json's quality block (None: not assessed)
 
     @property
     def num_frames(self) -> int:
         return self.result.num_frames
+
+    @property
+    def frame_valid(self) -> np.ndarray:
+        """(T,) bool: the frame passed the per-frame quality checks (all True when they were not run)."""
+        if self.frame_flags is None:
+            return np.ones(self.num_frames, dtype=bool)
+        return np.asarray(self.frame_flags) == 0
+
+    @property
+    def frame_indices(self) -> np.ndarray:
+        return np.arange(self.num_frames, dtype=np.int64) if self.frame_index is None else \
+            np.asarray(self.frame_index, dtype=np.int64)
 
     @property
     def side(self) -> str:
@@ -114,8 +129,13 @@ def load_export_source(result_dir: str | Path, with_vertices: bool = True, hand_
     loaded = load_result(result_dir)
     faces = loaded.object_faces
     has_mesh = faces is not None and len(faces) > 0
-    return build_export_source(loaded.result, object_vertices_obj=loaded.object_vertices_obj if has_mesh else None,
+    src = build_export_source(loaded.result, object_vertices_obj=loaded.object_vertices_obj if has_mesh else None,
                                object_faces=faces if has_mesh else None, intrinsics=loaded.intrinsics,
                                scene_points_world=scene_points_world, scene_colors=scene_colors,
                                hand_model=hand_model, with_vertices=with_vertices,
                                name=str(loaded.summary.get("sequence", result_dir.name)), result_dir=result_dir)
+    if "frame_flags" in loaded.arrays:
+        src.frame_flags = np.asarray(loaded.arrays["frame_flags"], dtype=np.int64)
+    quality = loaded.summary.get("quality")
+    src.quality = quality if isinstance(quality, dict) else None
+    return src
