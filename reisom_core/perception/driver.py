@@ -37,10 +37,13 @@ class PerceptionRun:
     warnings: list[str] = field(default_factory=list)
 
 
-def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width_frac: float = 0.1) -> np.ndarray:
-    """Pixels covered by the detected hands' skeletons: every bone of the 21 2D keypoints drawn as a line a
-    finger wide (``width_frac`` of the hand's pixel size). Not the keypoints' hull: a grasping hand's hull covers
-    the object it holds. Moving pixels for the odometry, not-object pixels for the mask tracker."""
+def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width_frac: float = 0.1,
+                        forearm_frac: float = 1.5) -> np.ndarray:
+    """Pixels covered by the detected hands: every bone of the 21 2D keypoints drawn as a line a finger wide
+    (``width_frac`` of the hand's pixel size), the palm (the polygon of the wrist and the five finger bases), and
+    a forearm stub leaving the wrist away from the middle finger's base (``forearm_frac`` palm lengths long, a
+    palm wide). Not the keypoints' hull: a grasping hand's hull covers the object it holds. Moving pixels for the
+    odometry, not-object pixels for the mask tracker (so a hand holding the object is not fused into its mesh)."""
     import cv2
 
     from ..hand.joints import MANO21_PARENTS
@@ -57,7 +60,34 @@ def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width
         for j, p in enumerate(MANO21_PARENTS):
             if p >= 0 and ok[j] and ok[p]:
                 cv2.line(out, tuple(int(x) for x in np.round(kp[j])), tuple(int(x) for x in np.round(kp[p])), 1, w)
+        palm = [j for j in _PALM if ok[j]]
+        if len(palm) >= 3:
+            cv2.fillPoly(out, [np.round(kp[palm]).astype(np.int32).reshape(-1, 1, 2)], 1)
+        if forearm_frac > 0 and ok[0] and ok[_MIDDLE_BASE]:
+            axis = kp[0] - kp[_MIDDLE_BASE]  # from the middle finger's base to the wrist: along the forearm
+            length = float(np.linalg.norm(axis))
+            bases = [j for j in _PALM[2:] if ok[j]]
+            width = max(w, int(np.ptp(kp[bases], axis=0).max())) if len(bases) >= 2 else 2 * w
+            if length > 1.0:
+                end = kp[0] + forearm_frac * axis
+                cv2.line(out, tuple(int(x) for x in np.round(kp[0])), tuple(int(x) for x in np.round(end)), 1,
+                         max(2, width))
     return out.astype(bool)
+
+
+# MANO21: wrist, then the bases of index, middle, pinky, ring and the thumb's CMC (reisom_core.hand.joints)
+_PALM = (0, 13, 1, 4, 10, 7)  # around the palm: wrist, thumb CMC, index, middle, ring, pinky bases
+_MIDDLE_BASE = 4
+
+
+def exclude_hand(estimate: MaskEstimate, hand_px: np.ndarray) -> MaskEstimate:
+    """The mask without the hand's pixels (any tracker, the prompt's frame included: a hand already holding the
+    object there must not enter the fused mesh)."""
+    if hand_px is None or not hand_px.any() or estimate.lost:
+        return estimate
+    import dataclasses
+
+    return dataclasses.replace(estimate, mask=estimate.mask & ~hand_px)
 
 
 def choose_hand_side(hands: list[list[HandEstimate]], side: str) -> str:
@@ -101,9 +131,9 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         if i < start:
             m = MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0)
         elif i == start:
-            m = backends.mask.reset(frame, prompt)
+            m = exclude_hand(backends.mask.reset(frame, prompt), hand_px)
         else:
-            m = backends.mask.update(frame, exclude_mask=hand_px if hand_px.any() else None)
+            m = exclude_hand(backends.mask.update(frame, exclude_mask=hand_px if hand_px.any() else None), hand_px)
         t2 = time.perf_counter()
         timings["mask"].append(t2 - t1)
         exclude = m.mask | hand_px

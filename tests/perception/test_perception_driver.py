@@ -115,3 +115,64 @@ def test_close_sheet_makes_a_watertight_solid_with_the_seen_surface_in_front():
     solid = trimesh.Trimesh(v, f)
     assert solid.is_watertight and solid.volume == pytest.approx(0.1 * 0.1 * 0.03, rel=1e-6)
     assert solid.bounds[0][2] == pytest.approx(-0.01) and solid.bounds[1][2] == pytest.approx(0.02)
+
+
+def _hand_keypoints(wrist, up=30.0, spread=24.0) -> np.ndarray:
+    """MANO21 2D keypoints of an upright open hand: wrist at ``wrist``, finger bases ``up`` px above it."""
+    kp = np.zeros((21, 2))
+    wx, wy = wrist
+    bases = {1: -0.5, 4: -0.15, 10: 0.2, 7: 0.5}  # index, middle, ring, pinky
+    for base, f in bases.items():
+        for k in range(3):
+            kp[base + k] = (wx + f * spread, wy - up - 10.0 * k)
+    kp[13:16] = [(wx - 0.7 * spread, wy - 8.0 - 8.0 * k) for k in range(3)]
+    tips = {16: 15, 17: 3, 18: 6, 19: 12, 20: 9}  # tip -> its last joint
+    for tip, last in tips.items():
+        kp[tip] = kp[last] + (0.0, -10.0)
+    kp[0] = wrist
+    return kp
+
+
+def test_hand_exclusion_covers_palm_and_forearm_not_beside_the_fingers():
+    from reisom_core.perception.driver import hand_exclusion_mask
+    from reisom_core.types import HandEstimate
+
+    h = HandEstimate.invalid(0, "right", "test")
+    h.valid, h.keypoints_2d = True, _hand_keypoints((80.0, 100.0))
+    m = hand_exclusion_mask([h], (160, 160))
+    assert m[85, 80]  # the palm, between the bones
+    assert m[130, 80]  # the forearm below the wrist
+    assert not m[40, 130] and not m[150, 20]
+
+
+def test_hand_holding_the_object_at_the_prompt_frame_is_left_out_of_mask_and_mesh():
+    """The prompt box covers the object and the hand holding it; the hand's pixels stay out of the mask from the
+    prompt's frame on, so the fused mesh is the object's size."""
+    from reisom_core.perception.driver import hand_exclusion_mask
+    from reisom_core.types import HandEstimate
+
+    frames, _, masks = _video(6)
+    vv, uu = np.nonzero(masks[0])
+    x0, y0, x1, y1 = uu.min(), vv.min(), uu.max() + 1, vv.max() + 1
+    # a "hand" over the left third of the object, in every frame (it holds it)
+    kp = _hand_keypoints((x0 + 0.15 * (x1 - x0), y1 - 5.0), up=0.35 * (y1 - y0), spread=0.3 * (x1 - x0))
+
+    class FakeHands:
+        name = "fake_hand"
+
+        def update_all(self, frame):
+            h = HandEstimate.invalid(frame.index, "right", "fake_hand")
+            h.valid, h.keypoints_2d, h.confidence = True, kp.copy(), 1.0
+            return [h]
+
+    cfg = load_yaml(PerceptionConfig, None, ["object_model.fusion.frames=4", "scene.odometry.static_check_frames=3"])
+    backends = build_backends(cfg, stages=("mask", "scene", "object_model", "pose"))
+    backends.hand = FakeHands()
+    hand_px = hand_exclusion_mask(FakeHands().update_all(frames[0]), masks[0].shape)
+    assert (hand_px & masks[0]).sum() > 0.1 * masks[0].sum()  # the hand does cover part of the object
+    run = run_perception_detailed(frames, ObjectPrompt(box_xyxy=[x0, y0, x1, y1]), cfg, backends=backends)
+    for m in run.sequence.masks:
+        assert not (m & hand_px).any()  # the prompt's frame (0) included
+    # the mesh fused from those masks is no larger than the object (extent 8x6x10 cm, seen from one side)
+    ext = np.ptp(run.model.vertices_obj, axis=0)
+    assert ext.max() < 2 * max(HALF) * 1.15, ext

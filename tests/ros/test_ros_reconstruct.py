@@ -241,7 +241,7 @@ def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("REISOM_MANO_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "out"
     proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--hand-model", "mano",
-                  "--mano-dir", str(mano), *FAST)
+                  "--mano-dir", str(mano), "--accept-poor", *FAST)  # a fake MANO: poor contacts
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["hand_model"] == "mano", summary.get("hand_model")

@@ -15,12 +15,14 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.HAND_ESTIMATES, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
         use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} with the images"))
+        self.use_hands = bool(self.declare("use_hands", True, f"synchronize {T.HAND_ESTIMATES.name} with the "
+                                                               "images and leave the hands' pixels out of the mask"))
         self.tracker = self.build_backend("mask")
         self.prompt = None  # (stamp_ns, perception ObjectPrompt)
         self.started = False
@@ -29,7 +31,8 @@ class MaskNode(PerceptionNode):
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
-        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
+        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else []) + \
+            ([T.HAND_ESTIMATES] if self.use_hands else [])
         self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
 
     def _to_prompt(self, data: convert.PromptData):
@@ -57,12 +60,19 @@ class MaskNode(PerceptionNode):
         return response
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+        from reisom_core.perception.driver import exclude_hand, hand_exclusion_mask
+
         frame = self.frame_of(stamp_ns, parts)
+        hand_px = None
+        if T.HAND_ESTIMATES.name in parts:
+            hands = [h for h in convert.msg_to_hand_estimates(parts[T.HAND_ESTIMATES.name], T.HAND_ESTIMATES.name)
+                     if h.valid and h.keypoints_2d is not None]
+            hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
         if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-            estimate = self.tracker.reset(frame, self.prompt[1])
+            estimate = exclude_hand(self.tracker.reset(frame, self.prompt[1]), hand_px)
             self.started = True
         elif self.started:
-            estimate = self.tracker.update(frame)
+            estimate = exclude_hand(self.tracker.update(frame, exclude_mask=hand_px), hand_px)
         else:
             estimate = None
         mask = estimate.mask if estimate is not None and not estimate.lost else np.zeros(frame.rgb.shape[:2], bool)

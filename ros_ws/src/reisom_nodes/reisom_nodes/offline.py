@@ -154,7 +154,10 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     domain = scope.domain_id
     offline = {"offline": True}
     depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
+    # the mask node leaves the hands out when hand estimates exist in this graph (computed or replayed)
+    hands = {} if (T.HAND_ESTIMATES.name in plan.player_topics or "hand" in plan.run) else {"use_hands": False}
     specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
+                                        **(hands if kind == "mask" else {}),
                                         **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
