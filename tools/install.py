@@ -1,6 +1,10 @@
 #!/usr/bin/env python3
-"""Set up reisom's environment: Debian packages, ``.venv``, the pinned requirements, the ROS interface packages
+"""Set up reisom's environment: Debian packages, ``.venv``, the locked requirements, the ROS interface packages
 (``tf2_msgs``, ``reisom_msgs``) built from source into the venv, and the editable ``reisom_core``/``reisom_nodes``.
+
+Python packages come only from the hash locks (requirements/lock.txt, then requirements/lock-nodeps.txt with
+``--no-deps``), installed with ``pip install --require-hashes``: exact versions, every file checked against its
+recorded sha256. The locks are made from the human-edited requirements/*.in by ``make lock`` (tools/lock.py).
 
 Run by ``make install`` with the bootstrap interpreter (python3.11); standard library only. Idempotent: each step
 writes a stamp under ``.venv/.reisom-stamps/`` holding the hash of its inputs and is skipped while it matches, so a
@@ -19,6 +23,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import lockfile  # noqa: E402
 
 # Needed to build the interface packages (plain cmake + the wheels' rosidl generators).
 BUILD_DEBS = ("cmake", "g++", "make")
@@ -160,24 +166,25 @@ def _clean_env() -> dict[str, str]:
     return env
 
 
-def ensure_requirements(venv: Path, stamps: Stamps, requirements: list[Path], nodeps: list[Path]) -> str:
-    for req in requirements + nodeps:
-        if not req.is_file():
-            raise InstallError(f"requirements file not found: {req}")
-    digest = files_hash(requirements + nodeps, extra=["py3.11"])
+def ensure_requirements(venv: Path, stamps: Stamps, locks: list[Path], nodeps_locks: list[Path]) -> str:
+    """Install the hash locks (the ``--no-deps`` ones after the others); the stamp is the locks' own hash."""
+    for lock in locks + nodeps_locks:
+        if not lock.is_file():
+            raise InstallError(f"lock file not found: {lock} (make it with `make lock`)")
+    if any(lockfile.recorded_digest(lock) != lockfile.inputs_digest() for lock in locks + nodeps_locks):
+        log("WARNING: requirements/*.in changed since the lock was made; installing the lock as it is. "
+            "Run `make lock` (then `make install`) to take the change, and commit the new lock.")
+    digest = files_hash(locks + nodeps_locks, extra=["py3.11"])
     if stamps.matches("requirements", digest):
         return digest
     py = str(venv_python(venv))
-    names = " ".join(str(r.relative_to(ROOT)) for r in requirements)
-    log(f"pip install -r {names} (several minutes on a fresh venv)")
-    cmd = [py, "-m", "pip", "install", "-q", "--progress-bar", "off"]
-    for req in requirements:
-        cmd += ["-r", str(req)]
-    run(cmd, env=_clean_env(), what="pip install")
-    for req in nodeps:
-        log(f"pip install --no-deps -r {req.relative_to(ROOT)}")
-        run([py, "-m", "pip", "install", "-q", "--progress-bar", "off", "--no-deps", "-r", str(req)],
-            env=_clean_env(), what=f"pip install --no-deps -r {req}")
+    pip = [py, "-m", "pip", "install", "-q", "--progress-bar", "off", "--require-hashes"]
+    for lock in locks:
+        log(f"pip install --require-hashes -r {lock.relative_to(ROOT)} (several minutes on a fresh venv)")
+        run(pip + ["-r", str(lock)], env=_clean_env(), what=f"pip install -r {lock.relative_to(ROOT)}")
+    for lock in nodeps_locks:
+        log(f"pip install --require-hashes --no-deps -r {lock.relative_to(ROOT)}")
+        run(pip + ["--no-deps", "-r", str(lock)], env=_clean_env(), what=f"pip install --no-deps -r {lock}")
     stamps.write("requirements", digest)
     return digest
 
@@ -248,7 +255,9 @@ def ensure_editable(venv: Path, stamps: Stamps, req_digest: str) -> None:
     if present and stamps.matches("editable", digest):
         return
     log("pip install -e . -e ros_ws/src/reisom_nodes")
-    cmd = [str(venv_python(venv)), "-m", "pip", "install", "-q", "--progress-bar", "off", "--no-deps"]
+    # No build isolation: setuptools is the locked one already in the venv (nothing unhashed is fetched).
+    cmd = [str(venv_python(venv)), "-m", "pip", "install", "-q", "--progress-bar", "off", "--no-deps",
+           "--no-build-isolation"]
     for rel in EDITABLE_PACKAGES:
         cmd += ["-e", str(ROOT / rel)]
     run(cmd, env=_clean_env(), what="pip install -e")
@@ -259,10 +268,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--venv", default=str(ROOT / ".venv"))
     parser.add_argument("--python", default="python3.11", help="the interpreter that creates the venv")
-    parser.add_argument("--requirements", nargs="+", default=["requirements/core.txt", "requirements/ros.txt",
-                                                              "requirements/dev.txt"],
-                        help="requirements files installed together in one pip call")
-    parser.add_argument("--nodeps", nargs="*", default=[], help="requirements files installed with --no-deps")
+    parser.add_argument("--lock", nargs="+", default=[str(lockfile.LOCK.relative_to(ROOT))],
+                        help="hash locks installed with pip install --require-hashes")
+    parser.add_argument("--nodeps-lock", nargs="*", default=[str(lockfile.LOCK_NODEPS.relative_to(ROOT))],
+                        help="hash locks installed with --require-hashes --no-deps, after the others")
     parser.add_argument("--jobs", type=int, default=max(1, min(4, os.cpu_count() or 1)))
     args = parser.parse_args(argv)
 
@@ -278,9 +287,9 @@ def main(argv: list[str] | None = None) -> int:
         ensure_debian_packages(bootstrap)
         ensure_venv(venv, bootstrap)
         stamps = Stamps(venv)
-        requirements = [ROOT / r for r in args.requirements]
-        nodeps = [ROOT / r for r in args.nodeps]
-        req_digest = ensure_requirements(venv, stamps, requirements, nodeps)
+        locks = [ROOT / r for r in args.lock]
+        nodeps_locks = [ROOT / r for r in args.nodeps_lock]
+        req_digest = ensure_requirements(venv, stamps, locks, nodeps_locks)
         fix_cmake_exports(venv)
         for pkg in INTERFACE_PACKAGES:
             ensure_interface_package(venv, stamps, pkg, req_digest, args.jobs)

@@ -59,8 +59,8 @@ def _require():
         from dex_retargeting.retargeting_config import RetargetingConfig
     except ImportError as exc:
         raise ModelUnavailableError(
-            f"retargeting needs dex-retargeting and pinocchio ({exc}): pip install -r requirements/export.txt "
-            "and pip install --no-deps -r requirements/export-nodeps.txt") from exc
+            f"retargeting needs dex-retargeting and pinocchio ({exc}): `make install` installs both "
+            "(requirements/export.in, export-nodeps.in, from the lock)") from exc
     return RetargetingConfig
 
 

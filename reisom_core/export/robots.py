@@ -65,8 +65,8 @@ def dexretargeting_config_dir() -> Path:
     spec = importlib.util.find_spec("dex_retargeting")
     if spec is None or not spec.submodule_search_locations:
         raise ModelUnavailableError(
-            "dex-retargeting is not installed: pip install --no-deps -r requirements/export-nodeps.txt "
-            "and pip install -r requirements/export.txt")
+            "dex-retargeting is not installed: `make install` installs it (requirements/export-nodeps.in and "
+            "export.in, from the lock)")
     return Path(list(spec.submodule_search_locations)[0]) / "configs" / "offline"
 
 

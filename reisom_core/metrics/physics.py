@@ -35,11 +35,15 @@ def to_manifold(vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"
     v, f = _mesh_arrays(vertices, faces, what)
     if len(f) == 0:
         return m3d.Manifold()
-    man = m3d.Manifold(m3d.Mesh64(np.ascontiguousarray(v), np.ascontiguousarray(f.astype(np.uint64))))
+    fix = "close/repair it (e.g. the hand model's closed_mesh, pymeshfix) or use the voxel volume"
+    # manifold3d >= 4 raises ManifoldError on an invalid mesh; 3.x returned a Manifold whose status() says so.
+    try:
+        man = m3d.Manifold(m3d.Mesh64(np.ascontiguousarray(v), np.ascontiguousarray(f.astype(np.uint64))))
+    except getattr(m3d, "ManifoldError", ()) as exc:
+        raise InputError(f"{what}: not a closed oriented 2-manifold ({exc}); {fix}") from exc
     status = man.status()
     if status != m3d.Error.NoError:
-        raise InputError(f"{what}: not a closed oriented 2-manifold ({status.name}); close/repair it "
-                         "(e.g. the hand model's closed_mesh, pymeshfix) or use the voxel volume")
+        raise InputError(f"{what}: not a closed oriented 2-manifold ({status.name}); {fix}")
     if man.volume() < 0:
         raise InputError(f"{what}: negative volume (inward-facing triangles)")
     return man

@@ -9,8 +9,8 @@ import pytest
 from reisom_core.errors import ConfigError, InputError, ModelUnavailableError
 from reisom_core.export.export_result import ExportOptions, export_result
 
-pytest.importorskip("dex_retargeting", reason="dex-retargeting not installed (requirements/export-nodeps.txt)")
-pin = pytest.importorskip("pinocchio", reason="pinocchio not installed (requirements/export.txt)")
+pytest.importorskip("dex_retargeting", reason="dex-retargeting not installed (requirements/export-nodeps.in)")
+pin = pytest.importorskip("pinocchio", reason="pinocchio not installed (requirements/export.in)")
 
 from reisom_core.export.retarget import retarget_keypoints  # noqa: E402
 from reisom_core.export.robots import find_tip_links, named_robot, urdf_robot  # noqa: E402

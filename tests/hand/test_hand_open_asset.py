@@ -1,4 +1,4 @@
-"""The open hand asset: regenerated identically, watertight, MANO-like contact zones on the palmar side."""
+"""The open hand asset: regenerated to a stated tolerance, watertight, MANO-like contact zones on the palmar side."""
 
 from __future__ import annotations
 
@@ -11,15 +11,47 @@ from reisom_core.hand import CONTACT_ZONE_COUNTS, CONTACT_ZONE_NAMES, load_hand_
 from reisom_core.hand.open_hand import _load_asset_arrays, generate_open_hand
 
 
-def test_regenerating_gives_the_shipped_arrays():
+# Regeneration tolerance, stated for any CPU/BLAS and manifold3d 3.5-4.x: positions and regressed joints to 1 um,
+# per-vertex weights / shape basis to 1e-6, volume and area to 1e-6 relative. The level set's vertex order and
+# triangulation are not compared (manifold3d 4 orders and triangulates the same surface differently from 3.5).
+POS_ATOL_M = 1e-6
+ATTR_ATOL = 1e-6
+MEASURE_RTOL = 1e-6
+
+
+def _nearest(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.spatial import cKDTree
+
+    d, i = cKDTree(dst.astype(np.float64)).query(src.astype(np.float64))
+    return d, i
+
+
+def test_regenerating_gives_the_shipped_hand():
     shipped = _load_asset_arrays()
     fresh = generate_open_hand()
     assert set(shipped) == set(fresh)
-    for key in fresh:  # integers exactly; floats to 1e-6 (m), so another BLAS cannot break it
-        if np.issubdtype(fresh[key].dtype, np.floating):
-            np.testing.assert_allclose(fresh[key], shipped[key], rtol=0, atol=1e-6, err_msg=key)
-        else:
-            np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
+    for key in ("parents", "generator_version"):
+        np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
+    np.testing.assert_allclose(fresh["designed_joints"], shipped["designed_joints"], rtol=0, atol=POS_ATOL_M)
+    for key in fresh:
+        assert fresh[key].shape == shipped[key].shape, key
+    # the same surface: every vertex has a shipped vertex at the same place and vice versa
+    Vf, Vs = fresh["v_template"], shipped["v_template"]
+    d_fs, match = _nearest(Vf, Vs)
+    d_sf, _ = _nearest(Vs, Vf)
+    assert d_fs.max() <= POS_ATOL_M and d_sf.max() <= POS_ATOL_M, (d_fs.max(), d_sf.max())
+    mf = trimesh.Trimesh(Vf.astype(np.float64), fresh["faces"], process=False)
+    ms = trimesh.Trimesh(Vs.astype(np.float64), shipped["faces"], process=False)
+    assert mf.is_watertight and mf.is_winding_consistent and mf.euler_number == ms.euler_number
+    np.testing.assert_allclose([mf.volume, mf.area], [ms.volume, ms.area], rtol=MEASURE_RTOL)
+    # the same rig at corresponding vertices (attributes are functions of position, so coincident ones agree)
+    np.testing.assert_allclose(fresh["weights"], shipped["weights"][match], rtol=0, atol=ATTR_ATOL)
+    np.testing.assert_allclose(fresh["shapedirs"], shipped["shapedirs"][match], rtol=0, atol=ATTR_ATOL)
+    np.testing.assert_allclose(fresh["J_regressor"] @ Vf, shipped["J_regressor"] @ Vs, rtol=0, atol=POS_ATOL_M)
+    # contact candidates and fingertips at the same places, in the same zones
+    for key in ("contact_vertex_ids", "fingertip_vertex_ids"):
+        np.testing.assert_allclose(Vf[fresh[key]], Vs[shipped[key]], rtol=0, atol=POS_ATOL_M, err_msg=key)
+    np.testing.assert_array_equal(fresh["contact_zone_of_candidate"], shipped["contact_zone_of_candidate"])
 
 
 def test_template_is_a_closed_adult_hand():

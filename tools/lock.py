@@ -1,0 +1,215 @@
+#!/usr/bin/env python3
+"""Make or check the requirements lock (``make lock`` / ``make lock-check``; layout in tools/lockfile.py).
+
+``make lock``: pip-compile (pip-tools, run with the venv's pip, so it sees the same indexes, find-links and
+constraints as ``pip install``: the CPU torch wheel on local disk, not PyPI's CUDA build) resolves the normal
+inputs into requirements/lock.txt with every hash; pip itself (``install --dry-run --no-deps --report``) picks the
+file of each --no-deps pin and gives its hash for requirements/lock-nodeps.txt. Pins already in the lock are kept
+unless ``--upgrade`` / ``--upgrade-package NAME`` asks otherwise, so re-running it on unchanged inputs changes
+nothing.
+
+``make lock-check`` (also run by CI and tests/test_lock.py): the locks were made from the present inputs, every
+input requirement is satisfied by a locked version, every locked package has a hash, no package is in both locks,
+the lock holds no CUDA packages and its torch hash is that of the local CPU wheel when one is on disk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import lockfile as lf  # noqa: E402
+
+# Packages that only a CUDA build of torch pulls in: one in the lock means torch was resolved from the wrong wheel.
+CUDA_PREFIXES = ("nvidia-", "triton", "cuda-")
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, CUSTOM_COMPILE_COMMAND="make lock")
+    env.pop("PYTHONPATH", None)
+    return env
+
+
+def _rel(p: Path) -> str:
+    return str(p.relative_to(lf.ROOT)) if p.is_relative_to(lf.ROOT) else str(p)
+
+
+def _write_with_digest(path: Path, body: str, digest: str) -> None:
+    lines = [ln for ln in body.splitlines() if not ln.startswith(lf.DIGEST_PREFIX)]
+    text = f"{lf.DIGEST_PREFIX}{digest}\n" + "\n".join(lines) + "\n"
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def compile_normal(python: str, extra: list[str]) -> None:
+    inputs = lf.normal_inputs()
+    out = lf.LOCK
+    cmd = [python, "-m", "piptools", "compile", "--quiet", "--generate-hashes", "--allow-unsafe",
+           "--strip-extras", "--no-emit-index-url", "--no-emit-find-links", "--output-file", _rel(out),
+           *extra, *(_rel(p) for p in inputs)]
+    print(f"[lock] pip-compile {' '.join(_rel(p) for p in inputs)} -> {_rel(out)} (minutes: it hashes every file)",
+          flush=True)
+    rc = subprocess.call(cmd, cwd=lf.ROOT, env=_env())
+    if rc != 0:
+        raise SystemExit(f"[lock] pip-compile failed (exit {rc})")
+
+
+def _local_sha256(url: str) -> str:
+    path = Path(url.removeprefix("file://"))
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def compile_nodeps(python: str) -> str:
+    """lock-nodeps.txt's body: each exact pin of the *-nodeps.in files with the hash of the file pip picks."""
+    from packaging.requirements import Requirement
+
+    entries: dict[str, tuple[str, str, list[str]]] = {}
+    for src in lf.nodeps_inputs():
+        for line in lf.input_lines(src):
+            req = Requirement(line)
+            specs = list(req.specifier)
+            if len(specs) != 1 or specs[0].operator != "==" or "*" in specs[0].version:
+                raise SystemExit(f"[lock] {_rel(src)}: {line!r}: --no-deps inputs need one exact pin (name==version)"
+                                 " because nothing else constrains them")
+            entries.setdefault(lf.canonical_name(req.name), (line, _rel(src), []))
+    if not entries:
+        return ""
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "report.json"
+        cmd = [python, "-m", "pip", "install", "--quiet", "--dry-run", "--no-deps", "--ignore-installed",
+               "--report", str(report), *(e[0] for e in entries.values())]
+        print(f"[lock] pip picks the files of {len(entries)} --no-deps pins -> {_rel(lf.LOCK_NODEPS)}", flush=True)
+        rc = subprocess.call(cmd, cwd=lf.ROOT, env=_env())
+        if rc != 0:
+            raise SystemExit(f"[lock] pip install --dry-run failed (exit {rc})")
+        items = json.loads(report.read_text())["install"]
+    out = []
+    for item in sorted(items, key=lambda i: lf.canonical_name(i["metadata"]["name"])):
+        name = lf.canonical_name(item["metadata"]["name"])
+        info = item["download_info"]
+        hashes = (info.get("archive_info") or {}).get("hashes") or {}
+        sha = hashes.get("sha256") or (_local_sha256(info["url"]) if info["url"].startswith("file://") else None)
+        if sha is None:
+            raise SystemExit(f"[lock] no sha256 for {name} ({info['url']})")
+        src = entries[name][1]
+        out.append(f"{name}=={item['metadata']['version']} \\\n    --hash=sha256:{sha}\n    # via -r {src}")
+    header = ("#\n# The --no-deps packages (installed with pip install --require-hashes --no-deps -r this file),\n"
+              "# generated by `make lock` from requirements/*-nodeps.in. Do not edit by hand.\n#\n")
+    return header + "\n".join(out)
+
+
+# --- checks ---------------------------------------------------------------------------------------------------
+
+def _find_links_dirs() -> list[Path]:
+    raw = os.environ.get("PIP_FIND_LINKS", "")
+    try:
+        cfg = subprocess.run([sys.executable, "-m", "pip", "config", "list"], capture_output=True, text=True,
+                             timeout=60).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        cfg = ""
+    for line in cfg.splitlines():
+        key, _, val = line.partition("=")
+        if key.endswith("find-links"):
+            raw += " " + val.strip("'\"")
+    return [Path(p.removeprefix("file://")) for p in raw.split() if Path(p.removeprefix("file://")).is_dir()]
+
+
+def local_torch_wheel(version: str) -> Path | None:
+    """The torch wheel of ``version`` (e.g. 2.13.0+cpu) in one of pip's find-links folders, None if none."""
+    fname_version = version.replace("-", "_")
+    for d in _find_links_dirs():
+        for whl in sorted(d.glob(f"torch-{fname_version}-*.whl")):
+            return whl
+    return None
+
+
+def check(req_dir: Path = lf.REQ_DIR) -> list[str]:
+    """Problems with the locks in ``req_dir`` (empty when they are consistent with its inputs)."""
+    from packaging.markers import default_environment
+    from packaging.requirements import Requirement
+
+    lock_normal, lock_nodeps = req_dir / lf.LOCK.name, req_dir / lf.LOCK_NODEPS.name
+    problems: list[str] = []
+    for lock in (lock_normal, lock_nodeps):
+        if not lock.is_file():
+            problems.append(f"{_rel(lock)} is missing: run `make lock`")
+    if problems:
+        return problems
+    digest = lf.inputs_digest(req_dir)
+    for lock in (lock_normal, lock_nodeps):
+        if lf.recorded_digest(lock) != digest:
+            problems.append(f"{_rel(lock)} was not made from the present requirements/*.in "
+                            "(an input changed since): run `make lock` and commit the lock")
+    normal, nodeps = lf.parse_lock(lock_normal), lf.parse_lock(lock_nodeps)
+    env = default_environment()
+    for inputs, pins, lock in ((lf.normal_inputs(req_dir), normal, lock_normal), (lf.nodeps_inputs(req_dir), nodeps, lock_nodeps)):
+        for src in inputs:
+            for line in lf.input_lines(src):
+                req = Requirement(line)
+                if req.marker is not None and not req.marker.evaluate(env):
+                    continue
+                pin = pins.get(lf.canonical_name(req.name))
+                if pin is None:
+                    problems.append(f"{_rel(src)}: {req.name} is not in {_rel(lock)}: run `make lock`")
+                elif not req.specifier.contains(pin.version, prereleases=True):
+                    problems.append(f"{_rel(src)}: {line!r} is not satisfied by {_rel(lock)}'s {pin.name}=="
+                                    f"{pin.version}: run `make lock`")
+    for pins, lock in ((normal, lock_normal), (nodeps, lock_nodeps)):
+        for pin in pins.values():
+            if not any(h.startswith("sha256:") for h in pin.hashes):
+                problems.append(f"{_rel(lock)}: {pin.name}=={pin.version} has no sha256 hash")
+            if pin.name.startswith(CUDA_PREFIXES):
+                problems.append(f"{_rel(lock)}: {pin.name} is a CUDA package: torch was resolved from a CUDA "
+                                "wheel instead of the local CPU one (is pip's find-links set?)")
+    for name in sorted(set(normal) & set(nodeps)):
+        problems.append(f"{name} is in both {_rel(lock_normal)} and {_rel(lock_nodeps)}: keep it in one input kind")
+    torch = normal.get("torch")
+    if torch is not None:
+        whl = local_torch_wheel(torch.version)
+        if whl is not None:
+            sha = "sha256:" + hashlib.sha256(whl.read_bytes()).hexdigest()
+            if sha not in torch.hashes:
+                problems.append(f"{_rel(lock_normal)}: torch=={torch.version}'s hashes do not include the local wheel "
+                                f"{whl} ({sha})")
+    return problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="only check the locks against the inputs")
+    parser.add_argument("--upgrade", action="store_true", help="re-resolve every package to its newest version")
+    parser.add_argument("--upgrade-package", "-P", action="append", default=[], metavar="NAME",
+                        help="re-resolve this package (repeatable); others keep their locked versions")
+    args = parser.parse_args(argv)
+    if not args.check:
+        try:
+            import piptools  # noqa: F401
+        except ImportError:
+            print(f"[lock] pip-tools is not installed in {sys.prefix}: run `make install` first", file=sys.stderr)
+            return 1
+        extra = (["--upgrade"] if args.upgrade else []) + [f"--upgrade-package={p}" for p in args.upgrade_package]
+        digest = lf.inputs_digest()
+        compile_normal(sys.executable, extra)
+        _write_with_digest(lf.LOCK, lf.LOCK.read_text(), digest)
+        _write_with_digest(lf.LOCK_NODEPS, compile_nodeps(sys.executable), digest)
+    problems = check()
+    for p in problems:
+        print(f"[lock] {p}", file=sys.stderr)
+    if problems:
+        return 1
+    n = len(lf.parse_lock(lf.LOCK)) + len(lf.parse_lock(lf.LOCK_NODEPS))
+    print(f"[lock] {_rel(lf.LOCK)} + {_rel(lf.LOCK_NODEPS)}: {n} packages, made from the present inputs "
+          f"(resolved for {lf.LOCK_PLATFORM})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
