@@ -24,6 +24,8 @@ DEPTH = Topic("/camera/depth/image_raw", "sensor_msgs/msg/Image", "sensor",
 CAMERA_INFO = Topic("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", "reliable", "RGB intrinsics")
 PROMPT = Topic("/reisom/prompt", "reisom_msgs/msg/ObjectPrompt", "latched",
                "object prompt (box/points) on the first frame where the object is visible")
+PROMPT_MASK = Topic("/reisom/prompt/mask", "sensor_msgs/msg/Image", "latched",
+                    "optional object mask prompt, mono8 (255 object), stamped like its ObjectPrompt")
 OBJECT_MASK = Topic("/reisom/object/mask", "sensor_msgs/msg/Image", "reliable", "object mask, mono8 (255 object)")
 SCENE_CLOUD = Topic("/reisom/scene/cloud", "sensor_msgs/msg/PointCloud2", "latched",
                     "scene point cloud in the scene frame (x, y, z float32, rgb)")
@@ -43,13 +45,15 @@ MARKERS = Topic("/reisom/viz/markers", "visualization_msgs/msg/MarkerArray", "re
 END_OF_SEQUENCE = Topic("/reisom/end_of_sequence", "std_msgs/msg/Header", "latched",
                         "the player's last stamp: the sequence is complete")
 
+IMPORT_METADATA = "reisom.import"  # mcap metadata record of `reisom import`: source, calibration origin, options
+
 RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
                    "a node's outcome of a run (the optimizer: ok + losses/timings, or the error)")
 
 RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
 PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
-ALL_TOPICS = RAW_INPUT_TOPICS + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
+ALL_TOPICS = RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
 
 # Frame ids (REP-105 style names).
 FRAME_WORLD = "world"  # object-centred, z up (paper supplementary)

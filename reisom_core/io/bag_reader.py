@@ -261,6 +261,22 @@ class BagReader:
             raise InputError(f"bag {self.path} has no topic {topic}")
         return self.topics[topic].msgtype
 
+    def metadata(self, name: str) -> dict[str, str] | None:
+        """The key-value pairs of the mcap metadata record ``name`` (the last one of that name), or None."""
+        found = None
+        try:
+            if self._summary is None:
+                self._stream.seek(0)
+                records = NonSeekingReader(self._stream, validate_crcs=True).iter_metadata()
+            else:
+                records = self._reader.iter_metadata()
+            for record in records:
+                if record.name == name:
+                    found = dict(record.metadata)
+        except Exception as exc:
+            raise InputError(f"corrupt bag {self.path} (metadata): {type(exc).__name__}: {exc}") from exc
+        return found
+
     # -- messages -------------------------------------------------------------------------------------------
     def raw_messages(self, topics: Iterable[str] | str | None = None) -> Iterator[RawMessage]:
         """(topic, msgtype, stamp_ns, CDR bytes) in stamp order, optionally only ``topics``."""

@@ -134,6 +134,12 @@ class BagWriter:
         self._sequence[channel_id] = 0
         return channel_id
 
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A named mcap metadata record of string key-value pairs (e.g. how the bag was imported)."""
+        if self._writer is None:
+            raise ReisomError(f"BagWriter for {self.path} is not open (use it as a context manager)")
+        self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
     def add(self, topic: str, msgtype: str | None, msg_or_raw: Any, stamp_ns: int) -> None:
         """Add one message: a rosbags message object (serialized here) or raw CDR bytes of ``msgtype``.
 

@@ -84,21 +84,36 @@ def write_raw_frames(writer: BagWriter, stamps_s: np.ndarray, rgb: Sequence[np.n
     if prompt is not None and prompt_frame is None:
         prompt_frame = int(getattr(prompt, "frame_index", 0))
     for t, stamp in enumerate(stamps):
-        image = np.asarray(rgb[t])
-        convert.check_image_size(intrinsics, image.shape[1], image.shape[0], T.RGB.name, t)
-        writer.add(T.CAMERA_INFO.name, T.CAMERA_INFO.msgtype, convert.intrinsics_to_msg(intrinsics, stamp, frame_id),
-                   stamp)
-        if prompt is not None and t == prompt_frame:
-            writer.add(T.PROMPT.name, T.PROMPT.msgtype, convert.prompt_to_msg(_prompt_data(prompt, stamp), frame_id),
-                       stamp)
-        if depth is not None:
-            d = np.asarray(depth[t])
-            if d.shape != image.shape[:2]:
-                raise InputError(f"raw frames: depth {d.shape} != rgb {image.shape[:2]} at frame {t}")
-            writer.add(T.DEPTH.name, T.DEPTH.msgtype, convert.depth_to_msg(d, stamp, frame_id, depth_encoding), stamp)
-        writer.add(T.RGB.name, T.RGB.msgtype, convert.rgb_to_msg(image, stamp, frame_id), stamp)
+        write_raw_frame(writer, t, stamp, rgb[t], None if depth is None else depth[t], intrinsics,
+                        prompt if prompt is not None and t == prompt_frame else None, depth_encoding, frame_id)
     if prompt is not None and not 0 <= prompt_frame < len(stamps):
         raise InputError(f"raw frames: prompt frame {prompt_frame} outside 0..{len(stamps) - 1}")
+
+
+def write_raw_frame(writer: BagWriter, index: int, stamp_ns: int, rgb: np.ndarray, depth_m: np.ndarray | None,
+                    intrinsics: CameraIntrinsics, prompt: Any = None, depth_encoding: str = "32FC1",
+                    frame_id: str = T.FRAME_CAMERA, prompt_mask: np.ndarray | None = None) -> None:
+    """One frame's raw topics at ``stamp_ns``: CameraInfo, the prompt (and its mask) when given, depth (metres,
+    registered to ``rgb``), the rgb8 image."""
+    image = np.asarray(rgb)
+    convert.check_image_size(intrinsics, image.shape[1], image.shape[0], T.RGB.name, index)
+    writer.add(T.CAMERA_INFO.name, T.CAMERA_INFO.msgtype, convert.intrinsics_to_msg(intrinsics, stamp_ns, frame_id),
+               stamp_ns)
+    if prompt is not None:
+        writer.add(T.PROMPT.name, T.PROMPT.msgtype, convert.prompt_to_msg(_prompt_data(prompt, stamp_ns), frame_id),
+                   stamp_ns)
+        if prompt_mask is not None:
+            if prompt_mask.shape != image.shape[:2]:
+                raise InputError(f"prompt mask {prompt_mask.shape} != rgb {image.shape[:2]} at frame {index}")
+            writer.add(T.PROMPT_MASK.name, T.PROMPT_MASK.msgtype, convert.mask_to_msg(prompt_mask, stamp_ns, frame_id),
+                       stamp_ns)
+    if depth_m is not None:
+        d = np.asarray(depth_m)
+        if d.shape != image.shape[:2]:
+            raise InputError(f"raw frames: depth {d.shape} != rgb {image.shape[:2]} at frame {index}")
+        writer.add(T.DEPTH.name, T.DEPTH.msgtype, convert.depth_to_msg(d, stamp_ns, frame_id, depth_encoding),
+                   stamp_ns)
+    writer.add(T.RGB.name, T.RGB.msgtype, convert.rgb_to_msg(image, stamp_ns, frame_id), stamp_ns)
 
 
 def write_perception_sequence(writer: BagWriter, seq: PerceptionSequence, rgb: Sequence[np.ndarray] | None = None,
@@ -288,9 +303,15 @@ def read_raw_frames(path: str | Path) -> RawFrames:
             index = int(np.searchsorted(stamps, data.stamp_ns))
             if index >= len(stamps) or stamps[index] != data.stamp_ns:
                 index = min(index, len(stamps) - 1)  # a prompt between images applies to the next image
+            mask = None
+            if reader.has_topic(T.PROMPT_MASK.name):
+                msg = next(reader.messages(T.PROMPT_MASK.name))[2]
+                if convert.header_stamp_ns(msg) == data.stamp_ns:
+                    mask = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
             prompt = ObjectPrompt(frame_index=index, box_xyxy=data.box,
                                   points_uv=data.points if len(data.points) else None,
-                                  point_labels=data.labels if len(data.labels) else None, object_id=data.object_id)
+                                  point_labels=data.labels if len(data.labels) else None, object_id=data.object_id,
+                                  mask=mask)
     return RawFrames(Path(path), len(stamps), has_depth, prompt, stamps)
 
 

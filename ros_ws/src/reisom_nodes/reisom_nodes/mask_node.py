@@ -15,7 +15,7 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
@@ -25,7 +25,9 @@ class MaskNode(PerceptionNode):
         self.prompt = None  # (stamp_ns, perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
+        self.prompt_masks: dict[int, np.ndarray] = {}  # stamp -> mask prompt (/reisom/prompt/mask)
         self.msg_subscription(T.PROMPT, self._on_prompt)
+        self.msg_subscription(T.PROMPT_MASK, self._on_prompt_mask)
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
@@ -43,6 +45,9 @@ class MaskNode(PerceptionNode):
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
 
+    def _on_prompt_mask(self, msg: Any) -> None:
+        self.prompt_masks[convert.header_stamp_ns(msg)] = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
+
     def _on_set_prompts(self, request: Any, response: Any) -> Any:
         if not request.prompts:
             response.success, response.message = False, "no prompt given"
@@ -59,7 +64,13 @@ class MaskNode(PerceptionNode):
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)
         if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-            estimate = self.tracker.reset(frame, self.prompt[1])
+            prompt = self.prompt[1]
+            mask = self.prompt_masks.get(self.prompt[0])
+            if mask is not None and prompt.mask is None:
+                import dataclasses
+
+                prompt = dataclasses.replace(prompt, mask=mask)
+            estimate = self.tracker.reset(frame, prompt)
             self.started = True
         elif self.started:
             estimate = self.tracker.update(frame)

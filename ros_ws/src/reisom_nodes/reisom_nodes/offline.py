@@ -24,8 +24,8 @@ log = logging.getLogger("reisom.offline")
 
 RESULT_BAG = "result.mcap"
 # Recorded into result.mcap: the camera image and calibration, every perception topic, every result topic.
-RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + (T.END_OF_SEQUENCE,
-                                                                                            T.RUN_REPORT)
+RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + \
+    (T.END_OF_SEQUENCE, T.RUN_REPORT)
 
 
 @dataclass
@@ -207,17 +207,44 @@ def _report_of(recorder: Any) -> dict[str, Any] | None:
             "details": details}
 
 
+def _resolved_bag(input_bag: str | Path) -> Path:
+    """The .mcap file of a bag path (a rosbag2 folder's single .mcap), checked readable before anything runs."""
+    from reisom_core.io.bag_reader import BagReader
+
+    with BagReader(input_bag, verify=False) as reader:
+        return Path(reader.path)
+
+
+def _apply_side(options: OfflineOptions, side: str | None) -> OfflineOptions:
+    """The hand side chosen for the run (``--side`` or the bag's import record) into the hand and optimizer nodes."""
+    import copy
+
+    if not side:
+        return options
+    options = copy.deepcopy(options)
+    hand = options.stage_parameters.setdefault("hand", {})
+    hand["overrides"] = list(hand.get("overrides", [])) + [f"hand.side={side}"]
+    options.optimizer_parameters["side"] = side
+    return options
+
+
 def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: OfflineOptions | None = None,
-                        config_dict: dict | None = None) -> OfflineRun:
-    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/."""
+                        config_dict: dict | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/.
+
+    ``prepare(staging_dir)`` (optional) turns the source into the input bag inside the staging directory first
+    (``reisom import``), returning a PreparedInput (bag, info, side, warnings); it ends up as DIR/input.mcap."""
     options = options or OfflineOptions()
-    input_bag, out_dir = Path(input_bag), Path(out_dir)
-    counts, frames = _bag_summary(input_bag)
-    plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
-    log.info("%s", plan.describe())
-    options = _resolve_mode(options, plan)
+    out_dir = Path(out_dir)
     staging = _Staging(out_dir, options.overwrite)
     try:
+        prepared = prepare(staging.path) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+        log.info("%s", plan.describe())
+        options = _resolve_mode(options, plan)
         result_bag = staging.path / RESULT_BAG
 
         def finished(recorder: Any, run: OfflineRun) -> bool:
@@ -233,7 +260,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared)
         staging.commit()
         return run
     except BaseException:
@@ -242,7 +269,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
 
 
 def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
-                        previews: bool = True) -> None:
+                        previews: bool = True, prepared: Any = None) -> None:
     from reisom_core.io.result_bag import read_result_bag
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
@@ -256,12 +283,18 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
+    if prepared is not None:
+        result.warnings = list(prepared.warnings) + list(result.warnings)
     sequence = read_perception_sequence(result_bag, side=result.hand.side, name=input_bag.stem)
     extra = {"input_bag": str(input_bag), "graph": {"mode": run.mode, "domain_id": run.domain_id,
                                                    "computed_stages": run.plan.run,
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
              "recorded_messages": run.counts}
+    if prepared is not None:
+        extra["input"] = {**(prepared.info or {}), "imported": prepared.imported, "kind": prepared.kind}
+        if prepared.imported:
+            extra["input_bag"] = input_bag.name  # imported into the result directory (relative path)
     write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:
@@ -276,21 +309,26 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
 
 
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
-                     stages: tuple[str, ...] | None = None) -> OfflineRun:
-    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``."""
+                     stages: tuple[str, ...] | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``.
+    ``prepare(tmp_dir)``: as for reconstruct_offline (the imported bag is discarded afterwards)."""
     options = options or OfflineOptions()
-    input_bag, out_bag = Path(input_bag), Path(out_bag)
+    out_bag = Path(out_bag)
     if out_bag.exists() and not options.overwrite:
         raise InputError(f"{out_bag} exists (use --overwrite to replace it)")
-    counts, frames = _bag_summary(input_bag)
-    stages = tuple(stages or STAGES)
-    required = tuple(o for k in stages for o in STAGES[k].outputs)
-    plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
-    options = _resolve_mode(options, plan)
-    per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
-    once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
+    out_bag.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
     try:
+        prepared = prepare(tmp_dir) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        stages = tuple(stages or STAGES)
+        required = tuple(o for k in stages for o in STAGES[k].outputs)
+        plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+        options = _resolve_mode(options, plan)
+        per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+        once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
         tmp_bag = tmp_dir / out_bag.name
 
         def finished(recorder: Any, run: OfflineRun) -> bool:

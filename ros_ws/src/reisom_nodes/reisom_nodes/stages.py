@@ -18,7 +18,7 @@ class Stage:
 
 
 STAGES: dict[str, Stage] = {
-    "mask": Stage("mask", (T.OBJECT_MASK,), (T.RGB, T.CAMERA_INFO, T.PROMPT), (T.DEPTH,)),
+    "mask": Stage("mask", (T.OBJECT_MASK,), (T.RGB, T.CAMERA_INFO, T.PROMPT), (T.DEPTH, T.PROMPT_MASK)),
     "scene": Stage("scene", (T.TF, T.SCENE_CLOUD), (T.RGB, T.DEPTH, T.CAMERA_INFO)),
     "object_model": Stage("object_model", (T.OBJECT_MODEL,), (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK)),
     "object_pose": Stage("object_pose", (T.OBJECT_POSE,),

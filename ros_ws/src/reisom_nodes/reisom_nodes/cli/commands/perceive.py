@@ -1,4 +1,4 @@
-"""``reisom perceive INPUT.mcap --out PERCEPTION.mcap``: run only the perception nodes on a bag and record their
+"""``reisom perceive SRC --out PERCEPTION.mcap``: run only the perception nodes on a bag and record their
 topics (with the camera calibration and images), e.g. on a GPU machine, for ``reisom reconstruct`` anywhere."""
 
 from __future__ import annotations
@@ -11,7 +11,10 @@ HELP = "run the perception nodes (mask, scene, object model, object pose, hand) 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", help="input .mcap with the raw camera topics (RGB, depth, CameraInfo, prompt)")
+    from reisom_nodes.cli.source_args import add_source_arguments
+
+    add_source_arguments(parser, "a reisom bag with the raw camera topics (RGB, depth, CameraInfo, prompt) or any "
+                                 "recording `reisom import` reads (imported first)")
     parser.add_argument("--out", required=True, help="the perception bag to write (atomically)")
     parser.add_argument("--backend", default="cpu", help="cpu, foundation, or stage=choice,... "
                                                           "(stages: mask, scene, object_model, pose, hand)")
@@ -37,7 +40,9 @@ def run(args: argparse.Namespace) -> int:
     options = OfflineOptions(mode="in_process" if args.in_process else args.mode, domain_id=args.domain_id,
                              stage_parameters=stage_parameters(args.backend, args.perception_config, args.overrides),
                              timeout_s=args.timeout, overwrite=args.overwrite)
-    run_ = perceive_offline(args.input, args.out, options, stages)
+    from reisom_nodes.cli.source_args import prepare_input
+
+    run_ = perceive_offline(args.input, args.out, options, stages, prepare=lambda tmp: prepare_input(args, tmp))
     print(f"reisom perceive: {run_.frames} frames -> {args.out} ({', '.join(run_.plan.run)}); graph "
           f"{run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
     return 0

@@ -1,4 +1,4 @@
-"""``reisom reconstruct INPUT.mcap --out DIR``: the reconstruction through the real ROS 2 node graph."""
+"""``reisom reconstruct SRC --out DIR``: the reconstruction through the real ROS 2 node graph."""
 
 from __future__ import annotations
 
@@ -10,7 +10,10 @@ HELP = "reconstruct a bag through the ROS 2 node graph into DIR (result.mcap, tr
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", help="input .mcap bag (raw camera topics and/or recorded perception topics)")
+    from reisom_nodes.cli.source_args import add_source_arguments
+
+    add_source_arguments(parser, "a reisom bag (.mcap or rosbag2 folder; raw camera topics and/or recorded perception "
+                                 "topics) or any recording `reisom import` reads (imported into DIR/input.mcap first)")
     parser.add_argument("--out", required=True, help="result directory (written atomically)")
     parser.add_argument("--config", default=None, help="ReconstructConfig YAML")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -48,8 +51,18 @@ def run(args: argparse.Namespace) -> int:
                               "hand_model": args.hand_model, "mano_dir": args.mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
         overwrite=args.overwrite)
-    run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
+    from reisom_nodes.cli.source_args import prepare_input
+
+    prepared = []
+    run_ = reconstruct_offline(args.input, args.out, options, to_dict(config),
+                               prepare=lambda staging: prepared.append(prepare_input(args, staging)) or prepared[-1])
     print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
           f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
           f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
+    gt = prepared[-1].extras.get("gt") if prepared else None
+    if gt:
+        from pathlib import Path
+
+        print(f"ground truth: {Path(args.out) / Path(gt).name}; score with: reisom evaluate {args.out} --gt "
+              f"{Path(args.out) / Path(gt).name} --align camera")
     return 0
