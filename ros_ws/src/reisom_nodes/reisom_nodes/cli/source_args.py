@@ -128,11 +128,11 @@ def prepare_input(args: argparse.Namespace, staging: Path) -> PreparedInput:
     extras = write_dataset_extras(src, kind, staging / "input.mcap", options)
     report.warnings = mesh_warnings + report.warnings
     info = report.summary()
-    info["extras"].update(extras)
+    info["extras"].update({k: Path(v).name for k, v in extras.items()})  # beside input.mcap in the run's directory
     print(f"imported {kind} {src}: {report.frames} frames {report.width}x{report.height}, depth {report.depth}, "
           f"intrinsics from {report.intrinsics_origin}")
     return PreparedInput(report.bag, kind, True, info, None if report.side == "auto" else report.side,
-                         report.warnings, extras)
+                         report.warnings, {k: Path(v).name for k, v in extras.items()})
 
 
 def write_dataset_extras(src: Path, kind: str, bag: Path, options: Any) -> dict[str, str]:
