@@ -33,8 +33,8 @@ class StageSplitConfig:
     onset_backtrack_frames: int = 8
     # lost object poses (not in the paper): when the object moved by more than m times the per-frame thresholds
     # across a run of lost poses, the grasp frame is at most the last valid frame before that run (linear
-    # interpolation over the gap spreads the lift below the per-frame thresholds; synthetic HOI4D-like seed
-    # 20001: pose lost for frames 52-93, grasp at 57, detected at 86 without this rule)
+    # interpolation over the gap spreads the lift below the per-frame thresholds, so without this rule a lift
+    # during a long loss of track is detected only where the track resumes)
     gap_rule: bool = True
     onset_window: int = 5
     onset_eps_o_m: float = 0.002
@@ -144,12 +144,15 @@ class InteractionConfig:
     # cosines over the interaction frames times optimized coefficients + a per-frame residual r (optimized as
     # residual_step_scale * r': Adam moves every parameter by about lr per step whatever its gradient, so the
     # scale sets the residual's step against the coefficients') with the extra loss term
-    # lambda_residual * (1e4 mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2 + 1e2 mean_t |r_t|^2) (m and rad;
-    # 0 = no residual). The hand moves rigidly with the object while grasped, so the correction of the
-    # estimate is slow; free per-frame parameters let each frame's few contact pairs pull it on its own
-    # (synthetic DexYCB-like seed 1000: JM 28.7 against the input's 0.59). 0 = the paper's free parameters.
+    # lambda_residual * L_res, L_res = residual_curvature_weight mean_t |r_{t+1} - 2 r_t + r_{t-1}|^2
+    # + residual_magnitude_weight mean_t |r_t|^2 (losses.residual_loss; m and rad; 0 = no residual). The hand
+    # moves rigidly with the object while grasped, so the correction of the estimate is slow; free per-frame
+    # parameters let each frame's few contact pairs pull it on its own (jerk tens of times the input's on the
+    # synthetic DexYCB-like suite). 0 = the paper's free parameters.
     temporal_basis: int = 6
     lambda_residual: float = 1.0
+    residual_curvature_weight: float = 1e4  # of L_res: second differences of the residual (per m^2 / rad^2)
+    residual_magnitude_weight: float = 1e2  # of L_res: the residual's size
     residual_step_scale: float = 1.0
     # smooth the initial global rotation and translation of the hand relative to the (processed) object
     # trajectory over the interaction frames with a Gaussian of this sigma (frames) before optimizing: the
@@ -205,11 +208,30 @@ class LossShapeConfig:
 
 
 @dataclass
+class EgoAlloConfig:
+    """The EgoAllo motion prior (brentyi/egoallo): where its code and weights are, and how it is conditioned.
+
+    The head (central pupil frame) trajectory it is guided by is synthesised from the camera trajectory, turned
+    about world z toward the grasping hand by at most ``max_turn_deg`` (paper supplementary, "Application of
+    EgoAllo"). EgoAllo needs Python >= 3.12, JAX and the SMPL-H model; nothing is downloaded at run time.
+    """
+
+    repo_dir: str | None = None  # a git clone of brentyi/egoallo, added to sys.path
+    checkpoint_dir: str | None = None  # EgoAllo's denoiser checkpoint folder
+    smplh_path: str | None = None  # smplh/neutral/model.npz
+    max_turn_deg: float = 30.0
+    guidance_mode: str = "hamer_wrist"
+    device: str = "cuda"
+
+
+@dataclass
 class MotionPriorConfig:
     """Completion of frames without a hand observation (paper 3.3.3, "Motion completion").
 
-    ``kind``: ``kinematic`` (this package: per-joint slerp + minimum-jerk translation) or ``egoallo`` (the
-    EgoAllo adapter of reisom_core.perception; raises ModelUnavailableError where it is not installed).
+    ``kind``: ``kinematic`` (per-joint slerp + minimum-jerk translation, reisom_core.optim.motion_prior) or
+    ``egoallo`` (reisom_core.optim.motion_prior_egoallo, configured by ``egoallo``; raises ModelUnavailableError
+    naming what to install where it is not installed). The one configuration of the motion prior: ``kind`` picks
+    it for ``reisom reconstruct`` (``--set motion_prior.kind=egoallo``).
     Leading unobserved frames start from a prescribed initial pose: the first observed pose with the fingers
     relaxed by ``relax_fingers`` (0 = as observed, 1 = flat hand), ``approach_distance_m`` back along the
     approach direction (the direction of the first observed motion, else the camera ray), reaching the first
@@ -219,6 +241,7 @@ class MotionPriorConfig:
     kind: Literal["kinematic", "egoallo"] = "kinematic"
     approach_distance_m: float = 0.10
     relax_fingers: float = 0.3
+    egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
 
 
 @dataclass
@@ -254,7 +277,7 @@ class ReconstructConfig:
     # rotation and translation (sigma in frames, 0 = none). Not in the paper, which maps the observation by the
     # camera trajectory. Off by default: it removes the camera estimate's jitter from the approach, but the
     # tracker's rotation noise, amplified by the approaching hand's distance from the object, and the One-Euro
-    # lag at the grasp moved the anchor of the grasping stage (synthetic DexYCB-like seed 1000: MRPE 31 vs 11 mm)
+    # lag at the grasp moved the anchor of the grasping stage (about 3x the MRPE on a synthetic DexYCB-like case)
     object_relative_hand: bool = False
     object_relative_sigma_frames: float = 1.0
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
