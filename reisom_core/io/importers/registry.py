@@ -95,8 +95,12 @@ def open_source(src: str | Path, options: ImportOptions | None = None, kind: str
     kind = kind or detect_kind(path)
     if kind not in KINDS:
         raise InputError(f"unknown source kind {kind!r}; kinds: {', '.join(KINDS)}")
-    if kind in ("rosbag2", "bag") and path.is_dir():
-        path = path.resolve()
+    if kind in ("rosbag2", "bag") and path.is_dir() and not (path / "metadata.yaml").is_file():
+        files = sorted(list(path.glob("*.mcap")) + list(path.glob("*.db3")))
+        if len(files) != 1:
+            raise InputError(f"bag folder {path} holds {len(files)} bag files ({', '.join(f.name for f in files)}) "
+                             "and no metadata.yaml: give one of the files as SRC")
+        path = files[0]
     return _openers()[kind](path, options)
 
 

@@ -1,0 +1,89 @@
+"""``reisom reconstruct`` / ``perceive`` take any SRC ``reisom import`` reads: a rosbag2 folder (metadata.yaml +
+one .mcap) runs as the bag inside it (previews included), a folder that is not one bag stops before any node
+starts, an image folder is imported into the run first and the mask stage runs on it, and the import's record
+(source, calibration origin, prompt, side) reaches summary.json."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
+
+
+def reisom(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
+                          timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def synth_seq(tmp_path_factory):
+    synth = pytest.importorskip("reisom_core.synth")
+    out = tmp_path_factory.mktemp("synth")
+    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
+                                                    seed=2, hand_model="open"))
+    synth.write_synth_dir(out, seq)
+    return out, seq
+
+
+def test_rosbag2_folder_runs_as_its_bag_with_previews(synth_seq, tmp_path):
+    synth_dir, _ = synth_seq
+    folder = tmp_path / "input"
+    folder.mkdir()
+    shutil.copy(synth_dir / "input.mcap", folder / "input.mcap")
+    (folder / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n")
+    out = tmp_path / "res"
+    proc = reisom("reconstruct", str(folder), "--out", str(out), "--side", "right", *FAST)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["extra"]["input_bag"] == str(folder / "input.mcap")
+    assert summary["extra"]["input"]["imported"] is False and summary["side"] == "right"
+    assert (out / "preview").is_dir() and any((out / "preview").iterdir())
+
+
+def test_folder_that_is_not_one_bag_fails_before_the_graph(synth_seq, tmp_path):
+    synth_dir, _ = synth_seq
+    folder = tmp_path / "two"
+    folder.mkdir()
+    for name in ("a.mcap", "b.mcap"):
+        shutil.copy(synth_dir / "input.mcap", folder / name)
+    out = tmp_path / "res"
+    proc = reisom("reconstruct", str(folder), "--out", str(out), *FAST, timeout=60)
+    assert proc.returncode == 2 and "holds 2 bag files (a.mcap, b.mcap)" in proc.stderr, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and "perception" not in proc.stderr  # nothing ran
+    assert not out.exists() and not list(tmp_path.glob(".res.*"))
+
+
+def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq, tmp_path):
+    from reisom_core.io import BagReader, convert
+
+    _, seq = synth_seq
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for t in range(seq.gt.num_frames):
+        cv2.imwrite(str(folder / f"color_{t:04d}.png"), cv2.cvtColor(seq.rgb[t], cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(folder / f"depth_{t:04d}.png"), np.round(seq.depth_m[t] * 1000).astype(np.uint16))
+    K = seq.gt.intrinsics
+    box = ",".join(f"{v:.1f}" for v in seq.prompt_box_xyxy)
+    out = tmp_path / "perception.mcap"
+    proc = reisom("perceive", str(folder), "--out", str(out), "--stages", "mask", "--fps", "30",
+                  "--intrinsics", f"{K.fx},{K.fy},{K.cx},{K.cy}", "--box", box, "--prompt-frame",
+                  str(seq.prompt_frame))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with BagReader(out) as reader:
+        masks = [convert.msg_to_mask(m) for _, _, m in reader.messages("/reisom/object/mask")]
+    assert len(masks) == seq.gt.num_frames
+    t = seq.prompt_frame + 1
+    inter = (masks[t] & seq.object_mask[t]).sum()
+    union = (masks[t] | seq.object_mask[t]).sum()
+    assert inter / union > 0.5  # the prompted object is tracked on the imported frames
+    assert not list(tmp_path.glob(".perception.mcap.*"))
