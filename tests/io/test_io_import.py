@@ -423,3 +423,48 @@ def test_dexycb_layout_view_with_calibration_side_and_prompt(tmp_path):
     np.testing.assert_allclose(raw.prompt.box_xyxy, [16, 46, 64, 84])  # seg box of ycb id 1, 4 px margin
     with pytest.raises(InputError, match="--camera 333 is not a view.*views: 111"):
         import_source(seq, tmp_path / "e.mcap", ImportOptions(progress=False, camera="333"))
+
+
+def test_reisom_bag_reimported_with_a_new_prompt(tmp_path):
+    src = tmp_path / "rec"
+    depth = _folder(src, n=3)
+    import_source(src, tmp_path / "a.mcap", ImportOptions(progress=False, intrinsics="300,302,79.5,59.5"))
+    report = import_source(tmp_path / "a.mcap", tmp_path / "b.mcap", ImportOptions(
+        progress=False, prompt=prompt_from_flags("5,5,50,50", None, None, 2)), kind="rosbag2")
+    assert report.depth == "aligned" and report.intrinsics.fx == 300.0
+    raw = read_raw_frames(tmp_path / "b.mcap")
+    assert raw.prompt.frame_index == 2 and raw.stamps_ns == read_raw_frames(tmp_path / "a.mcap").stamps_ns
+    np.testing.assert_allclose(list(raw)[1].depth_m, np.round(depth[1] * 1000) / 1000, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_real_dexycb_view_ground_truth_for_evaluate(tmp_path):
+    from reisom_core.shared_data import real_data_dir
+    from reisom_core.synth.sequence import load_gt
+
+    from reisom_nodes.cli.main import main
+
+    seq = real_data_dir() / "dexycb_coffeecan_20200709_141754" / "20200709_141754"
+    if not seq.is_dir():
+        pytest.skip(f"the shared DexYCB sequence is not here ({seq}; set REISOM_SHARED_DATA)")
+    bag = tmp_path / "dex.mcap"
+    assert main(["import", str(seq), "--camera", "841412060263", "--max-frames", "48", "--out", str(bag)]) == 0
+    gt = load_gt(tmp_path / "dex.gt.npz")
+    frames = read_raw_frames(bag)
+    assert gt.num_frames == len(frames) == 48 and gt.side == "right" and gt.object_name == "002_master_chef_can"
+    assert gt.intrinsics.fx == pytest.approx(615.3574, abs=1e-3)
+    info = json.loads(gt.config_json)
+    assert info["scan_registration"]["rmse_m"] < 0.004  # the YCB scan sits on the GT-posed depth
+    assert np.isfinite(gt.joints_world[gt.visible]).all() and 20 < gt.visible.sum() < 48
+    assert 0 < gt.grasp_frame < 47 and gt.stage[gt.grasp_frame + 1:].all() and not gt.stage[:gt.grasp_frame + 1].any()
+    # the GT object posed in frame 0 lies on the view's own depth (same camera frame as the bag)
+    f0 = next(iter(frames))
+    P = gt.T_world_obj[0]
+    v = gt.obj_vertices @ P[:3, :3].T + P[:3, 3]
+    K = f0.intrinsics
+    u = np.round(K.fx * v[:, 0] / v[:, 2] + K.cx).astype(int)
+    w = np.round(K.fy * v[:, 1] / v[:, 2] + K.cy).astype(int)
+    inside = (u >= 0) & (u < K.width) & (w >= 0) & (w < K.height)
+    d = f0.depth_m[w[inside], u[inside]]
+    front = (d > 0) & (v[inside, 2] < np.median(v[inside, 2]))  # the camera-facing half of the can
+    assert np.median(np.abs(d[front] - v[inside, 2][front])) < 0.01

@@ -19,6 +19,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from reisom_core import topics as T
 from reisom_core.errors import InputError
 from reisom_core.io.importers.calibration import calibration_from_camera_info
 from reisom_core.io.importers.source import ImportOptions, Source, SourceFrame
@@ -26,6 +27,7 @@ from reisom_core.io.importers.source import ImportOptions, Source, SourceFrame
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 ROLES = ("color", "depth", "color_info", "depth_info")
+REISOM_DEPTH = T.DEPTH.name
 
 
 def _norm(msgtype: str) -> str:
@@ -221,7 +223,8 @@ class RosbagSource(Source):
             self.color = calibration_from_camera_info(info, f"source ({t.color_info})")
         if t.depth is None:
             return
-        self.depth_aligned = "align" in t.depth.lower() or "registered" in t.depth.lower()
+        # reisom's own depth topic is registered to colour by definition (reisom_core.topics.DEPTH)
+        self.depth_aligned = "align" in t.depth.lower() or "registered" in t.depth.lower() or t.depth == REISOM_DEPTH
         dinfo = self._first(reader, t.depth_info)
         if dinfo is not None:
             self.depth = calibration_from_camera_info(dinfo, f"source ({t.depth_info})")
