@@ -4,6 +4,7 @@ bag (``reisom perceive``). Everything goes to a temporary name first and is move
 
 from __future__ import annotations
 
+import glob
 import json
 import logging
 import os
@@ -17,15 +18,16 @@ from typing import Any
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
 
-from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec, private_domain_id
+from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
+from reisom_nodes.run_scope import RunScope
 from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
 
 log = logging.getLogger("reisom.offline")
 
 RESULT_BAG = "result.mcap"
 # Recorded into result.mcap: the camera image and calibration, every perception topic, every result topic.
-RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + (T.END_OF_SEQUENCE,
-                                                                                            T.RUN_REPORT)
+RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + \
+    (T.END_OF_SEQUENCE, T.RUN_REPORT)
 
 
 @dataclass
@@ -56,7 +58,8 @@ class OfflineRun:
 
 
 class _Staging:
-    """A temporary directory next to ``final`` that replaces it only by ``commit()``."""
+    """A temporary directory next to ``final`` that replaces it only by ``commit()``. Its name carries the owning
+    process id, so a later run into the same ``final`` removes what a killed run (SIGKILL) left behind."""
 
     def __init__(self, final: Path, overwrite: bool) -> None:
         self.final = final
@@ -64,8 +67,24 @@ class _Staging:
             raise InputError(f"output {final} exists and is not a directory")
         if final.is_dir() and any(final.iterdir()) and not overwrite:
             raise InputError(f"output directory {final} is not empty (use --overwrite to replace it)")
+        prefix = f".{final.name}.{os.getpid()}-"
+        max_name = os.pathconf(final.parent if final.parent.is_dir() else ".", "PC_NAME_MAX") \
+            if hasattr(os, "pathconf") else 255
+        if len(os.fsencode(prefix)) + 12 > max_name:  # + mkdtemp's random part and ".tmp"
+            raise InputError(f"output name {final.name[:40]}... is {len(os.fsencode(final.name))} bytes long: with "
+                             f"the staging prefix it would pass this file system's {max_name}-byte name limit; "
+                             "choose a shorter --out name")
         final.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+        self._remove_stale(final)
+        self.path = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=final.parent))
+
+    @staticmethod
+    def _remove_stale(final: Path) -> None:
+        for old in final.parent.glob(f".{glob.escape(final.name)}.*-*.tmp"):
+            pid = old.name[len(final.name) + 2:].split("-", 1)[0]
+            if pid.isdigit() and int(pid) != os.getpid() and not Path(f"/proc/{pid}").exists():
+                log.info("removing %s, left by a run that was killed (process %s)", old, pid)
+                shutil.rmtree(old, ignore_errors=True)
 
     def commit(self) -> Path:
         os.chmod(self.path, 0o755)
@@ -120,7 +139,16 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
                with_optimizer: bool, done_when: Any) -> OfflineRun:
     """Start the graph (computed stages [+ optimizer]), a recorder in this process and the player; wait until
     ``done_when(recorder, run)`` is true; write ``out_bag``."""
-    domain = options.domain_id if options.domain_id is not None else private_domain_id()
+    scope = RunScope.acquire(options.domain_id)  # a domain no other run holds, this process's DDS partition
+    try:
+        return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when)
+    finally:
+        scope.release()
+
+
+def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, frames: int,
+                  options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
+    domain = scope.domain_id
     offline = {"offline": True}
     depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
     specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
@@ -141,8 +169,8 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
-    local = Graph([recorder_spec], "in_process", domain)
-    graph = Graph(specs, options.mode, domain, log_dir=options.log_dir) if options.mode == "processes" else local
+    local = Graph([recorder_spec], "in_process", scope=scope)
+    graph = Graph(specs, options.mode, log_dir=options.log_dir, scope=scope) if options.mode == "processes" else local
     bar = None
     try:
         local.start()
@@ -207,17 +235,44 @@ def _report_of(recorder: Any) -> dict[str, Any] | None:
             "details": details}
 
 
+def _resolved_bag(input_bag: str | Path) -> Path:
+    """The .mcap file of a bag path (a rosbag2 folder's single .mcap), checked readable before anything runs."""
+    from reisom_core.io.bag_reader import BagReader
+
+    with BagReader(input_bag, verify=False) as reader:
+        return Path(reader.path)
+
+
+def _apply_side(options: OfflineOptions, side: str | None) -> OfflineOptions:
+    """The hand side chosen for the run (``--side`` or the bag's import record) into the hand and optimizer nodes."""
+    import copy
+
+    if not side:
+        return options
+    options = copy.deepcopy(options)
+    hand = options.stage_parameters.setdefault("hand", {})
+    hand["overrides"] = list(hand.get("overrides", [])) + [f"hand.side={side}"]
+    options.optimizer_parameters["side"] = side
+    return options
+
+
 def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: OfflineOptions | None = None,
-                        config_dict: dict | None = None) -> OfflineRun:
-    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/."""
+                        config_dict: dict | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/.
+
+    ``prepare(staging_dir)`` (optional) turns the source into the input bag inside the staging directory first
+    (``reisom import``), returning a PreparedInput (bag, info, side, warnings); it ends up as DIR/input.mcap."""
     options = options or OfflineOptions()
-    input_bag, out_dir = Path(input_bag), Path(out_dir)
-    counts, frames = _bag_summary(input_bag)
-    plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
-    log.info("%s", plan.describe())
-    options = _resolve_mode(options, plan)
+    out_dir = Path(out_dir)
     staging = _Staging(out_dir, options.overwrite)
     try:
+        prepared = prepare(staging.path) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+        log.info("%s", plan.describe())
+        options = _resolve_mode(options, plan)
         result_bag = staging.path / RESULT_BAG
 
         def finished(recorder: Any, run: OfflineRun) -> bool:
@@ -233,7 +288,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared)
         staging.commit()
         return run
     except BaseException:
@@ -242,7 +297,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
 
 
 def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
-                        previews: bool = True) -> None:
+                        previews: bool = True, prepared: Any = None) -> None:
     from reisom_core.io.result_bag import read_result_bag
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
@@ -256,12 +311,18 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
+    if prepared is not None:
+        result.warnings = list(prepared.warnings) + list(result.warnings)
     sequence = read_perception_sequence(result_bag, side=result.hand.side, name=input_bag.stem)
     extra = {"input_bag": str(input_bag), "graph": {"mode": run.mode, "domain_id": run.domain_id,
                                                    "computed_stages": run.plan.run,
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
              "recorded_messages": run.counts}
+    if prepared is not None:
+        extra["input"] = {**(prepared.info or {}), "imported": prepared.imported, "kind": prepared.kind}
+        if prepared.imported:
+            extra["input_bag"] = input_bag.name  # imported into the result directory (relative path)
     write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:
@@ -276,21 +337,26 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
 
 
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
-                     stages: tuple[str, ...] | None = None) -> OfflineRun:
-    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``."""
+                     stages: tuple[str, ...] | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``.
+    ``prepare(tmp_dir)``: as for reconstruct_offline (the imported bag is discarded afterwards)."""
     options = options or OfflineOptions()
-    input_bag, out_bag = Path(input_bag), Path(out_bag)
+    out_bag = Path(out_bag)
     if out_bag.exists() and not options.overwrite:
         raise InputError(f"{out_bag} exists (use --overwrite to replace it)")
-    counts, frames = _bag_summary(input_bag)
-    stages = tuple(stages or STAGES)
-    required = tuple(o for k in stages for o in STAGES[k].outputs)
-    plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
-    options = _resolve_mode(options, plan)
-    per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
-    once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
+    out_bag.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
     try:
+        prepared = prepare(tmp_dir) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        stages = tuple(stages or STAGES)
+        required = tuple(o for k in stages for o in STAGES[k].outputs)
+        plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+        options = _resolve_mode(options, plan)
+        per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+        once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
         tmp_bag = tmp_dir / out_bag.name
 
         def finished(recorder: Any, run: OfflineRun) -> bool:
