@@ -15,7 +15,11 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
+<<<<<<< HEAD
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.HAND_ESTIMATES, T.END_OF_SEQUENCE)
+=======
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
+>>>>>>> main
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
@@ -27,7 +31,9 @@ class MaskNode(PerceptionNode):
         self.prompt = None  # (stamp_ns, perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
+        self.prompt_masks: dict[int, np.ndarray] = {}  # stamp -> mask prompt (/reisom/prompt/mask)
         self.msg_subscription(T.PROMPT, self._on_prompt)
+        self.msg_subscription(T.PROMPT_MASK, self._on_prompt_mask)
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
@@ -45,6 +51,9 @@ class MaskNode(PerceptionNode):
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
+
+    def _on_prompt_mask(self, msg: Any) -> None:
+        self.prompt_masks[convert.header_stamp_ns(msg)] = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
 
     def _on_set_prompts(self, request: Any, response: Any) -> Any:
         if not request.prompts:
@@ -69,7 +78,17 @@ class MaskNode(PerceptionNode):
                      if h.valid and h.keypoints_2d is not None]
             hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
         if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
+<<<<<<< HEAD
             estimate = exclude_hand(self.tracker.reset(frame, self.prompt[1]), hand_px)
+=======
+            prompt = self.prompt[1]
+            mask = self.prompt_masks.get(self.prompt[0])
+            if mask is not None and prompt.mask is None:
+                import dataclasses
+
+                prompt = dataclasses.replace(prompt, mask=mask)
+            estimate = self.tracker.reset(frame, prompt)
+>>>>>>> main
             self.started = True
         elif self.started:
             estimate = exclude_hand(self.tracker.update(frame, exclude_mask=hand_px), hand_px)
