@@ -15,11 +15,7 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
-<<<<<<< HEAD
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.HAND_ESTIMATES, T.END_OF_SEQUENCE)
-=======
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
->>>>>>> main
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.HAND_ESTIMATES, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
@@ -78,17 +74,13 @@ class MaskNode(PerceptionNode):
                      if h.valid and h.keypoints_2d is not None]
             hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
         if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-<<<<<<< HEAD
-            estimate = exclude_hand(self.tracker.reset(frame, self.prompt[1]), hand_px)
-=======
             prompt = self.prompt[1]
             mask = self.prompt_masks.get(self.prompt[0])
             if mask is not None and prompt.mask is None:
                 import dataclasses
 
                 prompt = dataclasses.replace(prompt, mask=mask)
-            estimate = self.tracker.reset(frame, prompt)
->>>>>>> main
+            estimate = exclude_hand(self.tracker.reset(frame, prompt), hand_px)
             self.started = True
         elif self.started:
             estimate = exclude_hand(self.tracker.update(frame, exclude_mask=hand_px), hand_px)

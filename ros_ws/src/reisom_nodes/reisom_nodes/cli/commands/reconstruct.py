@@ -69,19 +69,7 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-<<<<<<< HEAD
         overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor)
-    run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
-    print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
-          f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
-          f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
-    report = run_.quality
-    if report is not None:
-        print("\n".join(report.console_lines()))
-        if not report.passed and not report.accepted_poor:
-            raise PoorQualityError(report.message())
-=======
-        overwrite=args.overwrite)
     from reisom_nodes.cli.source_args import prepare_input
 
     prepared = []
@@ -96,7 +84,11 @@ def run(args: argparse.Namespace) -> int:
 
         print(f"ground truth: {Path(args.out) / Path(gt).name}; score with: reisom evaluate {args.out} --gt "
               f"{Path(args.out) / Path(gt).name} --align camera")
->>>>>>> main
+    report = run_.quality
+    if report is not None:
+        print("\n".join(report.console_lines()))
+        if not report.passed and not report.accepted_poor:
+            raise PoorQualityError(report.message())
     return 0
 
 
