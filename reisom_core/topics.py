@@ -24,6 +24,9 @@ DEPTH = Topic("/camera/depth/image_raw", "sensor_msgs/msg/Image", "sensor",
 CAMERA_INFO = Topic("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", "reliable", "RGB intrinsics")
 PROMPT = Topic("/reisom/prompt", "reisom_msgs/msg/ObjectPrompt", "latched",
                "object prompt (box/points) on the first frame where the object is visible")
+ESTIMATED_DEPTH = Topic("/reisom/scene/depth", "sensor_msgs/msg/Image", "reliable",
+                        "metric depth estimated from RGB by the scene stage (SpatialTrackerV2), registered to RGB, "
+                        "32FC1 (m); the depth of RGB-only input")
 PROMPT_MASK = Topic("/reisom/prompt/mask", "sensor_msgs/msg/Image", "latched",
                     "optional object mask prompt, mono8 (255 object), stamped like its ObjectPrompt")
 OBJECT_MASK = Topic("/reisom/object/mask", "sensor_msgs/msg/Image", "reliable", "object mask, mono8 (255 object)")
@@ -51,7 +54,8 @@ RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
                    "a node's outcome of a run (the optimizer: ok + losses/timings, or the error)")
 
 RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
-PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES)
+PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES,
+                     ESTIMATED_DEPTH)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
 ALL_TOPICS = RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
 

@@ -87,3 +87,48 @@ def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq,
     union = (masks[t] | seq.object_mask[t]).sum()
     assert inter / union > 0.5  # the prompted object is tracked on the imported frames
     assert not list(tmp_path.glob(".perception.mcap.*"))
+
+
+def test_rgb_only_bag_stages_take_the_scene_stages_estimated_depth(synth_seq, tmp_path):
+    """An RGB-only bag with the scene stage's output recorded (poses + /reisom/scene/depth, as ``reisom perceive
+    --backend scene=spatracker_v2`` writes it on a GPU machine): the mask and object-pose stages run here on
+    the estimated depth (no sensor depth anywhere); without it the run is refused up front."""
+    from reisom_core import topics as T
+    from reisom_core.io import BagReader, BagWriter, convert
+
+    synth_dir, seq = synth_seq
+    bag = tmp_path / "rgb_only.mcap"
+    drop = {T.DEPTH.name, T.OBJECT_MASK.name, T.OBJECT_POSE.name}
+    with BagReader(synth_dir / "input.mcap") as reader, BagWriter(bag) as writer:
+        rgb_stamps = []
+        for raw in reader.raw_messages():
+            if raw.topic in drop:
+                continue
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+            if raw.topic == T.RGB.name:
+                rgb_stamps.append(raw.stamp_ns)
+        for t, stamp in enumerate(rgb_stamps):  # the depth a depth-estimating scene backend would publish
+            writer.add(T.ESTIMATED_DEPTH.name, T.ESTIMATED_DEPTH.msgtype,
+                       convert.depth_to_msg(seq.depth_m[t], stamp), stamp)
+    out = tmp_path / "perception.mcap"
+    proc = reisom("perceive", str(bag), "--out", str(out), "--stages", "mask,object_pose", "--in-process")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with BagReader(out) as reader:
+        masks = [convert.msg_to_mask(m) for _, _, m in reader.messages(T.OBJECT_MASK.name)]
+        poses = [convert.pose_stamped_to_T(m) for _, _, m in reader.messages(T.OBJECT_POSE.name)]
+    n = seq.gt.num_frames
+    assert len(masks) == len(poses) == n
+    t = n - 1
+    iou = (masks[t] & seq.object_mask[t]).sum() / (masks[t] | seq.object_mask[t]).sum()
+    assert iou > 0.5
+    assert sum(np.isfinite(P).all() for P in poses[seq.prompt_frame:]) >= (n - seq.prompt_frame) // 2
+    # the same bag without the estimated depth: the CPU scene backend cannot make it, refused before the graph
+    bare = tmp_path / "bare.mcap"
+    with BagReader(bag) as reader, BagWriter(bare) as writer:
+        for raw in reader.raw_messages():
+            if raw.topic not in (T.ESTIMATED_DEPTH.name, T.TF.name, T.SCENE_CLOUD.name):
+                writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+    proc = reisom("reconstruct", str(bare), "--out", str(tmp_path / "res"), timeout=60)
+    assert proc.returncode == 2 and "need depth" in proc.stderr and "SpatialTrackerV2" in proc.stderr, \
+        proc.stderr[-2000:]
+    assert "perception" not in proc.stderr  # nothing ran

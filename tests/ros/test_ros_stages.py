@@ -39,11 +39,42 @@ def test_plan_computes_missing_stages_in_dependency_order():
 def test_plan_names_missing_raw_input():
     from reisom_nodes.stages import plan_offline
 
-    no_depth = {k: v for k, v in RAW.items() if k != "/camera/depth/image_raw"}
-    with pytest.raises(InputError, match=r"/camera/depth/image_raw.*scene stage"):
-        plan_offline({**no_depth, "/reisom/hand/estimates": 10})
+    no_prompt = {k: v for k, v in RAW.items() if k != "/reisom/prompt"}
+    with pytest.raises(InputError, match=r"/reisom/prompt.*mask stage"):
+        plan_offline({**no_prompt, "/reisom/hand/estimates": 10})
     with pytest.raises(InputError, match="unknown stage"):
         plan_offline(RAW, force=("nope",))
+
+
+def test_rgb_only_plan_takes_depth_from_the_scene_stage():
+    """Without sensor depth the depth-using stages take the scene stage's estimated depth (the paper's
+    SpatialTrackerV2 path); a scene backend that cannot estimate depth is refused before anything runs."""
+    from pathlib import Path
+
+    from reisom_nodes.offline import OfflineOptions, _depth_parameters, check_depth_source
+    from reisom_nodes.perception_params import stage_parameters
+    from reisom_nodes.stages import plan_offline, stages_for
+
+    no_depth = {k: v for k, v in RAW.items() if k != "/camera/depth/image_raw"}
+    plan = plan_offline({**no_depth, "/reisom/hand/estimates": 10})
+    assert plan.depth_source == "estimated" and plan.run == ["scene", "mask", "object_model", "object_pose"]
+    table = stages_for("estimated")
+    assert "/camera/depth/image_raw" not in {t.name for t in table["scene"].inputs}
+    assert "/reisom/scene/depth" in {t.name for t in table["object_pose"].inputs}
+    params = _depth_parameters(plan)
+    assert params["object_pose"] == {"depth_source": "estimated"} and params["scene"] == {}
+    with pytest.raises(InputError, match=r"object_model, object_pose stage\(s\) need depth.*SpatialTrackerV2"):
+        check_depth_source(plan, OfflineOptions(stage_parameters=stage_parameters("cpu", None)), Path("in.mcap"))
+    check_depth_source(plan, OfflineOptions(stage_parameters=stage_parameters("foundation", None)), Path("in.mcap"))
+    # a perception bag recorded on a GPU machine (poses + estimated depth) replays the scene stage here
+    replay = plan_offline({**no_depth, "/tf": 10, "/reisom/scene/cloud": 1, "/reisom/scene/depth": 10})
+    assert "scene" in replay.replayed and "scene" not in replay.run and "/reisom/scene/depth" in replay.player_topics
+    check_depth_source(replay, OfflineOptions(stage_parameters=stage_parameters("cpu", None)), Path("in.mcap"))
+    # poses without estimated depth: the optimizer can use them, the depth-using stages cannot
+    no_est = plan_offline({**no_depth, **{k: v for k, v in PERCEPTION.items() if k != "/reisom/object/pose"}})
+    assert no_est.run == ["scene", "object_pose"]
+    sensor = plan_offline({**RAW, "/reisom/hand/estimates": 10})
+    assert sensor.depth_source == "sensor" and _depth_parameters(sensor)["mask"] == {"depth_source": "sensor"}
 
 
 def test_graph_file_errors(tmp_path):

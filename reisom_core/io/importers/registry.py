@@ -48,7 +48,8 @@ def bag_ready(path: Path) -> bool:
     with BagReader(mcap, verify=False) as reader:
         have = {t for t, info in reader.topics.items() if info.count}
         if {T.RGB.name, T.CAMERA_INFO.name} <= have:
-            other_depth = [t for t in have if "depth" in t.lower() and t != T.DEPTH.name
+            own = {t.name for t in T.ALL_TOPICS}
+            other_depth = [t for t in have if "depth" in t.lower() and t not in own
                            and reader.topics[t].msgtype in ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")]
             return not other_depth or T.DEPTH.name in have
         return T.HAND_ESTIMATES.name in have  # a perception bag (replayed, no camera images needed)

@@ -21,15 +21,15 @@ def hand_frame(estimate) -> convert.HandFrame:
 
 
 class HandNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
     OUTPUTS = (T.HAND_ESTIMATES,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_hand") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
-        use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} (metric lifting) with images"))
+        use_depth = bool(self.declare("use_depth", True, "synchronize the depth (depth_source) with images (metric lifting)"))
         self.estimator = self.build_backend("hand")
         self.pub = self.raw_publisher(T.HAND_ESTIMATES)
-        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
+        topics = [T.RGB, T.CAMERA_INFO] + ([self.depth_input] if use_depth else [])
         self.sync = StampSync(self, topics, self.guarded(self._on_frame, "hand estimation"))
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:

@@ -15,12 +15,12 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
-        use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} with the images"))
+        use_depth = bool(self.declare("use_depth", True, "synchronize the depth (depth_source) with the images"))
         self.tracker = self.build_backend("mask")
         self.prompt = None  # (stamp_ns, perception ObjectPrompt)
         self.started = False
@@ -31,7 +31,7 @@ class MaskNode(PerceptionNode):
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
-        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
+        topics = [T.RGB, T.CAMERA_INFO] + ([self.depth_input] if use_depth else [])
         self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
 
     def _to_prompt(self, data: convert.PromptData):

@@ -19,7 +19,7 @@ def object_mesh(model) -> convert.ObjectMesh:
 
 
 class ObjectModelNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MODEL,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_object_model") -> None:
@@ -29,7 +29,7 @@ class ObjectModelNode(PerceptionNode):
         self.published = False
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF],
+        self.sync = StampSync(self, [T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK, T.TF],
                               self.guarded(self._on_frame, "object model"))
         if self.modeler.ready:  # a mesh file: publish at once
             self._publish(self.modeler.model(), 0)

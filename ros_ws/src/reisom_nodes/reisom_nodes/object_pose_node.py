@@ -14,7 +14,7 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class ObjectPoseNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.OBJECT_MODEL, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.OBJECT_MODEL, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_POSE,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_object_pose") -> None:
@@ -26,7 +26,7 @@ class ObjectPoseNode(PerceptionNode):
         self.backlog: list[tuple[int, dict[str, Any]]] = []
         self.pub = self.raw_publisher(T.OBJECT_POSE)
         self.msg_subscription(T.OBJECT_MODEL, self._on_model)
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK],
+        self.sync = StampSync(self, [T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK],
                               self.guarded(self._on_frame, "object pose"))
 
     def _on_model(self, msg: Any) -> None:

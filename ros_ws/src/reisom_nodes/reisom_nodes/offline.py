@@ -20,7 +20,7 @@ from reisom_core.errors import InputError, ReisomError
 
 from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
 from reisom_nodes.run_scope import RunScope
-from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
+from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, depth_source_of, plan_offline, stages_for
 
 log = logging.getLogger("reisom.offline")
 
@@ -129,10 +129,53 @@ def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: 
     counts = {t: (1 if t in record_topics else 0) for t in topics}
     for spec in specs:
         inputs = [i.name for i in getattr(spec.node_class(), "INPUTS", ())]
+        p = spec.parameters or {}
+        unused = {T.DEPTH.name, T.ESTIMATED_DEPTH.name} if p.get("use_depth") is False else \
+            {T.ESTIMATED_DEPTH.name if p.get("depth_source", "sensor") == "sensor" else T.DEPTH.name}
+        if spec.kind == "scene":  # a scene backend estimating depth takes none (and publishes its own)
+            from reisom_core.perception.backends import scene_estimates_depth
+
+            from reisom_nodes.perception_params import perception_config_of
+
+            config = perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
+            unused = {T.ESTIMATED_DEPTH.name} | ({T.DEPTH.name} if scene_estimates_depth(config) else set())
+        inputs = [i for i in inputs if i not in unused]
         for t in topics:
             if t in inputs:
                 counts[t] += 1
     return [f"{t}={n}" for t, n in sorted(counts.items()) if n > 0]
+
+
+def _depth_parameters(plan: Plan) -> dict[str, dict[str, Any]]:
+    """Per computed stage: where its depth comes from (sensor or the scene's estimate) and, for the stages that
+    can run without depth (mask, hand), whether any depth reaches them at all."""
+    estimated = plan.depth_source == "estimated"
+    available = T.DEPTH.name in plan.player_topics or T.ESTIMATED_DEPTH.name in plan.player_topics or \
+        (estimated and "scene" in plan.run)
+    out: dict[str, dict[str, Any]] = {}
+    for kind in plan.run:
+        params: dict[str, Any] = {"depth_source": plan.depth_source} if kind != "scene" else {}
+        if kind in ("mask", "hand") and not available:
+            params["use_depth"] = False
+        out[kind] = params
+    return out
+
+
+def check_depth_source(plan: Plan, options: OfflineOptions, bag: Path) -> None:
+    """An RGB-only run whose scene stage is computed needs a scene backend that estimates depth: InputError
+    naming the stages that need depth and how to get it, before anything starts."""
+    if plan.depth_source != "estimated" or "scene" not in plan.run:
+        return
+    from reisom_core.perception.backends import require_depth_source
+
+    from reisom_nodes.perception_params import perception_config_of
+
+    table = stages_for("estimated")
+    users = [k for k in plan.run if T.ESTIMATED_DEPTH in table[k].inputs]
+    p = options.stage_parameters.get("scene", {})
+    config = perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
+    require_depth_source(config, has_depth=False,
+                         where=f"bag {bag}" + (f" (the {', '.join(users)} stage(s) need depth)" if users else ""))
 
 
 def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options: OfflineOptions,
@@ -150,16 +193,16 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                   options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
     domain = scope.domain_id
     offline = {"offline": True}
-    depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
-    specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
-                                        **options.stage_parameters.get(kind, {})}) for kind in plan.run]
+    depth = _depth_parameters(plan)
+    specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **options.stage_parameters.get(kind, {})})
+             for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       **options.optimizer_parameters}))
     record = [t.name for t in RECORD_TOPICS]
     waits = _subscriber_counts(specs, record, plan.player_topics)
     # computed per-frame outputs pace the player (bounded queues in the stage nodes)
-    pace = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+    pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
                                                      "stamp_source": "header"})
@@ -271,6 +314,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
         options = _apply_side(options, getattr(prepared, "side", None))
         counts, frames = _bag_summary(input_bag)
         plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+        check_depth_source(plan, options, input_bag)
         log.info("%s", plan.describe())
         options = _resolve_mode(options, plan)
         result_bag = staging.path / RESULT_BAG
@@ -352,11 +396,13 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
         options = _apply_side(options, getattr(prepared, "side", None))
         counts, frames = _bag_summary(input_bag)
         stages = tuple(stages or STAGES)
-        required = tuple(o for k in stages for o in STAGES[k].outputs)
+        table = stages_for(depth_source_of(counts))
+        required = tuple(o for k in stages for o in table[k].outputs)
         plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+        check_depth_source(plan, options, input_bag)
         options = _resolve_mode(options, plan)
-        per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
-        once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
+        per_frame = [o.name for k in plan.run for o in table[k].outputs if o.qos != "latched"]
+        once = [o.name for k in plan.run for o in table[k].outputs if o.qos == "latched"]
         tmp_bag = tmp_dir / out_bag.name
 
         def finished(recorder: Any, run: OfflineRun) -> bool:

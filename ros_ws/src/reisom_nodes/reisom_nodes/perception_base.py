@@ -81,6 +81,12 @@ class PerceptionNode(ReisomNode):
         from reisom_nodes.perception_params import perception_config_of
 
         self.config = perception_config_of(self.config_file, self.backend_choice, list(self.overrides))
+        depth_source = self.declare("depth_source", "sensor",
+                                    f"sensor: {T.DEPTH.name}; estimated: the scene stage's {T.ESTIMATED_DEPTH.name} "
+                                    "(RGB-only input)")
+        if depth_source not in ("sensor", "estimated"):
+            raise InputError(f"{node_name}: depth_source must be sensor or estimated, got {depth_source!r}")
+        self.depth_input = T.DEPTH if depth_source == "sensor" else T.ESTIMATED_DEPTH
         self.frames_seen = 0
         self.subscribe_end_of_sequence()
 
@@ -98,7 +104,8 @@ class PerceptionNode(ReisomNode):
 
         rgb = convert.msg_to_rgb(parts[T.RGB.name], T.RGB.name)
         intrinsics = convert.msg_to_intrinsics(parts[T.CAMERA_INFO.name], T.CAMERA_INFO.name)
-        depth = convert.msg_to_depth(parts[T.DEPTH.name], T.DEPTH.name) if T.DEPTH.name in parts else None
+        name = self.depth_input.name
+        depth = convert.msg_to_depth(parts[name], name) if name in parts else None
         frame = Frame(index=self.frames_seen, stamp_s=stamp_ns / 1e9, rgb=rgb, depth_m=depth, intrinsics=intrinsics)
         self.frames_seen += 1
         return frame

@@ -1,6 +1,7 @@
 """The scene node: camera poses from the configured SceneReconstructor (RGB-D odometry or SpatialTrackerV2) as
-/tf scene -> camera optical frame per frame, and the scene point cloud (PointCloud2, scene frame) at the end of
-the sequence."""
+/tf scene -> camera optical frame per frame, the scene point cloud (PointCloud2, scene frame) at the end of the
+sequence, and, when the backend estimates depth from RGB (SpatialTrackerV2), that depth per frame on
+/reisom/scene/depth for the other stages (RGB-only input)."""
 
 from __future__ import annotations
 
@@ -15,24 +16,34 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 class SceneNode(PerceptionNode):
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
-    OUTPUTS = (T.TF, T.SCENE_CLOUD)
+    OUTPUTS = (T.TF, T.SCENE_CLOUD, T.ESTIMATED_DEPTH)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_scene") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
         self.cloud_every = int(self.declare("cloud_every_frames", 0,
                                             "also publish the scene cloud every N frames (0: only at the end)"))
+        from reisom_core.perception.backends import scene_estimates_depth
+
         self.reconstructor = self.build_backend("scene")
+        self.estimates_depth = scene_estimates_depth(self.config)
+        self.depth_pub = self.raw_publisher(T.ESTIMATED_DEPTH) if self.estimates_depth else None
         self.tf_pub = self.raw_publisher(T.TF)
         self.cloud_pub = self.raw_publisher(T.SCENE_CLOUD)
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO], self.guarded(self._on_frame, "scene"))
+        # a backend that estimates depth needs only RGB (+ calibration) and publishes its depth for the other stages
+        topics = [T.RGB, T.CAMERA_INFO] + ([] if self.estimates_depth else [T.DEPTH])
+        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "scene"))
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)
         estimate = self.reconstructor.update(frame)
         self.tf_pub.publish_msg(convert.T_to_tf_message(estimate.T_scene_cam, stamp_ns, T.FRAME_SCENE,
                                                         T.FRAME_CAMERA))
+        if self.depth_pub is not None:
+            convert.check_image_size(frame.intrinsics, estimate.depth_m.shape[1], estimate.depth_m.shape[0],
+                                     T.ESTIMATED_DEPTH.name, frame.index)
+            self.depth_pub.publish_msg(convert.depth_to_msg(estimate.depth_m, stamp_ns, T.FRAME_CAMERA))
         self.last_stamp = stamp_ns
         if (self.cloud_every and self.frames_seen % self.cloud_every == 0) or \
                 (self.eos_stamp is not None and stamp_ns >= self.eos_stamp):
