@@ -22,6 +22,12 @@ import numpy as np
 
 from reisom_core.errors import ConfigError, InputError
 from reisom_core.metrics import METRIC_KEYS
+from reisom_core.hand import load_hand_model
+from reisom_core.io.atomic import atomic_write_json, atomic_write_text
+from reisom_core.optim.config import LossTermsConfig, ReconstructConfig
+from reisom_core.optim.reconstruct import reconstruct
+from reisom_core.synth import SynthConfig, generate_sequence
+from reisom_core.synth.evaluate import evaluate_against_gt, json_safe
 
 # The paper's Table 2 (comparison) and Table 1 (ablation on DexYCB), copied from
 # "Reconstructing In-Scene Object Manipulation from Video" (the paper in shared/paper), sec. 4.
@@ -119,12 +125,6 @@ def _mean_rows(rows: list[dict[str, float]]) -> dict[str, float]:
 def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> dict:
     """Run the benchmark; returns the results.json document (see the module docstring)."""
     import torch
-
-    from reisom_core.hand import load_hand_model
-    from reisom_core.optim.config import LossTermsConfig, ReconstructConfig
-    from reisom_core.optim.reconstruct import reconstruct
-    from reisom_core.synth import SynthConfig, generate_sequence
-    from reisom_core.synth.evaluate import evaluate_against_gt
 
     if config.suite not in SUITES:
         raise ConfigError(f"accuracy suite must be one of {sorted(SUITES)}, got {config.suite!r}")
@@ -242,11 +242,8 @@ def tables_markdown(results: dict) -> str:
 
 def write_outputs(out_dir: str | Path, results: dict) -> tuple[Path, Path]:
     """DIR/results.json and DIR/tables.md, atomically."""
-    from reisom_core.io.atomic import atomic_write_json, atomic_write_text
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from reisom_core.synth.evaluate import json_safe
 
     return atomic_write_json(out / "results.json", json_safe(results)), atomic_write_text(out / "tables.md",
                                                                                  tables_markdown(results))

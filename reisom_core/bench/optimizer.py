@@ -19,6 +19,11 @@ from dataclasses import dataclass, field
 import torch
 
 from reisom_core.optim.config import ReconstructConfig
+from reisom_core.configio import to_dict
+from reisom_core.hand import load_hand_model
+from reisom_core.optim.reconstruct import reconstruct
+from reisom_core.synth import SynthConfig, generate_sequence
+from reisom_core.synth.evaluate import evaluate_against_gt
 
 Log = Callable[[str], None]
 
@@ -43,9 +48,6 @@ def _profile_for(frames: int) -> str:
 
 
 def _run_once(seq, config: ReconstructConfig, hand_model) -> dict:
-    from reisom_core.optim.reconstruct import reconstruct
-    from reisom_core.synth.evaluate import evaluate_against_gt
-
     t0 = time.perf_counter()
     result = reconstruct(seq.perception, config, hand_model=hand_model)
     seconds = time.perf_counter() - t0
@@ -72,10 +74,6 @@ def run_optimizer_benchmark(config: OptimizerBenchConfig | None = None, log: Log
     ``full_budget_metrics`` (None where the full-budget run was not asked for), plus per-stage timings, steps,
     steps/s and final loss terms of both runs and the input's metrics.
     """
-    from reisom_core.configio import to_dict
-    from reisom_core.hand import load_hand_model
-    from reisom_core.synth import SynthConfig, generate_sequence
-
     config = config or OptimizerBenchConfig()
     log = log or (lambda s: None)
     old_threads = torch.get_num_threads()

@@ -19,6 +19,13 @@ import numpy as np
 
 from reisom_core.geometry import so3
 from reisom_core.shared_data import real_data_dir
+from ..perception import Frame, ObjectPrompt, PerceptionConfig, build_backends, run_perception_detailed, select_backends
+from ..perception.adapters.haptic import default_intrinsics
+from ..perception.config import MediaPipeHandConfig, MeshFileConfig
+from ..perception.hands_mediapipe import MediaPipeHandEstimator
+from ..perception.object_mesh import MeshFileModeler
+from ..synth import SynthConfig, generate_sequence
+from reisom_core.types import Frame
 
 REAL_DIR = real_data_dir()
 
@@ -58,12 +65,6 @@ def bench_synthetic(case: SynthCase, frames: int, width: int = 640, height: int 
                     with_hands: bool = True, log=print) -> dict:
     """Run the CPU perception stages over one synthetic sequence; accuracy and latency per stage."""
     import trimesh
-
-    from ..perception import (Frame, ObjectPrompt, PerceptionConfig, build_backends, run_perception_detailed,
-                              select_backends)
-    from ..perception.object_mesh import MeshFileModeler
-    from ..perception.config import MeshFileConfig
-    from ..synth import SynthConfig, generate_sequence
 
     t0 = time.perf_counter()
     s = generate_sequence(SynthConfig(object=case.object, frames=frames, seed=case.seed, camera=case.camera,
@@ -159,9 +160,6 @@ def _coco_items(folder: Path, json_name: str):
 def bench_real_images(log=print) -> dict:
     """MediaPipe on the real annotated images: detection rate, 2D error, handedness, InterHand 3D error."""
     import cv2
-
-    from ..perception.config import MediaPipeHandConfig
-    from ..perception.hands_mediapipe import MediaPipeHandEstimator
 
     root = REAL_DIR / "mmpose_hand_testdata"
     if not root.is_dir():
@@ -268,11 +266,6 @@ def bench_real_video(max_frames: int | None = None, log=print) -> dict:
     import pickle
 
     import cv2
-
-    from ..perception.config import MediaPipeHandConfig
-    from ..perception.hands_mediapipe import MediaPipeHandEstimator
-    from reisom_core.types import Frame
-    from ..perception.adapters.haptic import default_intrinsics
 
     folder = REAL_DIR / "dexretargeting_human_hand_video"
     video = folder / "human_hand_video.mp4"

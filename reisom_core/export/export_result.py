@@ -12,6 +12,13 @@ from reisom_core.errors import InputError
 from reisom_core.io.export_source import ExportSource, load_export_source
 from reisom_core.export.wrist_frame import wrist_pose_from_joints
 from reisom_core.hand.joints import MANO16_JOINT_NAMES, MANO21_TO_MEDIAPIPE
+from reisom_core.export.lerobot_dataset import LeRobotEpisode, write_lerobot_dataset
+from reisom_core.export.retarget import retarget_keypoints
+from reisom_core.export.robots import named_robot, urdf_robot
+from reisom_core.export.sim_replay import export_sim
+from reisom_core.geometry import so3
+from reisom_core.viz.input_frames import read_input_frames
+from reisom_core.viz.video import even_size
 
 log = logging.getLogger(__name__)
 FORMATS = ("npz", "json", "retarget", "lerobot", "sim")
@@ -45,8 +52,6 @@ class ExportReport:
 
 
 def _robot(options: ExportOptions, side: str):
-    from reisom_core.export.robots import named_robot, urdf_robot
-
     if bool(options.robot) == bool(options.urdf):
         raise InputError("give exactly one of --robot NAME or --urdf PATH")
     if options.robot:
@@ -55,15 +60,11 @@ def _robot(options: ExportOptions, side: str):
 
 
 def retarget_source(src: ExportSource, options: ExportOptions):
-    from reisom_core.export.retarget import retarget_keypoints
-
     keypoints = src.joints_mano21_world[:, MANO21_TO_MEDIAPIPE]
     return retarget_keypoints(keypoints, _robot(options, src.side), scale=options.scale)
 
 
 def _rotvec(R: np.ndarray) -> np.ndarray:
-    from reisom_core.geometry import so3
-
     return np.asarray(so3.matrix_to_axis_angle(R))
 
 
@@ -87,10 +88,6 @@ def robot_state(rt) -> tuple[np.ndarray, list[str]]:
 def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
     """A LeRobot v3.0 dataset: observation.state = the state at t, action = the state at t+1 (absolute target;
     the last frame repeats), video = the input camera frames."""
-    from reisom_core.export.lerobot_dataset import LeRobotEpisode, write_lerobot_dataset
-    from reisom_core.viz.input_frames import read_input_frames
-    from reisom_core.viz.video import even_size
-
     res = src.result
     if not options.task:
         raise InputError("lerobot export needs --task 'what the demonstration does'")
@@ -160,7 +157,6 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         return ExportReport({"retarget": path}, lines, {"mean_fingertip_error_mm": mean_mm})
     if fmt == "lerobot":
         return export_lerobot(src, out, options)
-    from reisom_core.export.sim_replay import export_sim
 
     paths = export_sim(src, out)
     return ExportReport(paths, [f"wrote {p}" for p in paths.values()])

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
+from reisom_core.viz.video import write_video
 
 CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
@@ -87,8 +88,6 @@ def _image_stats(frames: np.ndarray, max_samples: int = 100) -> dict[str, list]:
 def encode_video(path: Path, frames: np.ndarray, fps: int) -> dict:
     """H.264 yuv420p mp4 of RGB frames with a short GOP (random access, as LeRobot encodes); returns LeRobot's
     ``info`` block of the video feature."""
-    from reisom_core.viz.video import write_video
-
     T, H, W, _ = frames.shape
     write_video(path, frames, fps, gop=2)
     return {"video.height": H, "video.width": W, "video.codec": "h264", "video.pix_fmt": "yuv420p",

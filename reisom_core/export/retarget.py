@@ -23,6 +23,7 @@ from jaxtyping import Float
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.export.robots import RobotHand
 from reisom_core.geometry import so3
+from reisom_core.io.atomic import atomic_write_npz
 
 DUMMY_PREFIX = "dummy_"
 # MediaPipe chain wrist -> middle MCP -> PIP -> DIP -> tip: the human hand length for scale="auto".
@@ -189,8 +190,6 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
 def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None,
                       observed: np.ndarray | None = None) -> Path:
     """OUT.npz with the keys of :class:`RetargetResult` (strings as unicode arrays), written atomically."""
-    from reisom_core.io.atomic import atomic_write_npz
-
     arrays = dict(robot=np.array(res.robot), urdf_path=np.array(res.urdf_path),
                   joint_names=np.array(res.joint_names), qpos=res.qpos, joint_limits=res.joint_limits,
                   wrist_link=np.array(res.wrist_link), T_world_robot_wrist=res.T_world_robot_wrist,

@@ -27,6 +27,7 @@ from reisom_core.hand.layout import HandModelData
 from reisom_core.hand.lbs import kinematic_levels, lbs, vertex_normals
 from reisom_core.hand.topology import closing_faces
 from reisom_core.types import HandSide
+from reisom_core.hand.open_hand import load_open_hand_data
 
 log = logging.getLogger(__name__)
 
@@ -200,7 +201,6 @@ def load_hand_model(side: HandSide = "right", kind: str = "auto", mano_dir: str 
                 f"MANO_{side.upper()}.pkl not found in {where}: download the MANO model from {MANO_URL} "
                 f"(licence required), and put MANO_{side.upper()}.pkl in a folder given as mano_dir or in "
                 f"${MANO_DIR_ENV}; or use kind='open' for the project's procedural hand")
-    from reisom_core.hand.open_hand import load_open_hand_data
 
     data = load_open_hand_data(side)
     log.info("hand model: open procedural %s hand (%d vertices); MANO not used%s", side, data.num_vertices,

@@ -1,7 +1,9 @@
 """build_backends: construct the configured backend of every perception stage (CPU defaults or adapters).
 
 Foundation-model adapters import their upstream code when built, so a missing model fails here, before any frame
-is processed, with one ModelUnavailableError saying what to install and where to put the weights.
+is processed, with one ModelUnavailableError saying what to install and where to put the weights. Each builder
+imports its backend's module when it is chosen (a registry: building one backend does not load every other
+backend's dependencies).
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from ..types import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectMo
                      PerceptionSequence, PoseEstimate, hand_observations_from_estimates)
 from .backends import Backends, build_backends, require_depth_source
 from .config import PerceptionConfig
+from ..hand.joints import MANO21_PARENTS
 
 
 @dataclass
@@ -42,8 +43,6 @@ def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width
     finger wide (``width_frac`` of the hand's pixel size). Not the keypoints' hull: a grasping hand's hull covers
     the object it holds. Moving pixels for the odometry, not-object pixels for the mask tracker."""
     import cv2
-
-    from ..hand.joints import MANO21_PARENTS
 
     out = np.zeros(shape, dtype=np.uint8)
     for h in hands:

@@ -24,6 +24,7 @@ from ..geometry import so3
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
 from ..types import CameraEstimate, Frame, HandEstimate
+from ..hand.lbs import lbs
 
 log = logging.getLogger(__name__)
 
@@ -138,8 +139,6 @@ class JointSkeleton(torch.nn.Module):
 
     def forward(self, hand_pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
         """(B, 21, 3) MANO21 joints."""
-        from ..hand.lbs import lbs
-
         B = hand_pose.shape[0]
         b = betas[None].expand(B, -1) if betas.ndim == 1 else betas
         out = lbs(hand_pose, b, transl, self.v_template, self.shapedirs,

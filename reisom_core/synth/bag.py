@@ -13,6 +13,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from reisom_core.synth.sequence import SynthSequence, save_gt
+from reisom_core.io import BagWriter
+from reisom_core.io.sequence_bag import write_perception_sequence, write_raw_frames
 
 INPUT_BAG = "input.mcap"
 GT_FILE = "gt.npz"
@@ -29,8 +31,6 @@ def write_synth_dir(out_dir: str | Path, seq: SynthSequence, raw_only: bool | No
     """Write OUT/input.mcap and OUT/gt.npz; returns their paths. ``raw_only`` None = ``seq.config.raw_only``."""
     if raw_only is None:
         raw_only = seq.config.raw_only
-    from reisom_core.io import BagWriter
-    from reisom_core.io.sequence_bag import write_perception_sequence, write_raw_frames
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -32,6 +32,7 @@ from reisom_core.metrics import METRIC_KEYS, compute_metrics
 from reisom_core.synth.hand_estimates import hand_forward
 from reisom_core.synth.sequence import GroundTruth, load_gt
 from reisom_core.types import HandObservations, ReconstructionResult
+from reisom_core.io.results import load_result
 
 ROWS = ("input", "dagger", "reisom")
 ROW_LABELS = {"input": "HaPTIC-like input", "dagger": "HaPTIC-like input, GT wrist (dagger)", "reisom": "reisom"}
@@ -107,8 +108,6 @@ def evaluate_result_dir(result_dir: str | Path, gt_path: str | Path, align: str 
                         ) -> dict[str, dict[str, float]]:
     """``reisom evaluate``: RESULT_DIR (trajectory.npz + summary.json) against gt.npz. The input row uses the
     hand estimates the reconstruction received (the result's ``input_*`` arrays)."""
-    from reisom_core.io.results import load_result
-
     gt = load_gt(gt_path)
     files = load_result(result_dir)
     return evaluate_against_gt(gt, files.input_hand, files.result, align=align)

@@ -17,6 +17,7 @@ from jaxtyping import Float
 from reisom_core.errors import InputError
 from reisom_core.geometry import so3
 from reisom_core.synth.objects import ObjectAsset
+from reisom_core.geometry.sdf import MeshDistance, SdfGrid
 
 FINGER_ZONES = (5, 1, 2, 3, 4)  # contact zones of thumb, index, middle, ring, pinky (zone 0 = palm)
 FINGER_JOINTS = {1: (1, 2, 3), 2: (4, 5, 6), 4: (7, 8, 9), 3: (10, 11, 12), 5: (13, 14, 15)}  # zone -> joints
@@ -116,8 +117,6 @@ def plan_grasp(rng: np.random.Generator, hand_model, obj: ObjectAsset, approach_
     ``table_z_obj`` is the table plane's height in the object frame (hand vertices stay above it). Raises
     InputError when no attempt reaches ``min_finger_contacts`` contacts without penetration.
     """
-    from reisom_core.geometry.sdf import MeshDistance, SdfGrid
-
     config = config or GraspConfig()
     torch_betas = torch.as_tensor(np.asarray(betas, np.float32))
     frame = hand_frame(hand_model, torch_betas)

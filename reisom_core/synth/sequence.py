@@ -36,6 +36,8 @@ from reisom_core.synth.render import Renderer
 from reisom_core.synth.scene import build_scene, default_intrinsics, moving_camera, static_camera
 from reisom_core.types import (STAGE_GRASPING, STAGE_INTERACTION, CameraIntrinsics, ObjectObservations,
                                PerceptionSequence)
+from reisom_core.geometry.camera import depth_to_points, in_image, project, voxel_downsample
+from reisom_core.io.atomic import atomic_write_npz
 
 ID_OBJECT = 1
 ID_HAND = 2
@@ -121,8 +123,6 @@ _INT_KEYS = ("grasp_frame", "seed")
 
 def save_gt(path: str | Path, gt: GroundTruth) -> Path:
     """Write gt.npz atomically (temp file in the same directory, then os.replace)."""
-    from reisom_core.io.atomic import atomic_write_npz
-
     arrays: dict[str, np.ndarray] = {"K": gt.intrinsics.K, "width": np.array(gt.intrinsics.width),
                                      "height": np.array(gt.intrinsics.height)}
     for name, value in asdict(gt).items():
@@ -321,8 +321,6 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
 def hand_visibility(vertices_world: Float[np.ndarray, "T V 3"], T_world_cam: Float[np.ndarray, "T 4 4"],
                     intrinsics: CameraIntrinsics, min_fraction: float = 0.5) -> Bool[np.ndarray, "T"]:
     """True where at least ``min_fraction`` of the hand's vertices project inside the image, in front."""
-    from reisom_core.geometry.camera import in_image, project
-
     T_cam_world = np.linalg.inv(T_world_cam)
     p = np.einsum("tij,tvj->tvi", T_cam_world[:, :3, :3], vertices_world) + T_cam_world[:, None, :3, 3]
     uv, z = project(p, intrinsics)
@@ -381,8 +379,6 @@ def _hand_trajectory(rng, hand_model, grasp, j_root, timeline: motion.Timeline, 
 def _scene_cloud(rng, depth, rgb, hand_mask, T_scene_cam, intr, k, prof: profiles.DepthProfile):
     """SpatialTrackerV2-like cloud: noisy scaled depth of keyframes (every ``cloud_keyframe_every`` frames), hand
     pixels removed, fused in the scene frame and voxel-downsampled."""
-    from reisom_core.geometry.camera import depth_to_points, voxel_downsample
-
     frames = list(range(0, len(depth), max(1, prof.cloud_keyframe_every)))
     noisy = profiles.simulate_depth(rng, depth[frames], k, prof)
     pts, cols = [], []

@@ -14,6 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
+from reisom_core.geometry import se3
+from reisom_core.hand import load_hand_model
+from reisom_core.io.results import load_result
+from reisom_core.metrics.physics import penetration_depth_mm
+from reisom_core.synth.evaluate import alignment, input_hand_world
+from reisom_core.synth.hand_estimates import hand_forward
+from reisom_core.synth.sequence import load_gt
+from reisom_core.viz.plots import plot_per_frame_errors
+
 
 def _root_error_mm(pred_wrist: np.ndarray, gt_wrist: np.ndarray, visible: np.ndarray) -> np.ndarray:
     err = np.full(len(gt_wrist), np.nan)
@@ -25,9 +34,6 @@ def _root_error_mm(pred_wrist: np.ndarray, gt_wrist: np.ndarray, visible: np.nda
 
 
 def _penetration_mm(vertices_world: np.ndarray, gt) -> np.ndarray:
-    from reisom_core.geometry import se3
-    from reisom_core.metrics.physics import penetration_depth_mm
-
     v_obj = np.asarray(se3.transform_points(se3.invert_T(np.asarray(gt.T_world_obj)), vertices_world))
     return np.asarray(penetration_depth_mm(v_obj, (gt.obj_vertices, gt.obj_faces)), dtype=np.float64)
 
@@ -36,12 +42,6 @@ def per_frame_errors_vs_gt(result_dir: str | Path, gt_path: str | Path, align: s
                            ) -> tuple[dict[str, dict[str, np.ndarray]], np.ndarray, int]:
     """(rows, stamps_s, t*): rows "input" and "reisom" with "root_error_mm" and "penetration_mm" (T,) each, and
     "input, GT wrist" (the table's dagger row) with "penetration_mm" only."""
-    from reisom_core.hand import load_hand_model
-    from reisom_core.io.results import load_result
-    from reisom_core.synth.evaluate import alignment, input_hand_world
-    from reisom_core.synth.hand_estimates import hand_forward
-    from reisom_core.synth.sequence import load_gt
-
     gt = load_gt(gt_path)
     files = load_result(result_dir)
     res = files.result
@@ -66,8 +66,6 @@ def per_frame_errors_vs_gt(result_dir: str | Path, gt_path: str | Path, align: s
 def plot_errors_vs_gt(result_dir: str | Path, gt_path: str | Path, out_png: str | Path, align: str = "object"
                       ) -> Path:
     """The per-frame error figure (root error and penetration over time, input vs reisom) as a PNG."""
-    from reisom_core.viz.plots import plot_per_frame_errors
-
     rows, stamps, grasp = per_frame_errors_vs_gt(result_dir, gt_path, align)
     return plot_per_frame_errors(rows, out_png, stamps_s=stamps, grasp_frame=grasp,
                                  title=f"{Path(result_dir).name}: per-frame errors vs ground truth",

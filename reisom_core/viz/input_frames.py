@@ -10,6 +10,11 @@ import numpy as np
 
 from reisom_core.errors import InputError
 from reisom_core.topics import DEPTH, RGB, SCENE_CLOUD
+from reisom_core.geometry import camera
+from reisom_core.io import BagReader
+from reisom_core.io.convert.cloud import cloud_to_points
+from reisom_core.io.convert.image import msg_to_depth, msg_to_rgb
+from reisom_core.io.convert.stamps import header_stamp_ns
 
 
 @dataclass
@@ -36,11 +41,6 @@ def read_input_frames(bag_path: str | Path, stamps_s: np.ndarray, with_depth: bo
     """Images whose header stamps are nearest to each result stamp (within ``tolerance_s``, default half the
     median frame interval); a bag without the RGB topic is an InputError. ``depth_frames`` keeps depth only for
     those result frames (memory: a long 640x480 sequence holds ~1 MB of depth per frame)."""
-    from reisom_core.io import BagReader
-    from reisom_core.io.convert.cloud import cloud_to_points
-    from reisom_core.io.convert.image import msg_to_depth, msg_to_rgb
-    from reisom_core.io.convert.stamps import header_stamp_ns
-
     stamps_s = np.asarray(stamps_s, dtype=np.float64)
     if tolerance_s is None:
         tolerance_s = 0.5 * float(np.median(np.diff(stamps_s))) if len(stamps_s) > 1 else 0.05
@@ -66,8 +66,6 @@ def read_input_frames(bag_path: str | Path, stamps_s: np.ndarray, with_depth: bo
 
 
 def bag_has_rgb(bag_path: str | Path) -> bool:
-    from reisom_core.io import BagReader
-
     with BagReader(bag_path) as bag:
         return bag.has_topic(RGB.name)
 
@@ -75,8 +73,6 @@ def bag_has_rgb(bag_path: str | Path) -> bool:
 def depth_cloud_world(frames: InputFrames, T_world_cam: np.ndarray, intrinsics, indices: list[int],
                       stride: int = 3, max_depth_m: float = 3.0) -> tuple[np.ndarray, np.ndarray] | None:
     """A coloured world cloud back-projected from the depth images of ``indices`` (None without depth)."""
-    from reisom_core.geometry import camera
-
     pts, cols = [], []
     for t in indices:
         d, rgb = frames.depth[t], frames.rgb[t]

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reisom_core.types import CameraIntrinsics
+from reisom_core.synth.render import Renderer
 
 HAND_COLOR = np.array([0.95, 0.62, 0.45])  # skin
 OBJECT_COLOR = np.array([0.30, 0.65, 0.95])
@@ -30,8 +31,6 @@ class SceneRenderer:
     """Renders a list of MeshLayers from a camera; meshes are re-uploaded only when their topology changes."""
 
     def __init__(self, intrinsics: CameraIntrinsics, near_m: float = 0.01, far_m: float = 50.0):
-        from reisom_core.synth.render import Renderer
-
         self.intrinsics = intrinsics
         self._r = Renderer(intrinsics, near_m=near_m, far_m=far_m, ambient=0.4)
         self._uploaded: dict[str, tuple[int, int]] = {}

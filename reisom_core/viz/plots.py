@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
+from reisom_core.io.atomic import atomic_write
 
 DEFAULT_UNITS = {"mrpe_mm": "mm", "mpjpe_mm": "mm", "penetration_mm": "mm", "id_mm": "mm", "iv_cm3": "cm³",
                  "jm": "mm/s³"}
@@ -24,8 +25,6 @@ def plot_per_frame_errors(per_frame: Mapping[str, Mapping[str, np.ndarray]], out
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from reisom_core.io.atomic import atomic_write
 
     if not per_frame:
         raise InputError("plot_per_frame_errors: no methods given")

@@ -15,6 +15,7 @@ from reisom_core.viz.free_view import pick_instants, render_free_view
 from reisom_core.viz.input_frames import InputFrames, bag_has_rgb, depth_cloud_world, read_input_frames
 from reisom_core.viz.overlay import overlay_frames
 from reisom_core.viz.video import even_size, write_video
+from reisom_core.io.atomic import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +41,6 @@ def write_previews(result_dir: str | Path, input_bag: str | Path | None, out_dir
     overlay is drawn on gray and says so. Returns the written paths by name.
     """
     import cv2
-
-    from reisom_core.io.atomic import atomic_write_bytes
 
     result_dir, out_dir = Path(result_dir), Path(out_dir)
     src = load_export_source(result_dir, with_vertices=True, hand_model=hand_model)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
+from reisom_core.io.atomic import atomic_write
 
 
 def even_size(rgb: np.ndarray) -> np.ndarray:
@@ -21,8 +22,6 @@ def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, code
                 crf: int = 23, gop: int | None = None) -> int:
     """Encode uint8 RGB frames (all the same even size) to ``path``; returns the number of frames written."""
     import av
-
-    from reisom_core.io.atomic import atomic_write
 
     count = 0
 

@@ -16,6 +16,9 @@ from ...errors import InputError
 from ..config import GenerativeModelConfig, IcpPoseConfig
 from ...types import CameraEstimate, Frame, MaskEstimate, ObjectModel
 from ...upstream import import_upstream, resolve_hf_weights, torch_device
+from ...geometry.camera import depth_to_points
+from ..object_mesh import make_watertight
+from ..pose_icp import IcpPoseTracker
 
 HI3DGEN_INSTALL = ("git clone https://github.com/Stable-X/Hi3DGen, install its requirements on a CUDA machine "
                    "(keep torch) and set object_model.generative.hi3dgen_repo_dir")
@@ -99,9 +102,6 @@ def metric_model(vertices: np.ndarray, faces: np.ndarray, observed_cam: np.ndarr
                  scale_min: float, scale_max: float) -> ObjectModel:
     """Scale a generated mesh to metres against the masked depth (observed points, camera frame) and register it:
     extent ratio, then the best of scaled copies (factors in [scale_min, scale_max]) by ICP fitness."""
-    from ..object_mesh import make_watertight
-    from ..pose_icp import IcpPoseTracker
-
     v = vertices - 0.5 * (vertices.max(0) + vertices.min(0))
     s0 = extent_scale(observed_cam, v)
     best = None
@@ -177,7 +177,6 @@ class GenerativeObjectModeler:
         self._seen += 1
         if self._seen - 1 < self.config.reference_frame or mask.lost or not mask.mask.any():
             return None
-        from ...geometry.camera import depth_to_points
 
         depth = camera.depth_m
         v, f, src = self._generate(frame, mask.mask, depth)

@@ -19,6 +19,7 @@ from ...hand.joints import MEDIAPIPE_TO_MANO21
 from ...types import CameraEstimate, CameraIntrinsics, Frame, HandEstimate
 from ..config import HapticConfig
 from ...upstream import import_upstream
+from ...hand.frames import mirror_hand_params
 
 INSTALL = ("git clone https://github.com/JudyYe/haptic, install it (pytorch3d, hydra) on a CUDA machine and set "
            "hand.haptic.repo_dir; put MANO_RIGHT.pkl in hand.haptic.mano_dir")
@@ -69,8 +70,6 @@ def flip_box_center_u(u: np.ndarray, width: int) -> np.ndarray:
 def unflip_left(joints_cam: np.ndarray, hand_pose: np.ndarray, transl: np.ndarray | None = None):
     """A left hand predicted as a right hand in the flipped image -> the left hand: joints x -> -x, MANO params
     mirrored (axis-angle (x, y, z) -> (x, -y, -z); transl x -> -x)."""
-    from ...hand.frames import mirror_hand_params
-
     j = np.asarray(joints_cam, dtype=np.float64).copy()
     j[..., 0] *= -1.0
     hp = np.asarray(hand_pose, dtype=np.float64)

@@ -18,6 +18,8 @@ from ...errors import InputError
 from ...types import CameraEstimate, CameraIntrinsics, Frame
 from ..config import OdometryConfig, SpaTrackerV2Config
 from ...upstream import import_upstream, resolve_hf_weights, torch_device
+from ...geometry.camera import voxel_downsample
+from ..scene_odometry import fit_support_plane
 
 INSTALL = ("git clone https://github.com/henry123-boy/SpaTrackerV2, install its requirements on a CUDA machine "
            "(keep torch), and set scene.spatracker.repo_dir to the clone")
@@ -155,8 +157,6 @@ class SpaTrackerV2Scene:
         return CameraEstimate(frame.index, T, d, intr, static=False, score=float(np.mean(conf[-1] >= 0.5)))
 
     def cloud(self) -> tuple[np.ndarray, np.ndarray]:
-        from ...geometry.camera import voxel_downsample
-
         if not self._pts:
             return np.zeros((0, 3)), np.zeros((0, 3))
         p, c = voxel_downsample(np.concatenate(self._pts), self._cloud_cfg.cloud_voxel_m, np.concatenate(self._cols))
@@ -164,7 +164,5 @@ class SpaTrackerV2Scene:
         return p, c
 
     def support_plane(self):
-        from ..scene_odometry import fit_support_plane
-
         p, _ = self.cloud()
         return fit_support_plane(p, self._cloud_cfg.plane_distance_m) if len(p) >= 50 else None
