@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("metrics",),
     ("io",),
     ("perception", "optim", "synth"),
+    ("evaluation",),
     ("viz",),
     ("export",),
     ("bench",),

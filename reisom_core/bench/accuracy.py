@@ -27,7 +27,7 @@ from reisom_core.io.atomic import atomic_write_json, atomic_write_text
 from reisom_core.optim.config import LossTermsConfig, ReconstructConfig
 from reisom_core.optim.reconstruct import reconstruct
 from reisom_core.synth import SynthConfig, generate_sequence
-from reisom_core.synth.evaluate import evaluate_against_gt, json_safe
+from reisom_core.evaluation import evaluate_against_gt, json_safe
 
 # The paper's Table 2 (comparison) and Table 1 (ablation on DexYCB), copied from
 # "Reconstructing In-Scene Object Manipulation from Video" (the paper in shared/paper), sec. 4.

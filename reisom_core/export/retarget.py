@@ -23,6 +23,7 @@ from jaxtyping import Float
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.export.robots import RobotHand
 from reisom_core.geometry import so3
+from reisom_core.geometry.se3 import fit_rigid
 from reisom_core.io.atomic import atomic_write_npz
 
 DUMMY_PREFIX = "dummy_"
@@ -63,15 +64,6 @@ def _require():
             f"retargeting needs dex-retargeting and pinocchio ({exc}): pip install -r requirements/export.txt "
             "and pip install --no-deps -r requirements/export-nodeps.txt") from exc
     return RetargetingConfig
-
-
-def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising |R src + t - dst| (no scale)."""
-    cs, cd = src.mean(0), dst.mean(0)
-    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, cd - R @ cs
 
 
 def human_hand_length(keypoints_mp: Float[np.ndarray, "T 21 3"]) -> float:
@@ -152,7 +144,7 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
     dummy = np.array([n.startswith(DUMMY_PREFIX) for n in names])
     q0[dummy] = 0.0
     robot_pts = fk(q0, robot.target_link_names)[:, :3, 3]
-    R, t = _kabsch(robot_pts, kp_scaled[0, human_idx])
+    R, t = fit_rigid(robot_pts, kp_scaled[0, human_idx])
     quat = np.asarray(so3.matrix_to_quaternion(R))  # wxyz, as pytransform3d (dex-retargeting) expects
     with contextlib.redirect_stdout(io.StringIO()):
         retargeting.warm_start(t, quat)  # sets the URDF root link's pose (the child of the dummy joints)

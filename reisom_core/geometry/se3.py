@@ -6,6 +6,7 @@ numpy out); leading dimensions broadcast, e.g. ``transform_points`` of (T, 4, 4)
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from jaxtyping import Float
 
@@ -47,6 +48,20 @@ def transform_points(T: Float[Tensor, "... 4 4"], p: Float[Tensor, "... N 3"]) -
 def transform_vectors(T: Float[Tensor, "... 4 4"], v: Float[Tensor, "... N 3"]) -> Float[Tensor, "... N 3"]:
     """Apply only the rotation of T to direction vectors (normals, rays)."""
     return torch.einsum("...ij,...nj->...ni", T[..., :3, :3], v.to(T.dtype))
+
+
+def fit_rigid(src: Float[np.ndarray, "N 3"], dst: Float[np.ndarray, "N 3"]
+              ) -> tuple[Float[np.ndarray, "3 3"], Float[np.ndarray, "3"]]:
+    """(R, t) minimising sum ||R src_i + t - dst_i||^2 over rotations (Kabsch, no scale; rows are points).
+
+    numpy only (an SVD of a 3x3 in float64), for fitting a few corresponding points."""
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    cs, cd = src.mean(0), dst.mean(0)
+    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return R, cd - R @ cs
 
 
 @numpy_compatible

@@ -11,7 +11,7 @@ from jaxtyping import Bool, Float, Int
 from ..errors import InputError
 from ..geometry.se3 import invert_T, transform_points
 from ..geometry.sdf import MeshDistance
-from .physics import intersection_volume_cm3, intersection_volume_voxel_cm3, to_manifold
+from .physics import intersection_volume_cm3, intersection_volume_voxel_cm3, penetration_depth_mm, to_manifold
 from .pose import mrpe_mm, mpjpe_mm
 from .smoothness import jerk_magnitude
 
@@ -85,15 +85,10 @@ def compute_metrics(
     hf = np.asarray(hand_faces_closed, np.int64)
     hv_obj = transform_points(invert_T(Two[frames]), hv_world[frames])  # (K, V, 3) in the object frame
 
-    # Penetration depth: exact signed distance for the vertices inside the object's box (others are outside).
+    # Penetration depth: exact signed distance to the object mesh, per frame.
     md = MeshDistance(ov, of)
     bmin, bmax = md.bounds
-    flat = hv_obj.reshape(-1, 3)
-    cand = np.all((flat >= bmin) & (flat <= bmax), axis=1)
-    sd = np.full(len(flat), np.inf)
-    if cand.any():
-        sd[cand] = md.signed(flat[cand])
-    depth_mm = np.clip(-sd.reshape(hv_obj.shape[:2]), 0.0, None).max(1) * 1000.0
+    depth_mm = np.atleast_1d(penetration_depth_mm(hv_obj, md))
     out["id_mean_mm"] = float(depth_mm.mean())
     out["id_max_mm"] = float(depth_mm.max())
 

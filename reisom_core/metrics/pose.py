@@ -44,6 +44,36 @@ def mpjpe_mm(
     return float(e[vis].mean()) if vis.any() else float("nan")
 
 
+def _root_error_m(p: np.ndarray, g: np.ndarray, vis: np.ndarray) -> np.ndarray:
+    """Per-frame wrist error (m) after translating the prediction onto the ground truth at the first visible
+    frame (MRPE's alignment); ``vis`` must have a True entry."""
+    t0 = int(np.argmax(vis))
+    aligned = p + (g[t0] - p[t0])
+    return np.linalg.norm(aligned - g, axis=-1)
+
+
+def _wrists(pred_wrist, gt_wrist, where: str) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(pred_wrist, np.float64)
+    g = np.asarray(gt_wrist, np.float64)
+    if p.shape != g.shape or p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"{where}: pred {p.shape} and gt {g.shape} wrists must both be (T, 3)")
+    return p, g
+
+
+def per_frame_root_error_mm(
+    pred_wrist: Float[np.ndarray, "T 3"],
+    gt_wrist: Float[np.ndarray, "T 3"],
+    visible: Bool[np.ndarray, "T"] | None = None,
+) -> Float[np.ndarray, "T"]:
+    """MRPE's per-frame term (mm): the wrist error after aligning the first visible frame; NaN where not visible."""
+    p, g = _wrists(pred_wrist, gt_wrist, "per_frame_root_error_mm")
+    vis = _visible(visible, len(p), "per_frame_root_error_mm")
+    err = np.full(len(p), np.nan)
+    if vis.any():
+        err[vis] = 1000.0 * _root_error_m(p, g, vis)[vis]
+    return err
+
+
 def mrpe_mm(
     pred_wrist: Float[np.ndarray, "T 3"],
     gt_wrist: Float[np.ndarray, "T 3"],
@@ -56,13 +86,8 @@ def mrpe_mm(
     ||pred[t] + (gt[t0] - pred[t0]) - gt[t]||. Only translation is aligned, no rotation or scale. NaN when no
     frame is visible.
     """
-    p = np.asarray(pred_wrist, np.float64)
-    g = np.asarray(gt_wrist, np.float64)
-    if p.shape != g.shape or p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"mrpe_mm: pred {p.shape} and gt {g.shape} wrists must both be (T, 3)")
+    p, g = _wrists(pred_wrist, gt_wrist, "mrpe_mm")
     vis = _visible(visible, len(p), "mrpe_mm")
     if not vis.any():
         return float("nan")
-    t0 = int(np.argmax(vis))
-    aligned = p + (g[t0] - p[t0])
-    return float(np.linalg.norm(aligned - g, axis=-1)[vis].mean() * 1000.0)
+    return float(_root_error_m(p, g, vis)[vis].mean() * 1000.0)

@@ -21,6 +21,7 @@ from jaxtyping import Float
 
 from ..errors import ModelUnavailableError
 from ..geometry import so3
+from ..geometry.se3 import fit_rigid
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
 from ..types import CameraEstimate, Frame, HandEstimate
@@ -97,15 +98,6 @@ def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
     return np.stack([x, y, z], -1), used_depth
 
 
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising |R src + t - dst|^2 (rows are points)."""
-    cs, cd = src.mean(0), dst.mean(0)
-    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, cd - R @ cs
-
-
 class JointSkeleton(torch.nn.Module):
     """The 21 MANO21 joints of a HandModel without skinning its whole mesh (for fast IK).
 
@@ -163,7 +155,7 @@ class ManoIkFitter:
 
     def init_from_palm(self, joints_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Global orientation (axis-angle) and transl aligning the rest hand's palm joints to the observed ones."""
-        R, t = kabsch(self.rest_joints[MANO21_PALM], joints_cam[MANO21_PALM])
+        R, t = fit_rigid(self.rest_joints[MANO21_PALM], joints_cam[MANO21_PALM])
         transl = t - self.root + R @ self.root  # MANO rotates about the root joint
         return so3.matrix_to_axis_angle(np.asarray(R, dtype=np.float64)), transl
 

@@ -1,11 +1,12 @@
 """Per-frame error curves of a reconstruction against a synthetic ground truth (gt.npz), input vs reisom: the root
 (wrist) position error behind MRPE and the penetration depth into the object, frame by frame, for the plots.
 
-Frames and alignment follow ``reisom_core.synth.evaluate`` (the table's rows): the input hand is placed in the
+Frames and alignment are ``reisom_core.evaluation``'s (the table's rows): the input hand is placed in the
 ground-truth world with the ground-truth cameras; the reconstruction is moved into it by one rigid transform
 (``align``). The root error is MRPE's per-frame term (translation aligned at the first visible frame; NaN where the
 ground-truth hand is not visible, and for the input also where the estimator gave no estimate, as the table scores
-it); penetration is the deepest hand vertex inside the ground-truth object (mm).
+it; ``metrics.per_frame_root_error_mm``); penetration is the deepest hand vertex inside the ground-truth object
+(mm, ``metrics.penetration_depth_mm``).
 """
 
 from __future__ import annotations
@@ -17,20 +18,11 @@ import numpy as np
 from reisom_core.geometry import se3
 from reisom_core.hand import load_hand_model
 from reisom_core.io.results import load_result
-from reisom_core.metrics.physics import penetration_depth_mm
-from reisom_core.synth.evaluate import alignment, input_hand_world
+from reisom_core.metrics import penetration_depth_mm, per_frame_root_error_mm
+from reisom_core.evaluation import alignment, input_hand_world
 from reisom_core.synth.hand_estimates import hand_forward
 from reisom_core.synth.sequence import load_gt
 from reisom_core.viz.plots import plot_per_frame_errors
-
-
-def _root_error_mm(pred_wrist: np.ndarray, gt_wrist: np.ndarray, visible: np.ndarray) -> np.ndarray:
-    err = np.full(len(gt_wrist), np.nan)
-    if visible.any():
-        t0 = int(np.argmax(visible))
-        aligned = pred_wrist + (gt_wrist[t0] - pred_wrist[t0])
-        err[visible] = 1000.0 * np.linalg.norm(aligned - gt_wrist, axis=-1)[visible]
-    return err
 
 
 def _penetration_mm(vertices_world: np.ndarray, gt) -> np.ndarray:
@@ -55,10 +47,10 @@ def per_frame_errors_vs_gt(result_dir: str | Path, gt_path: str | Path, align: s
     j_r = j_r @ A[:3, :3].T + A[:3, 3]
     offset = gt.joints_world[:, :1] - j_in[:, :1]  # the table's dagger row: input with the GT wrist
     input_scored = visible & np.asarray(files.input_hand.valid, bool)  # the table's input rows: estimated frames
-    rows = {"input": {"root_error_mm": _root_error_mm(j_in[:, 0], gt.joints_world[:, 0], input_scored),
+    rows = {"input": {"root_error_mm": per_frame_root_error_mm(j_in[:, 0], gt.joints_world[:, 0], input_scored),
                       "penetration_mm": _penetration_mm(v_in, gt)},
             "input, GT wrist": {"penetration_mm": _penetration_mm(v_in + offset, gt)},
-            "reisom": {"root_error_mm": _root_error_mm(j_r[:, 0], gt.joints_world[:, 0], visible),
+            "reisom": {"root_error_mm": per_frame_root_error_mm(j_r[:, 0], gt.joints_world[:, 0], visible),
                        "penetration_mm": _penetration_mm(v_r, gt)}}
     return rows, np.asarray(gt.stamps_s), int(gt.grasp_frame)
 

@@ -10,7 +10,7 @@ from reisom_core.geometry import se3, so3
 from reisom_core.geometry.sdf import MeshDistance
 from reisom_core.metrics import (METRIC_KEYS, compute_metrics, intersection_volume_cm3,
                                  intersection_volume_voxel_cm3, jerk_magnitude, mpjpe_mm, mrpe_mm,
-                                 penetration_depth_mm)
+                                 penetration_depth_mm, per_frame_root_error_mm)
 
 
 def _box(extents, centre=(0, 0, 0)):
@@ -45,6 +45,11 @@ def test_mrpe_first_visible_frame_alignment():
     pred2 = pred.copy()
     pred2[0] += 10.0
     assert mrpe_mm(pred2, gt, vis) == pytest.approx((0 + 2 + 4) / 3)
+    # the per-frame curve the plots draw is MRPE's term: NaN where invisible, its mean is MRPE
+    per = per_frame_root_error_mm(pred2, gt, vis)
+    assert np.isnan(per[0]) and per[1:] == pytest.approx([0.0, 2.0, 4.0])
+    assert np.nanmean(per) == pytest.approx(mrpe_mm(pred2, gt, vis))
+    assert np.isnan(per_frame_root_error_mm(pred2, gt, np.zeros(4, bool))).all()
 
 
 def test_intersection_volume_of_two_cubes_exact_and_voxel():

@@ -52,7 +52,7 @@ def _copy_bag(src: Path, dst: Path, drop_topics=(), drop=lambda topic, i: False)
 
 def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
     from reisom_core.io import BagReader
-    from reisom_core.synth.evaluate import evaluate_result_dir
+    from reisom_core.evaluation import evaluate_result_dir
 
     out = tmp_path / "result"
     proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes", *FAST)

@@ -3,7 +3,7 @@ offset of the reconstruction shows up frame by frame, and the figure is written.
 
 import numpy as np
 
-from reisom_core.synth.evaluate import evaluate_result_dir
+from reisom_core.evaluation import evaluate_result_dir
 from reisom_core.synth.sequence import GroundTruth, save_gt
 from reisom_core.viz import per_frame_errors_vs_gt, plot_per_frame_errors
 

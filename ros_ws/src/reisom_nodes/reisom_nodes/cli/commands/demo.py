@@ -60,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
                if p.is_file()), None)
     if gt is not None:
         try:
-            from reisom_core.synth.evaluate import evaluate_result_dir, format_table
+            from reisom_core.evaluation import evaluate_result_dir, format_table
         except ImportError:
-            print(f"(ground truth {gt} found, but reisom_core.synth.evaluate is not available)")
+            print(f"(ground truth {gt} found, but reisom_core.evaluation is not available)")
         else:
             print(f"\nevaluation against {gt}:\n")
             print(format_table(evaluate_result_dir(out, gt)))

@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from reisom_core.io.atomic import atomic_write_json
-    from reisom_core.synth.evaluate import evaluate_result_dir, format_table, json_safe
+    from reisom_core.evaluation import evaluate_result_dir, format_table, json_safe
 
     rows = evaluate_result_dir(args.result_dir, args.gt, align=args.align)
     print(format_table(rows))

@@ -1,5 +1,5 @@
-"""Score a reconstruction against a synthetic sequence's ground truth with the paper's metrics, in the paper's
-three rows: the raw hand input (HaPTIC row), the input with its wrist moved onto the ground-truth wrist in every
+"""``reisom evaluate``: score a reconstruction against a synthetic sequence's ground truth (gt.npz) with the paper's
+metrics (reisom_core.metrics), in the paper's three rows: the raw hand input (HaPTIC row), the input with its wrist moved onto the ground-truth wrist in every
 frame (HaPTIC-dagger row) and the reconstruction (reisom row).
 
 Frames and alignment (documented choices):
@@ -31,8 +31,8 @@ from reisom_core.hand import load_hand_model, transform_hand_params
 from reisom_core.metrics import METRIC_KEYS, compute_metrics
 from reisom_core.synth.hand_estimates import hand_forward
 from reisom_core.synth.sequence import GroundTruth, load_gt
-from reisom_core.types import HandObservations, ReconstructionResult
 from reisom_core.io.results import load_result
+from reisom_core.types import HandObservations, ReconstructionResult
 
 ROWS = ("input", "dagger", "reisom")
 ROW_LABELS = {"input": "HaPTIC-like input", "dagger": "HaPTIC-like input, GT wrist (dagger)", "reisom": "reisom"}

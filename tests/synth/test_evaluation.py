@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from reisom_core.evaluation import evaluate_against_gt
 from reisom_core.metrics import METRIC_KEYS
-from reisom_core.synth.evaluate import evaluate_against_gt
 from reisom_core.types import HandTrajectory, ReconstructionResult
 
 
