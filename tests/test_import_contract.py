@@ -26,7 +26,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand",),
     ("metrics",),
     ("io",),
-    ("perception", "optim", "synth"),
+    ("perception", "optim"),
+    ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
     ("viz",),
     ("export",),
