@@ -20,6 +20,7 @@ from ..types import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectMo
                      PerceptionSequence, PoseEstimate, hand_observations_from_estimates)
 from .backends import Backends, build_backends, require_depth_source
 from .config import PerceptionConfig
+from ..hand.joints import MANO21_PARENTS
 
 
 @dataclass
@@ -45,8 +46,6 @@ def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width
     palm wide). Not the keypoints' hull: a grasping hand's hull covers the object it holds. Moving pixels for the
     odometry, not-object pixels for the mask tracker (so a hand holding the object is not fused into its mesh)."""
     import cv2
-
-    from ..hand.joints import MANO21_PARENTS
 
     out = np.zeros(shape, dtype=np.uint8)
     for h in hands:
