@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand",),
     ("metrics",),
     ("io",),
+    ("quality",),  # quality gates of a result; optim's ReconstructConfig holds their QualityConfig
     ("perception", "optim"),
     ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
