@@ -301,8 +301,10 @@ def test_ros2_realsense_bag_depth_registered_against_known_plane(tmp_path):
     src = tmp_path / "rs_ros2"
     _write_ros2_realsense(src)
     assert detect_kind(src) == "rosbag2"
-    report = import_source(src, tmp_path / "rs.mcap", ImportOptions(progress=False))
+    report = import_source(src, tmp_path / "rs.mcap", ImportOptions(progress=False, debug_dir=tmp_path / "dbg"))
     assert report.depth == "registered" and report.intrinsics_origin.startswith("source")
+    check = cv2.imread(str(tmp_path / "dbg" / "registration_check.png"))
+    assert check is not None and check.shape == (COLOR.height, 2 * COLOR.width, 3)
     assert report.details["topics"]["depth"] == "/camera/camera/depth/image_rect_raw"
     frames = _frames(tmp_path / "rs.mcap")
     assert len(frames) == N

@@ -86,6 +86,10 @@ def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq,
     inter = (masks[t] & seq.object_mask[t]).sum()
     union = (masks[t] | seq.object_mask[t]).sum()
     assert inter / union > 0.5  # the prompted object is tracked on the imported frames
+    from reisom_core.io.importers import read_import_metadata
+
+    record = read_import_metadata(out)  # how the input was made travels with the perception bag
+    assert record["kind"] == "folder" and record["intrinsics_origin"] == "flag" and record["prompt"]["box"]
     assert not list(tmp_path.glob(".perception.mcap.*"))
 
 

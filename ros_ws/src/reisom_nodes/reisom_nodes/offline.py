@@ -380,6 +380,23 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     run.seconds["previews"] = time.monotonic() - t0 - run.seconds["files"]
 
 
+def _with_import_record(input_bag: Path, bag: Path) -> Path:
+    """``bag`` with the input's ``reisom.import`` metadata record (source, calibration origin, prompt, side,
+    warnings) copied in, so a reconstruction of the perception bag knows how its input was made."""
+    from reisom_core.io import BagReader, BagWriter
+
+    with BagReader(input_bag, verify=False) as reader:
+        record = reader.metadata(T.IMPORT_METADATA)
+    if record is None:
+        return bag
+    out = bag.with_name(bag.stem + ".with-import" + bag.suffix)
+    with BagReader(bag, verify=False) as reader, BagWriter(out) as writer:
+        for raw in reader.raw_messages():
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+        writer.add_metadata(T.IMPORT_METADATA, record)
+    return out
+
+
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
                      stages: tuple[str, ...] | None = None, prepare: Any = None) -> OfflineRun:
     """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``.
@@ -410,6 +427,7 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
             return all(c.get(t, 0) >= frames for t in per_frame) and all(c.get(t, 0) >= 1 for t in once)
 
         run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished)
+        tmp_bag = _with_import_record(input_bag, tmp_bag)
         os.replace(tmp_bag, out_bag)
         return run
     finally:
