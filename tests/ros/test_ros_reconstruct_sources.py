@@ -63,7 +63,7 @@ def test_folder_that_is_not_one_bag_fails_before_the_graph(synth_seq, tmp_path):
     assert not out.exists() and not list(tmp_path.glob(".res.*"))
 
 
-def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq, tmp_path):
+def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage_from_a_mask_prompt(synth_seq, tmp_path):
     from reisom_core.io import BagReader, convert
 
     _, seq = synth_seq
@@ -73,15 +73,17 @@ def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq,
         cv2.imwrite(str(folder / f"color_{t:04d}.png"), cv2.cvtColor(seq.rgb[t], cv2.COLOR_RGB2BGR))
         cv2.imwrite(str(folder / f"depth_{t:04d}.png"), np.round(seq.depth_m[t] * 1000).astype(np.uint16))
     K = seq.gt.intrinsics
-    box = ",".join(f"{v:.1f}" for v in seq.prompt_box_xyxy)
+    cv2.imwrite(str(tmp_path / "prompt.png"), seq.object_mask[seq.prompt_frame].astype(np.uint8) * 255)
     out = tmp_path / "perception.mcap"
     proc = reisom("perceive", str(folder), "--out", str(out), "--stages", "mask", "--fps", "30",
-                  "--intrinsics", f"{K.fx},{K.fy},{K.cx},{K.cy}", "--box", box, "--prompt-frame",
-                  str(seq.prompt_frame))
+                  "--intrinsics", f"{K.fx},{K.fy},{K.cx},{K.cy}", "--mask", str(tmp_path / "prompt.png"),
+                  "--prompt-frame", str(seq.prompt_frame))
     assert proc.returncode == 0, proc.stderr[-3000:]
     with BagReader(out) as reader:
         masks = [convert.msg_to_mask(m) for _, _, m in reader.messages("/reisom/object/mask")]
     assert len(masks) == seq.gt.num_frames
+    # the mask prompt reached the tracker through /reisom/prompt/mask: its first mask is the prompt itself
+    np.testing.assert_array_equal(masks[seq.prompt_frame], seq.object_mask[seq.prompt_frame])
     t = seq.prompt_frame + 1
     inter = (masks[t] & seq.object_mask[t]).sum()
     union = (masks[t] | seq.object_mask[t]).sum()
@@ -89,7 +91,7 @@ def test_perceive_on_an_image_folder_imports_then_runs_the_mask_stage(synth_seq,
     from reisom_core.io.importers import read_import_metadata
 
     record = read_import_metadata(out)  # how the input was made travels with the perception bag
-    assert record["kind"] == "folder" and record["intrinsics_origin"] == "flag" and record["prompt"]["box"]
+    assert record["kind"] == "folder" and record["intrinsics_origin"] == "flag" and record["prompt"]["mask"]
     assert not list(tmp_path.glob(".perception.mcap.*"))
 
 
