@@ -1,5 +1,6 @@
 """Atomic file output: write under a temporary name in the target directory, then ``os.replace`` it into place,
-so an interrupted run never leaves a file that looks complete."""
+so an interrupted run never leaves a file that looks complete. Byte-reproducible: an .npz carries no time stamp
+(the same arrays give the same bytes), JSON keys keep the given order."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from collections.abc import Callable
 from typing import Any, BinaryIO, Iterator
@@ -88,8 +90,26 @@ def atomic_write_json(path: str | os.PathLike, obj: Any, indent: int = 2) -> Pat
     return atomic_write_text(path, text)
 
 
-def atomic_write_npz(path: str | os.PathLike, compressed: bool = True, **arrays: Any) -> Path:
-    """An .npz of ``arrays`` written atomically (``path`` is used as given; no '.npz' is appended)."""
+# np.savez stamps every member with the time of writing; a fixed stamp makes equal arrays equal bytes.
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: dict[str, Any], compressed: bool = True) -> bytes:
+    """The bytes of an .npz holding ``arrays`` (what ``np.load`` reads, like ``np.savez[_compressed]``), in the
+    given key order and with a fixed member time stamp: the same arrays always give the same bytes."""
+    method = zipfile.ZIP_DEFLATED if compressed else zipfile.ZIP_STORED
     buffer = io.BytesIO()
-    (np.savez_compressed if compressed else np.savez)(buffer, **arrays)
-    return atomic_write_bytes(path, buffer.getvalue())
+    with zipfile.ZipFile(buffer, "w", compression=method, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
+            info.compress_type = method
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=True)
+    return buffer.getvalue()
+
+
+def atomic_write_npz(path: str | os.PathLike, compressed: bool = True, **arrays: Any) -> Path:
+    """An .npz of ``arrays`` written atomically and byte-reproducibly (``npz_bytes``; ``path`` is used as given,
+    no '.npz' is appended)."""
+    return atomic_write_bytes(path, npz_bytes(arrays, compressed))

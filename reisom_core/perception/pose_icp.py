@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..determinism import deterministic_open3d
 from ..errors import InputError
 from ..geometry.camera import depth_to_points, voxel_downsample
 from .config import IcpPoseConfig
@@ -57,6 +58,7 @@ class IcpPoseTracker:
     def __init__(self, config: IcpPoseConfig | None = None) -> None:
         import open3d  # noqa: F401  (fail at build time when missing)
 
+        deterministic_open3d()  # multi-threaded ICP is not repeatable on identical input
         self.config = config or IcpPoseConfig()
         self.name = "icp"
         self._cloud: _ModelCloud | None = None

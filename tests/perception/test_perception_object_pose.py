@@ -119,3 +119,30 @@ def test_icp_keeps_tracking_through_an_occluder_in_front():
         pe = tr.update(Frame(i, i / 30, rgb, d, intr), MaskEstimate(i, obj, False, 1.0), model)
         dt, dr = pose_error(pe.T_cam_obj, np.linalg.inv(Tc) @ T_wo, BOX_SYMMETRIES)
         assert not pe.lost and dt < 0.005 and dr < 3.0, (i, dt, dr, pe.score)
+
+
+def test_icp_tracking_is_repeatable_with_many_threads_available():
+    """Open3D sums ICP's normal equations per thread in finishing order: the tracker pins its thread count, so the
+    same frames give bit-identical poses even where more threads are offered (here 4 on any machine)."""
+    import open3d as o3d
+
+    intr = default_intrinsics(320, 240)
+    bm = box_mesh(HALF)
+    Tc = look_at([0.0, -0.4, 0.35], [0, 0.1, 0.05])
+    frames = []
+    for i in range(8):
+        T_wo = np.eye(4)
+        T_wo[:3, :3] = Rotation.from_euler("z", 20 + 3 * i, degrees=True).as_matrix()
+        T_wo[:3, 3] = [0.004 * i, 0.1, 0.05]
+        frames.append(render(Tc, intr, T_wo, HALF))
+
+    def track() -> np.ndarray:
+        o3d.utility.set_max_threads(4)
+        model = ObjectModel(np.asarray(bm.vertices), np.asarray(bm.faces), "test")
+        tr = IcpPoseTracker(IcpPoseConfig())
+        return np.stack([tr.update(Frame(i, i / 30, rgb, d, intr), MaskEstimate(i, obj, False, 1.0), model).T_cam_obj
+                         for i, (rgb, d, obj) in enumerate(frames)])
+
+    runs = [track() for _ in range(4)]  # without the pinned thread count most runs of 4 differ somewhere
+    for other in runs[1:]:
+        assert np.array_equal(runs[0], other), np.abs(runs[0] - other).max()
