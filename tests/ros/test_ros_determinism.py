@@ -20,7 +20,7 @@ FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", 
 def synth_bag(tmp_path_factory) -> Path:
     synth = pytest.importorskip("reisom_core.synth")
     out = tmp_path_factory.mktemp("synth_det")
-    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=8, width=96, height=72, task="lift",
+    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
                                                     seed=3, hand_model="open"))
     synth.write_synth_dir(out, seq)
     return out / "input.mcap"

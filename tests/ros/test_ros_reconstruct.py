@@ -50,9 +50,18 @@ def _copy_bag(src: Path, dst: Path, drop_topics=(), drop=lambda topic, i: False)
             writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
 
 
-def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
+def test_reconstruct_through_graph_computes_what_the_library_does(synth_dir, tmp_path):
+    """The graph's result is the library's ``reconstruct`` on the same input and configuration (to float32
+    tolerance), so the optimizer's quality tests over several seeds (tests/optim/test_optim_quality_seeds.py)
+    speak for the graph. Whether reisom beats the input on one sequence at 30 steps is no quality statement: on
+    this generator it did on 3 of 8 seeds."""
+    from reisom_core.configio import from_dict
+    from reisom_core.hand import load_hand_model
     from reisom_core.io import BagReader
+    from reisom_core.io.results import load_result
+    from reisom_core.io.sequence_bag import read_perception_sequence
     from reisom_core.evaluation import evaluate_result_dir
+    from reisom_core.optim import ReconstructConfig, reconstruct
 
     out = tmp_path / "result"
     proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes", *FAST)
@@ -69,10 +78,17 @@ def test_reconstruct_through_graph_beats_input(synth_dir, tmp_path):
         assert bag.topics["/tf_static"].count == 1 and bag.topics["/reisom/viz/markers"].count >= 12
         assert bag.topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
     rows = evaluate_result_dir(out, synth_dir / "gt.npz")
-    assert np.isfinite(rows["reisom"]["mpjpe_mm"])
-    # the interaction stage removes hand-object penetration that the raw estimates have (same hand, GT wrist)
-    assert rows["reisom"]["iv_mean_cm3"] < rows["dagger"]["iv_mean_cm3"], rows
-    assert rows["reisom"]["id_mean_mm"] < rows["dagger"]["id_mean_mm"], rows
+    assert all(np.isfinite(rows["reisom"][k]) for k in ("mpjpe_mm", "iv_mean_cm3", "id_mean_mm")), rows
+    assert summary["losses"]["interaction/steps"] > 0  # the interaction stage ran
+    # the library on the same input: same trajectory (1e-4 m / rad: float32 optimizer, another process)
+    seq = read_perception_sequence(synth_dir / "input.mcap")
+    cfg = from_dict(ReconstructConfig, summary["config"])
+    lib = reconstruct(seq, cfg, load_hand_model(seq.hand.side, kind=summary["hand_model"]))
+    graph_res = load_result(out).result
+    np.testing.assert_allclose(graph_res.hand.transl, lib.hand.transl, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(graph_res.hand.hand_pose, lib.hand.hand_pose, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(graph_res.T_world_obj, lib.T_world_obj, rtol=0, atol=1e-6)
+    assert graph_res.grasp_frame == lib.grasp_frame
     assert not list(tmp_path.glob(".result.*"))  # no temporary left behind
 
 
