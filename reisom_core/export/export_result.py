@@ -84,15 +84,16 @@ def robot_state(rt) -> tuple[np.ndarray, list[str]]:
     return np.concatenate([T[:, :3, 3], _rotvec(T[:, :3, :3]), rt.qpos], axis=1), names
 
 
-def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
-    """A LeRobot v3.0 dataset: observation.state = the state at t, action = the state at t+1 (absolute target;
-    the last frame repeats), video = the input camera frames."""
-    from reisom_core.export.lerobot_dataset import LeRobotEpisode, write_lerobot_dataset
+def lerobot_episode(src: ExportSource, options: ExportOptions, task: str | None = None):
+    """The LeRobot episode of one result: observation.state = the state at t, action = the state at t+1 (absolute
+    target; the last frame repeats), video = the input camera frames; plus lines for the report."""
+    from reisom_core.export.lerobot_dataset import LeRobotEpisode
     from reisom_core.viz.input_frames import read_input_frames
     from reisom_core.viz.video import even_size
 
     res = src.result
-    if not options.task:
+    task = task or options.task
+    if not task:
         raise InputError("lerobot export needs --task 'what the demonstration does'")
     bag = Path(options.bag) if options.bag else (src.result_dir / "result.mcap" if src.result_dir else None)
     if bag is None or not bag.is_file():
@@ -116,12 +117,21 @@ def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> Expo
     if np.max(np.abs(np.diff(res.stamps_s) - 1.0 / fps)) > 0.5 / fps:
         log.warning("lerobot: input stamps are irregular; LeRobot timestamps are frame_index / %d fps", fps)
     video = np.stack([even_size(f) for f in frames.rgb])
-    root = write_lerobot_dataset(out, LeRobotEpisode(state=state, action=action, state_names=names,
-                                                     action_names=names, frames=video, fps=fps, task=options.task,
-                                                     camera=options.camera, robot_type=robot_type),
-                                 overwrite=options.overwrite)
-    lines.append(f"LeRobot v3.0 dataset {root}: {res.num_frames} frames at {fps} fps, state/action {state.shape[1]}, "
-                 f"video observation.images.{options.camera} {video.shape[2]}x{video.shape[1]}")
+    episode = LeRobotEpisode(state=state, action=action, state_names=names, action_names=names, frames=video,
+                             fps=fps, task=task, camera=options.camera, robot_type=robot_type)
+    return episode, lines
+
+
+def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
+    """A LeRobot v3.0 dataset of one episode (see ``lerobot_episode``)."""
+    from reisom_core.export.lerobot_dataset import write_lerobot_dataset
+
+    episode, lines = lerobot_episode(src, options)
+    root = write_lerobot_dataset(out, episode, overwrite=options.overwrite)
+    video = episode.frames
+    lines.append(f"LeRobot v3.0 dataset {root}: {src.result.num_frames} frames at {episode.fps} fps, state/action "
+                 f"{episode.state.shape[1]}, video observation.images.{options.camera} {video.shape[2]}x"
+                 f"{video.shape[1]}")
     return ExportReport({"dataset": root}, lines)
 
 

@@ -1,11 +1,13 @@
-"""A LeRobot v3.0 dataset of one demonstration, written with pyarrow + PyAV, and a loader that validates it.
+"""A LeRobot v3.0 dataset of one or several demonstrations, written with pyarrow + PyAV, and a loader that
+validates it.
 
 LeRobot itself (0.4.x) pins torch < 2.11 and imports torchvision, so it cannot be installed beside this project's
 torch; the dataset is therefore written to LeRobot's documented v3.0 layout directly:
 ``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet`` (index = task string, column ``task_index``),
-``meta/episodes/chunk-000/file-000.parquet``, ``data/chunk-000/file-000.parquet`` and
-``videos/<video_key>/chunk-000/file-000.mp4``. ``load_lerobot_dataset`` re-reads it and checks it against that
-schema (features, dtypes, shapes, index/timestamp consistency, video frame count and size).
+``meta/episodes/chunk-000/file-000.parquet``, ``data/chunk-CCC/file-FFF.parquet`` and
+``videos/<video_key>/chunk-CCC/file-FFF.mp4`` (one data and one video file per episode).
+``load_lerobot_dataset`` re-reads it and checks it against that schema (features, dtypes, shapes, index/timestamp
+consistency, video frame count and size).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +28,7 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+CHUNKS_SIZE = 1000  # files per chunk folder (LeRobot's default)
 DEFAULT_FEATURES = {
     "timestamp": {"dtype": "float32", "shape": [1], "names": None},
     "frame_index": {"dtype": "int64", "shape": [1], "names": None},
@@ -95,82 +99,158 @@ def encode_video(path: Path, frames: np.ndarray, fps: int) -> dict:
             "video.is_depth_map": False, "video.fps": int(fps), "video.channels": 3, "has_audio": False}
 
 
-def write_lerobot_dataset(root: str | Path, ep: LeRobotEpisode, overwrite: bool = False) -> Path:
-    """Write ``ep`` as episode 0 of a new LeRobot v3.0 dataset at ``root`` (built in a temp dir, then moved)."""
+def _check_episode(ep: LeRobotEpisode, e: int) -> tuple[np.ndarray, np.ndarray]:
+    state = np.asarray(ep.state, dtype=np.float32)
+    action = np.asarray(ep.action, dtype=np.float32)
+    T = state.shape[0] if state.ndim == 2 else -1
+    where = f"episode {e}: " if e else ""
+    if state.ndim != 2 or action.ndim != 2 or action.shape[0] != T or T < 2:
+        raise InputError(f"{where}state (T, D) and action (T, A) with T >= 2 needed, got {state.shape}, "
+                         f"{action.shape}")
+    if len(ep.state_names) != state.shape[1] or len(ep.action_names) != action.shape[1]:
+        raise InputError(f"{where}state/action names do not match their widths")
+    if not np.all(np.isfinite(state)) or not np.all(np.isfinite(action)):
+        raise InputError(f"{where}state/action have non-finite values")
+    if ep.frames is not None and (ep.frames.shape[0] != T or ep.frames.ndim != 4 or ep.frames.dtype != np.uint8):
+        raise InputError(f"{where}frames must be ({T}, H, W, 3) uint8, got {ep.frames.shape} {ep.frames.dtype}")
+    if not ep.task:
+        raise InputError(f"{where}a LeRobot episode needs a task string (--task)")
+    return state, action
+
+
+def _schema(ep: LeRobotEpisode) -> tuple:
+    return (list(ep.state_names), list(ep.action_names), int(ep.fps), ep.camera, ep.robot_type,
+            None if ep.frames is None else tuple(ep.frames.shape[1:]))
+
+
+def _check_same_schema(ep: LeRobotEpisode, first: LeRobotEpisode, e: int) -> None:
+    """Every episode of one dataset has the same features: names, widths, camera, image size, fps, robot."""
+    if _schema(ep) != _schema(first):
+        raise InputError(f"episode {e} does not match episode 0 (state/action names, fps, camera, image size and "
+                         f"robot type must agree in one dataset): {_schema(ep)} vs {_schema(first)}")
+
+
+def _combine_image_stats(parts: list[dict[str, list]]) -> dict[str, list]:
+    """Dataset image stats from per-episode ones (as LeRobot aggregates them): min of mins, max of maxes,
+    count-weighted means and quantiles, and the pooled standard deviation."""
+    counts = np.array([p["count"][0] for p in parts], dtype=np.float64)
+    w = (counts / counts.sum()).reshape(-1, 1, 1, 1)
+    stack = {k: np.array([p[k] for p in parts], dtype=np.float64) for k in parts[0] if k != "count"}
+    mean = (stack["mean"] * w).sum(0)
+    var = ((stack["std"] ** 2 + (stack["mean"] - mean) ** 2) * w).sum(0)
+    out = {"min": stack["min"].min(0), "max": stack["max"].max(0), "mean": mean, "std": np.sqrt(var)}
+    for k in stack:
+        if k.startswith("q"):
+            out[k] = (stack[k] * w).sum(0)
+    result = {k: v.tolist() for k, v in out.items()}
+    result["count"] = [int(counts.sum())]
+    return result
+
+
+def write_lerobot_dataset(root: str | Path, episodes: LeRobotEpisode | Iterable[LeRobotEpisode],
+                          overwrite: bool = False) -> Path:
+    """Write ``episodes`` (one, or an iterable of several with one schema, consumed one at a time so their frames
+    need not fit in memory together) as a new LeRobot v3.0 dataset at ``root`` (built in a temp dir, then moved).
+    Episode ``e`` is data/video file ``e % chunks_size`` of chunk ``e // chunks_size``; each episode row carries its
+    own stats, the dataset's cover every frame (image stats combined from the episodes')."""
     import pandas as pd
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     root = Path(root)
-    state = np.asarray(ep.state, dtype=np.float32)
-    action = np.asarray(ep.action, dtype=np.float32)
-    T = state.shape[0]
-    if state.ndim != 2 or action.ndim != 2 or action.shape[0] != T or T < 2:
-        raise InputError(f"state (T, D) and action (T, A) with T >= 2 needed, got {state.shape}, {action.shape}")
-    if len(ep.state_names) != state.shape[1] or len(ep.action_names) != action.shape[1]:
-        raise InputError("state/action names do not match their widths")
-    if not np.all(np.isfinite(state)) or not np.all(np.isfinite(action)):
-        raise InputError("state/action have non-finite values")
-    if ep.frames is not None and (ep.frames.shape[0] != T or ep.frames.ndim != 4 or ep.frames.dtype != np.uint8):
-        raise InputError(f"frames must be ({T}, H, W, 3) uint8, got {ep.frames.shape} {ep.frames.dtype}")
-    if not ep.task:
-        raise InputError("a LeRobot episode needs a task string (--task)")
+    episodes = iter([episodes] if isinstance(episodes, LeRobotEpisode) else episodes)
     if root.exists() and not overwrite:
         raise InputError(f"{root} exists; choose a new --out or pass --overwrite")
     root.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    first: LeRobotEpisode | None = None
     try:
-        fps = int(ep.fps)
-        video_key = f"observation.images.{ep.camera}"
-        features = {}
-        if ep.frames is not None:
-            H, W = ep.frames.shape[1:3]
-            features[video_key] = {"dtype": "video", "shape": [int(H), int(W), 3],
-                                   "names": ["height", "width", "channels"]}
-        features["observation.state"] = {"dtype": "float32", "shape": [state.shape[1]], "names": list(ep.state_names)}
-        features["action"] = {"dtype": "float32", "shape": [action.shape[1]], "names": list(ep.action_names)}
-        features.update(DEFAULT_FEATURES)
-
-        frame_index = np.arange(T, dtype=np.int64)
-        timestamp = (frame_index / fps).astype(np.float32)
-        cols = {
-            "observation.state": pa.FixedSizeListArray.from_arrays(pa.array(state.ravel()), state.shape[1]),
-            "action": pa.FixedSizeListArray.from_arrays(pa.array(action.ravel()), action.shape[1]),
-            "timestamp": pa.array(timestamp), "frame_index": pa.array(frame_index),
-            "episode_index": pa.array(np.zeros(T, np.int64)), "index": pa.array(frame_index),
-            "task_index": pa.array(np.zeros(T, np.int64)),
-        }
-        data_path = tmp / DATA_PATH.format(chunk_index=0, file_index=0)
-        data_path.parent.mkdir(parents=True)
-        pq.write_table(pa.table(cols), data_path)
-
-        stats = {"observation.state": _stats(state, 0), "action": _stats(action, 0),
-                 "timestamp": _stats(timestamp[:, None], 0), "frame_index": _stats(frame_index[:, None], 0),
-                 "episode_index": _stats(np.zeros((T, 1)), 0), "index": _stats(frame_index[:, None], 0),
-                 "task_index": _stats(np.zeros((T, 1)), 0)}
-        episode = {"episode_index": [0], "tasks": [[ep.task]], "length": [T],
-                   "data/chunk_index": [0], "data/file_index": [0],
-                   "dataset_from_index": [0], "dataset_to_index": [T]}
-        if ep.frames is not None:
-            video_path = tmp / VIDEO_PATH.format(video_key=video_key, chunk_index=0, file_index=0)
-            video_path.parent.mkdir(parents=True)
-            features[video_key]["info"] = encode_video(video_path, ep.frames, fps)
-            stats[video_key] = _image_stats(ep.frames)
-            episode.update({f"videos/{video_key}/chunk_index": [0], f"videos/{video_key}/file_index": [0],
-                            f"videos/{video_key}/from_timestamp": [0.0],
-                            f"videos/{video_key}/to_timestamp": [T / fps]})
-        episode.update({"meta/episodes/chunk_index": [0], "meta/episodes/file_index": [0]})
-        for key, st in stats.items():
-            for name, value in st.items():
-                episode[f"stats/{key}/{name}"] = [np.asarray(value, dtype=np.float64).ravel().tolist()]
+        features: dict = {}
+        tasks: list[str] = []
+        image_stats: list[dict] = []
+        rows: dict[str, list] = {}
+        columns: dict[str, list[np.ndarray]] = {k: [] for k in ("observation.state", "action", "timestamp",
+                                                                "frame_index", "episode_index", "index",
+                                                                "task_index")}
+        start = 0
+        e = -1
+        for e, ep in enumerate(episodes):
+            state, action = _check_episode(ep, e)
+            if first is None:
+                first = ep
+                fps = int(ep.fps)
+                video_key = f"observation.images.{ep.camera}"
+                if ep.frames is not None:
+                    H, W = ep.frames.shape[1:3]
+                    features[video_key] = {"dtype": "video", "shape": [int(H), int(W), 3],
+                                           "names": ["height", "width", "channels"]}
+                features["observation.state"] = {"dtype": "float32", "shape": [state.shape[1]],
+                                                 "names": list(ep.state_names)}
+                features["action"] = {"dtype": "float32", "shape": [action.shape[1]],
+                                      "names": list(ep.action_names)}
+                features.update(DEFAULT_FEATURES)
+            _check_same_schema(ep, first, e)
+            if ep.task not in tasks:
+                tasks.append(ep.task)
+            T = state.shape[0]
+            chunk, file = divmod(e, CHUNKS_SIZE)
+            frame_index = np.arange(T, dtype=np.int64)
+            timestamp = (frame_index / fps).astype(np.float32)
+            episode_index = np.full(T, e, np.int64)
+            index = start + frame_index
+            task_index = np.full(T, tasks.index(ep.task), np.int64)
+            cols = {
+                "observation.state": pa.FixedSizeListArray.from_arrays(pa.array(state.ravel()), state.shape[1]),
+                "action": pa.FixedSizeListArray.from_arrays(pa.array(action.ravel()), action.shape[1]),
+                "timestamp": pa.array(timestamp), "frame_index": pa.array(frame_index),
+                "episode_index": pa.array(episode_index), "index": pa.array(index),
+                "task_index": pa.array(task_index),
+            }
+            data_path = tmp / DATA_PATH.format(chunk_index=chunk, file_index=file)
+            data_path.parent.mkdir(parents=True, exist_ok=True)
+            pq.write_table(pa.table(cols), data_path)
+            for k, v in (("observation.state", state), ("action", action), ("timestamp", timestamp[:, None]),
+                         ("frame_index", frame_index[:, None]), ("episode_index", episode_index[:, None]),
+                         ("index", index[:, None]), ("task_index", task_index[:, None])):
+                columns[k].append(v)
+            ep_stats = {"observation.state": _stats(state, 0), "action": _stats(action, 0),
+                        "timestamp": _stats(timestamp[:, None], 0), "frame_index": _stats(frame_index[:, None], 0),
+                        "episode_index": _stats(episode_index[:, None], 0), "index": _stats(index[:, None], 0),
+                        "task_index": _stats(task_index[:, None], 0)}
+            row = {"episode_index": e, "tasks": [ep.task], "length": T, "data/chunk_index": chunk,
+                   "data/file_index": file, "dataset_from_index": start, "dataset_to_index": start + T}
+            if ep.frames is not None:
+                video_path = tmp / VIDEO_PATH.format(video_key=video_key, chunk_index=chunk, file_index=file)
+                video_path.parent.mkdir(parents=True, exist_ok=True)
+                features[video_key]["info"] = encode_video(video_path, ep.frames, fps)
+                ep_stats[video_key] = _image_stats(ep.frames)
+                image_stats.append(ep_stats[video_key])
+                row.update({f"videos/{video_key}/chunk_index": chunk, f"videos/{video_key}/file_index": file,
+                            f"videos/{video_key}/from_timestamp": 0.0,
+                            f"videos/{video_key}/to_timestamp": T / fps})
+            row.update({"meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
+            for key, st in ep_stats.items():
+                for name, value in st.items():
+                    row[f"stats/{key}/{name}"] = np.asarray(value, dtype=np.float64).ravel().tolist()
+            for k, v in row.items():
+                rows.setdefault(k, []).append(v)
+            start += T
+        if first is None:
+            raise InputError("a LeRobot dataset needs at least one episode")
+        total, n_episodes = start, e + 1
+        stats = {k: _stats(np.concatenate(v, axis=0), 0) for k, v in columns.items()}
+        if image_stats:
+            stats[video_key] = _combine_image_stats(image_stats)
         ep_path = tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
         ep_path.parent.mkdir(parents=True)
-        pq.write_table(pa.table(episode), ep_path)
-        pd.DataFrame({"task_index": [0]}, index=pd.Index([ep.task], name=None)).to_parquet(tmp / "meta/tasks.parquet")
-        info = {"codebase_version": CODEBASE_VERSION, "robot_type": ep.robot_type, "total_episodes": 1,
-                "total_frames": T, "total_tasks": 1, "chunks_size": 1000, "data_files_size_in_mb": 100,
-                "video_files_size_in_mb": 200, "fps": fps, "splits": {"train": "0:1"},
-                "data_path": DATA_PATH, "video_path": VIDEO_PATH if ep.frames is not None else None,
+        pq.write_table(pa.table(rows), ep_path)
+        pd.DataFrame({"task_index": list(range(len(tasks)))},
+                     index=pd.Index(tasks, name=None)).to_parquet(tmp / "meta/tasks.parquet")
+        info = {"codebase_version": CODEBASE_VERSION, "robot_type": first.robot_type,
+                "total_episodes": n_episodes, "total_frames": total, "total_tasks": len(tasks),
+                "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200,
+                "fps": fps, "splits": {"train": f"0:{n_episodes}"},
+                "data_path": DATA_PATH, "video_path": VIDEO_PATH if first.frames is not None else None,
                 "features": features}
         (tmp / "meta/info.json").write_text(json.dumps(info, indent=4) + "\n")
         (tmp / "meta/stats.json").write_text(json.dumps(stats, indent=4) + "\n")
@@ -201,6 +281,7 @@ def _column(table, name: str, root: Path) -> np.ndarray:
 def load_lerobot_dataset(root: str | Path, decode_video: bool = True) -> LoadedLeRobotDataset:
     """Read a LeRobot v3.0 dataset and validate it against the format (raises InputError naming the problem)."""
     import pandas as pd
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     root = Path(root)
@@ -226,7 +307,14 @@ def load_lerobot_dataset(root: str | Path, decode_video: bool = True) -> LoadedL
     episodes = {name: ep_table.column(name).to_pylist() for name in ep_table.column_names}
     if len(episodes["episode_index"]) != info["total_episodes"]:
         raise _fail(root, "episode count disagrees with total_episodes")
-    data_table = pq.read_table(root / info["data_path"].format(chunk_index=0, file_index=0))
+    files = sorted({(int(c), int(f)) for c, f in zip(episodes["data/chunk_index"], episodes["data/file_index"])})
+    tables = []
+    for chunk, file in files:
+        path = root / info["data_path"].format(chunk_index=chunk, file_index=file)
+        if not path.is_file():
+            raise _fail(root, f"data file missing: {path}")
+        tables.append(pq.read_table(path))
+    data_table = pa.concat_tables(tables) if len(tables) > 1 else tables[0]
     T = data_table.num_rows
     if T != info["total_frames"] or sum(episodes["length"]) != T:
         raise _fail(root, f"{T} data rows, total_frames {info['total_frames']}, episode lengths {episodes['length']}")
@@ -260,22 +348,30 @@ def load_lerobot_dataset(root: str | Path, decode_video: bool = True) -> LoadedL
     for key, ft in features.items():
         if ft["dtype"] != "video":
             continue
-        path = root / info["video_path"].format(video_key=key, chunk_index=0, file_index=0)
-        if not path.is_file():
-            raise _fail(root, f"video file missing for {key!r}: {path}")
-        if decode_video:
+        n_total = 0
+        for e, length in enumerate(episodes["length"]):
+            chunk, file = episodes[f"videos/{key}/chunk_index"][e], episodes[f"videos/{key}/file_index"][e]
+            path = root / info["video_path"].format(video_key=key, chunk_index=chunk, file_index=file)
+            if not path.is_file():
+                raise _fail(root, f"video file missing for {key!r}, episode {e}: {path}")
+            if not decode_video:
+                continue
             import av
 
             n = 0
             with av.open(str(path)) as container:
                 for frame in container.decode(video=0):
                     if (frame.height, frame.width) != tuple(ft["shape"][:2]):
-                        raise _fail(root, f"{key!r} frame {n} is {frame.width}x{frame.height}, info says "
-                                          f"{ft['shape'][1]}x{ft['shape'][0]}")
+                        raise _fail(root, f"{key!r} episode {e} frame {n} is {frame.width}x{frame.height}, info "
+                                          f"says {ft['shape'][1]}x{ft['shape'][0]}")
                     n += 1
-            to_ts = episodes[f"videos/{key}/to_timestamp"][-1]
-            if n != T or abs(to_ts - n / fps) > 1e-6:
-                raise _fail(root, f"{key!r} has {n} frames ({to_ts} s), the data {T} frames at {fps} fps")
-            video_frames[key] = n
+            from_ts = episodes[f"videos/{key}/from_timestamp"][e]
+            to_ts = episodes[f"videos/{key}/to_timestamp"][e]
+            if n != length or abs(to_ts - from_ts - n / fps) > 1e-6:
+                raise _fail(root, f"{key!r} episode {e} has {n} frames ({from_ts}..{to_ts} s), the data {length} "
+                                  f"frames at {fps} fps")
+            n_total += n
+        if decode_video:
+            video_frames[key] = n_total
     return LoadedLeRobotDataset(root=root, info=info, stats=stats, tasks=tasks, episodes=episodes, data=data,
                                 video_frames=video_frames)
