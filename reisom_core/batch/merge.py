@@ -12,7 +12,7 @@ import numpy as np
 from reisom_core.errors import InputError
 from reisom_core.export.export_result import ExportOptions, lerobot_episode
 from reisom_core.export.lerobot_dataset import LeRobotEpisode, write_lerobot_dataset
-from reisom_core.export.source import load_export_source
+from reisom_core.io.export_source import load_export_source
 from reisom_core.io.atomic import atomic_write_npz
 from reisom_core.io.results import load_result
 

@@ -127,3 +127,52 @@ def test_rerun_skips_finished_items(first_batch, recordings):
     assert [p.item.item_id for p in todo] == ["broken"] and len(skipped) == 5
     todo, skipped = plan(items, out, BatchOptions(reconstruct_args=same.reconstruct_args + ["--set", "x=1"]))
     assert len(todo) == 6 and not skipped
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                if text in (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace"):
+                    pids.append(int(proc.name))
+            except OSError:
+                continue
+    return pids
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_stopping_a_batch_cancels_running_items_and_a_rerun_continues(recordings, tmp_path, sig):
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "batch", str(recordings / "s0" / "input.mcap"),
+                             str(recordings / "s2" / "input.mcap"), "--out", str(out), "--workers", "1",
+                             "--no-progress", *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL, env=env)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and not list((out / "items").glob(".*.tmp")):  # an item's graph is running
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode in (130, 143), err[-3000:]
+    report = json.loads((out / "batch.json").read_text())
+    assert set(report["counts"]) <= {"interrupted", "done"} and report["counts"].get("interrupted", 0) >= 1
+    deadline = time.monotonic() + 30
+    while _processes_mentioning(str(out)) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not _processes_mentioning(str(out)), "a process of the stopped batch is still running"
+    deadline = time.monotonic() + 30
+    while list((out / "items").glob(".*.tmp")) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not list((out / "items").glob(".*.tmp"))  # the cancelled item's staging folder is gone
+    from reisom_core.batch import load_items
+    from reisom_nodes.batch import BatchOptions, plan
+
+    todo, _ = plan(load_items([recordings / "s0" / "input.mcap", recordings / "s2" / "input.mcap"]), out,
+                   BatchOptions(reconstruct_args=["--backend", "cpu", "--hand-model", "auto", "--timeout",
+                                                  "3600.0", *FAST]))
+    assert len(todo) == report["counts"]["interrupted"]  # what did not finish is what a rerun does

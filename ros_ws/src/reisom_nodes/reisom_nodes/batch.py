@@ -16,15 +16,14 @@ DIR layout: ``batch.json`` (rewritten after every item), ``items/ID/`` (a result
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import fcntl
 import json
 import logging
 import os
-import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,6 +38,8 @@ from reisom_core.batch.merge import DATASET_DIR, INDEX_FILE, MergeEntry, write_d
 from reisom_core.errors import InputError, ReisomError
 from reisom_core.export.export_result import ExportOptions
 
+from reisom_nodes.graph import Terminated, die_with_parent, raise_on_sigterm
+
 log = logging.getLogger("reisom.batch")
 
 ITEMS_DIR = "items"
@@ -46,7 +47,6 @@ LOGS_DIR = "logs"
 LOCK_FILE = ".batch.lock"
 DEFAULT_TASK = "manipulate the object with the hand"
 EXIT_PARTIAL = 4  # the batch finished but some items have no result (batch.json says which and why)
-_PR_SET_PDEATHSIG = 1
 
 
 @dataclass
@@ -66,14 +66,10 @@ class BatchOptions:
     export: ExportOptions = field(default_factory=ExportOptions)  # --robot / --urdf for the merged dataset
     merge: bool = True  # write DIR/dataset and DIR/index.npz
     progress: bool = True
+    stop_on_sigterm: bool = False  # SIGTERM stops the batch like Ctrl-C (the CLI sets it; needs the main thread)
 
 
 # ------------------------------------------------------------------------------------------------ one item
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-
-
 def _error_line(log_path: Path) -> str:
     """The CLI's own ``error:`` line from an item's log, else its last non-empty line."""
     try:
@@ -95,7 +91,8 @@ def _run_cli(args: list[str], log_path: Path, timeout_s: float) -> int:
         fh.flush()
         proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", *args], stdout=fh,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                start_new_session=True, preexec_fn=_die_with_parent)
+                                start_new_session=True,
+                                preexec_fn=die_with_parent(os.getpid(), signal.SIGTERM))
         try:
             return proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
@@ -195,12 +192,6 @@ def _lock(out_dir: Path):
     return fh
 
 
-def _clean_stale(items_dir: Path) -> None:
-    """Staging folders a killed `reisom reconstruct` left (``.ID.*.tmp``); safe under the batch lock."""
-    for p in items_dir.glob(".*.tmp"):
-        shutil.rmtree(p, ignore_errors=True)
-
-
 def needs_gpu(reconstruct_args: list[str]) -> bool:
     """Whether ``--backend``/``--perception-config`` choose a foundation model for some stage."""
     from reisom_core.perception.config import BACKEND_NAMES, STAGES
@@ -250,6 +241,8 @@ class _LoopEngine:
         self.options = options
         self.queue: list[tuple[int, _Planned]] = []
         self.n = 0
+        if options.stop_on_sigterm:
+            raise_on_sigterm()
 
     def info(self) -> dict[str, Any]:
         return {"engine": "loop", "workers": 1}
@@ -301,6 +294,11 @@ class _RayEngine:
             ray.init(address="local", num_cpus=self.workers * options.cpus_per_item,
                      num_gpus=None if gpus == 0 else max(gpus * self.workers, 0), include_dashboard=False,
                      log_to_driver=False, configure_logging=False)
+        self.terminated: int | None = None
+        if options.stop_on_sigterm and threading.current_thread() is threading.main_thread():
+            # ray.init installs its own SIGTERM handler (abort); record the signal instead and stop from wait()
+            # (raising inside Ray's C-level wait would corrupt it)
+            signal.signal(signal.SIGTERM, self._on_sigterm)
         self.remote = ray.remote(num_cpus=options.cpus_per_item, num_gpus=gpus, max_retries=0)(run_item)
         self.refs: dict[Any, Any] = {}
 
@@ -317,8 +315,13 @@ class _RayEngine:
         self.refs[ref] = p
         return ref
 
+    def _on_sigterm(self, signum: int, frame: Any) -> None:
+        self.terminated = signum
+
     def wait(self, out_dir: Path) -> list[tuple[Any, dict[str, Any] | BaseException]]:
-        ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=1.0)
+        if self.terminated is not None:
+            raise Terminated(self.terminated)
+        ready, _ = self.ray.wait(list(self.refs), num_returns=1, timeout=0.5)
         out = []
         for ref in ready:
             self.refs.pop(ref)
@@ -331,8 +334,16 @@ class _RayEngine:
     def pending(self) -> int:
         return len(self.refs)
 
-    def cancel(self) -> None:
-        for ref in list(self.refs):
+    def cancel(self, grace_s: float = 30.0) -> None:
+        """Interrupt the running items (their ``reisom reconstruct`` gets SIGTERM and removes its staging folder),
+        wait up to ``grace_s`` for them, then kill the workers of any still running."""
+        refs = list(self.refs)
+        for ref in refs:
+            with contextlib.suppress(Exception):
+                self.ray.cancel(ref, force=False)
+        with contextlib.suppress(Exception):
+            _, refs = self.ray.wait(refs, num_returns=len(refs), timeout=grace_s)
+        for ref in refs:
             with contextlib.suppress(Exception):
                 self.ray.cancel(ref, force=True)
         self.refs.clear()
@@ -356,7 +367,6 @@ def run_batch(items: list[BatchItem], out_dir: str | Path, options: BatchOptions
                                                     "task": options.task, "reisom": __version__})
     engine = None
     try:
-        _clean_stale(out_dir / ITEMS_DIR)
         todo, skipped = plan(items, out_dir, options)
         by_id = {o.item_id: o for o in skipped}
         for item in items:  # report rows in input order

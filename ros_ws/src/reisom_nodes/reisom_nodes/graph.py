@@ -107,9 +107,9 @@ def load_graph_file(path: str | Path) -> tuple[list[NodeSpec], GraphMode | None,
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent(parent_pid: int) -> Any:
-    """A ``preexec_fn``: the child gets SIGKILL when the process that started it dies (PR_SET_PDEATHSIG), so no
-    node outlives ``reisom launch``/``reconstruct``, even when that one is SIGKILLed."""
+def die_with_parent(parent_pid: int, sig: int = signal.SIGKILL) -> Any:
+    """A ``preexec_fn``: the child gets ``sig`` (default SIGKILL) when the process that started it dies
+    (PR_SET_PDEATHSIG), so no node outlives ``reisom launch``/``reconstruct``, even when that one is SIGKILLed."""
 
     try:  # resolved here, in the parent: the child runs only the call (no dlopen between fork and exec)
         prctl = ctypes.CDLL(None, use_errno=True).prctl
@@ -117,7 +117,7 @@ def _die_with_parent(parent_pid: int) -> Any:
         return None
 
     def setup() -> None:
-        prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
         if os.getppid() != parent_pid:  # the parent died before prctl took effect
             os._exit(1)
 
@@ -239,7 +239,7 @@ class Graph:
         self.procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                                  env=self.child_env(), start_new_session=True,
                                                  pass_fds=self.scope.pass_fds if self.scope is not None else (),
-                                                 preexec_fn=_die_with_parent(os.getpid()))
+                                                 preexec_fn=die_with_parent(os.getpid()))
         log.close()
         self._logs[spec.name] = log_path
 

@@ -52,9 +52,11 @@ def run(args: argparse.Namespace) -> int:
     from reisom_core.optim import ReconstructConfig
 
     from reisom_nodes.batch import DEFAULT_TASK, EXIT_PARTIAL, BatchOptions, run_batch
+    from reisom_nodes.graph import raise_on_sigterm
     from reisom_nodes.perception_params import stage_parameters
 
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    raise_on_sigterm()  # SIGTERM stops the batch as Ctrl-C does: running items cancelled, batch.json written
     load_yaml(ReconstructConfig, args.config, args.overrides)  # validate before starting anything
     stage_parameters(args.backend, args.perception_config)
     if args.workers is not None and args.workers < 1:
@@ -77,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
                            reconstruct_args=common, config_files=files, timeout_s=args.timeout + 60.0,
                            task=args.task or DEFAULT_TASK,
                            export=ExportOptions(robot=args.robot, urdf=args.urdf, task=args.task or DEFAULT_TASK),
-                           merge=not args.no_merge, progress=not args.no_progress)
+                           merge=not args.no_merge, progress=not args.no_progress, stop_on_sigterm=True)
     report = run_batch(items, args.out, options)
     print(format_table(report))
     for key in ("dataset", "index"):
