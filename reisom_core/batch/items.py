@@ -115,8 +115,8 @@ def _item_from_row(row: dict[str, Any], base: Path, where: str) -> BatchItem:
     options = {}
     for column in OPTION_FLAGS:
         if column in values:
-            options[column] = str(_resolve(values[column], base, where, column)) if column in PATH_COLUMNS \
-                else values[column]
+            named = column in PATH_COLUMNS and not values[column].startswith("ycb:")  # --mesh ycb:NAME: no file
+            options[column] = str(_resolve(values[column], base, where, column)) if named else values[column]
     if "side" in options and options["side"] not in ("left", "right", "auto"):
         raise InputError(f"{where}: side must be left, right or auto, got {options['side']!r}")
     overrides = tuple(s.strip() for s in values.get("set", "").split(";") if s.strip())

@@ -158,9 +158,13 @@ def run_item(item: dict[str, Any], out_dir: str, key: str, reconstruct_args: lis
             outcome.result_dir = str(result_dir)
             outcome.frames = summary.get("num_frames")
             outcome.quality = summary.get("quality")
-            if item.get("gt"):
+            gt, align = item.get("gt"), []
+            if not gt:  # a dataset source (e.g. DexYCB) imported by reconstruct leaves its ground truth beside
+                imported = sorted(result_dir.glob("*.gt.npz"))  # its input bag, in camera coordinates
+                gt, align = (str(imported[0]), ["--align", "camera"]) if imported else (None, [])
+            if gt:
                 metrics_path = result_dir / "metrics.json"
-                erc = _run_cli(["evaluate", str(result_dir), "--gt", item["gt"], "--json", str(metrics_path)],
+                erc = _run_cli(["evaluate", str(result_dir), "--gt", gt, *align, "--json", str(metrics_path)],
                                log_path, timeout_s)
                 if erc == 0 and metrics_path.is_file():
                     outcome.metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
