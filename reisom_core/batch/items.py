@@ -17,8 +17,11 @@ box             ``x0,y0,x1,y1`` prompt box in pixels (``--box``)
 points          ``u,v[,label];...`` prompt points (``--points``)
 mask            prompt mask PNG (``--mask``)
 prompt_frame    frame index the prompt refers to (``--prompt-frame``)
-intrinsics      ``fx,fy,cx,cy`` or a calibration file (``--intrinsics``)
-fps             frame rate of sources without stamps (``--fps``)
+camera          the view of a multi-camera dataset sequence, e.g. a DexYCB serial (``--camera``)
+intrinsics      ``fx,fy,cx,cy`` or a calibration file (``--intrinsics``; also ``depth_intrinsics``,
+                ``extrinsics``, ``depth_scale``, ``topic_map``)
+fps             frame rate of sources without stamps (``--fps``); ``max_frames`` (``--max-frames``)
+no_depth        ``true``: import colour only, the RGB-only path (``--no-depth``)
 set             ReconstructConfig overrides ``key=value`` separated by ``;`` (``--set``, repeated)
 ==============  ==========================================================================================
 """
@@ -39,10 +42,14 @@ MANIFEST_SUFFIXES = (".csv", ".jsonl")
 # manifest column -> reisom reconstruct flag (columns whose value is a path are resolved against the manifest)
 OPTION_FLAGS: dict[str, str] = {
     "side": "--side", "mesh": "--mesh", "box": "--box", "points": "--points", "mask": "--mask",
-    "prompt_frame": "--prompt-frame", "intrinsics": "--intrinsics", "fps": "--fps",
+    "prompt_frame": "--prompt-frame", "intrinsics": "--intrinsics", "depth_intrinsics": "--depth-intrinsics",
+    "extrinsics": "--extrinsics", "depth_scale": "--depth-scale", "topic_map": "--topic-map", "camera": "--camera",
+    "fps": "--fps", "max_frames": "--max-frames",
 }
+FLAG_COLUMNS: dict[str, str] = {"no_depth": "--no-depth"}  # true/false columns -> a flag without value
 PATH_COLUMNS = ("input", "gt", "mesh", "mask")
-COLUMNS = ("input", "id", "gt", "task", "set", *OPTION_FLAGS)
+_TRUE, _FALSE = ("1", "true", "yes", "y"), ("0", "false", "no", "n")
+COLUMNS = ("input", "id", "gt", "task", "set", *OPTION_FLAGS, *FLAG_COLUMNS)
 _GENERIC_STEMS = {"input", "result", "video", "color", "rgb", "recording", "bag", "data"}
 _ID_RE = re.compile(r"[^A-Za-z0-9_.-]+")
 
@@ -65,6 +72,9 @@ class BatchItem:
         for column, flag in OPTION_FLAGS.items():
             if column in self.options:
                 flags += [flag, self.options[column]]
+        for column, flag in FLAG_COLUMNS.items():
+            if self.options.get(column) == "true":
+                flags.append(flag)
         for override in self.overrides:
             flags += ["--set", override]
         return flags
@@ -117,6 +127,11 @@ def _item_from_row(row: dict[str, Any], base: Path, where: str) -> BatchItem:
         if column in values:
             named = column in PATH_COLUMNS and not values[column].startswith("ycb:")  # --mesh ycb:NAME: no file
             options[column] = str(_resolve(values[column], base, where, column)) if named else values[column]
+    for column in FLAG_COLUMNS:
+        if column in values:
+            if values[column].lower() not in _TRUE + _FALSE:
+                raise InputError(f"{where}: {column} must be true or false, got {values[column]!r}")
+            options[column] = "true" if values[column].lower() in _TRUE else "false"
     if "side" in options and options["side"] not in ("left", "right", "auto"):
         raise InputError(f"{where}: side must be left, right or auto, got {options['side']!r}")
     overrides = tuple(s.strip() for s in values.get("set", "").split(";") if s.strip())

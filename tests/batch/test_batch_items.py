@@ -126,3 +126,19 @@ def test_batch_item_json_roundtrip():
     assert doc["id"] == "x" and doc["options"] == {"side": "left"} and doc["gt"] is None
     o = ItemOutcome("x", "/data/x.mcap", "failed", message="m", metrics={"reisom": {"mpjpe_mm": np.float64(1.0)}})
     assert ItemOutcome.from_json({**o.to_json(), "unknown_future_field": 1}).message == "m"
+
+
+def test_dataset_view_and_rgb_only_columns(recordings):
+    manifest = recordings / "views.jsonl"
+    manifest.write_text(json.dumps({"input": "frames", "id": "v1", "camera": "840412060917", "no_depth": "true",
+                                    "mesh": "ycb:002_master_chef_can", "max_frames": 20}) + "\n"
+                        + json.dumps({"input": "frames", "id": "v2", "no_depth": "no"}) + "\n")
+    v1, v2 = read_manifest(manifest)
+    flags = v1.reconstruct_flags()
+    assert flags[flags.index("--camera") + 1] == "840412060917" and "--no-depth" in flags
+    assert flags[flags.index("--mesh") + 1] == "ycb:002_master_chef_can"  # a catalogue name, not a file
+    assert flags[flags.index("--max-frames") + 1] == "20"
+    assert v2.reconstruct_flags() == []
+    manifest.write_text(json.dumps({"input": "frames", "no_depth": "maybe"}) + "\n")
+    with pytest.raises(InputError, match="no_depth must be true or false"):
+        read_manifest(manifest)
