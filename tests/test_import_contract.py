@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("evaluation",),
     ("viz",),
     ("export",),
+    ("batch",),  # many recordings -> one dataset (items, keys, report, merge through export)
     ("bench",),
 )
 FORBIDDEN_TOP_LEVEL = ("rclpy", "launch", "launch_ros")
