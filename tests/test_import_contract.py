@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand",),
     ("metrics",),
     ("io",),
+    ("quality",),  # quality gates over a sequence and its result (optim's config holds their thresholds)
     ("perception", "optim"),
     ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
