@@ -37,8 +37,10 @@ from reisom_core.batch.ledger import RETRYABLE, read_marker
 from reisom_core.batch.merge import DATASET_DIR, INDEX_FILE, MergeEntry, write_dataset, write_index
 from reisom_core.errors import InputError, ReisomError
 from reisom_core.export.export_result import ExportOptions
+from reisom_core.perception.config import STAGES, canonical_backend
 
 from reisom_nodes.graph import Terminated, die_with_parent, raise_on_sigterm
+from reisom_nodes.perception_params import perception_config_of
 
 log = logging.getLogger("reisom.batch")
 
@@ -198,10 +200,6 @@ def _lock(out_dir: Path):
 
 def needs_gpu(reconstruct_args: list[str]) -> bool:
     """Whether ``--backend``/``--perception-config`` choose a foundation model for some stage."""
-    from reisom_core.perception.config import BACKEND_NAMES, STAGES
-
-    from reisom_nodes.perception_params import perception_config_of
-
     backend, config_file = "", ""
     for flag, value in zip(reconstruct_args, reconstruct_args[1:]):
         if flag == "--backend":
@@ -209,7 +207,8 @@ def needs_gpu(reconstruct_args: list[str]) -> bool:
         elif flag == "--perception-config":
             config_file = value
     config = perception_config_of(config_file, backend, [])
-    return any(getattr(config, s).backend == BACKEND_NAMES[s]["foundation"] for s in STAGES if hasattr(config, s))
+    return any(canonical_backend(s, getattr(config, s).backend) == canonical_backend(s, "foundation")
+               for s in STAGES)
 
 
 def plan(items: list[BatchItem], out_dir: Path, options: BatchOptions) -> tuple[list[_Planned], list[ItemOutcome]]:
