@@ -12,7 +12,8 @@ from __future__ import annotations
 # Open3D's ICP sums its normal equations in per-thread parts that are added in the order the threads finish: with
 # more than one thread the same input gave poses differing in the last bits (1e-16 m), which tracking carries
 # into every later frame (and which can flip a lost/kept decision). One thread makes ICP repeatable, and the same
-# on any core count; on the 2-core machine it costs little (the clouds are a few hundred points).
+# on any core count. Cost on the 2-core machine (busy, load ~25): 10 box frames at 320x240, 1 registration + 9
+# tracking, median of 3: 1.59 s with 1 thread, 1.56 s with 2 (the clouds are a few hundred points).
 OPEN3D_THREADS = 1
 
 
