@@ -181,7 +181,12 @@ def ensure_requirements(venv: Path, stamps: Stamps, locks: list[Path], nodeps_lo
     pip = [py, "-m", "pip", "install", "-q", "--progress-bar", "off", "--require-hashes"]
     for lock in locks:
         log(f"pip install --require-hashes -r {lock.relative_to(ROOT)} (several minutes on a fresh venv)")
-        run(pip + ["-r", str(lock)], env=_clean_env(), what=f"pip install -r {lock.relative_to(ROOT)}")
+        try:
+            run(pip + ["-r", str(lock)], env=_clean_env(), what=f"pip install -r {lock.relative_to(ROOT)}")
+        except InstallError as exc:
+            raise InstallError(f"{exc}\n  If pip found no torch==2.13.0+cpu: that CPU build is not on PyPI; put its wheel "
+                               "in a folder and set PIP_FIND_LINKS to it (requirements/README.md). A hash mismatch "
+                               "means a file differs from the one locked: do not edit the lock, run `make lock`.") from None
     for lock in nodeps_locks:
         log(f"pip install --require-hashes --no-deps -r {lock.relative_to(ROOT)}")
         run(pip + ["--no-deps", "-r", str(lock)], env=_clean_env(), what=f"pip install --no-deps -r {lock}")
