@@ -1,8 +1,16 @@
 """``BagWriter``: one deterministic, chunk-compressed .mcap file of CDR messages with ros2msg schemas.
 
-The file is written under a temporary name and renamed on a clean exit of the ``with`` block; on an exception
-it is removed, so no partial bag ever appears under the final name. The bytes depend only on the messages
-added and their order (no wall-clock time, fixed library identifier), so the same input gives the same file.
+Two ways to write, one format:
+
+* atomic (the default, for result files): the file is written under a temporary name and renamed on a clean exit
+  of the ``with`` block; on an exception it is removed, so no partial bag ever appears under the final name.
+* streaming (``atomic=False``, for recordings): the file is written in place, chunk by chunk, each chunk reaching
+  the operating system as soon as it is complete (``flush()`` closes the chunk in progress); the summary is written
+  on exit, also after an exception. A process killed meanwhile leaves a readable file without summary that loses
+  at most the chunk in progress (``reisom_core.io.bag_recovery`` scans and repairs it).
+
+The bytes depend only on the messages added and their order (no wall-clock time, fixed library identifier), so
+the same input gives the same file.
 """
 
 from __future__ import annotations
@@ -54,22 +62,56 @@ def _qos_for(topic: str) -> str:
         return "reliable"
 
 
+class _WholeWrites:
+    """An unbuffered binary file whose ``write`` always writes everything (mcap's writer ignores short writes), so
+    each record the writer emits is in the operating system's hands when ``write`` returns."""
+
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self._pos = 0
+        self.closed = False
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self._fd, view)
+            view = view[n:]
+        self._pos += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        return None
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            os.close(self._fd)
+
+
 class BagWriter:
     """Context manager writing one .mcap file: ``with BagWriter(path) as bag: bag.add(topic, type, msg, stamp_ns)``.
 
     ``compression``: "zstd" (default), "lz4" or "none" (per chunk). ``qos``: topic -> QoS kind override for the
-    channel metadata (defaults from reisom_core.topics, else "reliable")."""
+    channel metadata (defaults from reisom_core.topics, else "reliable"). ``atomic=False`` streams the file in
+    place (see the module docstring; an existing file is never overwritten then)."""
 
     def __init__(self, path: str | os.PathLike, compression: str = "zstd", chunk_size: int = 4 * 1024 * 1024,
-                 qos: dict[str, str] | None = None) -> None:
+                 qos: dict[str, str] | None = None, atomic: bool = True) -> None:
         if compression not in COMPRESSIONS:
             raise ReisomError(f"bag compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
         self.path = Path(path)
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self._qos = dict(qos or {})
+        self.atomic = bool(atomic)
         self._tmp: Path | None = None
-        self._stream: BinaryIO | None = None
+        self._stream: BinaryIO | _WholeWrites | None = None
         self._writer: McapWriter | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, tuple[int, str]] = {}
@@ -81,8 +123,19 @@ class BagWriter:
             raise ReisomError(f"BagWriter for {self.path} is already open")
         if self.path.is_dir():
             raise InputError(f"cannot write bag {self.path}: it is a directory")
-        self._tmp = temp_path_for(self.path)
-        self._stream = open(self._tmp, "wb")
+        if self.atomic:
+            self._tmp = temp_path_for(self.path)
+            self._stream = open(self._tmp, "wb")
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                self._stream = _WholeWrites(self.path)
+            except FileExistsError:
+                raise InputError(f"cannot record into {self.path}: the file exists (a recording never overwrites "
+                                 "one; remove it or choose another name)") from None
+            except OSError as exc:
+                raise InputError(f"cannot write bag {self.path}: {exc.strerror or exc}") from None
+            self._tmp = self.path
         self._writer = McapWriter(self._stream, chunk_size=self.chunk_size,
                                   compression=COMPRESSIONS[self.compression], index_types=IndexType.ALL,
                                   repeat_channels=True, repeat_schemas=True, use_chunking=True,
@@ -95,6 +148,13 @@ class BagWriter:
         writer, stream, tmp = self._writer, self._stream, self._tmp
         self._writer = self._stream = self._tmp = None
         if writer is None or stream is None or tmp is None:
+            return
+        if not self.atomic:  # a recording: keep what was written, finish it with its summary
+            try:
+                writer.finish()
+                os.fsync(stream.fileno())
+            finally:
+                stream.close()
             return
         renamed = False
         try:
@@ -113,6 +173,19 @@ class BagWriter:
             if not renamed:
                 with contextlib.suppress(FileNotFoundError):
                     tmp.unlink()
+
+    def set_qos(self, topic: str, qos: str) -> None:
+        """The QoS kind of ``topic``'s channel metadata (takes effect with the topic's first message)."""
+        self._qos.setdefault(topic, qos)
+
+    def flush(self, fsync: bool = False) -> None:
+        """Close the chunk in progress and hand everything written so far to the operating system (``fsync``: to
+        the disk as well). A streaming writer killed after this loses nothing added before it."""
+        if self._writer is None or self._stream is None:
+            raise ReisomError(f"BagWriter for {self.path} is not open (use it as a context manager)")
+        self._writer.flush()
+        if fsync:
+            os.fsync(self._stream.fileno())
 
     def _channel(self, topic: str, msgtype: str) -> int:
         assert self._writer is not None

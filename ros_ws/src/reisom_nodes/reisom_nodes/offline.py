@@ -134,7 +134,7 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
     pace = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
-                                                     "stamp_source": "header"})
+                                                     "stamp_source": "header", "stream": False})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
         "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,

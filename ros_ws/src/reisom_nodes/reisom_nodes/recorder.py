@@ -1,13 +1,23 @@
-"""The recorder node: subscribes raw to a list of topics (or every topic it discovers) and writes what it received
-into one .mcap through reisom_core.io.BagWriter, atomically, when it shuts down (what ``ros2 bag record`` does)."""
+"""The recorder node: subscribes raw to a list of topics (or every topic it discovers) and writes what it receives
+into one .mcap through reisom_core.io.BagWriter (what ``ros2 bag record`` does).
+
+``stream`` (the default): the file is written as the messages arrive, chunk by chunk, each complete chunk handed to
+the operating system at once and the chunk in progress closed every ``flush_period_s``; SIGTERM and Ctrl-C finish
+the file (summary, footer). A SIGKILL or a crash loses at most the last ``flush_period_s`` (the chunk in progress):
+the file stays readable (``reisom info`` scans it, ``reisom info --repair`` finishes it).
+``stream: false`` (the offline result bags, whose directory is moved into place at the end): every message is kept
+in memory and written sorted by stamp, atomically, on shutdown, so the same run gives the same bytes."""
 
 from __future__ import annotations
 
+import signal
 import struct
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+import sys
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
@@ -16,7 +26,7 @@ from reisom_core.errors import InputError
 from reisom_core.io import BagWriter, typestore
 from reisom_core.io.typestore import has_type
 
-from reisom_nodes.node_base import ReisomNode, main_for, qos_kind_of
+from reisom_nodes.node_base import ReisomNode, qos_kind_of, run_node
 
 _HEADER_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
 
@@ -62,26 +72,40 @@ def header_stamp_ns(raw: bytes, typename: str) -> int | None:
 
 @dataclass
 class Recording:
-    """Messages received so far, in arrival order."""
+    """Messages received so far, in arrival order (``keep``: all of them; otherwise the last one per topic)."""
 
+    keep: bool = True
     messages: list[tuple[str, str, int, int, bytes]] = field(default_factory=list)  # topic, type, stamp, seq, raw
+    last: dict[str, tuple[str, str, int, int, bytes]] = field(default_factory=dict)
+    total: int = 0
     bytes: int = 0
     counts: dict[str, int] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def add(self, topic: str, typename: str, stamp_ns: int, raw: bytes) -> None:
         with self.lock:
-            self.messages.append((topic, typename, stamp_ns, len(self.messages), raw))
+            item = (topic, typename, stamp_ns, self.total, raw)
+            if self.keep:
+                self.messages.append(item)
+            self.last[topic] = item
+            self.total += 1
             self.bytes += len(raw)
             self.counts[topic] = self.counts.get(topic, 0) + 1
 
 
 class RecorderNode(ReisomNode):
-    """Records topics; ``finish()`` (called on shutdown) writes ``output`` atomically."""
+    """Records topics into ``output``; ``finish()`` (called on shutdown) completes the file."""
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_recorder") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
-        self.output = self.declare("output", "", "the .mcap file to write on shutdown")
+        self.output = self.declare("output", "", "the .mcap file to write (it must not exist when streaming)")
+        self.stream = bool(self.declare("stream", True,
+                                        "write the file as messages arrive (crash-safe: a kill loses at most the "
+                                        "last flush_period_s); false: in memory, sorted by stamp, written "
+                                        "atomically on shutdown (deterministic bytes)"))
+        self.flush_period_s = float(self.declare("flush_period_s", 1.0,
+                                                 "streaming: close the chunk in progress and hand it to the disk at "
+                                                 "least this often (s)"))
         self.topic_specs = self.declare("topics", [], "topics to record as NAME or NAME:pkg/msg/Type (a reisom "
                                                       "topic needs no type); empty: every topic discovered")
         self.stamp_source = self.declare("stamp_source", "receive",
@@ -95,10 +119,13 @@ class RecorderNode(ReisomNode):
             raise InputError("recorder: parameter 'output' is empty (give the .mcap to write)")
         if self.stamp_source not in ("receive", "header"):
             raise InputError(f"recorder: stamp_source must be 'receive' or 'header', got {self.stamp_source!r}")
-        self.recording = Recording()
+        self.recording = Recording(keep=not self.stream)
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
+        self._kinds: dict[str, str] = {}  # topic -> QoS kind subscribed with (the channel's QoS metadata)
         self.written: Path | None = None
+        self._bag: BagWriter | None = None
+        self._bag_lock = threading.Lock()
         if self.topic_specs:
             for spec in self.topic_specs:
                 name, _, typename = spec.partition(":")
@@ -106,6 +133,12 @@ class RecorderNode(ReisomNode):
         else:
             self._discover()
             self.create_timer(self.discovery_period_s, self.guarded(self._discover, "topic discovery"))
+        if self.stream:
+            self._bag = BagWriter(Path(self.output), compression=self.compression, atomic=False)
+            self._bag.__enter__()
+            self._last_flush = time.monotonic()
+            self._unflushed = 0
+            self.create_timer(max(0.05, self.flush_period_s / 2), self.guarded(self._flush_due, "recording flush"))
 
     def subscribe(self, topic: str, typename: str | None = None) -> None:
         if topic in self._subs:
@@ -120,6 +153,7 @@ class RecorderNode(ReisomNode):
         if not has_type(typename):
             raise InputError(f"recorder: cannot record {topic}: unknown message type {typename}")
         self._types[topic] = typename
+        self._kinds[topic] = qos_kind_of(topic)
 
         def on_raw(raw: bytes, topic=topic, typename=typename) -> None:
             self._on_message(topic, typename, raw)
@@ -137,6 +171,7 @@ class RecorderNode(ReisomNode):
                 continue
             kind = qos_kind_of(name, default=self._offered_kind(name))
             self._types[name] = typename
+            self._kinds[name] = kind
             self._subs[name] = self.raw_subscription(
                 name, lambda raw, n=name, t=typename: self._on_message(n, t, raw), typename, kind=kind)
 
@@ -155,23 +190,53 @@ class RecorderNode(ReisomNode):
             stamp = header_stamp_ns(raw, typename)
         if stamp is None:
             stamp = self.get_clock().now().nanoseconds
-        self.recording.add(topic, typename, stamp, bytes(raw))
-        if self.max_messages and len(self.recording.messages) >= self.max_messages:
+        raw = bytes(raw)
+        if self._bag is not None:
+            with self._bag_lock:
+                if self.written is not None:
+                    return  # finished: later messages are not part of the recording
+                self._bag.set_qos(topic, self._kinds.get(topic, qos_kind_of(topic)))
+                self._bag.add(topic, typename, raw, stamp)
+                self._unflushed += 1
+        self.recording.add(topic, typename, stamp, raw)
+        if self.max_messages and self.recording.total >= self.max_messages:
             self.done.set()
+
+    def _flush_due(self) -> None:
+        if self._bag is None or self._unflushed == 0 or time.monotonic() - self._last_flush < self.flush_period_s:
+            return
+        with self._bag_lock:
+            if self.written is None:
+                self._bag.flush(fsync=True)
+                self._unflushed = 0
+                self._last_flush = time.monotonic()
+
+    def destroy_node(self) -> None:
+        if self._bag is not None and self.written is None:
+            self.finish()  # a streamed recording is finished even when the node failed
+        super().destroy_node()
 
     def counts(self) -> dict[str, int]:
         with self.recording.lock:
             return dict(self.recording.counts)
 
     def finish(self) -> Path | None:
-        """Write the recording (sorted by stamp, then arrival) to ``output`` atomically; idempotent."""
+        """Complete ``output``: streaming, write its summary; otherwise write the recording (sorted by stamp, then
+        arrival) atomically. Idempotent."""
         if self.written is not None:
+            return self.written
+        if self._bag is not None:
+            with self._bag_lock:
+                bag, self.written = self._bag, Path(self.output)
+                bag.__exit__(None, None, None)
+            self.get_logger().info(f"recorded {self.recording.total} messages on {len(self.recording.counts)} "
+                                   f"topics into {self.written}")
             return self.written
         with self.recording.lock:
             messages = sorted(self.recording.messages, key=lambda m: (m[2], m[3]))
         out = Path(self.output)
         out.parent.mkdir(parents=True, exist_ok=True)
-        qos = {t: qos_kind_of(t) for t in self._types}
+        qos = {t: self._kinds.get(t, qos_kind_of(t)) for t in self._types}
         with BagWriter(out, compression=self.compression, qos=qos) as bag:
             for topic, typename, stamp, _, raw in messages:
                 bag.add(topic, typename, raw, stamp)
@@ -181,7 +246,39 @@ class RecorderNode(ReisomNode):
         return out
 
 
-main = main_for(RecorderNode)
+def run_recorder(factory: Callable[..., RecorderNode], args: list[str] | None = None, **kwargs: Any) -> int:
+    """``run_node`` for a recorder, with SIGTERM (systemd, docker, a supervisor) handled like Ctrl-C: the node
+    stops at its next spin and its file is finished; the exit code is then 0."""
+    holder: list[RecorderNode] = []
+    stopped = threading.Event()
+
+    def on_sigterm(signum: int, frame: Any) -> None:
+        stopped.set()
+        if holder:
+            holder[0].done.set()
+
+    def make(**kw: Any) -> RecorderNode:
+        node = factory(**kw)
+        holder.append(node)
+        if stopped.is_set():
+            node.done.set()
+        return node
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        code = run_node(make, args, **kwargs)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if stopped.is_set() and holder and holder[0].written is not None:
+        print(f"reisom recorder: SIGTERM: finished {holder[0].written} ({holder[0].recording.total} messages)",
+              file=sys.stderr, flush=True)
+    return code
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console script (``ros2 run reisom_nodes recorder``)."""
+    sys.exit(run_recorder(RecorderNode, args))
+
 
 if __name__ == "__main__":
     main()
