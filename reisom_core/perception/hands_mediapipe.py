@@ -257,6 +257,14 @@ class MediaPipeHandEstimator:
     def close(self) -> None:
         self._hands.close()
 
+    def warm_up(self, width: int = 640, height: int = 480) -> None:
+        """Load what the first frame would (the detector's graph, both hand models for the IK fit), so a live
+        stream's first frames are not spent on it."""
+        self._hands.process(np.zeros((height, width, 3), np.uint8))
+        if self.config.fit_mano:
+            for side in ("right", "left"):
+                self._fitter(side)
+
     def detect(self, rgb: np.ndarray) -> list[HandDetection2D]:
         """MediaPipe detections in an RGB uint8 image."""
         H, W = rgb.shape[:2]

@@ -1,6 +1,10 @@
 # `reisom launch ros_ws/src/reisom_nodes/config/graph_live.yaml`: the perception + optimizer nodes on live camera
-# topics (a camera driver or `reisom play BAG` publishes /camera/color/image_raw, /camera/depth/image_raw and
-# /camera/color/camera_info; a prompt comes on /reisom/prompt or the ~/set_prompts service of reisom_mask).
+# topics (a camera driver or `reisom play BAG --rate 1.0` publishes /camera/color/image_raw,
+# /camera/depth/image_raw and /camera/color/camera_info; a prompt comes on /reisom/prompt or the ~/set_prompts
+# service of reisom_mask). A RealSense or another RGB-D driver: docs/live.md (remapping by launch parameters).
+# Live, every perception node works on the newest frame it can take and skips the rest (its rate and skipped
+# stamps on /reisom/report); the optimizer reconstructs a window every window_s of stream and the whole stream at
+# its end (or on `~/reconstruct`), interpolating what a stage skipped.
 mode: processes
 nodes:
   - kind: mask
@@ -9,4 +13,4 @@ nodes:
   - kind: object_pose
   - kind: hand
   - kind: optimizer
-    parameters: {window_frames: 0}
+    parameters: {window_frames: 0, window_s: 0.5, eos_idle_timeout_s: 5.0}

@@ -9,7 +9,7 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 def hand_frame(estimate) -> convert.HandFrame:
@@ -21,6 +21,7 @@ def hand_frame(estimate) -> convert.HandFrame:
 
 
 class HandNode(PerceptionNode):
+    stage = "hand"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
     OUTPUTS = (T.HAND_ESTIMATES,)
 
@@ -30,7 +31,7 @@ class HandNode(PerceptionNode):
         self.estimator = self.build_backend("hand")
         self.pub = self.raw_publisher(T.HAND_ESTIMATES)
         topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
-        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "hand estimation"))
+        self.sync = self.frame_sync(topics, self._on_frame, "hand estimation")
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)

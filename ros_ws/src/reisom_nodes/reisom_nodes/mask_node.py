@@ -1,5 +1,7 @@
 """The mask node: follows the prompted object through the video with the configured MaskTracker (SAM2 or the CPU
-box tracker + depth band) and publishes one mono8 mask per frame (empty before the prompt and when lost)."""
+box tracker + depth band) and publishes one mono8 mask per frame it processes (empty before the prompt and when
+lost). The tracker starts on the first processed frame at or after the prompt's stamp; live, when that is not the
+prompt's own frame (the stage skipped it), the prompt is first moved there with optical flow from its frame."""
 
 from __future__ import annotations
 
@@ -11,10 +13,11 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 class MaskNode(PerceptionNode):
+    stage = "mask"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
@@ -22,7 +25,7 @@ class MaskNode(PerceptionNode):
         super().__init__(node_name, context=context, parameters=parameters)
         use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} with the images"))
         self.tracker = self.build_backend("mask")
-        self.prompt = None  # (stamp_ns, perception ObjectPrompt)
+        self.prompt = None  # (stamp_ns of its frame, or None: the next frame; perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
         self.msg_subscription(T.PROMPT, self._on_prompt)
@@ -30,7 +33,7 @@ class MaskNode(PerceptionNode):
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
         topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
-        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
+        self.sync = self.frame_sync(topics, self._on_frame, "mask tracking", history=(T.RGB.name,))
 
     def _to_prompt(self, data: convert.PromptData):
         from reisom_core.perception import ObjectPrompt
@@ -49,17 +52,38 @@ class MaskNode(PerceptionNode):
             return response
         try:
             data = convert.msg_to_prompt(request.prompts[0], "~/set_prompts")
-            self.prompt = (0, self._to_prompt(data))  # applies from the next frame on
+            self.prompt = (None, self._to_prompt(data))  # applies from the next frame on
             self.started = False
             response.success, response.message = True, f"tracking {data.object_id} from the next frame"
         except Exception as exc:  # a bad prompt is the caller's error, not the node's
             response.success, response.message = False, str(exc)
         return response
 
+    def _prompt_on(self, frame, stamp_ns: int):
+        """The prompt for ``frame``: as given when the frame is the prompt's (or the prompt has no frame), else
+        moved from the prompt's frame by optical flow (live: that frame was skipped)."""
+        prompt_stamp, prompt = self.prompt
+        if prompt_stamp is None or prompt_stamp == stamp_ns or self.offline:
+            return prompt
+        from reisom_nodes.perception_base import LatestFrameSync
+
+        source = self.sync.recent(T.RGB.name, prompt_stamp) if isinstance(self.sync, LatestFrameSync) else None
+        if source is None:
+            self.get_logger().warning(f"the prompt's frame ({prompt_stamp} ns) is no longer kept: starting from the "
+                                      f"prompt as given on the frame at {stamp_ns} ns")
+            return prompt
+        from reisom_core.perception.prompt_flow import move_prompt
+
+        moved = move_prompt(prompt, convert.msg_to_rgb(source, T.RGB.name), frame.rgb,
+                            where=f" (prompt frame {prompt_stamp} ns -> processed frame {stamp_ns} ns)")
+        self.get_logger().info(f"prompt frame {prompt_stamp} ns was skipped: prompt moved by optical flow to the "
+                               f"frame at {stamp_ns} ns (box {np.round(moved.bbox(), 1).tolist()})")
+        return moved
+
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)
-        if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-            estimate = self.tracker.reset(frame, self.prompt[1])
+        if self.prompt is not None and not self.started and (self.prompt[0] is None or stamp_ns >= self.prompt[0]):
+            estimate = self.tracker.reset(frame, self._prompt_on(frame, stamp_ns))
             self.started = True
         elif self.started:
             estimate = self.tracker.update(frame)

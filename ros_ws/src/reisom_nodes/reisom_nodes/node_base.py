@@ -202,13 +202,14 @@ class ReisomNode(Node):
 
     # --- failures ---------------------------------------------------------------------------------------------
     def guarded(self, fn: Callable[..., None], where: str) -> Callable[..., None]:
-        """``fn`` with exceptions turned into this node's failure instead of killing the executor."""
+        """``fn`` with exceptions turned into this node's failure instead of killing the executor (its return value
+        passes through; None after a failure)."""
 
-        def wrapper(*args: Any) -> None:
+        def wrapper(*args: Any) -> Any:
             if self.fatal_error is not None:
-                return
+                return None
             try:
-                fn(*args)
+                return fn(*args)
             except ReisomError as exc:
                 self.fail(f"{where}: {exc}")
             except Exception:  # a bug: keep the traceback, but still fail cleanly

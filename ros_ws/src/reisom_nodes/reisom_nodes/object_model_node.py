@@ -9,7 +9,7 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 def object_mesh(model) -> convert.ObjectMesh:
@@ -19,6 +19,7 @@ def object_mesh(model) -> convert.ObjectMesh:
 
 
 class ObjectModelNode(PerceptionNode):
+    stage = "object_model"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MODEL,)
 
@@ -29,8 +30,8 @@ class ObjectModelNode(PerceptionNode):
         self.published = False
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF],
-                              self.guarded(self._on_frame, "object model"))
+        self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
+                                    "object model")
         if self.modeler.ready:  # a mesh file: publish at once
             self._publish(self.modeler.model(), 0)
 

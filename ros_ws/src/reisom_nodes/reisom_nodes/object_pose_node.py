@@ -1,6 +1,7 @@
 """The object pose node: the object's 6-DoF pose per frame from the configured ObjectPoseTracker (ICP or
-FoundationPose), published as PoseStamped T_cam_obj (NaN orientation = lost). Frames that arrive before the
-object model are kept and processed once it comes."""
+FoundationPose), published as PoseStamped T_cam_obj (NaN orientation = lost) on the frames it gets (live: the
+newest frame with a mask). Offline, frames that arrive before the object model are kept and processed once it
+comes; live, they are skipped."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 class ObjectPoseNode(PerceptionNode):
+    stage = "pose"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.OBJECT_MODEL, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_POSE,)
 
@@ -26,8 +28,8 @@ class ObjectPoseNode(PerceptionNode):
         self.backlog: list[tuple[int, dict[str, Any]]] = []
         self.pub = self.raw_publisher(T.OBJECT_POSE)
         self.msg_subscription(T.OBJECT_MODEL, self._on_model)
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK],
-                              self.guarded(self._on_frame, "object pose"))
+        self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK], self._on_frame,
+                                    "object pose")
 
     def _on_model(self, msg: Any) -> None:
         from reisom_core.perception import ObjectModel
@@ -39,14 +41,17 @@ class ObjectPoseNode(PerceptionNode):
         for stamp_ns, parts in backlog:
             self._track(stamp_ns, parts)
 
-    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
+        if self.model is None and not self.offline:
+            return False  # live: frames before the model are skipped (a backlog would only add latency)
         if self.model is None:
             if len(self.backlog) >= self.max_backlog:
                 self.fail(f"{len(self.backlog)} frames arrived but no object model on {T.OBJECT_MODEL.name}")
                 return
             self.backlog.append((stamp_ns, parts))
-            return
+            return True
         self._track(stamp_ns, parts)
+        return True
 
     def _track(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)

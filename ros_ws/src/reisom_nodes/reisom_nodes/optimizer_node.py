@@ -3,6 +3,13 @@ marker, a std_srvs/Trigger call on ``~/reconstruct``, or a full window of ``wind
 ``reisom_core.optim.reconstruct`` and publishes the trajectory (latched), per-frame hand states, the grasp event,
 /tf, mesh markers and a RunReport.
 
+Live (``offline`` false), the perception stages skip frames they cannot keep up with, so each stage covers other
+frames: the run's timeline is the hand stage's frames, camera and object poses are interpolated onto it
+(``reisom_core.perception.stage_alignment``), and the RunReport's details say each stage's coverage and the
+latency from a frame's arrival to its hand state. With ``window_s`` > 0 the node also reconstructs a sliding
+window every ``window_s`` seconds of stream (the window plus ``window_context_s`` of earlier frames, with the
+lighter ``window_overrides``) and publishes the hand states of the window's new frames at once.
+
 The buffered messages are assembled into a PerceptionSequence by reisom_core.io's bag reader (the same code the
 offline path uses), so live topics and bags are validated identically.
 """
@@ -28,6 +35,8 @@ from reisom_nodes.recorder import header_stamp_ns
 PER_FRAME = (T.CAMERA_INFO, T.TF, T.OBJECT_POSE, T.HAND_ESTIMATES)
 ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
+# Window runs (live): a lighter step budget than the final run, so a window's hand states come out quickly.
+WINDOW_OVERRIDES = ("interaction.steps=300", "grasping.steps=100")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
 
 
@@ -51,6 +60,15 @@ class OptimizerNode(ReisomNode):
                                                  "after the end-of-sequence marker, run with what arrived once no "
                                                  "input came for this long (missing frames are then reported)"))
         self.publish_markers = bool(self.declare("publish_markers", True, "publish hand/object mesh markers"))
+        self.window_s = float(self.declare("window_s", 0.0,
+                                           "live: reconstruct a sliding window every this many seconds of stream "
+                                           "and publish its new frames' hand states at once (0: off)"))
+        self.window_context_s = float(self.declare("window_context_s", 1.0,
+                                                   "live: earlier frames included in each window's reconstruction "
+                                                   "(the grasp search sees the approach), s"))
+        self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
+                                             "ReconstructConfig overrides of window runs (lighter than the final "
+                                             "run: bounded latency), key.sub=value")
         self.exit_after_run = bool(self.declare("exit_after_run", False,
                                                 "end the node after one run (set by reisom reconstruct); its "
                                                 "exit code then says whether the run failed"))
@@ -58,6 +76,16 @@ class OptimizerNode(ReisomNode):
         from reisom_core.optim import ReconstructConfig
 
         self.config = load_yaml(ReconstructConfig, self.config_file or None, list(self.overrides))
+        self.window_config = load_yaml(ReconstructConfig, self.config_file or None,
+                                       list(self.overrides) + list(self.window_overrides))
+        from reisom_core.perception.stage_alignment import AlignmentConfig
+
+        self.alignment = AlignmentConfig()
+        self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its camera_info arrived (live)
+        self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
+        self._published_ns = -1  # newest frame whose hand state went out (live windows)
+        self._window_end_ns: int | None = None
+        self._latencies: list[tuple[int, float, float]] = []  # (stamp, s from arrival, s after its window closed)
         self._lock = threading.Lock()
         self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
         self._once: dict[str, tuple[int, bytes]] = {}
@@ -72,6 +100,8 @@ class OptimizerNode(ReisomNode):
         self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
         for topic in PER_FRAME + ONCE:
             self.raw_subscription(topic, lambda raw, name=topic.name: self._on_input(name, raw))
+        if not self.offline:
+            self.raw_subscription(T.OBJECT_MASK, self._on_mask)
         self.msg_subscription(T.END_OF_SEQUENCE, self._on_end_of_sequence)
         from std_srvs.srv import Trigger
 
@@ -92,11 +122,33 @@ class OptimizerNode(ReisomNode):
             if topic in self._per_frame:
                 self._per_frame[topic][stamp] = raw
                 n = len(self._per_frame[T.HAND_ESTIMATES.name])
+                if topic == T.CAMERA_INFO.name:
+                    self._arrival.setdefault(stamp, self._last_input)
             else:
                 self._once[topic] = (stamp, raw)
                 n = 0
         if self.window_frames and n >= self.window_frames and not self._running:
             self._start_run("window")
+        if self.window_s > 0 and not self.offline and topic == T.CAMERA_INFO.name:
+            self._maybe_close_window(stamp)
+
+    def _on_mask(self, raw: bytes) -> None:
+        stamp = header_stamp_ns(bytes(raw), T.OBJECT_MASK.msgtype)
+        if stamp is not None:
+            with self._lock:
+                self._mask_stamps.add(stamp)
+
+    def _maybe_close_window(self, stamp: int) -> None:
+        """Start a window run once the stream reached ``window_s`` past the previous window's end."""
+        with self._lock:
+            if self._window_end_ns is None:
+                self._window_end_ns = stamp + int(self.window_s * 1e9)
+                return
+            if stamp < self._window_end_ns or self._running or self._eos_stamp is not None:
+                return
+            end = stamp
+            self._window_end_ns = stamp + int(self.window_s * 1e9)
+        self._start_run("window", window_end=end)
 
     def _is_scene_camera_tf(self, raw: bytes) -> bool:
         msg = deserialize(raw, T.TF.msgtype, where=f"topic {T.TF.name}")
@@ -146,13 +198,20 @@ class OptimizerNode(ReisomNode):
         return response
 
     # --- a run ------------------------------------------------------------------------------------------------
-    def _start_run(self, why: str) -> None:
+    def _start_run(self, why: str, window_end: int | None = None) -> None:
         with self._lock:
             if self._running:
                 return
             self._running = True
             per_frame = {k: dict(v) for k, v in self._per_frame.items()}
             once = dict(self._once)
+            if window_end is not None:  # a live window: its frames and the context before them; keep buffering
+                start = window_end - int((self.window_s + self.window_context_s) * 1e9)
+                per_frame = {k: {s: r for s, r in v.items() if start <= s <= window_end} for k, v in per_frame.items()}
+                self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, window_end),
+                                                name="reisom_optimizer_window", daemon=True)
+                self._worker.start()
+                return
             eos = self._eos_stamp
             self._eos_stamp = None
             if self.window_frames and why == "window":
@@ -169,6 +228,67 @@ class OptimizerNode(ReisomNode):
                                         daemon=True)
         self._worker.start()
 
+    def _run_window(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
+                    window_end: int) -> None:
+        """One live window: reconstruct, publish the hand states (and object /tf) of frames not published yet."""
+        closed = time.monotonic()
+        try:
+            if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
+                return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
+            result, _ = self._reconstruct(per_frame, once, self.window_config)
+            self._publish_states(result, closed)
+            self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames in "
+                                   f"{time.monotonic() - closed:.2f} s")
+        except ReisomError as exc:
+            self.get_logger().warning(f"window up to {window_end} ns not reconstructed: {exc}")
+        except Exception:  # a bug: report it, keep the traceback in the log
+            import traceback
+
+            self.fail(f"window reconstruction failed unexpectedly:\n{traceback.format_exc()}")
+        finally:
+            self._running = False
+
+    def _publish_states(self, result, closed: float | None) -> None:
+        """Hand states and world -> object /tf of the result's frames newer than those already published."""
+        from reisom_core.io.result_bag import result_messages
+
+        stamps = [convert.seconds_to_ns(s) for s in result.stamps_s]
+        for topic, msg, stamp in result_messages(result):
+            if topic.name in (T.HAND_STATE.name, T.TF.name) and stamp > self._published_ns:
+                self.pubs[topic.name].publish_msg(msg)
+        now = time.monotonic()
+        with self._lock:
+            for stamp in stamps:
+                if stamp > self._published_ns and stamp in self._arrival:
+                    after = now - closed if closed is not None else float("nan")
+                    self._latencies.append((stamp, now - self._arrival[stamp], after))
+            self._published_ns = max([self._published_ns, *stamps])
+
+    def _live_details(self, sequence_ns: list[int]) -> dict[str, Any]:
+        """Coverage per stage and latency figures of a live run (JSON-ready)."""
+        import numpy as np
+
+        from reisom_core.perception.stage_alignment import coverage
+
+        with self._lock:
+            frames = sorted(self._per_frame[T.CAMERA_INFO.name]) or sequence_ns
+            stages = {"hand": list(self._per_frame[T.HAND_ESTIMATES.name]),
+                      "scene": list(self._per_frame[T.TF.name]), "pose": list(self._per_frame[T.OBJECT_POSE.name]),
+                      "mask": sorted(self._mask_stamps)}
+            lat = list(self._latencies)
+        gap = self.alignment.max_gap_s
+        out: dict[str, Any] = {"coverage": {k: coverage(frames, v, gap) for k, v in stages.items()},
+                               "reconstruction_coverage": coverage(frames, sequence_ns, gap)}
+        if lat:
+            arr = np.array([a for _, a, _ in lat])
+            after = np.array([b for _, _, b in lat if np.isfinite(b)])
+            out["latency_s"] = {"count": len(arr), "median": float(np.median(arr)),
+                                "p95": float(np.percentile(arr, 95)), "max": float(arr.max())}
+            if after.size:
+                out["latency_after_window_s"] = {"median": float(np.median(after)),
+                                                 "p95": float(np.percentile(after, 95)), "max": float(after.max())}
+        return out
+
     def _run(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
              eos: int | None) -> None:
         last_stamp = eos or max(per_frame[T.HAND_ESTIMATES.name], default=0)
@@ -176,6 +296,9 @@ class OptimizerNode(ReisomNode):
         try:
             result, details = self._reconstruct(per_frame, once)
             self._publish_result(result)
+            if not self.offline:
+                self._publish_states_latency(result)
+                details["live"] = self._live_details([convert.seconds_to_ns(s) for s in result.stamps_s])
             self.last_result = result
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
@@ -197,10 +320,93 @@ class OptimizerNode(ReisomNode):
             self.runs += 1
             self._running = False
 
-    def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]]):
+    def _publish_states_latency(self, result) -> None:
+        """The final run published every state; count the latency of frames no window had published."""
+        now = time.monotonic()
+        with self._lock:
+            for s in result.stamps_s:
+                stamp = convert.seconds_to_ns(s)
+                if stamp > self._published_ns and stamp in self._arrival:
+                    self._latencies.append((stamp, now - self._arrival[stamp], float("nan")))
+            self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
+
+    def _align_live(self, per_frame: dict[str, dict[int, bytes]]) -> tuple[dict[str, dict[int, bytes]], list[str]]:
+        """The live buffers on the hand stage's frames: camera info and camera pose of each hand frame (the
+        nearest / interpolated), object pose interpolated in the scene frame (lost where too far from a processed
+        frame); frames with no camera pose in reach are dropped. Returns the per-frame raw messages and notes."""
+        import numpy as np
+
+        from reisom_core import topics as _T
+        from reisom_core.io.cdr import serialize
+        from reisom_core.geometry import se3
+        from reisom_core.perception.stage_alignment import interpolate_poses
+
+        timeline = np.array(sorted(per_frame[T.HAND_ESTIMATES.name]), dtype=np.int64)
+        if timeline.size == 0:
+            raise InputError(f"no frame on {T.HAND_ESTIMATES.name} yet: nothing to reconstruct")
+        infos = per_frame[T.CAMERA_INFO.name]
+        if not infos:
+            raise InputError(f"no {T.CAMERA_INFO.name} received: the camera's calibration is needed")
+        info_stamps = np.array(sorted(infos), dtype=np.int64)
+        tf_stamps = np.array(sorted(per_frame[T.TF.name]), dtype=np.int64)
+        T_tf = np.stack([self._scene_cam(per_frame[T.TF.name][s]) for s in tf_stamps]) if tf_stamps.size else \
+            np.zeros((0, 4, 4))
+        T_sc, cam_ok, cam_exact = interpolate_poses(tf_stamps, T_tf, timeline, self.alignment)
+        pose_by = {s: convert.pose_stamped_to_T(deserialize(r, _T.OBJECT_POSE.msgtype), _T.OBJECT_POSE.name)
+                   for s, r in per_frame[T.OBJECT_POSE.name].items()}
+        pose_stamps = np.array(sorted(s for s, P in pose_by.items() if np.all(np.isfinite(P))), dtype=np.int64)
+        T_sc_at_pose, ok_at_pose, _ = interpolate_poses(tf_stamps, T_tf, pose_stamps, self.alignment)
+        pose_stamps, T_sc_at_pose = pose_stamps[ok_at_pose], T_sc_at_pose[ok_at_pose]
+        T_so = np.stack([T_sc_at_pose[i] @ pose_by[s] for i, s in enumerate(pose_stamps)]) if pose_stamps.size else \
+            np.zeros((0, 4, 4))
+        T_so_q, obj_ok, obj_exact = interpolate_poses(pose_stamps, T_so, timeline, self.alignment)
+        out: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
+        for i, stamp in enumerate(timeline.tolist()):
+            if not cam_ok[i]:
+                continue
+            near = int(info_stamps[np.argmin(np.abs(info_stamps - stamp))])
+            intr = convert.msg_to_intrinsics(deserialize(infos[near], _T.CAMERA_INFO.msgtype), _T.CAMERA_INFO.name)
+            out[T.CAMERA_INFO.name][stamp] = serialize(convert.intrinsics_to_msg(intr, stamp), _T.CAMERA_INFO.msgtype)
+            out[T.TF.name][stamp] = serialize(convert.T_to_tf_message(T_sc[i], stamp, _T.FRAME_SCENE, _T.FRAME_CAMERA),
+                                              _T.TF.msgtype)
+            T_co = se3.invert_T(T_sc[i]) @ T_so_q[i] if obj_ok[i] else None
+            out[T.OBJECT_POSE.name][stamp] = serialize(convert.T_to_pose_stamped(T_co, stamp, _T.FRAME_CAMERA),
+                                                       _T.OBJECT_POSE.msgtype)
+            out[T.HAND_ESTIMATES.name][stamp] = per_frame[T.HAND_ESTIMATES.name][stamp]
+        kept = len(out[T.HAND_ESTIMATES.name])
+        if kept == 0:
+            raise InputError(f"none of the {timeline.size} hand frames has a camera pose within "
+                             f"{self.alignment.max_gap_s} s on {T.TF.name}: the scene stage processed no frame near them")
+        notes = []
+        if kept < timeline.size:
+            notes.append(f"{timeline.size - kept} hand frames without a camera pose in reach: dropped")
+        if (cam_ok & ~cam_exact).any():
+            notes.append(f"camera pose interpolated on {int((cam_ok & ~cam_exact).sum())} of {kept} frames")
+        if (cam_ok & obj_ok & ~obj_exact).any():
+            notes.append(f"object pose interpolated on {int((cam_ok & obj_ok & ~obj_exact).sum())} of {kept} frames")
+        if (cam_ok & ~obj_ok).any():
+            notes.append(f"no object pose within {self.alignment.max_gap_s} s on {int((cam_ok & ~obj_ok).sum())} "
+                         f"of {kept} frames: lost")
+        return out, notes
+
+    @staticmethod
+    def _scene_cam(raw: bytes):
+        msg = deserialize(raw, T.TF.msgtype, where=f"topic {T.TF.name}")
+        for tf in convert.tf_message_to_transforms(msg, T.TF.name):
+            if tf.parent == T.FRAME_SCENE and tf.child == T.FRAME_CAMERA:
+                return tf.T_parent_child
+        raise InputError(f"{T.TF.name}: no {T.FRAME_SCENE} -> {T.FRAME_CAMERA} transform")
+
+    def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
+                     config=None):
         from reisom_core.configio import to_dict
         from reisom_core.io.sequence_bag import read_perception_sequence
         from reisom_core.optim.reconstruct import reconstruct
+
+        config = config or self.config
+        notes: list[str] = []
+        if not self.offline:
+            per_frame, notes = self._align_live(per_frame)
 
         with tempfile.TemporaryDirectory(prefix="reisom_optimizer_") as tmp:
             path = Path(tmp) / "perception.mcap"
@@ -224,9 +430,9 @@ class OptimizerNode(ReisomNode):
                 last_log[0] = now
                 self.get_logger().info(f"{stage}: {i}/{total}")
 
-        result = reconstruct(sequence, self.config, hand_model=model, progress=progress)
-        details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": result.warnings,
-                   "hand_model": result.hand_model, "config": to_dict(self.config)}
+        result = reconstruct(sequence, config, hand_model=model, progress=progress)
+        details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
+                   "hand_model": result.hand_model, "config": to_dict(config)}
         return result, details
 
     def _hand_model(self, side: str):

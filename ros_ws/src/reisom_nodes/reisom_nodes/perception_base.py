@@ -1,11 +1,25 @@
-"""What the perception nodes share: a stamp synchronizer that assembles per-frame inputs (RGB, depth, calibration,
-mask, camera pose) into ``reisom_core.perception.Frame`` objects in stamp order, and a base class that builds the
-stage's backend from its parameters (PerceptionConfig YAML + overrides + the CLI backend choice)."""
+"""What the perception nodes share: stamp synchronizers that assemble per-frame inputs (RGB, depth, calibration,
+mask, camera pose) into ``reisom_core.perception.Frame`` objects, and a base class that builds the stage's backend
+from its parameters (PerceptionConfig YAML + overrides + the CLI backend choice).
+
+Two ways to take frames, chosen by the node's ``offline`` parameter:
+
+* offline (``StampSync``): every frame, in stamp order (``reisom reconstruct``/``perceive``; the player waits for
+  the slowest stage).
+* live (``LatestFrameSync``): a camera does not wait. Messages are only stored as they arrive; a worker thread
+  takes the newest complete frame, processes it, and skips every older one (no backlog, so a slow stage lags by
+  at most one frame's processing time instead of falling further behind). The node reports its processed rate
+  and the stamps it skipped on /reisom/report every ``status_period_s``.
+"""
 
 from __future__ import annotations
 
+import json
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from reisom_core import topics as T
@@ -67,6 +81,132 @@ class StampSync:
         return out
 
 
+@dataclass
+class FrameStats:
+    """What a live stage did with the frames it saw: processed and skipped stamps, and processing times."""
+
+    processed: int = 0
+    skipped: int = 0
+    last_processed_ns: int = -1
+    first_processed_ns: int = -1
+    recent_done: deque = field(default_factory=lambda: deque(maxlen=300))  # monotonic end time of each frame
+    busy_s: float = 0.0
+    new_skipped: list[int] = field(default_factory=list)  # stamps skipped since the last report
+    new_processed: list[int] = field(default_factory=list)  # stamps processed since the last report
+
+    def rate_hz(self, window_s: float = 5.0) -> float:
+        """Frames processed per second over the last ``window_s`` (0 when none)."""
+        now = time.monotonic()
+        done = [t for t in self.recent_done if now - t <= window_s]
+        if len(done) < 2:
+            return 0.0
+        return (len(done) - 1) / max(1e-6, done[-1] - done[0])
+
+
+class LatestFrameSync:
+    """Live synchronizer: stores messages of ``topics`` by header stamp as they arrive, and a worker thread calls
+    ``on_frame(stamp_ns, {topic: decoded})`` on the newest stamp that has every topic, skipping every older one.
+
+    At most ``max_pending`` stamps are kept (the oldest incomplete ones go first, counted as skipped): enough for
+    a topic that comes later than the images (a mask after its stage worked on the frame)."""
+
+    def __init__(self, node: ReisomNode, topics: list[T.Topic], on_frame: Callable[[int, dict[str, Any]], None],
+                 max_pending: int = MAX_PENDING, history: tuple[str, ...] = ()) -> None:
+        self.node = node
+        self.topics = topics
+        self.names = {t.name for t in topics}
+        self.on_frame = on_frame
+        self.max_pending = max_pending
+        self.stats = FrameStats()
+        self._history: dict[str, dict[int, bytes]] = {name: {} for name in history}  # last max_pending per topic
+        self._parts: dict[int, dict[str, bytes]] = {}
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        for topic in topics:
+            node.raw_subscription(topic, lambda raw, t=topic: self._on_raw(t, bytes(raw)))
+        self._thread = threading.Thread(target=self._work, name=f"{node.get_name()}_frames", daemon=True)
+        self._thread.start()
+
+    def _on_raw(self, topic: T.Topic, raw: bytes) -> None:
+        stamp = header_stamp_ns(raw, topic.msgtype)
+        with self._cond:
+            if stamp is None or stamp <= self.stats.last_processed_ns:
+                return  # older than what the stage already processed: it was skipped
+            self._parts.setdefault(stamp, {})[topic.name] = raw
+            kept = self._history.get(topic.name)
+            if kept is not None:
+                kept[stamp] = raw
+                while len(kept) > self.max_pending:
+                    del kept[min(kept)]
+            while len(self._parts) > self.max_pending:
+                self._skip(min(self._parts))
+            if set(self._parts[stamp]) >= self.names:
+                self._cond.notify()
+
+    def _skip(self, stamp: int) -> None:
+        del self._parts[stamp]
+        self.stats.skipped += 1
+        self.stats.new_skipped.append(stamp)
+
+    def _newest_complete(self) -> int | None:
+        complete = [s for s, p in self._parts.items() if set(p) >= self.names]
+        return max(complete) if complete else None
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            with self._cond:
+                stamp = self._newest_complete()
+                if stamp is None:
+                    self._cond.wait(timeout=0.2)
+                    continue
+                parts = self._parts.pop(stamp)
+                for older in [s for s in self._parts if s < stamp]:
+                    self._skip(older)
+                self.stats.last_processed_ns = stamp
+            t0 = time.monotonic()
+            decoded = {name: deserialize(data, T.by_name(name).msgtype, where=f"topic {name}")
+                       for name, data in parts.items()}
+            used = self.on_frame(stamp, decoded)  # guarded by the node: a failure ends the node, not this thread
+            with self._cond:
+                if used is False:  # the node could not use the frame yet (e.g. no object model): skipped
+                    self.stats.skipped += 1
+                    self.stats.new_skipped.append(stamp)
+                    continue
+                self.stats.processed += 1
+                if self.stats.first_processed_ns < 0:
+                    self.stats.first_processed_ns = stamp
+                self.stats.busy_s += time.monotonic() - t0
+                self.stats.recent_done.append(time.monotonic())
+                self.stats.new_processed.append(stamp)
+            if self.node.fatal_error is not None:
+                return
+
+    def recent(self, topic: str, stamp_ns: int) -> Any | None:
+        """The decoded message of ``topic`` (one named in ``history``) at ``stamp_ns``, if still kept."""
+        with self._cond:
+            raw = self._history.get(topic, {}).get(stamp_ns)
+        return None if raw is None else deserialize(raw, T.by_name(topic).msgtype, where=f"topic {topic}")
+
+    def take_report(self) -> dict[str, Any]:
+        """The stage's progress (JSON-ready) with the stamps processed and skipped since the last call."""
+        with self._cond:
+            st = self.stats
+            out = {"frames_processed": st.processed, "frames_skipped": st.skipped,
+                   "processed_hz": round(st.rate_hz(), 3), "busy_s": round(st.busy_s, 3),
+                   "first_processed_ns": st.first_processed_ns, "last_processed_ns": st.last_processed_ns,
+                   "processed_stamps_ns": list(st.new_processed), "skipped_stamps_ns": list(st.new_skipped)}
+            st.new_processed.clear()
+            st.new_skipped.clear()
+        return out
+
+    def stop(self) -> None:
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=5.0)
+
+
 class PerceptionNode(ReisomNode):
     """Base of the five perception nodes: ``stage`` is the PerceptionConfig section the node runs."""
 
@@ -81,15 +221,70 @@ class PerceptionNode(ReisomNode):
         from reisom_nodes.perception_params import perception_config_of
 
         self.config = perception_config_of(self.config_file, self.backend_choice, list(self.overrides))
+        self.status_period_s = float(self.declare("status_period_s", 1.0,
+                                                  "live: how often to report the processed rate and skipped frames "
+                                                  f"on {T.RUN_REPORT.name} (0: never)"))
+        self.threads = int(self.declare("threads", 1, "live: OpenCV/torch threads of this stage (several stages "
+                                                     "share the cores; 0: the libraries' default)"))
         self.frames_seen = 0
+        self.sync: StampSync | LatestFrameSync | None = None
+        self._status_pub = None
         self.subscribe_end_of_sequence()
 
+    def frame_sync(self, topics: list[T.Topic], on_frame: Callable[[int, dict[str, Any]], Any],
+                   where: str, history: tuple[str, ...] = ()) -> StampSync | LatestFrameSync:
+        """The synchronizer of this node's per-frame inputs: every frame offline, the newest frame live (``history``:
+        topics whose recent messages stay available through ``sync.recent``). ``on_frame`` returning False
+        means the frame could not be used yet (counted as skipped)."""
+        guarded = self.guarded(on_frame, where)
+        if self.offline:
+            return StampSync(self, topics, guarded)
+        sync = LatestFrameSync(self, topics, guarded, history=history)
+        if self.status_period_s > 0:
+            self._status_pub = self.raw_publisher(T.RUN_REPORT)
+            self.create_timer(self.status_period_s, self.guarded(self._report_status, "status report"))
+        return sync
+
+    def _report_status(self) -> None:
+        from reisom_core.io import new_msg
+
+        assert isinstance(self.sync, LatestFrameSync) and self._status_pub is not None
+        report = {"stage": self.stage, **self.sync.take_report()}
+        if not report["processed_stamps_ns"] and not report["skipped_stamps_ns"]:
+            return  # nothing new (no camera, or the stream ended)
+        message = (f"{self.stage}: processed {report['frames_processed']} frames "
+                   f"({report['processed_hz']:.1f} frames/s), skipped {report['frames_skipped']}")
+        stamp = max(report["last_processed_ns"], 0)
+        self._status_pub.publish_msg(new_msg(
+            "reisom_msgs/msg/RunReport", header=convert.header(stamp, ""), node=self.get_name(), status="ok",
+            message=message, num_frames=int(report["frames_processed"]), details_json=json.dumps(report)))
+
+    def destroy_node(self) -> None:
+        if isinstance(self.sync, LatestFrameSync):
+            self.sync.stop()
+        super().destroy_node()
+
     def build_backend(self, stage: str) -> Any:
+        """The stage's backend; live, with its library threads limited (``threads``) and warmed up (models
+        loaded before the first frame, where the backend can: ``warm_up()``)."""
+        import sys
+
         from reisom_core.perception import build_backends
 
         backends = build_backends(self.config, stages=(stage,))
         backend = getattr(backends, stage)
         self.get_logger().info(f"{stage} backend: {backend.name}")
+        if not self.offline and self.threads > 0:
+            import cv2
+
+            cv2.setNumThreads(self.threads)
+            if "torch" in sys.modules:
+                sys.modules["torch"].set_num_threads(self.threads)
+        warm_up = getattr(backend, "warm_up", None)
+        if not self.offline and callable(warm_up):
+            t0 = time.monotonic()
+            warm_up()
+            self.get_logger().info(f"{stage} backend warmed up in {time.monotonic() - t0:.1f} s")
         return backend
 
     def frame_of(self, stamp_ns: int, parts: dict[str, Any]):

@@ -10,10 +10,11 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 class SceneNode(PerceptionNode):
+    stage = "scene"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
     OUTPUTS = (T.TF, T.SCENE_CLOUD)
 
@@ -26,7 +27,7 @@ class SceneNode(PerceptionNode):
         self.cloud_pub = self.raw_publisher(T.SCENE_CLOUD)
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        self.sync = StampSync(self, [T.RGB, T.DEPTH, T.CAMERA_INFO], self.guarded(self._on_frame, "scene"))
+        self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO], self._on_frame, "scene")
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)

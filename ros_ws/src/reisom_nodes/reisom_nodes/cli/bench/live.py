@@ -1,0 +1,318 @@
+"""``reisom bench live``: a 30 fps RGB-D bag played at its recorded rate into the live graph (graph_live.yaml: every
+stage on the newest frame it can take, sliding-window optimizer), next to the offline run of the same bag.
+
+Prints per stage the frames it processed per second and its coverage of the sequence, the end-to-end latency
+(a frame's camera_info arriving -> its hand state arriving, both seen by this process), the hand-state rate, and
+the reconstruction's metrics against the ground truth next to the offline run's (all frames, and the live run's
+frames only). Targets on 2 cores: coverage >= 90 % of the duration, hand states >= 10 Hz, latency p95 <= 1 s
+after a window closes, MRPE <= 1.2x offline. Other processes on the machine slow the live stages down (they
+skip more): the figures are then pessimistic, and the command says the load it saw.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+NAME = "live"
+HELP = "play a 30 fps bag at rate 1.0 into the live graph: per-stage rate, coverage, latency, metrics vs offline"
+
+GRAPH = Path(__file__).resolve().parents[2] / "config" / "graph_live.yaml"
+DEFAULT_BAG = "bags/hoi4d_mug_raw.mcap"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bag", default=DEFAULT_BAG, help="RGB-D bag with a prompt (default: %(default)s)")
+    parser.add_argument("--gt", default=None, help="its ground truth (default: BAG with .gt.npz)")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback rate (1.0: the camera's own)")
+    parser.add_argument("--graph", default=str(GRAPH), help="the live graph (default: config/graph_live.yaml)")
+    parser.add_argument("--window", type=float, default=None, help="optimizer window_s (default: the graph's)")
+    parser.add_argument("--no-offline", action="store_true", help="skip the offline run of the same bag")
+    parser.add_argument("--timeout", type=float, default=600.0, help="give up after this many seconds")
+    parser.add_argument("--json", default=None, help="also write the figures here")
+    parser.add_argument("--keep", default=None, help="keep the live run's recording and node logs in this folder")
+
+
+class _Probe:
+    """In this process: arrival times of camera_info and hand states, and the RunReports, on the graph's domain."""
+
+    def __init__(self, domain: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from reisom_core import topics as T
+        from reisom_core.io.cdr import deserialize
+
+        from reisom_nodes.node_base import ReisomNode
+        from reisom_nodes.recorder import header_stamp_ns
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = ReisomNode("reisom_bench_live_probe", context=self.context)
+        self.info_at: dict[int, float] = {}
+        self.state_at: dict[int, float] = {}
+        self.reports: list[dict[str, Any]] = []
+        self.lock = threading.Lock()
+
+        def on_info(raw: bytes) -> None:
+            stamp = header_stamp_ns(bytes(raw), T.CAMERA_INFO.msgtype)
+            with self.lock:
+                self.info_at.setdefault(stamp, time.monotonic())
+
+        def on_state(raw: bytes) -> None:
+            stamp = header_stamp_ns(bytes(raw), T.HAND_STATE.msgtype)
+            with self.lock:
+                self.state_at.setdefault(stamp, time.monotonic())
+
+        def on_report(raw: bytes) -> None:
+            msg = deserialize(bytes(raw), T.RUN_REPORT.msgtype)
+            details = json.loads(msg.details_json) if msg.details_json else {}
+            with self.lock:
+                self.reports.append({"node": msg.node, "status": msg.status, "message": msg.message,
+                                     "num_frames": int(msg.num_frames), "details": details, "at": time.monotonic()})
+
+        self.node.raw_subscription(T.CAMERA_INFO, on_info)
+        self.node.raw_subscription(T.HAND_STATE, on_state)
+        self.node.raw_subscription(T.RUN_REPORT, on_report)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:
+                return
+
+    def final_report(self) -> dict[str, Any] | None:
+        with self.lock:
+            finals = [r for r in self.reports if r["node"] == "reisom_optimizer"]
+        return finals[-1] if finals else None
+
+    def stage_reports(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        with self.lock:
+            for r in self.reports:
+                stage = r["details"].get("stage")
+                if stage:
+                    merged = out.setdefault(stage, {"processed": set(), "skipped": set()})
+                    merged["processed"].update(r["details"].get("processed_stamps_ns", []))
+                    merged["skipped"].update(r["details"].get("skipped_stamps_ns", []))
+                    merged["last"] = r["details"]
+        return out
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.context.try_shutdown()
+        self._thread.join(timeout=2.0)
+
+
+def _subset(obj: Any, index: np.ndarray, n: int) -> Any:
+    """A dataclass with every array of leading length ``n`` indexed by ``index`` (nested dataclasses too)."""
+    changes = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            changes[f.name] = _subset(value, index, n)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == n:
+            changes[f.name] = value[index]
+    return dataclasses.replace(obj, **changes)
+
+
+def _metrics_on(gt, result, stamps_ns: np.ndarray) -> dict[str, float]:
+    """The reisom row of ``result`` against ``gt``, both on the frames at ``stamps_ns`` (present in both)."""
+    from reisom_core.synth.evaluate import evaluate_against_gt
+
+    gt_ns = np.round(np.asarray(gt.stamps_s) * 1e9).astype(np.int64)
+    res_ns = np.round(np.asarray(result.stamps_s) * 1e9).astype(np.int64)
+    common = np.intersect1d(np.intersect1d(gt_ns, res_ns), stamps_ns)
+    gi = np.searchsorted(gt_ns, common)
+    ri = np.searchsorted(res_ns, common)
+    sub_gt = _subset(gt, gi, len(gt_ns))
+    sub_res = _subset(result, ri, len(res_ns))
+    if sub_res.grasp_frame is not None:
+        later = np.flatnonzero(ri >= result.grasp_frame)
+        sub_res = dataclasses.replace(sub_res, grasp_frame=int(later[0]) if later.size else None)
+    return evaluate_against_gt(sub_gt, None, sub_res)["reisom"]
+
+
+def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
+    from reisom_core import topics as T
+    from reisom_core.io import BagReader
+    from reisom_core.io.result_bag import read_result_bag
+
+    from reisom_nodes.graph import Graph, NodeSpec, load_graph_file, private_domain_id
+    from reisom_nodes.offline import RECORD_TOPICS
+
+    specs, _, _ = load_graph_file(args.graph)
+    if args.window is not None:
+        for spec in specs:
+            if spec.kind == "optimizer":
+                spec.parameters["window_s"] = float(args.window)
+    with BagReader(bag) as reader:
+        frames = sorted(s for _, s, _ in reader.messages(T.CAMERA_INFO.name))
+    domain = private_domain_id()
+    out_bag = tmp / "live.mcap"
+    record = [t.name for t in RECORD_TOPICS] + [T.RUN_REPORT.name]
+    local = Graph([NodeSpec("recorder", parameters={"output": str(out_bag), "topics": sorted(set(record)),
+                                                    "stamp_source": "header", "stream": False})],
+                  "in_process", domain)
+    graph = Graph(specs, "processes", domain, log_dir=tmp / "logs")
+    probe = None
+    perception = sum(1 for s in specs if s.kind in ("mask", "scene", "object_model", "object_pose", "hand"))
+    figures: dict[str, Any] = {"frames": len(frames), "rate": args.rate}
+    load0 = os.getloadavg()
+    try:
+        local.start()
+        probe = _Probe(domain)
+        t0 = time.monotonic()
+        graph.start()
+        waits = [f"{T.RGB.name}={perception + 0}", f"{T.CAMERA_INFO.name}={perception + 3}",
+                 f"{T.PROMPT.name}=1"]
+        player = NodeSpec("player", parameters={"bag": str(bag), "rate": float(args.rate), "offline": False,
+                                                "wait_for_subscribers": waits, "wait_timeout_s": 300.0,
+                                                "start_delay_s": 1.0})
+        graph.start([player])
+        print(f"live graph: {len(specs)} nodes starting (domain {domain}); the player waits until they subscribe",
+              flush=True)
+        while not graph.done(player.name):
+            graph.check()
+            if time.monotonic() - t0 > args.timeout:
+                raise RuntimeError(f"the player did not finish within {args.timeout:.0f} s")
+            time.sleep(0.05)
+        figures["startup_s"] = round(min(probe.info_at.values(), default=time.monotonic()) - t0, 1)
+        played = time.monotonic()
+        while probe.final_report() is None:
+            graph.check()
+            if time.monotonic() - t0 > args.timeout:
+                raise RuntimeError(f"no final report from the optimizer within {args.timeout:.0f} s")
+            time.sleep(0.1)
+        report = probe.final_report()
+        figures["final_after_stream_s"] = round(report["at"] - played, 2)
+        time.sleep(1.0)  # the last states still in flight
+    finally:
+        load1 = os.getloadavg()
+        graph.stop()
+        if args.keep:
+            keep = Path(args.keep)
+            keep.mkdir(parents=True, exist_ok=True)
+            for log in (tmp / "logs").glob("*.log"):
+                (keep / log.name).write_bytes(log.read_bytes())
+        local.nodes["reisom_recorder"].finish() if "reisom_recorder" in local.nodes else None
+        local.stop()
+        if probe is not None:
+            probe.close()
+    figures["load_average_before_after"] = [round(load0[0], 2), round(load1[0], 2)]
+    if report["status"] != "ok":
+        raise RuntimeError(f"the live reconstruction failed: {report['message']}")
+    if args.keep:
+        (Path(args.keep) / "live.mcap").write_bytes(out_bag.read_bytes())
+    # per stage: processed rate (its own reports) and coverage (the optimizer's, on the camera's frames)
+    live = report["details"].get("live", {})
+    stages = probe.stage_reports()
+    figures["stages"] = {}
+    for stage, cov in live.get("coverage", {}).items():
+        own = stages.get(stage, {}).get("last", {})
+        figures["stages"][stage] = {"processed_hz": own.get("processed_hz"), **cov}
+    figures["reconstruction_coverage"] = live.get("reconstruction_coverage")
+    # end to end, as seen here: camera_info of a frame arriving -> its hand state arriving
+    lat = np.array([probe.state_at[s] - probe.info_at[s] for s in probe.state_at if s in probe.info_at])
+    states = sorted(probe.state_at.values())
+    figures["hand_states"] = len(probe.state_at)
+    stream_s = (max(frames) - min(frames)) / 1e9 / args.rate + 1 / 30.0
+    figures["hand_state_hz"] = round(len(probe.state_at) / stream_s, 2)
+    figures["hand_states_during_stream"] = int(sum(1 for t in states if t <= played))
+    if lat.size:
+        figures["latency_s"] = {"median": round(float(np.median(lat)), 3),
+                                "p95": round(float(np.percentile(lat, 95)), 3), "max": round(float(lat.max()), 3)}
+    figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s")}
+    result = read_result_bag(out_bag)
+    figures["result_frames"] = result.num_frames
+    figures["_result"] = result
+    return figures
+
+
+def run(args: argparse.Namespace) -> int:
+    from reisom_core.synth.evaluate import evaluate_result_dir
+    from reisom_core.synth.sequence import load_gt
+
+    bag = Path(args.bag)
+    gt_path = Path(args.gt) if args.gt else bag.with_suffix(".gt.npz")
+    if not gt_path.is_file():
+        gt_path = bag.parent / (bag.stem + ".gt.npz")
+    gt = load_gt(gt_path)
+    figures: dict[str, Any] = {"bag": str(bag), "gt": str(gt_path)}
+    with tempfile.TemporaryDirectory(prefix="reisom_bench_live_") as tmp_name:
+        tmp = Path(tmp_name)
+        live = _live_run(args, bag, tmp)
+        result = live.pop("_result")
+        figures["live"] = live
+        res_ns = np.round(np.asarray(result.stamps_s) * 1e9).astype(np.int64)
+        figures["live"]["metrics"] = _metrics_on(gt, result, res_ns)
+        if not args.no_offline:
+            from reisom_core.io.results import load_result
+
+            from reisom_nodes.offline import OfflineOptions, reconstruct_offline
+
+            t0 = time.monotonic()
+            reconstruct_offline(bag, tmp / "offline", OfflineOptions(progress=False, previews=False))
+            figures["offline_s"] = round(time.monotonic() - t0, 1)
+            figures["offline_metrics"] = evaluate_result_dir(tmp / "offline", gt_path)["reisom"]
+            offline = load_result(tmp / "offline").result
+            figures["offline_metrics_on_live_frames"] = _metrics_on(gt, offline, res_ns)
+    _print(figures)
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=2, default=float) + "\n")
+    return 0
+
+
+def _fmt(v: Any, spec: str = ".1f") -> str:
+    return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
+
+
+def _print(f: dict[str, Any]) -> None:
+    live = f["live"]
+    print(f"\nreisom bench live: {f['bag']} ({live['frames']} frames) at rate {live['rate']}; "
+          f"load average {live['load_average_before_after'][0]} -> {live['load_average_before_after'][1]} "
+          f"(2 cores: other work on the machine makes these figures pessimistic)")
+    print("| stage | processed frames/s | frames processed | frames | coverage of frames | coverage of duration |")
+    print("|---|---|---|---|---|---|")
+    for stage, s in live["stages"].items():
+        print(f"| {stage} | {_fmt(s.get('processed_hz'))} | {s['processed']} | {s['frames']} | "
+              f"{100 * s['frame_fraction']:.0f} % | {100 * s['duration_fraction']:.0f} % |")
+    rc = live.get("reconstruction_coverage") or {}
+    if rc:
+        print(f"reconstruction: {live['result_frames']} frames, {100 * rc['duration_fraction']:.0f} % of the "
+              f"sequence's duration (target >= 90 %)")
+    print(f"hand states: {live['hand_states']} ({live['hand_states_during_stream']} while the stream ran), "
+          f"{live['hand_state_hz']:.1f} Hz over the stream (target >= 10 Hz)")
+    lat = live.get("latency_s") or {}
+    after = (live.get("optimizer_latency") or {}).get("latency_after_window_s") or {}
+    print(f"latency frame -> hand state: median {_fmt(lat.get('median'), '.2f')} s, p95 {_fmt(lat.get('p95'), '.2f')} "
+          f"s, max {_fmt(lat.get('max'), '.2f')} s; after its window closed: median {_fmt(after.get('median'), '.2f')}"
+          f" s, p95 {_fmt(after.get('p95'), '.2f')} s (target p95 <= 1 s); final run "
+          f"{live['final_after_stream_s']:.1f} s after the stream")
+    rows = [("live", live["metrics"])]
+    if "offline_metrics" in f:
+        rows += [("offline, all frames", f["offline_metrics"]),
+                 ("offline, the live run's frames", f["offline_metrics_on_live_frames"])]
+    print("| run | MPJPE mm | MRPE mm | IV-mean cm3 | JM |")
+    print("|---|---|---|---|---|")
+    for name, m in rows:
+        print(f"| {name} | {_fmt(m['mpjpe_mm'])} | {_fmt(m['mrpe_mm'])} | {_fmt(m['iv_mean_cm3'], '.2f')} | "
+              f"{_fmt(m['jm'], '.2f')} |")
+    if "offline_metrics" in f:
+        ratio = live["metrics"]["mrpe_mm"] / f["offline_metrics_on_live_frames"]["mrpe_mm"]
+        print(f"MRPE live / offline (same frames): {ratio:.2f}x (target <= 1.2x)")
