@@ -10,6 +10,8 @@ nodes:
   - kind: mask
   - kind: scene
   - kind: object_model
+    parameters: {overrides: ["object_model.fusion.frames=3"]}  # a model after 3 masked views (live: the pose
+    # stage tracks once it has one)
   - kind: object_pose
   - kind: hand
   - kind: optimizer

@@ -45,6 +45,7 @@ class MaskNode(PerceptionNode):
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
+        self.get_logger().info(f"prompt for {data.object_id} on the frame at {data.stamp_ns} ns")
 
     def _on_set_prompts(self, request: Any, response: Any) -> Any:
         if not request.prompts:

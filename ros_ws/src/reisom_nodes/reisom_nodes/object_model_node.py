@@ -30,21 +30,61 @@ class ObjectModelNode(PerceptionNode):
         self.published = False
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
-                                    "object model")
+        if self.offline:
+            self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
+                                        "object model")
+        else:  # live: the mask and scene stages skip different frames; the camera pose is interpolated
+            self._tf_history: dict[int, Any] = {}
+            self.raw_subscription(T.TF, self.guarded(self._on_tf, f"topic {T.TF.name}"))
+            self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK], self._on_frame,
+                                        "object model")
         if self.modeler.ready:  # a mesh file: publish at once
             self._publish(self.modeler.model(), 0)
 
-    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+    def _on_tf(self, raw: bytes) -> None:
+        from reisom_core.io.cdr import deserialize
+
+        msg = deserialize(bytes(raw), T.TF.msgtype, where=f"topic {T.TF.name}")
+        for tf in convert.tf_message_to_transforms(msg, T.TF.name):
+            if tf.parent == T.FRAME_SCENE and tf.child == T.FRAME_CAMERA:
+                self._tf_history[tf.stamp_ns] = tf.T_parent_child
+                while len(self._tf_history) > 600:
+                    del self._tf_history[min(self._tf_history)]
+
+    def _live_camera(self, frame, stamp_ns: int):
+        """The camera pose of a live frame interpolated from the scene stage's nearby frames (None: none near)."""
+        import numpy as np
+
+        from reisom_core.perception import CameraEstimate
+        from reisom_core.perception.stage_alignment import AlignmentConfig, interpolate_poses
+
+        history = dict(self._tf_history)
+        if not history:
+            return None
+        stamps = np.array(sorted(history), dtype=np.int64)
+        T_sc, ok, _ = interpolate_poses(stamps, np.stack([history[s] for s in stamps]), np.array([stamp_ns]),
+                                        AlignmentConfig(max_gap_s=0.5, hold_s=0.5))
+        if not ok[0]:
+            return None
+        depth = frame.depth_m if frame.depth_m is not None else np.zeros(frame.rgb.shape[:2], np.float32)
+        return CameraEstimate(index=frame.index, T_scene_cam=T_sc[0], depth_m=depth, intrinsics=frame.intrinsics)
+
+    def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
         self.last_stamp = stamp_ns
         if self.published:
-            return
+            return True
         frame = self.frame_of(stamp_ns, parts)
-        model = self.modeler.update(frame, self.mask_of(frame.index, parts), self.camera_of(frame, parts))
+        camera = self.camera_of(frame, parts) if self.offline else self._live_camera(frame, stamp_ns)
+        if camera is None:
+            if self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
+                self._publish(self.modeler.model(), stamp_ns)
+            return False  # no camera pose near this frame (yet): skipped
+        model = self.modeler.update(frame, self.mask_of(frame.index, parts), camera)
         if model is not None:
             self._publish(model, stamp_ns)
         elif self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
             self._publish(self.modeler.model(), stamp_ns)
+        return True
 
     def on_end_of_sequence(self, stamp_ns: int) -> None:
         self.eos_stamp = stamp_ns

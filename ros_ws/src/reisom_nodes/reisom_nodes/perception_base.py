@@ -175,6 +175,8 @@ class LatestFrameSync:
                 self.stats.processed += 1
                 if self.stats.first_processed_ns < 0:
                     self.stats.first_processed_ns = stamp
+                    self.node.get_logger().info(f"first frame processed: {stamp} ns ({time.monotonic() - t0:.2f} s; "
+                                                f"{self.stats.skipped} skipped before it)")
                 self.stats.busy_s += time.monotonic() - t0
                 self.stats.recent_done.append(time.monotonic())
                 self.stats.new_processed.append(stamp)

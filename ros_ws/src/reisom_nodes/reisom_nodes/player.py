@@ -25,6 +25,7 @@ class PlayStats:
     bytes: int = 0
     seconds: float = 0.0
     last_stamp_ns: int = 0
+    stalled_s: float = 0.0  # rate > 0: time the playback was delayed by publishing stalls
 
     @property
     def msgs_per_s(self) -> float:
@@ -73,6 +74,15 @@ class PlayerNode(ReisomNode):
         self.pace_window = int(self.declare("pace_window", 8, "frames the player may run ahead of pace_topics"))
         self.pace_timeout_s = float(self.declare("pace_timeout_s", 300.0,
                                                  "fail when a pace topic makes no progress for this long"))
+        self.prime_s = float(self.declare("prime_s", 0.0,
+                                          "before playing, publish the first frame (the messages at the first "
+                                          "stamp) again and again for this long at the bag's rate: new DDS "
+                                          "connections deliver their first messages late (about 1 s measured on "
+                                          "a loaded machine), which would eat the start of a short stream; "
+                                          "nodes that drop repeated stamps process it once (bench live)"))
+        self.max_lag_s = float(self.declare("max_lag_s", 0.1,
+                                            "rate > 0: when a message is this late (s), the rest of the bag is "
+                                            "delayed instead of sent in a burst (a camera does not catch up)"))
         self.end_of_sequence = bool(self.declare("end_of_sequence", True,
                                                  f"publish {T.END_OF_SEQUENCE.name} after the last message"))
         if not self.bag_path:
@@ -146,8 +156,27 @@ class PlayerNode(ReisomNode):
                 raise InputError(f"player: subscribers did not appear within {self.wait_timeout_s:.0f} s ({detail})")
             time.sleep(0.02)
 
+    def _prime(self) -> None:
+        first: list = []
+        for raw in self.reader.raw_messages(self.topic_names):
+            if first and raw.stamp_ns != first[0].stamp_ns:
+                break
+            first.append(raw)
+        period = 1 / 30.0
+        stamps = sorted({raw.stamp_ns for raw in self.reader.raw_messages(T.CAMERA_INFO.name)}) \
+            if T.CAMERA_INFO.name in self.topic_names else []
+        if len(stamps) > 1:
+            period = (stamps[1] - stamps[0]) / 1e9
+        end = time.monotonic() + self.prime_s
+        while time.monotonic() < end and not self._stop.is_set() and self.context.ok():
+            for raw in first:
+                self.publishers_by_topic[raw.topic].publish_raw(raw.data)
+            time.sleep(period / max(self.rate, 1e-6))
+
     def _play(self) -> None:
         self._wait_for_subscribers()
+        if self.prime_s > 0:
+            self._prime()
         if self.start_delay_s > 0:
             time.sleep(self.start_delay_s)
         t_wall0 = time.monotonic()
@@ -156,13 +185,17 @@ class PlayerNode(ReisomNode):
         for raw in self.reader.raw_messages(self.topic_names):
             if self._stop.is_set() or not self.context.ok():
                 return
-            if t_bag0 is None:
-                t_bag0 = raw.stamp_ns
+            if t_bag0 is None:  # the clock starts at the first message (not before reading its chunk): at rate
+                t_bag0 = raw.stamp_ns  # 1.0 the stream keeps the camera's timing from its first frame on
+                t_wall0 = time.monotonic()
             if self.rate > 0:
                 due = t_wall0 + (raw.stamp_ns - t_bag0) / 1e9 / self.rate
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
+                elif -delay > self.max_lag_s:  # stalled (a slow first publish, a busy machine): keep the
+                    t_wall0 -= delay  # stream's spacing from here on, as a camera would, instead of a burst
+                    self.stats.stalled_s -= delay
             if self.rate == 0 and self._paced and raw.topic == T.CAMERA_INFO.name:
                 frame_stamps.append(raw.stamp_ns)  # a new frame: stay within pace_window of the slowest stage
                 self._wait_for_pace(frame_stamps)
@@ -184,8 +217,9 @@ class PlayerNode(ReisomNode):
         for pub in pubs:
             if pub.subscription_count() > 0:
                 pub.wait_for_all_acked(self.ack_timeout_s)
+        stalls = f" (delayed {self.stats.stalled_s:.2f} s by publishing stalls)" if self.stats.stalled_s else ""
         self.get_logger().info(f"played {self.stats.messages} messages ({self.stats.bytes / 1e6:.1f} MB) in "
-                               f"{self.stats.seconds:.2f} s")
+                               f"{self.stats.seconds:.2f} s{stalls}")
         self.done.set()
 
     def stop(self) -> None:

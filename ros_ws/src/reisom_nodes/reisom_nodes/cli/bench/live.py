@@ -26,7 +26,7 @@ import numpy as np
 NAME = "live"
 HELP = "play a 30 fps bag at rate 1.0 into the live graph: per-stage rate, coverage, latency, metrics vs offline"
 
-GRAPH = Path(__file__).resolve().parents[2] / "config" / "graph_live.yaml"
+GRAPH = Path(__file__).resolve().parents[3] / "config" / "graph_live.yaml"  # ros_ws/src/reisom_nodes/config
 DEFAULT_BAG = "bags/hoi4d_mug_raw.mcap"
 
 
@@ -183,7 +183,7 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
                  f"{T.PROMPT.name}=1"]
         player = NodeSpec("player", parameters={"bag": str(bag), "rate": float(args.rate), "offline": False,
                                                 "wait_for_subscribers": waits, "wait_timeout_s": 300.0,
-                                                "start_delay_s": 1.0})
+                                                "prime_s": 3.0})
         graph.start([player])
         print(f"live graph: {len(specs)} nodes starting (domain {domain}); the player waits until they subscribe",
               flush=True)
