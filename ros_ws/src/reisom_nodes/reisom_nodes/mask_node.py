@@ -43,6 +43,10 @@ class MaskNode(PerceptionNode):
 
     def _on_prompt(self, msg: Any) -> None:
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
+        key = (data.stamp_ns, data.object_id, tuple(np.round(np.asarray(data.box, float), 3).tolist()))
+        if key == getattr(self, "_prompt_key", None):
+            return  # the same prompt again (a latched topic re-sent): keep tracking
+        self._prompt_key = key
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
         self.get_logger().info(f"prompt for {data.object_id} on the frame at {data.stamp_ns} ns")

@@ -1,11 +1,14 @@
 """The object pose node: the object's 6-DoF pose per frame from the configured ObjectPoseTracker (ICP or
 FoundationPose), published as PoseStamped T_cam_obj (NaN orientation = lost) on the frames it gets (live: the
-newest frame with a mask). Offline, frames that arrive before the object model are kept and processed once it
-comes; live, they are skipped."""
+newest frame with a mask). Frames that arrive before the object model are kept and processed once it comes
+(live: the newest ``live_backlog_frames`` of them, of which ``live_backlog_tracked`` spread over the wait)."""
 
 from __future__ import annotations
 
+import threading
 from typing import Any
+
+import numpy as np
 
 from reisom_core import topics as T
 from reisom_core.io import convert
@@ -23,6 +26,12 @@ class ObjectPoseNode(PerceptionNode):
         super().__init__(node_name, context=context, parameters=parameters)
         self.max_backlog = int(self.declare("max_backlog_frames", 600,
                                             "frames kept while waiting for the object model"))
+        self.live_backlog = int(self.declare("live_backlog_frames", 32,
+                                             "live: newest frames kept while the object model is not there yet"))
+        self.live_backlog_tracked = int(self.declare("live_backlog_tracked", 8,
+                                                     "live: of those, how many are tracked when the model comes "
+                                                     "(spread over the wait; late poses rather than none)"))
+        self._track_lock = threading.Lock()
         self.tracker = self.build_backend("pose")
         self.model = None
         self.backlog: list[tuple[int, dict[str, Any]]] = []
@@ -35,15 +44,27 @@ class ObjectPoseNode(PerceptionNode):
         from reisom_core.perception import ObjectModel
 
         mesh = convert.msg_to_object_model(msg, T.OBJECT_MODEL.name)
-        self.model = ObjectModel(vertices_obj=mesh.vertices_obj, faces=mesh.faces, source=mesh.source,
-                                 object_id=mesh.object_id, vertex_colors=mesh.vertex_colors)
-        backlog, self.backlog = self.backlog, []
-        for stamp_ns, parts in backlog:
-            self._track(stamp_ns, parts)
+        model = ObjectModel(vertices_obj=mesh.vertices_obj, faces=mesh.faces, source=mesh.source,
+                            object_id=mesh.object_id, vertex_colors=mesh.vertex_colors)
+        with self._track_lock:
+            backlog, self.backlog = self.backlog, []
+            if not self.offline and len(backlog) > self.live_backlog_tracked:  # live: a few, spread over the wait
+                keep = np.unique(np.linspace(0, len(backlog) - 1, self.live_backlog_tracked).round().astype(int))
+                backlog = [backlog[i] for i in keep]
+            self.model = model
+            for stamp_ns, parts in sorted(backlog, key=lambda b: b[0]):
+                self._track(stamp_ns, parts)
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
-        if self.model is None and not self.offline:
-            return False  # live: frames before the model are skipped (a backlog would only add latency)
+        with self._track_lock:
+            if self.model is None and not self.offline:
+                # live: keep the newest frames; when the model comes, a few spread over the wait are tracked
+                self.backlog.append((stamp_ns, parts))
+                del self.backlog[:-self.live_backlog]
+                return False
+            return self._on_frame_locked(stamp_ns, parts)
+
+    def _on_frame_locked(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
         if self.model is None:
             if len(self.backlog) >= self.max_backlog:
                 self.fail(f"{len(self.backlog)} frames arrived but no object model on {T.OBJECT_MODEL.name}")

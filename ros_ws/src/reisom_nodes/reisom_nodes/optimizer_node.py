@@ -85,6 +85,7 @@ class OptimizerNode(ReisomNode):
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
         self._window_end_ns: int | None = None
+        self._last_window_wall = time.monotonic()
         self._latencies: list[tuple[int, float, float]] = []  # (stamp, s from arrival, s after its window closed)
         self._lock = threading.Lock()
         self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
@@ -138,6 +139,17 @@ class OptimizerNode(ReisomNode):
             with self._lock:
                 self._mask_stamps.add(stamp)
 
+    def _window_due(self) -> None:
+        """A window also closes on the wall clock: when ``window_s`` passed since the last one and hand frames wait
+        unpublished (a stage or the object model came late, or the stream stopped)."""
+        with self._lock:
+            hands = self._per_frame[T.HAND_ESTIMATES.name]
+            newest = max(hands, default=-1)
+            waiting = newest > self._published_ns and T.OBJECT_MODEL.name in self._once
+            due = time.monotonic() - self._last_window_wall >= self.window_s
+        if waiting and due:
+            self._start_run("window", window_end=newest)
+
     def _maybe_close_window(self, stamp: int) -> None:
         """Start a window run once the stream reached ``window_s`` past the previous window's end."""
         with self._lock:
@@ -172,6 +184,8 @@ class OptimizerNode(ReisomNode):
     def _check_ready(self) -> None:
         if self._running:
             return
+        if self.window_s > 0 and not self.offline:
+            self._window_due()
         with self._lock:
             if self._eos_stamp is None:
                 return
@@ -206,7 +220,8 @@ class OptimizerNode(ReisomNode):
             per_frame = {k: dict(v) for k, v in self._per_frame.items()}
             once = dict(self._once)
             if window_end is not None:  # a live window: its frames and the context before them; keep buffering
-                start = window_end - int((self.window_s + self.window_context_s) * 1e9)
+                start = min(window_end - int(self.window_s * 1e9), self._published_ns + 1) - \
+                    int(self.window_context_s * 1e9)  # every unpublished frame, and the context before them
                 per_frame = {k: {s: r for s, r in v.items() if start <= s <= window_end} for k, v in per_frame.items()}
                 self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, window_end),
                                                 name="reisom_optimizer_window", daemon=True)
@@ -232,6 +247,7 @@ class OptimizerNode(ReisomNode):
                     window_end: int) -> None:
         """One live window: reconstruct, publish the hand states (and object /tf) of frames not published yet."""
         closed = time.monotonic()
+        self._last_window_wall = closed
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
@@ -264,18 +280,19 @@ class OptimizerNode(ReisomNode):
                     self._latencies.append((stamp, now - self._arrival[stamp], after))
             self._published_ns = max([self._published_ns, *stamps])
 
-    def _live_details(self, sequence_ns: list[int]) -> dict[str, Any]:
-        """Coverage per stage and latency figures of a live run (JSON-ready)."""
+    def _live_details(self, per_frame: dict[str, dict[int, bytes]], sequence_ns: list[int]) -> dict[str, Any]:
+        """Coverage per stage (of the run's camera frames) and latency figures of a live run (JSON-ready)."""
         import numpy as np
 
         from reisom_core.perception.stage_alignment import coverage
 
+        frames = sorted(per_frame[T.CAMERA_INFO.name]) or sequence_ns
+        first, last = frames[0], frames[-1]
         with self._lock:
-            frames = sorted(self._per_frame[T.CAMERA_INFO.name]) or sequence_ns
-            stages = {"hand": list(self._per_frame[T.HAND_ESTIMATES.name]),
-                      "scene": list(self._per_frame[T.TF.name]), "pose": list(self._per_frame[T.OBJECT_POSE.name]),
-                      "mask": sorted(self._mask_stamps)}
-            lat = list(self._latencies)
+            stages = {"hand": list(per_frame[T.HAND_ESTIMATES.name]), "scene": list(per_frame[T.TF.name]),
+                      "pose": list(per_frame[T.OBJECT_POSE.name]),
+                      "mask": sorted(s for s in self._mask_stamps if first <= s <= last)}
+            lat = [x for x in self._latencies if first <= x[0] <= last]
         gap = self.alignment.max_gap_s
         out: dict[str, Any] = {"coverage": {k: coverage(frames, v, gap) for k, v in stages.items()},
                                "reconstruction_coverage": coverage(frames, sequence_ns, gap)}
@@ -298,7 +315,7 @@ class OptimizerNode(ReisomNode):
             self._publish_result(result)
             if not self.offline:
                 self._publish_states_latency(result)
-                details["live"] = self._live_details([convert.seconds_to_ns(s) for s in result.stamps_s])
+                details["live"] = self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
             self.last_result = result
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "

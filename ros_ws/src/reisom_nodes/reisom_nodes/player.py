@@ -14,7 +14,7 @@ from reisom_core.errors import InputError
 from reisom_core.io import BagReader
 from reisom_core.io.convert.stamps import header
 
-from reisom_nodes.node_base import RawPublisher, ReisomNode, main_for
+from reisom_nodes.node_base import RawPublisher, ReisomNode, main_for, qos_kind_of
 
 
 @dataclass
@@ -161,7 +161,11 @@ class PlayerNode(ReisomNode):
         for raw in self.reader.raw_messages(self.topic_names):
             if first and raw.stamp_ns != first[0].stamp_ns:
                 break
-            first.append(raw)
+            if not first:
+                first.append(raw)
+            elif qos_kind_of(raw.topic) != "latched":  # latched ones (the prompt) go out once, when played
+                first.append(raw)
+        first = [raw for raw in first if qos_kind_of(raw.topic) != "latched"]
         period = 1 / 30.0
         stamps = sorted({raw.stamp_ns for raw in self.reader.raw_messages(T.CAMERA_INFO.name)}) \
             if T.CAMERA_INFO.name in self.topic_names else []
