@@ -51,6 +51,20 @@ PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJE
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
 ALL_TOPICS = RAW_INPUT_TOPICS + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
 
+# Camera drivers' topic layouts: reisom's RGB-D topic -> the driver's name for it (``reisom launch --camera NAME``
+# or ``camera: NAME`` in a graph file remaps every node onto it). Depth must be registered (aligned) to the colour
+# image; 16UC1 (mm) and 32FC1 (m) are both read.
+CAMERA_LAYOUTS: dict[str, dict[str, str]] = {
+    "reisom": {RGB.name: RGB.name, DEPTH.name: DEPTH.name, CAMERA_INFO.name: CAMERA_INFO.name},
+    # realsense2_camera 4.x (ROS 2 Jazzy), launched with align_depth.enable:=true (namespace and name "camera")
+    "realsense": {RGB.name: "/camera/camera/color/image_raw",
+                  DEPTH.name: "/camera/camera/aligned_depth_to_color/image_raw",
+                  CAMERA_INFO.name: "/camera/camera/color/camera_info"},
+    # the generic depth_image_proc / openni2_camera / astra_camera layout (depth registered to the RGB frame)
+    "openni": {RGB.name: "/camera/rgb/image_raw", DEPTH.name: "/camera/depth_registered/image_raw",
+               CAMERA_INFO.name: "/camera/rgb/camera_info"},
+}
+
 # Frame ids (REP-105 style names).
 FRAME_WORLD = "world"  # object-centred, z up (paper supplementary)
 FRAME_SCENE = "scene"  # the scene reconstructor's frame

@@ -50,6 +50,7 @@ class NodeSpec:
     kind: str
     name: str = ""
     parameters: dict[str, Any] = field(default_factory=dict)
+    remap: dict[str, str] = field(default_factory=dict)  # topic -> the name it has on this graph (ROS remapping)
 
     def __post_init__(self) -> None:
         if self.kind not in NODE_KINDS:
@@ -77,20 +78,24 @@ def load_graph_file(path: str | Path) -> tuple[list[NodeSpec], GraphMode | None,
         raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict) or not isinstance(data.get("nodes"), list) or not data["nodes"]:
         raise ConfigError(f"{p}: expected a mapping with a non-empty 'nodes' list")
-    unknown = set(data) - {"mode", "domain_id", "nodes"}
+    unknown = set(data) - {"mode", "domain_id", "nodes", "remap", "camera"}
     if unknown:
-        raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: mode, domain_id, nodes")
+        raise ConfigError(f"{p}: unknown key(s) {sorted(unknown)}; valid: mode, domain_id, nodes, remap, camera")
+    shared = dict(camera_remaps(data["camera"], str(p)) if data.get("camera") else {})
+    shared.update(_remaps(data.get("remap"), f"{p}: remap"))
     specs = []
     for i, item in enumerate(data["nodes"]):
         if not isinstance(item, dict) or "kind" not in item:
             raise ConfigError(f"{p}: nodes[{i}] needs a 'kind' ({', '.join(NODE_KINDS)})")
-        extra = set(item) - {"kind", "name", "parameters"}
+        extra = set(item) - {"kind", "name", "parameters", "remap"}
         if extra:
-            raise ConfigError(f"{p}: nodes[{i}]: unknown key(s) {sorted(extra)}; valid: kind, name, parameters")
+            raise ConfigError(f"{p}: nodes[{i}]: unknown key(s) {sorted(extra)}; valid: kind, name, parameters, "
+                              "remap")
         params = item.get("parameters") or {}
         if not isinstance(params, dict):
             raise ConfigError(f"{p}: nodes[{i}].parameters must be a mapping")
-        specs.append(NodeSpec(str(item["kind"]), str(item.get("name") or ""), dict(params)))
+        remap = {**shared, **_remaps(item.get("remap"), f"{p}: nodes[{i}].remap")}
+        specs.append(NodeSpec(str(item["kind"]), str(item.get("name") or ""), dict(params), remap))
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ConfigError(f"{p}: node names must be unique, got {names}")
@@ -101,6 +106,25 @@ def load_graph_file(path: str | Path) -> tuple[list[NodeSpec], GraphMode | None,
     if domain is not None and (not isinstance(domain, int) or not 0 <= domain <= 232):
         raise ConfigError(f"{p}: domain_id must be an integer 0..232")
     return specs, mode, domain
+
+
+def _remaps(value: Any, where: str) -> dict[str, str]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(v, str) and k.startswith("/")
+                                              and v.startswith("/") for k, v in value.items()):
+        raise ConfigError(f"{where} must map absolute topic names to absolute topic names (/from: /to)")
+    return dict(value)
+
+
+def camera_remaps(layout: str, where: str = "camera") -> dict[str, str]:
+    """The remapping of reisom's camera topics onto a driver's layout (``reisom_core.topics.CAMERA_LAYOUTS``)."""
+    from reisom_core import topics as T
+
+    if layout not in T.CAMERA_LAYOUTS:
+        raise ConfigError(f"{where}: unknown camera layout {layout!r}; known: {', '.join(T.CAMERA_LAYOUTS)} "
+                          "(or remap the topics one by one)")
+    return {k: v for k, v in T.CAMERA_LAYOUTS[layout].items() if k != v}
 
 
 def private_domain_id() -> int:
@@ -149,6 +173,10 @@ class Graph:
             for spec in specs:
                 self._start_process(spec)
         else:
+            remapped = [s.name for s in specs if s.remap]
+            if remapped:
+                raise GraphError(f"topic remapping needs one process per node (mode: processes); "
+                                 f"{', '.join(remapped)} remap topics")
             self._ensure_context()
             for spec in specs:
                 try:
@@ -195,6 +223,8 @@ class Graph:
         log = open(log_path, "wb")
         cmd = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__node:={spec.name}",
                "--params-file", str(params_file)]
+        for src, dst in sorted(spec.remap.items()):
+            cmd += ["-r", f"{src}:={dst}"]
         self.procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                                  env=self.child_env(), start_new_session=True)
         log.close()

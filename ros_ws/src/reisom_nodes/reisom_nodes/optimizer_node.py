@@ -145,7 +145,8 @@ class OptimizerNode(ReisomNode):
         with self._lock:
             hands = self._per_frame[T.HAND_ESTIMATES.name]
             newest = max(hands, default=-1)
-            waiting = newest > self._published_ns and T.OBJECT_MODEL.name in self._once
+            waiting = newest > self._published_ns and T.OBJECT_MODEL.name in self._once and \
+                bool(self._per_frame[T.OBJECT_POSE.name]) and bool(self._per_frame[T.TF.name])
             due = time.monotonic() - self._last_window_wall >= self.window_s
         if waiting and due:
             self._start_run("window", window_end=newest)

@@ -105,16 +105,36 @@ def echo(topic: str, count: int = 0, wait_s: float = 10.0, domain_id: int | None
 
 def hz(topic: str, duration_s: float = 0.0, window: int = 100, wait_s: float = 10.0, domain_id: int | None = None,
        out=sys.stdout) -> float:
-    """Print the rate of ``topic`` every second (mean over the last ``window`` messages); returns the last rate."""
+    """Print the rate of ``topic`` every second (mean over the last ``window`` messages); returns the last rate.
+
+    For a topic whose messages have a header stamp close to this machine's clock (a live camera's), also the
+    delay from the stamp to arrival (median, p95: the latency up to this topic, e.g. frame -> hand state). For
+    /reisom/report, the live figures each node reported: a stage's processed rate and skipped frames, the
+    optimizer's coverage per stage and latency."""
+    import numpy as np
+
+    from reisom_core import topics as T
+
+    from reisom_nodes.recorder import header_stamp_ns
+
     stamps: deque[float] = deque(maxlen=window)
+    delays: deque[float] = deque(maxlen=window)
+    reports: dict[str, str] = {}
     lock = threading.Lock()
     rate = float("nan")
     with _Session("reisom_topics_hz", domain_id) as s:
         typename = s.topic_type(topic, wait_s)
 
         def on_raw(raw: bytes) -> None:
+            now_ns = time.time_ns()
+            stamp = header_stamp_ns(bytes(raw), typename)
+            line = _report_line(bytes(raw)) if topic == T.RUN_REPORT.name else None
             with lock:
                 stamps.append(time.monotonic())
+                if stamp is not None and abs(now_ns - stamp) < 3600e9:  # a wall-clock stamp (live camera)
+                    delays.append((now_ns - stamp) / 1e9)
+                if line is not None:
+                    reports[line[0]] = line[1]
 
         s.subscribe(topic, typename, on_raw)
         t0 = time.monotonic()
@@ -123,10 +143,38 @@ def hz(topic: str, duration_s: float = 0.0, window: int = 100, wait_s: float = 1
             with lock:
                 if len(stamps) >= 2:
                     rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-                    print(f"{topic}: average rate {rate:.2f} Hz over {len(stamps)} messages", file=out, flush=True)
+                    delay = (f"; delay from stamp median {np.median(delays):.3f} s, p95 "
+                             f"{np.percentile(delays, 95):.3f} s" if delays else "")
+                    print(f"{topic}: average rate {rate:.2f} Hz over {len(stamps)} messages{delay}", file=out,
+                          flush=True)
                 else:
                     print(f"{topic}: no messages yet", file=out, flush=True)
+                for node, line in sorted(reports.items()):
+                    print(f"  {node}: {line}", file=out, flush=True)
     return rate
+
+
+def _report_line(raw: bytes) -> tuple[str, str] | None:
+    """(node, one line) of a RunReport: its message, and for a live optimizer run its coverage and latency."""
+    import json
+
+    from reisom_core import topics as T
+    from reisom_core.io.cdr import deserialize
+
+    try:
+        msg = deserialize(raw, T.RUN_REPORT.msgtype)
+        details = json.loads(msg.details_json) if msg.details_json else {}
+    except Exception:
+        return None
+    live = details.get("live") if isinstance(details, dict) else None
+    line = f"{msg.status}: {msg.message or f'{msg.num_frames} frames'}"
+    if live:
+        cov = ", ".join(f"{k} {100 * v['duration_fraction']:.0f} %" for k, v in live.get("coverage", {}).items())
+        lat = live.get("latency_s") or {}
+        line += f"; coverage of the duration: {cov}"
+        if lat:
+            line += f"; latency frame -> hand state median {lat['median']:.2f} s, p95 {lat['p95']:.2f} s"
+    return msg.node, line
 
 
 def _format(msg: Any, indent: int = 0, max_items: int = 16) -> str:

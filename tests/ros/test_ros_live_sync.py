@@ -1,0 +1,96 @@
+"""The live synchronizer: a slow stage processes the newest complete frame and skips the older ones (no backlog),
+always ends on the stream's last frame, counts what it skipped, and keeps recent images for the prompt."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from ros_helpers import wait_for
+
+pytestmark = pytest.mark.ros
+
+
+class _StubNode:
+    """What LatestFrameSync needs of a node: subscriptions (fed by hand here), a name, a logger."""
+
+    fatal_error = None
+
+    def raw_subscription(self, *args, **kwargs):
+        return None
+
+    def get_name(self) -> str:
+        return "stub"
+
+    def get_logger(self):
+        import logging
+
+        return logging.getLogger("stub")
+
+
+def _frame_messages(i: int):
+    from reisom_core import topics as T
+    from reisom_core.io import cdr, convert
+    from reisom_core.types import CameraIntrinsics
+
+    ns = 1_000_000_000 + i * 33_333_333
+    rgb = cdr.serialize(convert.rgb_to_msg(np.full((12, 16, 3), i, np.uint8), ns), T.RGB.msgtype)
+    info = cdr.serialize(convert.intrinsics_to_msg(CameraIntrinsics(20.0, 20.0, 8.0, 6.0, 16, 12), ns),
+                         T.CAMERA_INFO.msgtype)
+    return ns, rgb, info
+
+
+def test_newest_frame_is_processed_and_older_ones_skipped():
+    from reisom_core import topics as T
+
+    from reisom_nodes.perception_base import LatestFrameSync
+
+    done: list[int] = []
+    lock = threading.Lock()
+
+    def on_frame(stamp, parts):
+        time.sleep(0.08)  # a stage slower than the 30 fps stream
+        with lock:
+            done.append(stamp)
+
+    sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], on_frame, history=(T.RGB.name,))
+    try:
+        stamps = []
+        for i in range(20):
+            ns, rgb, info = _frame_messages(i)
+            stamps.append(ns)
+            sync._on_raw(T.RGB, rgb)
+            sync._on_raw(T.CAMERA_INFO, info)
+            time.sleep(1 / 30)
+        wait_for(lambda: bool(done) and done[-1] == stamps[-1], 10, "the last frame to be processed")
+        wait_for(lambda: sync.stats.processed == len(done), 5, "its count")
+        report = sync.take_report()
+    finally:
+        sync.stop()
+    assert done == sorted(done) and done[-1] == stamps[-1]
+    assert 2 <= len(done) < 20 and report["frames_processed"] + report["frames_skipped"] == 20
+    assert sorted(report["processed_stamps_ns"] + report["skipped_stamps_ns"]) == stamps
+    recent = sync.recent(T.RGB.name, stamps[5])
+    assert recent is not None and int(np.asarray(recent.data)[0]) == 5
+    assert sync.take_report()["processed_stamps_ns"] == []  # reported once
+
+
+def test_a_frame_the_stage_cannot_use_counts_as_skipped():
+    from reisom_core import topics as T
+
+    from reisom_nodes.perception_base import LatestFrameSync
+
+    sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], lambda stamp, parts: False)
+    try:
+        ns, rgb, info = _frame_messages(0)
+        sync._on_raw(T.RGB, rgb)
+        sync._on_raw(T.CAMERA_INFO, info)
+        wait_for(lambda: sync.stats.skipped == 1, 5, "the frame to be tried")
+        sync._on_raw(T.RGB, rgb)  # the same stamp again: already handled, ignored
+        time.sleep(0.1)
+    finally:
+        sync.stop()
+    assert sync.stats.processed == 0 and sync.stats.skipped == 1
