@@ -158,3 +158,90 @@ def test_node_dying_fails_cleanly(synth_dir, tmp_path):
     assert proc.returncode != 0
     assert "reisom_optimizer" in stderr and "exited" in stderr, stderr[-2000:]
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
+    """SIGTERM is handled like Ctrl-C (message, staging dir removed, exit 143); even SIGKILL of the CLI takes
+    its nodes with it (no orphan keeps publishing), and the next run clears the dead run's staging dir."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct",
+                             str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes",
+                             "--set", "interaction.steps=100000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    nodes: dict[int, str] = {}
+    try:
+        def optimizer_running() -> bool:
+            nodes.update(_children(proc.pid))
+            return any("optimizer_node" in c for c in nodes.values()) or proc.poll() is not None
+
+        wait_for(optimizer_running, 60, "the optimizer node process")
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(1.0)
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=30)
+        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"every node to end after {sig.name}")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in nodes:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+    assert not out.exists()
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143, stderr[-2000:]
+        assert "terminated by SIGTERM" in stderr and "Traceback" not in stderr, stderr[-2000:]
+        assert not list(tmp_path.glob(".out.*"))
+    else:
+        from reisom_nodes.offline import _Staging
+
+        assert list(tmp_path.glob(".out.*"))  # a SIGKILLed process cannot clean up ...
+        _Staging(out, overwrite=False).discard()  # ... the next run into the same DIR does
+        assert not list(tmp_path.glob(".out.*"))
+
+
+def test_mano_dir_checked_before_the_graph_starts(synth_dir, tmp_path, capsys):
+    """A missing folder, a folder without MANO files, or a hostile pkl stop the run before any node starts,
+    naming what; nothing is left behind."""
+    from reisom_core.bench.faults.pickle_mutants import crafted_cases
+
+    out = tmp_path / "out"
+    bag = str(synth_dir / "input.mcap")
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--mano-dir", str(tmp_path / "nope"))
+    assert code == 2 and "nope does not exist" in err, err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--hand-model", "mano",
+                            "--mano-dir", str(empty))
+    assert code == 2 and "MANO_RIGHT.pkl" in err and str(empty) in err, err
+    hostile = tmp_path / "hostile"
+    hostile.mkdir()
+    (hostile / "MANO_RIGHT.pkl").write_bytes(crafted_cases(tmp_path / "marker")["dtype_fields_object_pointers"])
+    code, err = reisom_here(capsys, "reconstruct", bag, "--out", str(out), "--hand-model", "mano",
+                            "--mano-dir", str(hostile))
+    assert code == 2 and "MANO_RIGHT.pkl: v_template: dtype 'V8' is not allowed" in err, err
+    assert "Traceback" not in err and not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
+    from reisom_core.bench.faults.fake_mano import make_fake_mano, write_fake_mano_pkl
+
+    mano = tmp_path / "mano"
+    mano.mkdir()
+    write_fake_mano_pkl(mano / "MANO_RIGHT.pkl", make_fake_mano(0))
+    monkeypatch.delenv("REISOM_MANO_DIR", raising=False)
+    monkeypatch.setenv("REISOM_MANO_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--hand-model", "mano",
+                  "--mano-dir", str(mano), *FAST)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["hand_model"] == "mano", summary.get("hand_model")

@@ -18,7 +18,7 @@ from reisom_nodes.perception_base import PerceptionNode
 
 class MaskNode(PerceptionNode):
     stage = "mask"
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
@@ -28,7 +28,9 @@ class MaskNode(PerceptionNode):
         self.prompt = None  # (stamp_ns of its frame, or None: the next frame; perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
+        self.prompt_masks: dict[int, np.ndarray] = {}  # stamp -> mask prompt (/reisom/prompt/mask)
         self.msg_subscription(T.PROMPT, self._on_prompt)
+        self.msg_subscription(T.PROMPT_MASK, self._on_prompt_mask)
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
@@ -51,6 +53,9 @@ class MaskNode(PerceptionNode):
         self.started = False
         self.get_logger().info(f"prompt for {data.object_id} on the frame at {data.stamp_ns} ns")
 
+    def _on_prompt_mask(self, msg: Any) -> None:
+        self.prompt_masks[convert.header_stamp_ns(msg)] = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
+
     def _on_set_prompts(self, request: Any, response: Any) -> Any:
         if not request.prompts:
             response.success, response.message = False, "no prompt given"
@@ -68,6 +73,11 @@ class MaskNode(PerceptionNode):
         """The prompt for ``frame``: as given when the frame is the prompt's (or the prompt has no frame), else
         moved from the prompt's frame by optical flow (live: that frame was skipped)."""
         prompt_stamp, prompt = self.prompt
+        mask = self.prompt_masks.get(prompt_stamp) if prompt_stamp is not None else None
+        if mask is not None and prompt.mask is None:  # the mask prompt of that frame (/reisom/prompt/mask)
+            import dataclasses
+
+            prompt = dataclasses.replace(prompt, mask=mask)
         if prompt_stamp is None or prompt_stamp == stamp_ns or self.offline:
             return prompt
         from reisom_nodes.perception_base import LatestFrameSync
