@@ -45,7 +45,7 @@ class MaskNode(PerceptionNode):
 
     def _on_prompt(self, msg: Any) -> None:
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
-        key = (data.stamp_ns, data.object_id, tuple(np.round(np.asarray(data.box, float), 3).tolist()))
+        key = (data.stamp_ns, data.object_id, repr(data.box), repr(data.points))
         if key == getattr(self, "_prompt_key", None):
             return  # the same prompt again (a latched topic re-sent): keep tracking
         self._prompt_key = key

@@ -36,7 +36,7 @@ PER_FRAME = (T.CAMERA_INFO, T.TF, T.OBJECT_POSE, T.HAND_ESTIMATES)
 ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
 # Window runs (live): a lighter step budget than the final run, so a window's hand states come out quickly.
-WINDOW_OVERRIDES = ("interaction.steps=300", "grasping.steps=100")
+WINDOW_OVERRIDES = ("interaction.steps=100", "grasping.steps=50", "sdf_resolution=32")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
 
 

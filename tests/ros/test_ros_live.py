@@ -1,0 +1,80 @@
+"""A live run at the camera's rate: a short synthetic sequence's perception topics played at rate 1.0 into the
+optimizer in live mode, the pose and scene stages having skipped two frames in three and the hand stage one in
+two (as live stages that cannot keep up do). The optimizer interpolates what they skipped, publishes hand states
+from its sliding windows while the stream runs, reconstructs the whole stream at its end and reports coverage
+and latency."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+FAST = ["interaction.steps=30", "grasping.steps=30", "sdf_resolution=32"]
+SKIPPED = {"/reisom/object/pose": 3, "/tf": 3, "/reisom/hand/estimates": 2}  # keep one frame in N
+RAW = ("/camera/color/image_raw", "/camera/depth/image_raw", "/reisom/object/mask", "/reisom/prompt")
+
+
+def _thinned_bag(tmp_path):
+    from reisom_core import synth
+    from reisom_core.io import BagReader, BagWriter
+
+    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=24, width=96, height=72, task="lift",
+                                                    seed=2, hand_model="open"))
+    src, _ = synth.write_synth_dir(tmp_path / "synth", seq)
+    dst = tmp_path / "thinned.mcap"
+    counts: dict[str, int] = {}
+    with BagReader(src) as reader, BagWriter(dst) as writer:
+        for raw in reader.raw_messages():
+            i = counts.get(raw.topic, 0)
+            counts[raw.topic] = i + 1
+            if raw.topic in RAW or i % SKIPPED.get(raw.topic, 1):
+                continue
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+    return dst, seq.gt.num_frames
+
+
+def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_path, ros_domain_id):
+    from reisom_nodes.cli.bench.live import _Probe
+    from reisom_nodes.graph import Graph, NodeSpec
+
+    bag, frames = _thinned_bag(tmp_path)
+    hand_frames = len(range(0, frames, SKIPPED["/reisom/hand/estimates"]))
+    probe = _Probe(ros_domain_id)
+    graph = Graph([NodeSpec("optimizer", parameters={"window_s": 0.3, "eos_idle_timeout_s": 3.0,
+                                                     "publish_markers": False, "overrides": list(FAST),
+                                                     "window_overrides": list(FAST)})], "processes", ros_domain_id,
+                  log_dir=tmp_path / "logs")
+    try:
+        graph.start()
+        player = NodeSpec("player", parameters={"bag": str(bag), "rate": 1.0, "prime_s": 1.0,
+                                                "wait_for_subscribers": ["/camera/color/camera_info=2",
+                                                                         "/reisom/hand/estimates=1"],
+                                                "wait_timeout_s": 120.0})
+        graph.start([player])
+        deadline = time.monotonic() + 300
+        while probe.final_report() is None:
+            graph.check()
+            assert time.monotonic() < deadline, graph.log_tail("reisom_optimizer")
+            time.sleep(0.1)
+        report = probe.final_report()
+        time.sleep(0.5)
+    finally:
+        graph.stop()
+        probe.close()
+    assert report["status"] == "ok", report["message"] + graph.log_tail("reisom_optimizer")
+    assert report["num_frames"] == hand_frames  # the hand stage's frames are the timeline
+    live = report["details"]["live"]
+    cov = live["coverage"]
+    assert cov["hand"]["processed"] == hand_frames and cov["pose"]["processed"] == len(range(0, frames, 3))
+    last_pose = max(range(0, frames, 3))  # 100 ms apart (within the 0.5 s gap): covered up to the last one
+    assert cov["pose"]["duration_fraction"] == pytest.approx((last_pose + 1) / frames)
+    assert live["reconstruction_coverage"]["duration_fraction"] > 0.9
+    warnings = " ".join(report["details"]["warnings"])
+    assert "object pose interpolated" in warnings and "camera pose interpolated" in warnings
+    assert live["latency_s"]["count"] == hand_frames and live["latency_s"]["median"] > 0
+    assert len(probe.state_at) == hand_frames  # a hand state for every frame of the timeline
+    assert report["details"]["losses"]["interaction/steps"] > 0
