@@ -35,6 +35,8 @@ from reisom_nodes.recorder import header_stamp_ns
 PER_FRAME = (T.CAMERA_INFO, T.TF, T.OBJECT_POSE, T.HAND_ESTIMATES)
 ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
+# Live: history of the per-frame result publishers (a run sends one state per frame in a burst).
+LIVE_RESULT_DEPTH = 1000
 # Window runs (live): a lighter step budget than the final run, so a window's hand states come out quickly.
 WINDOW_OVERRIDES = ("interaction.steps=100", "grasping.steps=50", "sdf_resolution=32")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
@@ -99,6 +101,11 @@ class OptimizerNode(ReisomNode):
         self.last_result = None
 
         self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
+        if not self.offline:  # a run publishes a state per frame at once: keep them all for the live subscribers
+            from reisom_nodes.node_base import RawPublisher, qos_for
+
+            for t in (T.HAND_STATE, T.TF):
+                self.pubs[t.name] = RawPublisher(self, t.name, t.msgtype, qos_for(t.qos, depth=LIVE_RESULT_DEPTH))
         for topic in PER_FRAME + ONCE:
             self.raw_subscription(topic, lambda raw, name=topic.name: self._on_input(name, raw))
         if not self.offline:

@@ -58,7 +58,8 @@ class _Probe:
 
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = ReisomNode("reisom_bench_live_probe", context=self.context)
+        self.node = ReisomNode("reisom_bench_live_probe", context=self.context,
+                               parameters={"offline": True})  # deep reliable queues: every state is counted
         self.info_at: dict[int, float] = {}
         self.state_at: dict[int, float] = {}
         self.reports: list[dict[str, Any]] = []
