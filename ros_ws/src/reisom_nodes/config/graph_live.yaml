@@ -8,6 +8,7 @@
 mode: processes
 nodes:
   - kind: mask
+    parameters: {use_hands: false}  # live: the mask does not wait for the hand stage's frames
   - kind: scene
   - kind: object_model
     parameters: {overrides: ["object_model.fusion.frames=3"]}  # a model after 3 masked views (live: the pose

@@ -20,7 +20,7 @@ def object_mesh(model) -> convert.ObjectMesh:
 
 class ObjectModelNode(PerceptionNode):
     stage = "object_model"
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF, T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MODEL,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_object_model") -> None:
@@ -31,12 +31,12 @@ class ObjectModelNode(PerceptionNode):
         self.last_stamp = -1
         self.eos_stamp: int | None = None
         if self.offline:
-            self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
+            self.sync = self.frame_sync([T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
                                         "object model")
         else:  # live: the mask and scene stages skip different frames; the camera pose is interpolated
             self._tf_history: dict[int, Any] = {}
             self.raw_subscription(T.TF, self.guarded(self._on_tf, f"topic {T.TF.name}"))
-            self.sync = self.frame_sync([T.RGB, T.DEPTH, T.CAMERA_INFO, T.OBJECT_MASK], self._on_frame,
+            self.sync = self.frame_sync([T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK], self._on_frame,
                                         "object model")
         if self.modeler.ready:  # a mesh file: publish at once
             self._publish(self.modeler.model(), 0)

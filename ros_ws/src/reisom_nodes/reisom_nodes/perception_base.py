@@ -228,6 +228,12 @@ class PerceptionNode(ReisomNode):
                                                   f"on {T.RUN_REPORT.name} (0: never)"))
         self.threads = int(self.declare("threads", 1, "live: OpenCV/torch threads of this stage (several stages "
                                                      "share the cores; 0: the libraries' default)"))
+        depth_source = self.declare("depth_source", "sensor",
+                                    f"sensor: {T.DEPTH.name}; estimated: the scene stage's {T.ESTIMATED_DEPTH.name} "
+                                    "(RGB-only input)")
+        if depth_source not in ("sensor", "estimated"):
+            raise InputError(f"{node_name}: depth_source must be sensor or estimated, got {depth_source!r}")
+        self.depth_input = T.DEPTH if depth_source == "sensor" else T.ESTIMATED_DEPTH
         self.frames_seen = 0
         self.sync: StampSync | LatestFrameSync | None = None
         self._status_pub = None
@@ -295,7 +301,8 @@ class PerceptionNode(ReisomNode):
 
         rgb = convert.msg_to_rgb(parts[T.RGB.name], T.RGB.name)
         intrinsics = convert.msg_to_intrinsics(parts[T.CAMERA_INFO.name], T.CAMERA_INFO.name)
-        depth = convert.msg_to_depth(parts[T.DEPTH.name], T.DEPTH.name) if T.DEPTH.name in parts else None
+        name = self.depth_input.name
+        depth = convert.msg_to_depth(parts[name], name) if name in parts else None
         frame = Frame(index=self.frames_seen, stamp_s=stamp_ns / 1e9, rgb=rgb, depth_m=depth, intrinsics=intrinsics)
         self.frames_seen += 1
         return frame

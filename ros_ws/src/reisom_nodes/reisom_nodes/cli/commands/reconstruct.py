@@ -7,6 +7,17 @@ import logging
 
 NAME = "reconstruct"
 HELP = "reconstruct a bag through the ROS 2 node graph into DIR (result.mcap, trajectory.npz, summary.json, preview/)"
+EPILOG = """quality gates (reisom_core.quality.QualityConfig, --set quality.KEY=VALUE): hand coverage of the
+interaction, object-track coverage, mask-hand overlap, contact pairs, posed mesh vs mask and sensor depth, wrist
+speed, the hand stage's confidence in which hand it reconstructed. They are printed and written to summary.json
+('quality'); per-frame validity goes to trajectory.npz (frame_valid, frame_flags).
+
+exit codes:
+  0    success (quality gates passed, or failed and accepted with --accept-poor)
+  2    error: bad input, configuration, missing model or a failed stage; no result directory is written
+  3    poor quality: the result is below the quality gates; DIR is written for inspection, its summary.json
+       names each failed gate, and exports refuse it
+  130  interrupted"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS domain of the run (default: a private one, so a live graph is not disturbed)")
     parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    parser.add_argument("--accept-poor", action="store_true",
+                        help="accept a result below the quality gates (exit 0; flagged in summary.json, exports "
+                             "take it)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     raise_on_sigterm()  # SIGTERM stops the run as Ctrl-C does (nodes stopped, staging removed)
     from reisom_core.configio import load_yaml, to_dict
+    from reisom_core.errors import PoorQualityError
     from reisom_core.optim import ReconstructConfig
 
     from reisom_nodes.offline import OfflineOptions, reconstruct_offline
@@ -54,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-        overwrite=args.overwrite)
+        overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor)
     from reisom_nodes.cli.source_args import prepare_input
 
     prepared = []
@@ -69,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
 
         print(f"ground truth: {Path(args.out) / Path(gt).name}; score with: reisom evaluate {args.out} --gt "
               f"{Path(args.out) / Path(gt).name} --align camera")
+    report = run_.quality
+    if report is not None:
+        print("\n".join(report.console_lines()))
+        if not report.passed and not report.accepted_poor:
+            raise PoorQualityError(report.message())
     return 0
 
 
