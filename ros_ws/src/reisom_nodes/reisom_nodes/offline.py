@@ -42,6 +42,8 @@ class OfflineOptions:
     overwrite: bool = False
     log_dir: Path | None = None
     previews: bool = True  # DIR/preview/ through reisom_core.viz (when importable)
+    quality: Any = None  # reisom_core.quality.QualityConfig (None: its defaults)
+    accept_poor: bool = False  # a result below the quality gates is accepted (flagged in summary.json)
 
 
 @dataclass
@@ -55,6 +57,7 @@ class OfflineRun:
     seconds: dict[str, float] = field(default_factory=dict)
     mode: str = "processes"
     domain_id: int = 0
+    quality: Any = None  # reisom_core.quality.QualityReport of the result
 
 
 class _Staging:
@@ -194,8 +197,10 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     domain = scope.domain_id
     offline = {"offline": True}
     depth = _depth_parameters(plan)
-    specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **options.stage_parameters.get(kind, {})})
-             for kind in plan.run]
+    # the mask node leaves the hands out when hand estimates exist in this graph (computed or replayed)
+    hands = {} if (T.HAND_ESTIMATES.name in plan.player_topics or "hand" in plan.run) else {"use_hands": False}
+    specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **(hands if kind == "mask" else {}),
+                                        **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       **options.optimizer_parameters}))
@@ -205,7 +210,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
-                                                     "stamp_source": "header"})
+                                                     "stamp_source": "header", "stream": False})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
         "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,
@@ -332,7 +337,8 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared, options.quality,
+                            options.accept_poor)
         staging.commit()
         return run
     except BaseException:
@@ -341,8 +347,10 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
 
 
 def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
-                        previews: bool = True, prepared: Any = None) -> None:
+                        previews: bool = True, prepared: Any = None, quality_config: Any = None,
+                        accept_poor: bool = False) -> None:
     from reisom_core.io.result_bag import read_result_bag
+    from reisom_core.quality import QualityConfig, assess_quality, quality_inputs_from_bags
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
 
@@ -367,7 +375,14 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
         extra["input"] = {**(prepared.info or {}), "imported": prepared.imported, "kind": prepared.kind}
         if prepared.imported:
             extra["input_bag"] = input_bag.name  # imported into the result directory (relative path)
-    write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
+    t1 = time.monotonic()
+    qcfg = quality_config or QualityConfig()
+    report = assess_quality(sequence, result, quality_inputs_from_bags(sequence, result_bag, input_bag, details, qcfg),
+                            qcfg)
+    report.accepted_poor = bool(accept_poor and not report.passed)
+    run.quality = report
+    run.seconds["quality"] = time.monotonic() - t1
+    write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra, quality=report)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:
         return

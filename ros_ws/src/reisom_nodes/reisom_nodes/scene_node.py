@@ -11,10 +11,11 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 class SceneNode(PerceptionNode):
+    stage = "scene"
     INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.END_OF_SEQUENCE)
     OUTPUTS = (T.TF, T.SCENE_CLOUD, T.ESTIMATED_DEPTH)
 
@@ -33,7 +34,7 @@ class SceneNode(PerceptionNode):
         self.eos_stamp: int | None = None
         # a backend that estimates depth needs only RGB (+ calibration) and publishes its depth for the other stages
         topics = [T.RGB, T.CAMERA_INFO] + ([] if self.estimates_depth else [T.DEPTH])
-        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "scene"))
+        self.sync = self.frame_sync(topics, self._on_frame, "scene")
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)
