@@ -175,6 +175,13 @@ def raise_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
+class _NoAliasDumper(yaml.SafeDumper):
+    """Writes a value shared by two parameters twice: rcl's params-file parser refuses YAML aliases."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
 def _ros_param_value(v: Any) -> Any:
     return list(v) if isinstance(v, tuple) else v
 
@@ -263,7 +270,8 @@ class Graph:
     def _start_process(self, spec: NodeSpec) -> None:
         params_file = Path(self._tmp.name) / f"{spec.name}.params.yaml"
         params = {k: _ros_param_value(v) for k, v in spec.parameters.items()}
-        params_file.write_text(yaml.safe_dump({spec.name: {"ros__parameters": params}}, sort_keys=True))
+        params_file.write_text(yaml.dump({spec.name: {"ros__parameters": params}}, Dumper=_NoAliasDumper,
+                                         sort_keys=True))
         log_path = self.log_dir / f"{spec.name}.log"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(log_path, "wb")
