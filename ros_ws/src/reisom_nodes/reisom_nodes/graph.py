@@ -128,11 +128,6 @@ def camera_remaps(layout: str, where: str = "camera") -> dict[str, str]:
     return {k: v for k, v in T.CAMERA_LAYOUTS[layout].items() if k != v}
 
 
-def private_domain_id() -> int:
-    """A ROS domain for an offline run, away from the default 0 so it does not mix with a live graph."""
-    return random.Random(os.getpid() ^ time.time_ns()).randrange(101, 201)
-
-
 _PR_SET_PDEATHSIG = 1
 
 

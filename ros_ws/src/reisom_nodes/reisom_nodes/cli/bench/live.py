@@ -154,8 +154,9 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     from reisom_core.io import BagReader
     from reisom_core.io.result_bag import read_result_bag
 
-    from reisom_nodes.graph import Graph, NodeSpec, load_graph_file, private_domain_id
+    from reisom_nodes.graph import Graph, NodeSpec, load_graph_file
     from reisom_nodes.offline import RECORD_TOPICS
+    from reisom_nodes.run_scope import RunScope
 
     specs, _, _ = load_graph_file(args.graph)
     if args.window is not None:
@@ -164,13 +165,14 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
                 spec.parameters["window_s"] = float(args.window)
     with BagReader(bag) as reader:
         frames = sorted(s for _, s, _ in reader.messages(T.CAMERA_INFO.name))
-    domain = private_domain_id()
+    scope = RunScope.acquire()  # a private domain no other run holds
+    domain = scope.domain_id
     out_bag = tmp / "live.mcap"
     record = [t.name for t in RECORD_TOPICS] + [T.RUN_REPORT.name]
     local = Graph([NodeSpec("recorder", parameters={"output": str(out_bag), "topics": sorted(set(record)),
                                                     "stamp_source": "header", "stream": False})],
-                  "in_process", domain)
-    graph = Graph(specs, "processes", domain, log_dir=tmp / "logs")
+                  "in_process", scope=scope)
+    graph = Graph(specs, "processes", scope=scope, log_dir=tmp / "logs")
     probe = None
     perception = sum(1 for s in specs if s.kind in ("mask", "scene", "object_model", "object_pose", "hand"))
     figures: dict[str, Any] = {"frames": len(frames), "rate": args.rate}
@@ -215,6 +217,7 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
         local.stop()
         if probe is not None:
             probe.close()
+        scope.release()
     figures["load_average_before_after"] = [round(load0[0], 2), round(load1[0], 2)]
     if report["status"] != "ok":
         raise RuntimeError(f"the live reconstruction failed: {report['message']}")
