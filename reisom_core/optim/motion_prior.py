@@ -23,7 +23,7 @@ from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.geometry import so3
 
 from .config import MotionPriorConfig
-from .motion_prior_egoallo import EgoAlloMotionPrior  # imports EgoAllo itself only when built
+from .motion_prior_egoallo import EgoAlloMotionPrior, load_egoallo  # imports EgoAllo itself only when built
 
 
 @dataclass
@@ -166,6 +166,15 @@ class KinematicCompletion:
             hand_pose[last + 1 :] = hand_pose[last]
             transl[last + 1 :] = transl[last]
         return hand_pose, transl
+
+
+def require_motion_prior(config: MotionPriorConfig) -> None:
+    """Fail now, with ModelUnavailableError naming what to install, when the configured prior cannot be built
+    (EgoAllo not installed or not configured); the CLI calls this before any perception runs."""
+    if config.kind == "egoallo":
+        load_egoallo(config)
+    elif config.kind != "kinematic":
+        raise ModelUnavailableError(f"motion_prior.kind: unknown motion prior {config.kind!r} (kinematic, egoallo)")
 
 
 def build_motion_prior(config: MotionPriorConfig | None = None, context: MotionContext | None = None) -> MotionPrior:

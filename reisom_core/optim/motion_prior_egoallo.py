@@ -75,6 +75,18 @@ def hand_rotmats_to_finger_pose(hand_rotmats: np.ndarray, side: str) -> np.ndarr
     return so3.matrix_to_axis_angle(sel.reshape(-1, 3, 3)).reshape(R.shape[0], 45)
 
 
+def load_egoallo(config: MotionPriorConfig):
+    """EgoAllo's (inference_utils, sampling, fncsmpl) modules; ModelUnavailableError naming what to install or set
+    when its code is not importable or its checkpoint / SMPL-H model are not configured."""
+    cfg = config.egoallo
+    modules = tuple(import_upstream(f"egoallo.{m}", "motion prior egoallo", INSTALL, cfg.repo_dir)
+                    for m in ("inference_utils", "sampling", "fncsmpl"))
+    if not cfg.checkpoint_dir or not cfg.smplh_path:
+        raise ModelUnavailableError("motion prior egoallo: set motion_prior.egoallo.checkpoint_dir and "
+                                    f"motion_prior.egoallo.smplh_path. {INSTALL}")
+    return modules
+
+
 class EgoAlloMotionPrior:
     """MotionPrior running EgoAllo's guided sampler, conditioned on the camera trajectory of ``context``.
 
@@ -87,12 +99,7 @@ class EgoAlloMotionPrior:
     def __init__(self, config: MotionPriorConfig, context, wrist_completion) -> None:
         self.config = config
         cfg = config.egoallo
-        self._inference = import_upstream("egoallo.inference_utils", "motion prior egoallo", INSTALL, cfg.repo_dir)
-        self._sampling = import_upstream("egoallo.sampling", "motion prior egoallo", INSTALL, cfg.repo_dir)
-        self._fncsmpl = import_upstream("egoallo.fncsmpl", "motion prior egoallo", INSTALL, cfg.repo_dir)
-        if not cfg.checkpoint_dir or not cfg.smplh_path:
-            raise ModelUnavailableError("motion prior egoallo: set motion_prior.egoallo.checkpoint_dir and "
-                                        f"motion_prior.egoallo.smplh_path. {INSTALL}")
+        self._inference, self._sampling, self._fncsmpl = load_egoallo(config)
         if context is None:
             raise InputError("motion prior egoallo: it needs the camera trajectory (a MotionContext); "
                              "reisom_core.optim.reconstruct passes it")

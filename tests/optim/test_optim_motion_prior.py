@@ -15,7 +15,8 @@ from reisom_core.geometry import so3
 from reisom_core.geometry import se3
 from reisom_core.optim import motion_prior_egoallo as egoallo
 from reisom_core.optim.config import EgoAlloConfig, MotionPriorConfig
-from reisom_core.optim.motion_prior import KinematicCompletion, MotionContext, MotionPrior, build_motion_prior
+from reisom_core.optim.motion_prior import (KinematicCompletion, MotionContext, MotionPrior, build_motion_prior,
+                                            require_motion_prior)
 
 
 def test_interior_gap_slerp_and_min_jerk():
@@ -70,6 +71,9 @@ def test_egoallo_not_installed_says_what_to_install():
     ctx = MotionContext(np.eye(4)[None].repeat(3, 0))
     with pytest.raises(ModelUnavailableError, match="git clone https://github.com/brentyi/egoallo"):
         build_motion_prior(MotionPriorConfig(kind="egoallo"), ctx)
+    with pytest.raises(ModelUnavailableError, match="git clone https://github.com/brentyi/egoallo"):
+        require_motion_prior(MotionPriorConfig(kind="egoallo"))  # what the CLI checks before perception
+    require_motion_prior(MotionPriorConfig())
 
 
 def test_egoallo_head_trajectory():
@@ -208,6 +212,9 @@ def test_egoallo_adapter_errors_name_the_way_out(fake_egoallo):
     ctx = MotionContext(_level_cameras(3))
     with pytest.raises(ModelUnavailableError, match="checkpoint_dir"):
         build_motion_prior(_egoallo_config(fake_egoallo, checkpoint_dir=None), ctx)
+    with pytest.raises(ModelUnavailableError, match="smplh_path"):
+        require_motion_prior(_egoallo_config(fake_egoallo, smplh_path=None))
+    require_motion_prior(_egoallo_config(fake_egoallo))
     with pytest.raises(InputError, match="camera trajectory"):
         build_motion_prior(_egoallo_config(fake_egoallo), None)
     prior = build_motion_prior(_egoallo_config(fake_egoallo), ctx)

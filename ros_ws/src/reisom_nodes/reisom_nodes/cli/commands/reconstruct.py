@@ -41,12 +41,14 @@ def run(args: argparse.Namespace) -> int:
     raise_on_sigterm()  # SIGTERM stops the run as Ctrl-C does (nodes stopped, staging removed)
     from reisom_core.configio import load_yaml, to_dict
     from reisom_core.optim import ReconstructConfig
+    from reisom_core.optim.motion_prior import require_motion_prior
 
     from reisom_nodes.offline import OfflineOptions, reconstruct_offline
     from reisom_nodes.perception_params import stage_parameters
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     config = load_yaml(ReconstructConfig, args.config, args.overrides)  # validate before starting anything
+    require_motion_prior(config.motion_prior)  # a missing EgoAllo is said now, not after perception
     mano_dir = _checked_mano_dir(args.hand_model, args.mano_dir)
     options = OfflineOptions(
         mode="in_process" if args.in_process else args.mode, domain_id=args.domain_id,
