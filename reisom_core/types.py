@@ -148,6 +148,9 @@ class ReconstructionResult:
     losses: dict[str, float] = field(default_factory=dict)  # final loss terms per stage, e.g. "interaction/con"
     timings_s: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    # the evidence gate's per-sequence decision (reisom_core.optim.evidence.EvidenceDecision.as_dict): how far the
+    # contacts were allowed to move the hand and why; summary.json "evidence_gate"
+    evidence_gate: dict = field(default_factory=dict)
 
     @property
     def num_frames(self) -> int:

@@ -1,13 +1,17 @@
 """The paper's accuracy benchmark on synthetic ground truth: for each preset (dexycb, hoi4d) generate sequences,
-run ``reisom_core.optim.reconstruct`` in-process on their simulated perception, score the HaPTIC-like input, the
-input with the ground-truth wrist (dagger) and the reconstruction, and run Table 1's loss ablation on dexycb.
-Writes ``results.json`` (every sequence's rows and the means) and ``tables.md`` (the paper's tables, its values
-beside ours).
+run ``reisom_core.optim.reconstruct`` in-process on their simulated perception under both hand-error profiles
+(``paper``: calibrated to the paper's HaPTIC rows, ``mild``: a good estimator; the same scenes), score the
+HaPTIC-like input, the input with the ground-truth wrist (dagger) and the reconstruction, and report their
+distributions (mean, median, p90), the fraction of sequences the optimizer made worse than their input, the
+issue-13 targets met or missed, an error budget (oracle inputs swapped in one at a time, ``oracles``) and Table
+1's loss ablation on dexycb. Writes ``results.json`` (every sequence's rows) and ``tables.md``.
 
+Seeds: sequence i of a preset uses seed ``seed_base + i`` (hoi4d: ``seed_base + 500_000 + i``); ``seed_base`` is
+drawn fresh from SEED_RANGE for every run unless given (it is printed and recorded, so a run can be repeated),
+so no constant is tuned to named seeds. The object of a seed is drawn from the whole YCB set by that seed; a
+seed whose object cannot be grasped (no verified grasp found) is replaced by seed + 100_000 k, recorded.
 Ablation rows follow Table 1 (L_con, L_sdf, L_reg, L_sm; row 1 = the unoptimized input, row 2 = contact only with
 translation-only optimization); the toggles act on the interaction stage, the grasping stage keeps its defaults.
-Sequence i of preset p uses seed ``SEED_BASE[p] + i`` and object ``OBJECTS[p][i % len]``; a seed whose object
-cannot be grasped (no verified grasp found) is replaced by the next seed, and the replacement is recorded.
 """
 
 from __future__ import annotations
@@ -77,38 +81,65 @@ PAPER_ABLATION: tuple[dict[str, float | None], ...] = (
     dict(mpjpe_mm=7.67, mrpe_mm=45.71, iv_mean_cm3=0.14, iv_max_cm3=0.98, id_mean_mm=7.72, id_max_mm=35.45, jm=1.96),
 )
 
-# DexYCB's 20 YCB objects; HOI4D's rigid categories (ToyCar, Mug, Bottle, Bowl, Kettle, Knife) by their nearest
-# YCB scans (toy airplane, mug, bottles, bowl, pitcher, knife).
-OBJECTS = {
-    "dexycb": ("ycb:002_master_chef_can", "ycb:003_cracker_box", "ycb:004_sugar_box", "ycb:005_tomato_soup_can",
-               "ycb:006_mustard_bottle", "ycb:007_tuna_fish_can", "ycb:008_pudding_box", "ycb:009_gelatin_box",
-               "ycb:010_potted_meat_can", "ycb:011_banana", "ycb:019_pitcher_base", "ycb:021_bleach_cleanser",
-               "ycb:024_bowl", "ycb:025_mug", "ycb:035_power_drill", "ycb:036_wood_block", "ycb:037_scissors",
-               "ycb:040_large_marker", "ycb:052_extra_large_clamp", "ycb:061_foam_brick"),
-    "hoi4d": ("ycb:072-a_toy_airplane", "ycb:025_mug", "ycb:006_mustard_bottle", "ycb:024_bowl",
-              "ycb:019_pitcher_base", "ycb:032_knife", "ycb:021_bleach_cleanser", "ycb:022_windex_bottle"),
+SEED_RANGE = (1_000_000, 1_000_000_000)  # the bench's seeds; tests and docs use seeds below 1_000_000
+HOI4D_SEED_OFFSET = 500_000
+PROFILES = ("paper", "mild")  # hand-error profile variants: "paper" = preset "dexycb", "mild" = "dexycb-mild"
+
+
+@dataclass(frozen=True)
+class SuiteSpec:
+    """Counts and sizes of a suite."""
+
+    sequences: int  # per preset
+    ablation_sequences: int  # dexycb sequences that also run Table 1's rows
+    budget_sequences: int  # per preset, paper profile: sequences that also run the error budget's oracles
+    width: int
+    height: int
+
+
+SUITES = {
+    "quick": SuiteSpec(2, 2, 0, 320, 240),
+    "standard": SuiteSpec(24, 0, 6, 160, 120),
+    "full": SuiteSpec(120, 120, 24, 320, 240),
 }
-SEED_BASE = {"dexycb": 10_000, "hoi4d": 20_000}
-SUITES = {"quick": (2, 2), "full": (120, 120)}  # sequences per preset, ablation sequences (dexycb)
+
+# the issue-13 targets on the paper-calibrated profiles (ratios of means) and the mild profiles (counts)
+TARGET_MRPE_RATIO = {"dexycb": 0.35, "hoi4d": 0.5}
+TARGET_IV_MEAN_CM3 = 0.14
+TARGET_ID_MEAN_MM = 5.0
+MILD_MRPE_WORSE_RATIO = 1.1
+MILD_MRPE_WORSE_FRACTION = 1 / 20
+WORSE_MRPE_RATIO = 1.05  # "worse than the input": MRPE > 1.05x, IV > the GT-wrist input, MPJPE > input + 0.5 mm
+WORSE_MPJPE_MM = 0.5
 
 
 @dataclass
 class AccuracyConfig:
-    """What the benchmark runs; ``suite`` sets the counts (quick: 2 per preset, full: 120 like the paper)."""
+    """What the benchmark runs; ``suite`` sets the counts and the image size (see SUITES); None = the suite's."""
 
     suite: str = "quick"
     presets: tuple[str, ...] = ("dexycb", "hoi4d")
-    sequences: int | None = None  # per preset; None = the suite's
-    ablation_sequences: int | None = None  # dexycb sequences that also run Table 1's rows; None = the suite's
-    width: int = 320
-    height: int = 240
+    profiles: tuple[str, ...] = PROFILES
+    sequences: int | None = None
+    ablation_sequences: int | None = None
+    budget_sequences: int | None = None
+    seed_base: int | None = None  # None: drawn from SEED_RANGE
+    frames: int | None = None  # shorten every sequence to this many frames (None: the preset's)
+    width: int | None = None
+    height: int | None = None
     max_seed_retries: int = 5
     metric_frame_stride: int = 1
     num_threads: int = 1
+    jobs: int = 1  # worker processes (one sequence each at a time)
+
+
+def _finite(values) -> np.ndarray:
+    arr = np.asarray([v for v in values if v is not None and not math.isnan(v)], dtype=np.float64)
+    return arr
 
 
 def _nanmean(values: list[float]) -> float:
-    arr = np.asarray([v for v in values if v is not None and not math.isnan(v)], dtype=np.float64)
+    arr = _finite(values)
     return float(arr.mean()) if len(arr) else float("nan")
 
 
@@ -116,90 +147,257 @@ def _mean_rows(rows: list[dict[str, float]]) -> dict[str, float]:
     return {m: _nanmean([r[m] for r in rows]) for m in METRIC_KEYS}
 
 
-def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> dict:
-    """Run the benchmark; returns the results.json document (see the module docstring)."""
+def distribution(values) -> dict[str, float]:
+    """mean, median, p90 and max of the finite values (NaN when none)."""
+    arr = _finite(values)
+    if not len(arr):
+        return {k: float("nan") for k in ("mean", "median", "p90", "max")}
+    return {"mean": float(arr.mean()), "median": float(np.median(arr)), "p90": float(np.percentile(arr, 90)),
+            "max": float(arr.max())}
+
+
+def worse_than_input(rows: dict[str, dict[str, float]]) -> dict[str, bool]:
+    """Per sequence: where the reconstruction is worse than its input (see WORSE_*; IV against the GT-wrist
+    input, as the input's own IV is undefined without a wrist)."""
+    i, d, r = rows["input"], rows["dagger"], rows["reisom"]
+    return {"mrpe": bool(r["mrpe_mm"] > WORSE_MRPE_RATIO * i["mrpe_mm"]),
+            "mrpe_1.1": bool(r["mrpe_mm"] > MILD_MRPE_WORSE_RATIO * i["mrpe_mm"]),
+            "iv": bool(r["iv_mean_cm3"] > d["iv_mean_cm3"]),
+            "mpjpe": bool(r["mpjpe_mm"] > i["mpjpe_mm"] + WORSE_MPJPE_MM),
+            "jm": bool(r["jm"] > i["jm"])}
+
+
+def variant_name(preset: str, profile: str) -> str:
+    """The synth preset of (dexycb|hoi4d, paper|mild): dexycb, dexycb-mild, ..."""
+    return preset if profile == "paper" else f"{preset}-{profile}"
+
+
+def summarize(entries: list[dict]) -> dict:
+    """Distributions, worse-than-input fractions and gate decisions over one variant's sequences."""
+    done = [e for e in entries if "rows" in e]
+    out: dict = {"sequences": len(done)}
+    if not done:
+        return out
+    dist = {}
+    for row in ("input", "dagger", "reisom"):
+        dist[row] = {m: distribution([e["rows"][row][m] for e in done]) for m in METRIC_KEYS}
+    out["distribution"] = dist
+    out["mrpe_ratio_of_means"] = dist["reisom"]["mrpe_mm"]["mean"] / dist["input"]["mrpe_mm"]["mean"]
+    out["mrpe_ratio_per_sequence"] = distribution([e["rows"]["reisom"]["mrpe_mm"] / e["rows"]["input"]["mrpe_mm"]
+                                                   for e in done])
+    flags = [worse_than_input(e["rows"]) for e in done]
+    out["worse_fraction"] = {k: float(np.mean([f[k] for f in flags])) for k in flags[0]}
+    out["worse_count"] = {k: int(np.sum([f[k] for f in flags])) for k in flags[0]}
+    decisions: dict[str, int] = {}
+    for e in done:
+        k = e.get("evidence_gate", {}).get("decision", "no grasp")
+        decisions[k] = decisions.get(k, 0) + 1
+    out["gate_decisions"] = decisions
+    return out
+
+
+def targets(summary: dict) -> list[dict]:
+    """The issue-13 targets, each {name, value, threshold, met}."""
+    rows: list[dict] = []
+    for variant, s in summary.items():
+        if not s.get("sequences"):
+            continue
+        base, _, prof = variant.partition("-")
+        dist = s["distribution"]
+        if not prof:
+            rows.append({"name": f"{variant}: MRPE reisom / input (means)", "value": s["mrpe_ratio_of_means"],
+                         "threshold": f"<= {TARGET_MRPE_RATIO[base]}",
+                         "met": s["mrpe_ratio_of_means"] <= TARGET_MRPE_RATIO[base]})
+            for name, m, thr in (("IV-mean cm3", "iv_mean_cm3", TARGET_IV_MEAN_CM3),
+                                 ("ID-mean mm", "id_mean_mm", TARGET_ID_MEAN_MM)):
+                v = dist["reisom"][m]["mean"]
+                rows.append({"name": f"{variant}: {name}", "value": v, "threshold": f"<= {thr}", "met": v <= thr})
+            for name, m in (("MPJPE mm", "mpjpe_mm"), ("JM", "jm")):
+                v, ref = dist["reisom"][m]["mean"], dist["input"][m]["mean"]
+                rows.append({"name": f"{variant}: {name} reisom vs input (means)", "value": v,
+                             "threshold": f"<= {ref:.2f}", "met": v <= ref})
+        else:
+            f = s["worse_fraction"]["mrpe_1.1"]
+            rows.append({"name": f"{variant}: fraction with MRPE > {MILD_MRPE_WORSE_RATIO}x input", "value": f,
+                         "threshold": f"<= {MILD_MRPE_WORSE_FRACTION:.2f}", "met": f <= MILD_MRPE_WORSE_FRACTION})
+            n = s["worse_count"]["iv"]
+            rows.append({"name": f"{variant}: sequences with IV above the GT-wrist input", "value": float(n),
+                         "threshold": "0", "met": n == 0})
+    return rows
+
+
+def _generate(preset: str, i: int, seed0: int, config: AccuracyConfig, spec: SuiteSpec, hand_model, log):
+    from reisom_core.synth import SynthConfig, generate_sequence
+    from reisom_core.synth.objects import ycb_names
+
+    names = ycb_names()
+    skipped = []
+    for retry in range(config.max_seed_retries):
+        s = seed0 + 100_000 * retry
+        obj = "ycb:" + names[int(np.random.default_rng(s).integers(len(names)))]
+        try:
+            seq = generate_sequence(SynthConfig(object=obj, seed=s, profile=preset, frames=config.frames,
+                                                width=config.width or spec.width, height=config.height or spec.height),
+                                    hand_model=hand_model)
+            return seq, s, skipped
+        except InputError as exc:
+            skipped.append({"seed": s, "object": obj, "reason": str(exc)})
+            log(f"  {preset} #{i} {obj} seed {s}: skipped ({exc})")
+    return None, seed0, skipped
+
+
+_WORKER: dict = {}
+
+
+def _hand_model():
+    from reisom_core.hand import load_hand_model
+
+    if "hand" not in _WORKER:
+        _WORKER["hand"] = load_hand_model("right")
+    return _WORKER["hand"]
+
+
+def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
+    """One (preset, index) of the suite: generate, reconstruct under each profile, the budget and the ablation.
+    Returns (entries, log lines); runs in a worker process with ``jobs`` > 1."""
     import torch
 
-    from reisom_core.hand import load_hand_model
     from reisom_core.optim.config import LossTermsConfig, ReconstructConfig
     from reisom_core.optim.reconstruct import reconstruct
-    from reisom_core.synth import SynthConfig, generate_sequence
     from reisom_core.synth.evaluate import evaluate_against_gt
+    from reisom_core.synth.sequence import with_hand_profile
+
+    from .oracles import ORACLES, oracle_input
+
+    preset, i, config, spec, seed_base, n_bud, n_abl = task
+    if config.num_threads > 0:
+        torch.set_num_threads(config.num_threads)
+    hand_model = _hand_model()
+    lines: list[str] = []
+    log = lines.append
+    entries: list[dict] = []
+
+    def score(seq, result):
+        return evaluate_against_gt(seq.gt, seq.perception.hand, result, hand_model=hand_model,
+                                   frame_stride=config.metric_frame_stride)
+
+    seed0 = seed_base + (HOI4D_SEED_OFFSET if preset == "hoi4d" else 0) + i
+    base_seq, seed, skipped = _generate(preset, i, seed0, config, spec, hand_model, log)
+    if base_seq is None:
+        return [{"preset": preset, "index": i, "failed": skipped}], lines
+    for profile in config.profiles:
+        variant = variant_name(preset, profile)
+        seq = base_seq if profile == "paper" else with_hand_profile(base_seq, variant, hand_model)
+        gt = seq.gt
+        t0 = time.perf_counter()
+        result = reconstruct(seq.perception, ReconstructConfig(), hand_model=hand_model)
+        t_rec = time.perf_counter() - t0
+        rows = score(seq, result)
+        entry = {"preset": preset, "profile": profile, "variant": variant, "index": i, "seed": seed,
+                 "object": gt.object_name, "task": gt.task, "frames": gt.num_frames,
+                 "grasp_frame_gt": gt.grasp_frame, "grasp_frame_reisom": result.grasp_frame,
+                 "visible_frames": int(gt.visible.sum()), "reconstruct_s": t_rec, "rows": rows,
+                 "evidence_gate": dict(result.evidence_gate), "warnings": list(result.warnings),
+                 "skipped": skipped}
+        log(f"  {variant} #{i} seed {seed} {gt.object_name} ({gt.task}, {gt.num_frames} frames): "
+            f"{t_rec:.1f} s, MRPE {rows['input']['mrpe_mm']:.1f} -> {rows['reisom']['mrpe_mm']:.1f} mm, "
+            f"IV {rows['dagger']['iv_mean_cm3']:.2f} -> {rows['reisom']['iv_mean_cm3']:.2f}, "
+            f"gate {result.evidence_gate.get('decision', '-')} w={result.evidence_gate.get('weight', 1):.2f}")
+        if profile == "paper" and i < n_bud:
+            budget = {}
+            for oracle in ORACLES:
+                per, contact_oracle = oracle_input(seq, oracle, hand_model)
+                res_o = reconstruct(per, ReconstructConfig(), hand_model=hand_model, contact_oracle=contact_oracle)
+                budget[oracle] = evaluate_against_gt(gt, per.hand, res_o, hand_model=hand_model,
+                                                     frame_stride=config.metric_frame_stride)
+            entry["budget"] = budget
+            log("    budget MRPE: " + ", ".join(f"{k} {v['reisom']['mrpe_mm']:.1f}" for k, v in budget.items()))
+        if preset == "dexycb" and profile == "paper" and i < n_abl:
+            abl = []
+            for row in ABLATION_ROWS:
+                if not row.optimized:
+                    abl.append(rows["input"])
+                elif row == ABLATION_ROWS[-1]:
+                    abl.append(rows["reisom"])
+                else:
+                    cfg = ReconstructConfig()
+                    cfg.interaction.losses = LossTermsConfig(con=row.con, sdf=row.sdf, sm=row.sm, reg=row.reg)
+                    cfg.interaction.translation_only = row.translation_only
+                    abl.append(score(seq, reconstruct(seq.perception, cfg, hand_model=hand_model))["reisom"])
+            entry["ablation"] = abl
+            log(f"    ablation: MRPE per row {[round(r['mrpe_mm'], 1) for r in abl]}")
+        entries.append(entry)
+    return entries, lines
+
+
+def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> dict:
+    """Run the benchmark; returns the results.json document (see the module docstring). With ``jobs`` > 1 the
+    sequences run in that many worker processes (results in the same order)."""
+    from .oracles import ORACLES
 
     if config.suite not in SUITES:
         raise ConfigError(f"accuracy suite must be one of {sorted(SUITES)}, got {config.suite!r}")
-    n_seq, n_abl = SUITES[config.suite]
-    n_seq = config.sequences if config.sequences is not None else n_seq
-    n_abl = min(config.ablation_sequences if config.ablation_sequences is not None else n_abl, n_seq)
-    if config.num_threads > 0:
-        torch.set_num_threads(config.num_threads)
-    hand_model = load_hand_model("right")
-    log(f"hand model: {hand_model.name}")
-    sequences = []
+    for p in config.profiles:
+        if p not in PROFILES:
+            raise ConfigError(f"accuracy profile must be one of {PROFILES}, got {p!r}")
+    for p in config.presets:
+        if p not in ("dexycb", "hoi4d"):
+            raise ConfigError(f"unknown preset {p!r}; expected dexycb or hoi4d")
+    if config.jobs < 1:
+        raise ConfigError(f"accuracy jobs must be >= 1, got {config.jobs}")
+    spec = SUITES[config.suite]
+    n_seq = config.sequences if config.sequences is not None else spec.sequences
+    n_abl = min(config.ablation_sequences if config.ablation_sequences is not None else spec.ablation_sequences,
+                n_seq)
+    n_bud = min(config.budget_sequences if config.budget_sequences is not None else spec.budget_sequences, n_seq)
+    seed_base = config.seed_base if config.seed_base is not None else int(
+        np.random.default_rng().integers(SEED_RANGE[0], SEED_RANGE[1] - HOI4D_SEED_OFFSET - 1_000_000))
+    log(f"seed base {seed_base} (rerun with --seed-base {seed_base} to repeat)")
+    hand_name = _hand_model().name
+    log(f"hand model: {hand_name}")
     t_all = time.perf_counter()
-    for preset in config.presets:
-        if preset not in OBJECTS:
-            raise ConfigError(f"unknown preset {preset!r}; expected one of {sorted(OBJECTS)}")
-        for i in range(n_seq):
-            obj = OBJECTS[preset][i % len(OBJECTS[preset])]
-            seed = SEED_BASE[preset] + i
-            seq = None
-            skipped = []
-            for retry in range(config.max_seed_retries):
-                s = seed + 100_000 * retry
-                try:
-                    seq = generate_sequence(SynthConfig(object=obj, seed=s, profile=preset, width=config.width,
-                                                        height=config.height), hand_model=hand_model)
-                    seed = s
-                    break
-                except InputError as exc:
-                    skipped.append({"seed": s, "reason": str(exc)})
-                    log(f"  {preset} #{i} {obj} seed {s}: skipped ({exc})")
-            if seq is None:
-                sequences.append({"preset": preset, "index": i, "object": obj, "failed": skipped})
-                continue
-            gt = seq.gt
-            t0 = time.perf_counter()
-            result = reconstruct(seq.perception, ReconstructConfig(), hand_model=hand_model)
-            t_rec = time.perf_counter() - t0
-            rows = evaluate_against_gt(gt, seq.perception.hand, result, hand_model=hand_model,
-                                       frame_stride=config.metric_frame_stride)
-            entry = {"preset": preset, "index": i, "seed": seed, "object": gt.object_name, "task": gt.task,
-                     "frames": gt.num_frames, "grasp_frame_gt": gt.grasp_frame,
-                     "grasp_frame_reisom": result.grasp_frame, "visible_frames": int(gt.visible.sum()),
-                     "reconstruct_s": t_rec, "rows": rows, "warnings": list(result.warnings), "skipped": skipped}
-            log(f"  {preset} #{i} {gt.object_name} ({gt.task}, {gt.num_frames} frames): reconstruct {t_rec:.1f} s, "
-                f"MPJPE {rows['input']['mpjpe_mm']:.1f} -> {rows['reisom']['mpjpe_mm']:.1f} mm, "
-                f"MRPE {rows['input']['mrpe_mm']:.1f} -> {rows['reisom']['mrpe_mm']:.1f} mm")
-            if preset == "dexycb" and i < n_abl:
-                abl = []
-                for row in ABLATION_ROWS:
-                    if not row.optimized:
-                        abl.append(rows["input"])
-                    elif row == ABLATION_ROWS[-1]:
-                        abl.append(rows["reisom"])
-                    else:
-                        cfg = ReconstructConfig()
-                        cfg.interaction.losses = LossTermsConfig(con=row.con, sdf=row.sdf, sm=row.sm, reg=row.reg)
-                        cfg.interaction.translation_only = row.translation_only
-                        res = reconstruct(seq.perception, cfg, hand_model=hand_model)
-                        abl.append(evaluate_against_gt(gt, seq.perception.hand, res, hand_model=hand_model,
-                                                       frame_stride=config.metric_frame_stride)["reisom"])
-                entry["ablation"] = abl
-                log(f"    ablation: MRPE per row {[round(r['mrpe_mm'], 1) for r in abl]}")
-            sequences.append(entry)
+    tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for p in config.presets for i in range(n_seq)]
+    sequences: list[dict] = []
+    if config.jobs == 1:
+        for t in tasks:
+            entries, lines = _sequence_entries(t)
+            for line in lines:
+                log(line)
+            sequences.extend(entries)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(config.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for entries, lines in pool.map(_sequence_entries, tasks):
+                for line in lines:
+                    log(line)
+                sequences.extend(entries)
     done = [s for s in sequences if "rows" in s]
-    comparison = {p: {r: _mean_rows([s["rows"][r] for s in done if s["preset"] == p])
+    variants = [variant_name(p, q) for p in config.presets for q in config.profiles]
+    comparison = {v: {r: _mean_rows([s["rows"][r] for s in done if s["variant"] == v])
                       for r in ("input", "dagger", "reisom")}
-                  for p in config.presets if any(s["preset"] == p for s in done)}
-    counts = {p: sum(1 for s in done if s["preset"] == p) for p in config.presets}
+                  for v in variants if any(s["variant"] == v for s in done)}
+    summary = {v: summarize([s for s in done if s["variant"] == v]) for v in variants}
+    budget_entries = [s for s in done if "budget" in s]
+    budget = {}
+    for p in config.presets:
+        es = [s for s in budget_entries if s["preset"] == p]
+        if es:
+            budget[p] = {"sequences": len(es), "input": _mean_rows([s["rows"]["input"] for s in es]),
+                         "reisom": _mean_rows([s["rows"]["reisom"] for s in es]),
+                         **{o: _mean_rows([s["budget"][o]["reisom"] for s in es]) for o in ORACLES}}
+    counts = {v: sum(1 for s in done if s["variant"] == v) for v in variants}
     abl_entries = [s["ablation"] for s in done if "ablation" in s]
     ablation = [{"row": asdict(row), "metrics": _mean_rows([a[k] for a in abl_entries])}
                 for k, row in enumerate(ABLATION_ROWS)] if abl_entries else []
-    return {"suite": config.suite, "config": asdict(config), "hand_model": hand_model.name, "counts": counts,
-            "ablation_sequences": len(abl_entries), "total_s": time.perf_counter() - t_all,
-            "comparison": comparison, "ablation": ablation, "paper": {"comparison": PAPER_COMPARISON,
-                                                                        "ablation": list(PAPER_ABLATION)},
+    cfg = asdict(config)
+    cfg["seed_base"] = seed_base
+    cfg["width"], cfg["height"] = config.width or spec.width, config.height or spec.height
+    return {"suite": config.suite, "config": cfg, "hand_model": hand_name, "counts": counts,
+            "seed_base": seed_base, "ablation_sequences": len(abl_entries), "total_s": time.perf_counter() - t_all,
+            "comparison": comparison, "summary": summary, "targets": targets(summary), "budget": budget,
+            "ablation": ablation, "paper": {"comparison": PAPER_COMPARISON, "ablation": list(PAPER_ABLATION)},
             "sequences": sequences}
 
 
@@ -213,20 +411,73 @@ _LABELS = {"input": "HaPTIC-like input", "dagger": "input, GT wrist (HaPTIC†)"
 _HEAD = "MPJPE ↓ | MRPE ↓ | IV-mean ↓ | IV-max ↓ | ID-mean ↓ | ID-max ↓ | JM ↓"
 
 
+def _f(v: float | None, fmt: str = ".2f") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
 def tables_markdown(results: dict) -> str:
-    """The comparison and ablation tables, each cell 'ours (paper)'."""
-    overridden = results["config"].get("sequences") is not None
+    """The comparison, distribution, worse-than-input, targets, error budget, ablation and per-sequence tables."""
+    cfg = results["config"]
+    overridden = cfg.get("sequences") is not None
     suite = f"{results['suite']} suite" + (" with overridden counts" if overridden else "")
+    frames = f"{cfg['frames']} frames per sequence" if cfg.get("frames") else "the presets' sequence lengths"
     lines = [f"# Accuracy benchmark ({suite}, synthetic ground truth, hand model {results['hand_model']})", "",
-             "Each cell: ours (the paper's value). Units: MPJPE mm, MRPE mm, IV cm³, ID mm, JM in 10 m/s³ "
-             "(reisom_core.metrics). Sequences per preset: "
-             + ", ".join(f"{p} {n}" for p, n in results["counts"].items()) + ".", "",
-             "## Comparison (paper Table 2)", "", f"| Dataset | Method | {_HEAD} |", "|---|---|" + "---|" * 7]
-    for preset, rows in results["comparison"].items():
+             f"Seed base {results['seed_base']} (dexycb seeds base + i, hoi4d base + {HOI4D_SEED_OFFSET} + i; objects "
+             f"drawn from the whole YCB set by the seed), images {cfg['width']}x{cfg['height']}, {frames}, "
+             f"{results['total_s'] / 60:.1f} min. Sequences per variant: "
+             + ", ".join(f"{p} {n}" for p, n in results["counts"].items()) + ". Variants: dexycb / hoi4d = the "
+             "paper-calibrated hand errors, -mild = the same scenes with milder hand errors.", "",
+             "Units: MPJPE mm, MRPE mm, IV cm³, ID mm, JM in 10 m/s³ (reisom_core.metrics).", "",
+             "## Comparison (paper Table 2): means, each cell ours (the paper's value)", "",
+             f"| Variant | Method | {_HEAD} |", "|---|---|" + "---|" * 7]
+    for variant, rows in results["comparison"].items():
+        base = variant.partition("-")[0]
         for key, vals in rows.items():
-            paper = PAPER_COMPARISON.get(preset, {}).get(key, {})
+            paper = PAPER_COMPARISON.get(base, {}).get(key, {}) if "-" not in variant else {}
             cells = " | ".join(_cell(vals[m], paper.get(m)) for m in METRIC_KEYS)
-            lines.append(f"| {preset} (synthetic) | {_LABELS[key]} | {cells} |")
+            lines.append(f"| {variant} | {_LABELS[key]} | {cells} |")
+    summary = results.get("summary", {})
+    if summary:
+        lines += ["", "## Distributions over sequences (mean / median / p90)", "",
+                  "| Variant | MRPE input | MRPE reisom | MRPE ratio (of means; per-seq median) | IV GT-wrist input | "
+                  "IV reisom | ID reisom | MPJPE input → reisom | JM input → reisom |", "|---|" + "---|" * 8]
+        for variant, s in summary.items():
+            if not s.get("sequences"):
+                continue
+            d = s["distribution"]
+
+            def mmp(row, m):
+                x = d[row][m]
+                return f"{_f(x['mean'])} / {_f(x['median'])} / {_f(x['p90'])}"
+            lines.append(f"| {variant} | {mmp('input', 'mrpe_mm')} | {mmp('reisom', 'mrpe_mm')} | "
+                         f"x{_f(s['mrpe_ratio_of_means'])}; x{_f(s['mrpe_ratio_per_sequence']['median'])} | "
+                         f"{mmp('dagger', 'iv_mean_cm3')} | {mmp('reisom', 'iv_mean_cm3')} | "
+                         f"{mmp('reisom', 'id_mean_mm')} | {_f(d['input']['mpjpe_mm']['mean'])} → "
+                         f"{_f(d['reisom']['mpjpe_mm']['mean'])} | {_f(d['input']['jm']['mean'])} → "
+                         f"{_f(d['reisom']['jm']['mean'])} |")
+        lines += ["", "## Sequences worse than their input", "",
+                  f"MRPE > {WORSE_MRPE_RATIO}x input (and > {MILD_MRPE_WORSE_RATIO}x); IV > the GT-wrist input's; "
+                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions per variant.", "",
+                  "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions |", "|---|" + "---|" * 7]
+        for variant, s in summary.items():
+            if not s.get("sequences"):
+                continue
+            c, n = s["worse_count"], s["sequences"]
+            gd = ", ".join(f"{k} {v}" for k, v in sorted(s["gate_decisions"].items()))
+            lines.append(f"| {variant} | {n} | {c['mrpe']} | {c['mrpe_1.1']} | {c['iv']} | {c['mpjpe']} | {c['jm']} | "
+                         f"{gd} |")
+    if results.get("targets"):
+        lines += ["", "## Issue-13 targets", "", "| Target | Value | Threshold | Met |", "|---|---|---|---|"]
+        for t in results["targets"]:
+            lines.append(f"| {t['name']} | {_f(t['value'], '.3f')} | {t['threshold']} | {'yes' if t['met'] else 'NO'} |")
+    if results.get("budget"):
+        lines += ["", "## Error budget (paper profile; reisom with one input replaced by its ground truth)", "",
+                  "| Preset | n | Run | MPJPE | MRPE | IV-mean | ID-mean | JM |", "|---|---|---|---|---|---|---|---|"]
+        for p, b in results["budget"].items():
+            for run in [k for k in b if k != "sequences"]:
+                v = b[run]
+                lines.append(f"| {p} | {b['sequences']} | {run} | {_f(v['mpjpe_mm'])} | {_f(v['mrpe_mm'])} | "
+                             f"{_f(v['iv_mean_cm3'])} | {_f(v['id_mean_mm'])} | {_f(v['jm'])} |")
     if results["ablation"]:
         lines += ["", f"## Ablation on dexycb (paper Table 1), {results['ablation_sequences']} sequences", "",
                   f"| L_con | L_sdf | L_reg | L_sm | {_HEAD} |", "|---|---|---|---|" + "---|" * 7]
@@ -237,6 +488,21 @@ def tables_markdown(results: dict) -> str:
                 flags = flags.replace("✓", "✓ (transl.)", 1)
             cells = " | ".join(_cell(entry["metrics"][m], PAPER_ABLATION[k].get(m)) for m in METRIC_KEYS)
             lines.append(f"| {flags} | {cells} |")
+    seqs = [s for s in results["sequences"] if "rows" in s]
+    if seqs:
+        lines += ["", "## Per sequence", "",
+                  "| Variant | Seed | Object | Task | MRPE in → out (ratio) | IV GT-wrist in → out | "
+                  "MPJPE in → out | JM in → out | Gate (w) |", "|---|" + "---|" * 8]
+        for s in seqs:
+            r = s["rows"]
+            g = s.get("evidence_gate", {})
+            ratio = r["reisom"]["mrpe_mm"] / r["input"]["mrpe_mm"] if r["input"]["mrpe_mm"] else float("nan")
+            lines.append(f"| {s['variant']} | {s['seed']} | {s['object'].replace('ycb:', '')} | {s['task']} | "
+                         f"{_f(r['input']['mrpe_mm'], '.1f')} → {_f(r['reisom']['mrpe_mm'], '.1f')} (x{_f(ratio)}) | "
+                         f"{_f(r['dagger']['iv_mean_cm3'])} → {_f(r['reisom']['iv_mean_cm3'])} | "
+                         f"{_f(r['input']['mpjpe_mm'], '.1f')} → {_f(r['reisom']['mpjpe_mm'], '.1f')} | "
+                         f"{_f(r['input']['jm'])} → {_f(r['reisom']['jm'])} | "
+                         f"{g.get('decision', '-')} ({_f(g.get('weight'))}) |")
     return "\n".join(lines) + "\n"
 
 

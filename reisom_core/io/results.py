@@ -34,7 +34,9 @@ input_source                () str          hand estimator name
 ==========================  ==============  =======================================================================
 
 summary.json: ``schema_version``, ``sequence``, ``num_frames``, ``side``, ``hand_model``, ``grasp_frame`` (null =
-none), ``grasp_stamp_s``, ``losses``, ``timings_s``, ``warnings``, ``config`` and ``extra`` (caller's dict).
+none), ``grasp_stamp_s``, ``losses``, ``timings_s``, ``warnings``, ``evidence_gate`` (the optimizer's per-sequence
+decision on how far the contact evidence may move the hand, see reisom_core.optim.evidence), ``config`` and
+``extra`` (caller's dict).
 Both files are written atomically.
 """
 
@@ -125,7 +127,7 @@ def write_result_dir(out_dir: str | Path, result: ReconstructionResult, sequence
         "hand_model": result.hand_model, "grasp_frame": grasp,
         "grasp_stamp_s": None if grasp is None else float(result.stamps_s[grasp]),
         "losses": dict(result.losses), "timings_s": dict(result.timings_s), "warnings": warnings,
-        "config": config or {}, "extra": extra or {},
+        "evidence_gate": dict(result.evidence_gate), "config": config or {}, "extra": extra or {},
     }
     trajectory = atomic_write_npz(out_dir / TRAJECTORY_FILE, **arrays)
     summary_path = atomic_write_json(out_dir / SUMMARY_FILE, summary)
@@ -193,7 +195,7 @@ def load_result(result_dir: str | Path) -> ResultFiles:
         T_world_scene=arrays["T_world_scene"], grasp_frame=None if grasp < 0 else grasp,
         stage=arrays["stage"].astype(np.int64), observed=arrays["observed"], hand_model=str(arrays["hand_model"]),
         losses=dict(summary.get("losses", {})), timings_s=dict(summary.get("timings_s", {})),
-        warnings=list(summary.get("warnings", [])))
+        warnings=list(summary.get("warnings", [])), evidence_gate=dict(summary.get("evidence_gate", {})))
     width, height = (int(v) for v in arrays["image_size"])
     input_joints = arrays["input_joints_cam"]
     input_hand = HandObservations(side=hand.side, hand_pose=arrays["input_hand_pose_cam"],

@@ -241,6 +241,10 @@ class MotionPriorConfig:
     kind: Literal["kinematic", "egoallo"] = "kinematic"
     approach_distance_m: float = 0.10
     relax_fingers: float = 0.3
+    # the leading frames start back along the approach at the first observed speed times their count, capped by
+    # approach_distance_m (a hand detected a frame late was a few mm back, not 10 cm; frames the hand is visible
+    # in are completed from what the images say, not from a prior); false = always approach_distance_m
+    extrapolate_speed: bool = True
     egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
 
 
@@ -260,6 +264,32 @@ class WorldFrameConfig:
 
 
 @dataclass
+class EvidenceGateConfig:
+    """How far the contact evidence may move the estimated hand (not in the paper; reisom_core.optim.evidence).
+
+    The interaction stage's main correction is one sequence-level offset (the geometric median over all contact
+    pairs of object point - hand vertex). It is applied with the weight w = |d|^2 / (|d|^2 + (z sigma)^2), sigma
+    = sqrt(sigma_pairs^2 + sigma_track^2 + floor_m^2): sigma_pairs the scatter of the per-frame offsets over the
+    frames with contacts / sqrt(their count), sigma_track the object track's noise (raw against processed
+    poses). An offset within its own uncertainty (an input already consistent with the object, few or
+    disagreeing contacts, a noisy track) moves the hand little; a clear one moves it fully. With fewer than
+    ``min_frames_with_contacts`` frames with pairs the offset is not applied. ``enabled: false`` = w = 1 always.
+    """
+
+    enabled: bool = True
+    z: float = 2.0
+    floor_m: float = 0.005  # the contact model's own resolution (skin vs surface, mesh error), metres
+    frame_floor_m: float = 0.02  # the least scatter of one frame's offset (a few pairs on a smoothed mesh)
+    min_frames_with_contacts: int = 3
+    # grasp onset confirmed by contact: t* moves later when the hand touches the object (a frame's contact offset
+    # within onset_contact_m of the next frames', in onset_frames consecutive observed frames) only from 2 to
+    # onset_max_shift_frames frames after t*+1 (a tracker's jitter read as the object moving); 0 frames = off
+    onset_contact_m: float = 0.02
+    onset_frames: int = 3
+    onset_max_shift_frames: int = 12
+
+
+@dataclass
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
@@ -271,6 +301,7 @@ class ReconstructConfig:
     loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
+    evidence: EvidenceGateConfig = field(default_factory=EvidenceGateConfig)
     # express the observed hand relative to the raw object pose of its frame (hand and object come from the same
     # image, so the camera-pose estimate's jitter cancels) and carry it by the processed object trajectory (the
     # stationary mean before t*, the One-Euro-smoothed one after), with a light Gaussian smoothing of its global

@@ -96,6 +96,24 @@ def dct_basis(B: int, K: int) -> Float[torch.Tensor, "B K"]:
     return phi / phi.norm(dim=0, keepdim=True)
 
 
+def contact_offsets_scene(
+    hand: FastHand,
+    pose: Float[torch.Tensor, "B 48"],
+    transl: Float[torch.Tensor, "B 3"],
+    T_obj_scene: Float[np.ndarray, "B 4 4"],
+    pairs: ContactPairs,
+) -> Float[np.ndarray, "P 3"]:
+    """Per pair, the scene-frame translation that closes it: (o - v) rotated from the object into the scene."""
+    if pairs.num_pairs == 0:
+        return np.zeros((0, 3))
+    T_os = torch.as_tensor(T_obj_scene, dtype=pose.dtype, device=pose.device)
+    v_obj = to_object_frame(hand(pose, transl).vertices, T_os).double().cpu().numpy()
+    local = hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy()
+    R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
+    d_obj = pairs.point_obj - v_obj[pairs.frame, local]
+    return np.einsum("nij,nj->ni", R_so[pairs.frame], d_obj)
+
+
 def global_contact_offset(
     hand: FastHand,
     pose: Float[torch.Tensor, "B 48"],
@@ -108,13 +126,7 @@ def global_contact_offset(
     depth error moves all frames alike, while per-frame medians of 2-5 pairs jump from frame to frame)."""
     if pairs.num_pairs == 0:
         return np.zeros(3)
-    T_os = torch.as_tensor(T_obj_scene, dtype=pose.dtype, device=pose.device)
-    v_obj = to_object_frame(hand(pose, transl).vertices, T_os).double().cpu().numpy()
-    local = hand.local_index[torch.as_tensor(pairs.vertex)].cpu().numpy()
-    R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
-    d_obj = pairs.point_obj - v_obj[pairs.frame, local]
-    d_scene = np.einsum("nij,nj->ni", R_so[pairs.frame], d_obj)
-    return geometric_median(d_scene)
+    return geometric_median(contact_offsets_scene(hand, pose, transl, T_obj_scene, pairs))
 
 
 def optimize_interaction(
@@ -133,12 +145,14 @@ def optimize_interaction(
     progress: ProgressFn | None = None,
     dtype: torch.dtype = torch.float32,
     device: str = "cpu",
+    contact_offset_weight: float = 1.0,
 ) -> StageResult:
     """Run the interaction stage on B frames (scene frame in and out). See the module docstring.
 
     ``hand`` evaluates the hand (fixed betas) on the vertices L_sdf uses and the contact candidates.
     ``rematch(hand_pose, transl) -> ContactPairs`` (scene-frame parameters) re-matches the contacts every
     ``rematch_every`` steps when given. ``sdf`` samples the object's SDF at object-frame points (None: no L_sdf).
+    ``contact_offset_weight``: the fraction of the contact-closing initial offset applied (the evidence gate's w).
     """
     shape = shape or LossShapeConfig()
     terms = config.losses
@@ -157,7 +171,7 @@ def optimize_interaction(
         # one sequence-level offset (scene frame): the geometric median over all pairs of o - v
         with torch.no_grad():
             off = global_contact_offset(hand, pose, transl, np.asarray(T_obj_scene), pairs)
-            transl += torch.as_tensor(off, dtype=dtype, device=device)
+            transl += torch.as_tensor(contact_offset_weight * off, dtype=dtype, device=device)
     elif config.contact_init and pairs.num_pairs:
         # start from the translations that close the contacts (see contact_translation_init)
         with torch.no_grad():
@@ -167,7 +181,7 @@ def optimize_interaction(
         R_so = np.swapaxes(np.asarray(T_obj_scene)[:, :3, :3], 1, 2)
         off, _ = contact_translation_init(v0, local, R_so, config.contact_init_smoothing_frames)
         with torch.no_grad():
-            transl += torch.as_tensor(off, dtype=dtype, device=device)
+            transl += torch.as_tensor(contact_offset_weight * off, dtype=dtype, device=device)
     K = min(int(config.temporal_basis), B)
     base = torch.cat([pose, transl], 1)  # (B, 51): the initialisation the corrections are added to
     free = slice(48, 51) if config.translation_only else slice(0, 51)

@@ -103,7 +103,9 @@ class KinematicCompletion:
         transl: np.ndarray,
         approach_dir: np.ndarray | None = None,
     ) -> InitialHandPose:
-        """The prescribed start: the first observed pose, fingers relaxed, set back along the approach direction.
+        """The prescribed start: the first observed pose, fingers relaxed, set back along the approach direction
+        (with ``extrapolate_speed``: by the first observed speed times the leading frames, at most
+        ``approach_distance_m``; held when the hand does not move in its first observations).
 
         The approach direction is the direction of the first observed motion (first to up to fifth observed
         translation); when the hand does not move there, ``approach_dir`` (e.g. the camera ray to the hand) is
@@ -114,16 +116,22 @@ class KinematicCompletion:
         pose = hand_pose[f].astype(np.float64).copy()
         pose[3:] *= 1.0 - float(self.config.relax_fingers)  # axis-angle scaling = slerp towards the flat hand
         direction = None
+        distance = float(self.config.approach_distance_m)
         if obs.size > 1:
             last = obs[min(4, obs.size - 1)]
             d = transl[last] - transl[f]
             if np.linalg.norm(d) > 1e-3:
                 direction = d / np.linalg.norm(d)
+                if self.config.extrapolate_speed:
+                    # back along the first observed motion at its speed over the f leading frames, capped
+                    distance = min(distance, float(np.linalg.norm(d)) / float(last - f) * f)
         if direction is None and approach_dir is not None and np.linalg.norm(approach_dir) > 0:
             direction = np.asarray(approach_dir, dtype=np.float64) / np.linalg.norm(approach_dir)
+            if self.config.extrapolate_speed:
+                distance = 0.0  # no observed motion: nothing says how far back the hand was; hold it
         start = transl[f].astype(np.float64).copy()
         if direction is not None:
-            start = start - float(self.config.approach_distance_m) * direction
+            start = start - distance * direction
         return InitialHandPose(pose, start)
 
     def complete(self, observed_mask, hand_pose, transl, initial_pose=None, stamps_s=None, approach_dir=None):

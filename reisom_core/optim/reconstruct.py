@@ -44,7 +44,8 @@ from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
-from .interaction import StageResult, global_contact_offset, optimize_interaction
+from .evidence import EvidenceDecision, gate_contact_offset
+from .interaction import StageResult, contact_offsets_scene, geometric_median, optimize_interaction
 from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
@@ -167,18 +168,24 @@ class InteractionOutcome:
     losses: dict[str, float] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    evidence: EvidenceDecision | None = None  # the evidence gate's decision on the contact offset
 
 
-def object_trajectory_step(sequence: PerceptionSequence, config: ReconstructConfig) -> ObjectTrack:
+ContactOracle = Callable[[np.ndarray], ContactPairs]
+
+
+def object_trajectory_step(sequence: PerceptionSequence, config: ReconstructConfig,
+                           grasp_frame: int | None = -1) -> ObjectTrack:
     """Step 1 (3.3.1 + "Object pose processing"): lost poses filled, t* found on the scene-frame trajectory, the
-    stationary mean before t* and the One-Euro filter after it."""
+    stationary mean before t* and the One-Euro filter after it. ``grasp_frame`` >= 0 imposes t* (the evidence
+    gate's contact-confirmed onset) instead of detecting it."""
     o = sequence.obj
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
     obj_valid = np.asarray(o.valid, dtype=bool)
     T_cam_obj_in = np.where(obj_valid[:, None, None], np.asarray(o.T_cam_obj, dtype=np.float64), np.eye(4))
     T_scene_obj_raw = fill_invalid_poses(T_scene_cam @ T_cam_obj_in, obj_valid)
     split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split)  # warns about lost poses itself
-    t_star = split.grasp_frame
+    t_star = split.grasp_frame if grasp_frame is None or grasp_frame < 0 else int(grasp_frame)
     T_scene_obj = smooth_object_trajectory(T_scene_obj_raw, t_star, config.one_euro, sequence.stamps_s)
     return ObjectTrack(T_scene_obj_raw, T_scene_obj, se3.invert_T(T_scene_obj),
                        se3.invert_T(T_scene_cam) @ T_scene_obj, t_star, list(split.warnings))
@@ -248,12 +255,92 @@ class ContactMatcher:
         return ContactPairs(use[pairs.frame], pairs.vertex, pairs.point_obj, pairs.front)
 
 
+def interaction_init(hand: HandInScene, track: ObjectTrack, frames: np.ndarray, config: ReconstructConfig
+                     ) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The interaction stage's initialisation on ``frames``: the observations held through unobserved frames,
+    global rotation and translation smoothed relative to the processed object trajectory."""
+    warnings: list[str] = []
+    hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
+    obs_I = hand.observed[frames]
+    if obs_I.any():
+        p0, tr0 = hold.complete(obs_I, hand.hand_pose[frames], hand.transl[frames])
+        p0 = unwrap_hand_pose(p0)
+    else:
+        near = int(np.flatnonzero(hand.observed)[-1])
+        warnings.append(f"hand not observed in any interaction frame: initialised from frame {near}")
+        p0 = np.repeat(hand.hand_pose[near][None], frames.size, 0)
+        tr0 = np.repeat(hand.transl[near][None], frames.size, 0)
+    if config.interaction.object_frame_sigma_frames > 0:
+        # smoothed relative to the processed object trajectory (relative to the raw object poses, which
+        # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag)
+        p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, hand.root, track.T_obj_scene[frames],
+                                              track.T_scene_obj[frames], config.interaction.object_frame_sigma_frames)
+        p0 = unwrap_hand_pose(p0)
+    return p0, tr0, warnings
+
+
+def contact_confirmed_grasp_frame(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
+                                  hand: HandInScene, track: ObjectTrack, config: ReconstructConfig
+                                  ) -> tuple[int | None, str | None]:
+    """The evidence gate's check of t* (not in the paper): the grasp needs the hand on the object. The hand is
+    matched with the wide contact matching over t*+1..T-1; a frame counts as touching when the offset closing its
+    pairs is within ``evidence.onset_contact_m`` of the median offset of the frames just after it (a held hand
+    keeps its offset from the estimate, an approaching one changes it by its speed); the onset is the first of
+    ``evidence.onset_frames`` consecutive touching observed frames. Returns (the later grasp frame, a reason)
+    when the onset is 2..``evidence.onset_max_shift_frames`` frames after t*+1, else (None, None): a noisy
+    object track made the object 'move' while the hand had not reached it yet."""
+    ec = config.evidence
+    t_star = track.grasp_frame
+    if t_star is None or not ec.enabled or ec.onset_frames <= 0:
+        return None, None
+    T = sequence.num_frames
+    I = np.arange(t_star + 1, T)
+    p0, tr0, _ = interaction_init(hand, track, I, config)
+    T_cam_scene = se3.invert_T(np.asarray(sequence.T_scene_cam, dtype=np.float64))
+    match = ContactMatcher(hand_model, hand, I, T_cam_scene, track, np.asarray(sequence.obj.vertices_obj, np.float64),
+                           np.asarray(sequence.obj.faces, np.int64), sequence.intrinsics, config)
+    wide = match(p0, tr0, config.contacts.init_pair_distance_m)
+    if wide.num_pairs == 0:
+        return None, None
+    dtype = hand_model.v_template.dtype
+    with torch.no_grad():
+        d = contact_offsets_scene(fast, torch.as_tensor(p0, dtype=dtype), torch.as_tensor(tr0, dtype=dtype),
+                                  track.T_obj_scene[I], wide)
+    # per frame, the offset that closes its pairs; held, the hand keeps its offset from the estimate (the
+    # estimator's slowly drifting depth error) while an approaching hand's changes by its speed: a frame touches
+    # when its offset is within onset_contact_m of the median offset of the onset_frames frames from it on
+    fr = np.asarray(wide.frame)
+    has = np.unique(fr)
+    med = {int(b): np.median(d[fr == b], axis=0) for b in has}
+    touching = np.zeros(I.size, bool)
+    for k, b in enumerate(has):
+        ahead = [med[int(c)] for c in has[k:k + ec.onset_frames + 2]]
+        if len(ahead) > ec.onset_frames:
+            touching[b] = np.linalg.norm(med[int(b)] - np.median(np.stack(ahead), axis=0)) <= ec.onset_contact_m
+    obs = np.flatnonzero(hand.observed[I])
+    run = 0
+    onset = None
+    for k, b in enumerate(obs):  # consecutive among the observed frames
+        run = run + 1 if touching[b] else 0
+        if run >= ec.onset_frames:
+            onset = int(obs[k - ec.onset_frames + 1])
+            break
+    if onset is None or onset < 2 or onset > ec.onset_max_shift_frames:
+        return None, None
+    new = t_star + onset
+    return new, (f"evidence gate: the object track moves from frame {t_star + 1} but the hand touches it from frame "
+                 f"{new + 1} on (contact residual <= {ec.onset_contact_m * 1000:.0f} mm): grasp frame {t_star} -> {new}")
+
+
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
-                           progress: ProgressFn | None = None) -> InteractionOutcome:
+                           progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None
+                           ) -> InteractionOutcome:
     """Step 3 (3.3.2) on frames t*+1..T-1: the initialisation (held through unobserved frames, smoothed relative
-    to the object), the global contact offset from a wide first matching, the contacts, then the interaction
-    objective minimised (``optimize_interaction``)."""
+    to the object), the global contact offset from a wide first matching applied as far as the evidence gate
+    allows (``evidence``), the contacts, then the interaction objective minimised (``optimize_interaction``).
+    ``contact_oracle(frames) -> ContactPairs`` replaces both matchings (pair frames index ``frames``; the
+    accuracy bench's ground-truth contacts)."""
     t0 = time.perf_counter()
     dtype = hand_model.v_template.dtype
     dev = config.device
@@ -264,39 +351,34 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     losses: dict[str, float] = {}
     timings: dict[str, float] = {}
     observed, pose_sc, transl_sc = hand.observed, hand.hand_pose, hand.transl
-    hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
     I = np.arange(t_star + 1, T)
     obs_I = observed[I]
-    if obs_I.any():
-        p0, tr0 = hold.complete(obs_I, pose_sc[I], transl_sc[I])
-        p0 = unwrap_hand_pose(p0)
-    else:
-        near = int(np.flatnonzero(observed)[-1])
-        warnings.append(f"hand not observed in any interaction frame: initialised from frame {near}")
-        p0 = np.repeat(pose_sc[near][None], I.size, 0)
-        tr0 = np.repeat(transl_sc[near][None], I.size, 0)
-    if config.interaction.object_frame_sigma_frames > 0:
-        # smoothed relative to the processed object trajectory (relative to the raw object poses, which
-        # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag)
-        p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, hand.root, track.T_obj_scene[I],
-                                              track.T_scene_obj[I], config.interaction.object_frame_sigma_frames)
-        p0 = unwrap_hand_pose(p0)
+    p0, tr0, w = interaction_init(hand, track, I, config)
+    warnings.extend(w)
     T_cam_scene = se3.invert_T(np.asarray(sequence.T_scene_cam, dtype=np.float64))
     match = ContactMatcher(hand_model, hand, I, T_cam_scene, track, np.asarray(sequence.obj.vertices_obj, np.float64),
                            np.asarray(sequence.obj.faces, np.int64), sequence.intrinsics, config)
     tr_est = tr0
     ic, cc = config.interaction, config.contacts
+    gate = None
     if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
             and cc.init_pair_distance_m > cc.max_pair_distance_m:
-        # wide first matching -> one sequence-level offset -> the real matching around the shifted hand
-        wide = match(p0, tr0, cc.init_pair_distance_m)
+        # wide first matching -> one sequence-level offset, applied as far as the evidence supports -> the real
+        # matching around the shifted hand
+        wide = contact_oracle(I) if contact_oracle is not None else match(p0, tr0, cc.init_pair_distance_m)
+        with torch.no_grad():
+            d = contact_offsets_scene(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
+                                      torch.as_tensor(tr0, dtype=dtype, device=dev), track.T_obj_scene[I], wide)
+        off = geometric_median(d) if wide.num_pairs else np.zeros(3)
+        gate = gate_contact_offset(off, d, np.asarray(wide.frame), I.size, track.T_scene_obj_raw[I, :3, 3],
+                                   track.T_scene_obj[I, :3, 3], config.evidence)
         if wide.num_pairs:
-            with torch.no_grad():
-                off = global_contact_offset(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
-                                            torch.as_tensor(tr0, dtype=dtype, device=dev), track.T_obj_scene[I], wide)
-            tr0 = tr0 + off[None]
+            tr0 = tr0 + gate.weight * off[None]
             losses["interaction/global_offset_m"] = float(np.linalg.norm(off))
-    pairs = match(p0, tr0) if ic.losses.con else ContactPairs.empty()
+    if contact_oracle is not None:
+        pairs = contact_oracle(I)
+    else:
+        pairs = match(p0, tr0) if ic.losses.con else ContactPairs.empty()
     timings["contacts_s"] = time.perf_counter() - t0
     if ic.losses.con and pairs.num_pairs == 0:
         warnings.append("no hand-object contact candidates fell on the object in the interaction stage")
@@ -304,7 +386,8 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         fast, p0, tr0, p0, obs_I, track.T_obj_scene[I], sdf if ic.losses.sdf else None,
         pairs, ic, config.loss_shape,
         rematch=match if cc.rematch_contacts else None,
-        rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev)
+        rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev,
+        contact_offset_weight=gate.weight if gate is not None else 1.0)
     anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
     for k, val in res.losses.items():
         losses[f"interaction/{k}"] = val
@@ -312,7 +395,10 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         losses[f"interaction/initial_{k}"] = val
     losses["interaction/steps"] = float(res.report.steps)
     timings["interaction_s"] = time.perf_counter() - t0
-    return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings)
+    if gate is not None and gate.decision in ("input", "partial", "no contacts"):
+        warnings.append(f"evidence gate: {gate.reason}")
+    return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings,
+                              gate)
 
 
 def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, sequence: PerceptionSequence, sdf,
@@ -376,6 +462,7 @@ def reconstruct(
     config: ReconstructConfig | None = None,
     hand_model: torch.nn.Module | None = None,
     progress: ProgressFn | None = None,
+    contact_oracle: ContactOracle | None = None,
 ) -> ReconstructionResult:
     """Run the two-stage optimization on one sequence; see the module docstring. Raises InputError on bad input.
 
@@ -386,7 +473,8 @@ def reconstruct(
     (after the contact-closing initialization), ``steps`` run, and for the interaction stage the number of
     contact ``pairs`` and ``frames_with_contacts``. ``timings_s``: split_s, sdf_s, contacts_s, interaction_s,
     grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
-    frames without the hand, the world frame's fallback).
+    frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision
+    (reisom_core.optim.evidence; empty without a grasp). ``contact_oracle``: see ``interaction_stage_step``.
     """
     config = config or ReconstructConfig()
     t_start = time.perf_counter()
@@ -423,6 +511,12 @@ def reconstruct(
     ids = farthest_point_subset(hand_model.v_template, config.sdf_hand_vertices,
                                 torch.cat([hand_model.contact_vertex_ids, hand_model.fingertip_vertex_ids]))
     fast = FastHand(hand_model, torch.as_tensor(hand.betas, dtype=dtype), vertex_ids=ids)
+    with _threads(config.num_threads):
+        later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
+    if later is not None:
+        track = object_trajectory_step(sequence, config, grasp_frame=later)
+        t_star = track.grasp_frame
+        warnings.append(why)
     final_pose = hand.hand_pose.copy()
     final_transl = hand.transl.copy()
 
@@ -430,7 +524,8 @@ def reconstruct(
         # 3. interaction stage (3.3.2)
         inter = None
         if t_star is not None:
-            inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress)
+            inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress,
+                                           contact_oracle)
             final_pose[inter.frames] = inter.result.hand_pose
             final_transl[inter.frames] = inter.result.transl
             losses.update(inter.losses)
@@ -467,4 +562,5 @@ def reconstruct(
         losses=losses,
         timings_s=timings,
         warnings=warnings,
+        evidence_gate=inter.evidence.as_dict() if inter is not None and inter.evidence is not None else {},
     )

@@ -60,7 +60,7 @@ def simulate_hand_estimates(rng: np.random.Generator, hand_model, profile: HandE
     noisy_pose = _compose(pose_cam, sigma * unit)
     _, j_noisy = hand_forward(hand_model, noisy_pose, est_betas, transl_cam)
     # Depth ambiguity: move the hand rigidly so its root goes from r to s r (same pixel).
-    scale = sample_depth_scale_path(rng, T, fps, profile)
+    scale = sample_depth_scale_path(rng, T, fps, profile, int(np.argmax(visible)) if visible.any() else 0)
     root = j_noisy[:, 0]
     est_transl = transl_cam + (scale[:, None] - 1.0) * root
     _, joints_est = hand_forward(hand_model, noisy_pose, est_betas, est_transl)

@@ -44,6 +44,12 @@ class HandEstimateProfile:
     miss_run_frames: tuple[int, int] = (1, 4)
     min_scale: float = 0.6
     max_scale: float = 1.6
+    # entry transient: where the hand enters the view (truncated at the border, small, blurred) a monocular
+    # estimator's depth is worst; s(t) gets the factor exp(e exp(-(t - t_first) / entry_decay_frames)), e ~
+    # N(0, entry_depth_sigma), t_first the first frame the hand is visible. MRPE aligns that frame, so its error
+    # shifts the whole trajectory (what a real view showed, shared/notes/real-data.md). 0 = none.
+    entry_depth_sigma: float = 0.0
+    entry_decay_frames: float = 8.0
 
 
 @dataclass
@@ -116,22 +122,44 @@ class Preset:
     profile: PerceptionProfile
 
 
+# The hand estimator's errors of the paper-calibrated presets (docs/synth-calibration.md): the depth along the
+# viewing ray drifts slowly and widely (a monocular estimator's scale ambiguity), so that over the standard suite
+# the input MRPE matches the paper's HaPTIC rows (DexYCB 150.72 mm, HOI4D 137.63 mm) while the root-aligned
+# MPJPE (7.88 / 19.15 mm) and the jerk stay HaPTIC's. The -mild presets keep the earlier, milder errors.
+PAPER_HAND = {
+    "dexycb": dict(root_aligned_mpjpe_mm=7.88, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.556,
+                   drift_smoothing_frames=20.0, depth_jitter_sigma=0.01, entry_depth_sigma=0.444,
+                   entry_decay_frames=8.0, miss_probability=0.02, min_scale=0.5, max_scale=2.0),
+    "hoi4d": dict(root_aligned_mpjpe_mm=19.15, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.408,
+                  drift_smoothing_frames=20.0, depth_jitter_sigma=0.01, entry_depth_sigma=0.326,
+                  entry_decay_frames=8.0, miss_probability=0.03, min_scale=0.5, max_scale=2.0),
+}
+MILD_HAND = {
+    "dexycb": dict(root_aligned_mpjpe_mm=8.0),
+    "hoi4d": dict(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.12,
+                  miss_probability=0.03),
+}
+
+
 def preset(name: str) -> Preset:
-    """``dexycb``: static third-person camera, 52 frames, HaPTIC 8 mm; ``hoi4d``: head-mounted moving camera,
-    133 frames, HaPTIC 19 mm, larger depth ambiguity and more pose jitter (the paper's averages 52.11 / 133.52)."""
-    if name == "dexycb":
-        return Preset("dexycb", 52, "static", 55.0, PerceptionProfile())
-    if name == "hoi4d":
-        prof = PerceptionProfile(
-            hand=HandEstimateProfile(root_aligned_mpjpe_mm=19.0, depth_scale_sigma=0.10, depth_drift_sigma_per_sqrt_s=0.12,
-                                     miss_probability=0.03),
-            object_pose=ObjectPoseProfile(trans_sigma_m=0.0025, depth_sigma_m=0.005, rot_sigma_rad=math.radians(1.5)),
-            depth=DepthProfile(scale_sigma=0.04, noise_sigma_frac=0.008))
-        return Preset("hoi4d", 133, "moving", 65.0, prof)
-    raise ConfigError(f"unknown synth profile {name!r}; expected 'dexycb' or 'hoi4d'")
+    """``dexycb``: static third-person camera, 52 frames, HaPTIC 7.88 mm; ``hoi4d``: head-mounted moving camera,
+    133 frames, HaPTIC 19.15 mm, more pose jitter (the paper's averages 52.11 / 133.52 frames). Their hand errors
+    are calibrated to the paper's input rows (PAPER_HAND); ``dexycb-mild`` / ``hoi4d-mild`` are the same scenes
+    with milder hand errors (MILD_HAND: a good estimator)."""
+    base, _, variant = name.partition("-")
+    if variant not in ("", "mild") or base not in ("dexycb", "hoi4d"):
+        raise ConfigError(f"unknown synth profile {name!r}; expected one of {', '.join(PRESETS)}")
+    hand = HandEstimateProfile(**(MILD_HAND if variant else PAPER_HAND)[base])
+    if base == "dexycb":
+        return Preset(name, 52, "static", 55.0, PerceptionProfile(hand=hand))
+    prof = PerceptionProfile(
+        hand=hand,
+        object_pose=ObjectPoseProfile(trans_sigma_m=0.0025, depth_sigma_m=0.005, rot_sigma_rad=math.radians(1.5)),
+        depth=DepthProfile(scale_sigma=0.04, noise_sigma_frac=0.008))
+    return Preset(name, 133, "moving", 65.0, prof)
 
 
-PRESETS = ("dexycb", "hoi4d")
+PRESETS = ("dexycb", "hoi4d", "dexycb-mild", "hoi4d-mild")
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -267,12 +295,16 @@ def simulate_masks(rng: np.random.Generator, masks: Bool[np.ndarray, "T H W"], p
     return out
 
 
-def sample_depth_scale_path(rng: np.random.Generator, num_frames: int, fps: float, profile: HandEstimateProfile
-                            ) -> Float[np.ndarray, "T"]:
-    """s(t) = s0 exp(w(t)) (1 + j(t)) of the HaPTIC-like depth ambiguity, clipped to [min_scale, max_scale]."""
+def sample_depth_scale_path(rng: np.random.Generator, num_frames: int, fps: float, profile: HandEstimateProfile,
+                            first_visible: int = 0) -> Float[np.ndarray, "T"]:
+    """s(t) = s0 exp(w(t) + entry(t)) (1 + j(t)) of the HaPTIC-like depth ambiguity, clipped to [min_scale,
+    max_scale]; entry(t) = e exp(-(t - first_visible) / entry_decay_frames) from ``first_visible`` on."""
     s0 = 1.0 + rng.normal(0.0, profile.depth_scale_sigma)
     walk = np.cumsum(rng.normal(0.0, profile.depth_drift_sigma_per_sqrt_s / math.sqrt(fps), num_frames))
     walk = gaussian_filter1d(walk, profile.drift_smoothing_frames, mode="nearest") if num_frames > 1 else walk
     walk -= walk[0]
     jitter = smooth_noise(rng, (num_frames,), profile.depth_jitter_sigma, profile.noise_smoothing_frames)
-    return np.clip(s0 * np.exp(walk) * (1.0 + jitter), profile.min_scale, profile.max_scale)
+    e = rng.normal(0.0, 1.0) * profile.entry_depth_sigma  # always drawn: presets differing in sigma share streams
+    t = np.arange(num_frames, dtype=np.float64) - first_visible
+    entry = e * np.exp(-np.clip(t, 0.0, None) / max(profile.entry_decay_frames, 1e-6))
+    return np.clip(s0 * np.exp(walk + entry) * (1.0 + jitter), profile.min_scale, profile.max_scale)

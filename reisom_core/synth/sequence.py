@@ -16,6 +16,7 @@ The world frame is the paper's: object-centred (the object's centroid at rest in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -183,6 +184,38 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
         torch.set_num_threads(threads)
 
 
+HAND_RNG_STREAM = 1  # the second entropy word of the hand estimator's Generator (see hand_rng)
+
+
+def hand_rng(seed: int) -> np.random.Generator:
+    """The Generator the simulated hand estimator draws from for sequence ``seed`` (independent of the scene's)."""
+    return np.random.default_rng([int(seed), HAND_RNG_STREAM])
+
+
+def with_hand_profile(seq: SynthSequence, profile: str, hand_model=None) -> SynthSequence:
+    """The same sequence with the hand estimates of another preset's hand profile (what ``generate_sequence``
+    gives for that preset when the presets share the scene settings: frames, camera, field of view, object and
+    depth profiles; ConfigError otherwise). The ground truth's input fields and ``profile`` follow."""
+    a, b = profiles.preset(seq.gt.profile), profiles.preset(profile)
+    if (a.num_frames, a.camera, a.hfov_deg) != (b.num_frames, b.camera, b.hfov_deg) or \
+            (a.profile.object_pose, a.profile.object_mesh, a.profile.depth, a.profile.mask) != \
+            (b.profile.object_pose, b.profile.object_mesh, b.profile.depth, b.profile.mask):
+        raise ConfigError(f"synth presets {a.name!r} and {b.name!r} differ beyond the hand estimator")
+    gt = seq.gt
+    hand_model = hand_model or load_hand_model(gt.side, kind=gt.hand_model)
+    hand_obs, _ = simulate_hand_estimates(hand_rng(gt.seed), hand_model, b.profile.hand, gt.hand_pose, gt.betas,
+                                          gt.transl, gt.T_world_cam, gt.intrinsics, gt.visible, gt.hand_occluded,
+                                          float(seq.config.fps))
+    cfg = json.loads(gt.config_json) if gt.config_json else {}
+    cfg["profile"] = b.name
+    new_gt = dataclasses.replace(gt, profile=b.name, config_json=json.dumps(cfg, sort_keys=True),
+                                 input_hand_pose_cam=hand_obs.hand_pose,
+                                 input_transl_cam=hand_obs.transl_cam, input_betas=hand_obs.betas,
+                                 input_valid=hand_obs.valid)
+    return dataclasses.replace(seq, config=dataclasses.replace(seq.config, profile=b.name), gt=new_gt,
+                               perception=dataclasses.replace(seq.perception, hand=hand_obs))
+
+
 def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     pre, T, camera = _resolve(config)
     rng = np.random.default_rng(config.seed)
@@ -280,8 +313,10 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
 
     # Simulated perception.
     prof = pre.profile
-    hand_obs, _ = simulate_hand_estimates(rng, hand_model, prof.hand, hand_pose_w, betas, transl_w, T_world_cam,
-                                          intr, visible, hand_occ, config.fps)
+    # the hand estimator's errors draw from their own stream: the same seed gives the same scene, object track and
+    # camera under every preset that shares the scene settings (e.g. dexycb and dexycb-mild), only the hand differs
+    hand_obs, _ = simulate_hand_estimates(hand_rng(config.seed), hand_model, prof.hand, hand_pose_w, betas, transl_w,
+                                          T_world_cam, intr, visible, hand_occ, config.fps)
     k = profiles.sample_depth_scale(rng, prof.depth)
     T_scene_cam = profiles.simulate_camera_poses(rng, T_world_cam, k, camera == "moving", prof.depth)
     T_cam_obj = np.linalg.inv(T_world_cam) @ T_world_obj

@@ -117,6 +117,31 @@ def test_presets():
     assert h.profile.hand.root_aligned_mpjpe_mm > d.profile.hand.root_aligned_mpjpe_mm
     with pytest.raises(ConfigError):
         preset("nope")
+    with pytest.raises(ConfigError):
+        preset("dexycb-harsh")
+    # the paper-calibrated presets have wider depth errors than their -mild variants; the scenes are the same
+    for name in ("dexycb", "hoi4d"):
+        paper, mild = preset(name), preset(f"{name}-mild")
+        assert mild.name == f"{name}-mild" and (mild.num_frames, mild.camera) == (paper.num_frames, paper.camera)
+        assert paper.profile.hand.depth_drift_sigma_per_sqrt_s > mild.profile.hand.depth_drift_sigma_per_sqrt_s
+        assert paper.profile.object_pose == mild.profile.object_pose and paper.profile.depth == mild.profile.depth
+
+
+def test_with_hand_profile_changes_only_the_hand(hand_model, small_seq):
+    from reisom_core.synth.sequence import with_hand_profile
+
+    base = small_seq.gt.profile
+    other = "hoi4d" if base == "dexycb" else "dexycb"
+    mild = with_hand_profile(small_seq, f"{base}-mild", hand_model)
+    assert mild.gt.profile == f"{base}-mild" and mild.config.profile == f"{base}-mild"
+    assert np.array_equal(mild.perception.T_scene_cam, small_seq.perception.T_scene_cam)
+    assert np.array_equal(mild.perception.obj.T_cam_obj, small_seq.perception.obj.T_cam_obj)
+    assert np.array_equal(mild.gt.joints_world, small_seq.gt.joints_world)
+    assert np.array_equal(mild.perception.hand.valid, small_seq.perception.hand.valid)  # same dropouts
+    assert not np.allclose(mild.perception.hand.transl_cam, small_seq.perception.hand.transl_cam)
+    assert np.array_equal(mild.gt.input_transl_cam, mild.perception.hand.transl_cam)
+    with pytest.raises(ConfigError, match="differ beyond the hand"):
+        with_hand_profile(small_seq, other, hand_model)
 
 
 @pytest.mark.parametrize("spec", ["ycb:011_banana", "ycb:024_bowl", "box", "cylinder"])

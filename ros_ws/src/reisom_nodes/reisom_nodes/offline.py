@@ -282,6 +282,7 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.losses = dict(details.get("losses", {}))
     result.timings_s = dict(details.get("timings_s", {}))
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
+    result.evidence_gate = dict(details.get("evidence_gate", {}))
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
     sequence = read_perception_sequence(result_bag, side=result.hand.side, name=input_bag.stem)

@@ -226,6 +226,7 @@ class OptimizerNode(ReisomNode):
 
         result = reconstruct(sequence, self.config, hand_model=model, progress=progress)
         details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": result.warnings,
+                   "evidence_gate": result.evidence_gate,
                    "hand_model": result.hand_model, "config": to_dict(self.config)}
         return result, details
 

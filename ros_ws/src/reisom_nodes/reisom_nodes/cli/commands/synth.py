@@ -16,7 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (same seed -> identical files)")
     parser.add_argument("--camera", choices=["static", "moving"], default=None,
                         help="camera kind (default: the profile's: dexycb static, hoi4d moving)")
-    parser.add_argument("--profile", choices=["dexycb", "hoi4d"], default="dexycb", help="perception error preset")
+    parser.add_argument("--profile", choices=["dexycb", "hoi4d", "dexycb-mild", "hoi4d-mild"], default="dexycb",
+                        help="perception error preset (the -mild ones: the same scenes with a better hand estimator)")
     parser.add_argument("--task", choices=["lift", "move", "rotate", "place", "pour"], default=None,
                         help="manipulation task (default: chosen by the seed)")
     parser.add_argument("--raw-only", action="store_true", help="write only the raw camera topics and the prompt")
