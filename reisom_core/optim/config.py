@@ -184,6 +184,11 @@ class GraspingConfig:
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
     reg_translation_weight: float = 10.0
+    # after both stages, the junction t*/t*+1 is smoothed (grasping.smooth_junction: Gaussian of this sigma in
+    # frames, fully within junction_half_window_frames of it, tapering over as many again; 0 = off; not in the
+    # paper): the two stages are optimized apart and their velocities meet abruptly there
+    junction_sigma_frames: float = 2.0
+    junction_half_window_frames: int = 4
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -325,6 +330,10 @@ class ReconstructConfig:
     # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
     # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
     num_threads: int = 1
+    # a light Gaussian smoothing (sigma in frames) of the whole output trajectory's pose and translation: the
+    # per-frame corrections of both stages add frame-to-frame jitter the estimator's smooth output did not have
+    # (not in the paper; 0 = off)
+    output_smoothing_sigma_frames: float = 1.0
 
     def __post_init__(self) -> None:
         if self.stage_split.m < 1:

@@ -17,6 +17,7 @@ from .config import GraspingConfig, LossShapeConfig
 from .fast_hand import FastHand
 from .interaction import StageResult
 from .motion_prior import MotionPrior
+from .object_frame_init import gaussian_weights
 from .objectives import GraspAnchor, SdfFn, grasping_objective, grasping_weights, weighted_total
 from .solver import ProgressFn, run_adam
 
@@ -121,3 +122,27 @@ def optimize_grasping(
     report = run_adam([pose, transl], total, config.steps, config.lr, config.early_stop, "grasping", progress)
     return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
                        summary(), report, None, initial)
+
+
+def smooth_junction(
+    hand_pose: Float[np.ndarray, "T 48"],
+    transl: Float[np.ndarray, "T 3"],
+    grasp_frame: int,
+    sigma_frames: float,
+    half_window_frames: int,
+) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]:
+    """Smooth the junction of the two stages (not in the paper): the approach and the interaction stage are
+    optimized separately, so the velocity changes abruptly between frames t* and t*+1 (the usual source of the
+    reconstruction's jerk). The Gaussian-smoothed trajectory (sigma in frames) is blended in with weight 1 within
+    ``half_window_frames`` of the junction, falling linearly to 0 over as many frames again; elsewhere the
+    trajectory is unchanged. Poses are smoothed as (unwrapped) axis-angle vectors, fine for the small changes
+    between neighbouring frames."""
+    pose = np.asarray(hand_pose, np.float64)
+    tr = np.asarray(transl, np.float64)
+    T = tr.shape[0]
+    if sigma_frames <= 0 or half_window_frames <= 0 or T < 3:
+        return pose.copy(), tr.copy()
+    Wg = gaussian_weights(T, sigma_frames, np.ones(T, bool))
+    dist = np.abs(np.arange(T) + 0.5 - (grasp_frame + 1))
+    blend = np.clip(2.0 - dist / half_window_frames, 0.0, 1.0)[:, None]
+    return (1 - blend) * pose + blend * (Wg @ pose), (1 - blend) * tr + blend * (Wg @ tr)

@@ -43,11 +43,11 @@ from .config import MotionPriorConfig, ReconstructConfig
 from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
-from .grasping import align_and_complete, optimize_grasping
+from .grasping import align_and_complete, optimize_grasping, smooth_junction
 from .evidence import EvidenceDecision, gate_contact_offset
 from .interaction import StageResult, contact_offsets_scene, geometric_median, optimize_interaction
 from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
-from .object_frame_init import smooth_hand_in_object_frame
+from .object_frame_init import gaussian_weights, smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
 from .world_frame import world_from_scene
@@ -540,6 +540,12 @@ def reconstruct(
             final_transl[G] = res_g.transl
             losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
+    if t_star is not None and res_g is not None:
+        final_pose, final_transl = smooth_junction(final_pose, final_transl, t_star, config.grasping.junction_sigma_frames,
+                                                   config.grasping.junction_half_window_frames)
+    if config.output_smoothing_sigma_frames > 0 and T >= 3:
+        Wg = gaussian_weights(T, config.output_smoothing_sigma_frames, np.ones(T, bool))
+        final_pose, final_transl = Wg @ final_pose, Wg @ final_transl
 
     # 5. world frame
     T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,
