@@ -540,12 +540,16 @@ def reconstruct(
             final_transl[G] = res_g.transl
             losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
+    # the smoothing leaves the pose alone where only translations are optimized (Table 1 row 2)
+    keep_pose = final_pose.copy() if config.interaction.translation_only else None
     if t_star is not None and res_g is not None:
         final_pose, final_transl = smooth_junction(final_pose, final_transl, t_star, config.grasping.junction_sigma_frames,
                                                    config.grasping.junction_half_window_frames)
     if config.output_smoothing_sigma_frames > 0 and T >= 3:
         Wg = gaussian_weights(T, config.output_smoothing_sigma_frames, np.ones(T, bool))
         final_pose, final_transl = Wg @ final_pose, Wg @ final_transl
+    if keep_pose is not None:
+        final_pose = keep_pose
 
     # 5. world frame
     T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,

@@ -43,10 +43,16 @@ def test_leading_frames_start_back_along_the_approach():
     transl = np.zeros((n, 3))
     transl[:, 2] = 0.5 - 0.01 * np.arange(n)  # approaching along -z when observed
     obs = np.arange(n) >= 4
-    cfg = MotionPriorConfig(approach_distance_m=0.1, relax_fingers=0.5)
+    cfg = MotionPriorConfig(approach_distance_m=0.1, relax_fingers=0.5, extrapolate_speed=False)
     p, t = KinematicCompletion(cfg).complete(obs, pose, transl)
     assert np.allclose(t[0], transl[4] + [0, 0, 0.1], atol=1e-9)
     assert np.allclose(p[0, 3:], 0.2)
+    # by default the 4 leading frames go back at the first observed speed (1 cm/frame): where the hand was
+    _, t_x = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.1)).complete(obs, pose, transl)
+    assert np.allclose(t_x[0], transl[0], atol=1e-9)
+    # capped by approach_distance_m
+    _, t_c = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.02)).complete(obs, pose, transl)
+    assert np.allclose(t_c[0], transl[4] + [0, 0, 0.02], atol=1e-9)
     assert np.allclose(p[4:], pose[4:])
     assert np.all(np.diff(t[:5, 2]) <= 1e-12)
 
