@@ -24,7 +24,7 @@ PAPER_MRPE = {"dexycb": 150.72, "hoi4d": 137.63}
 def _input_metrics(gt, hand_model, hand_profile, fps: float) -> dict[str, float]:
     from reisom_core.metrics.pose import mpjpe_mm, mrpe_mm
     from reisom_core.metrics.smoothness import jerk_magnitude
-    from reisom_core.synth.evaluate import input_hand_world
+    from reisom_core.evaluation import input_hand_world
     from reisom_core.synth.hand_estimates import simulate_hand_estimates
     from reisom_core.synth.sequence import hand_rng
 

@@ -25,6 +25,8 @@ from typing import Callable
 import numpy as np
 
 from reisom_core.errors import ConfigError, InputError
+from reisom_core.evaluation import evaluate_against_gt, json_safe
+from reisom_core.io.atomic import atomic_write_json, atomic_write_text
 from reisom_core.metrics import METRIC_KEYS
 
 # The paper's Table 2 (comparison) and Table 1 (ablation on DexYCB), copied from
@@ -264,7 +266,6 @@ def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
 
     from reisom_core.optim.config import LossTermsConfig, ReconstructConfig
     from reisom_core.optim.reconstruct import reconstruct
-    from reisom_core.synth.evaluate import evaluate_against_gt
     from reisom_core.synth.sequence import with_hand_profile
 
     from .oracles import ORACLES, oracle_input
@@ -508,11 +509,7 @@ def tables_markdown(results: dict) -> str:
 
 def write_outputs(out_dir: str | Path, results: dict) -> tuple[Path, Path]:
     """DIR/results.json and DIR/tables.md, atomically."""
-    from reisom_core.io.atomic import atomic_write_json, atomic_write_text
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from reisom_core.synth.evaluate import json_safe
-
     return atomic_write_json(out / "results.json", json_safe(results)), atomic_write_text(out / "tables.md",
                                                                                  tables_markdown(results))

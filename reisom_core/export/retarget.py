@@ -23,6 +23,8 @@ from jaxtyping import Float
 from reisom_core.errors import InputError, ModelUnavailableError
 from reisom_core.export.robots import RobotHand
 from reisom_core.geometry import so3
+from reisom_core.geometry.se3 import fit_rigid
+from reisom_core.io.atomic import atomic_write_npz
 
 DUMMY_PREFIX = "dummy_"
 # MediaPipe chain wrist -> middle MCP -> PIP -> DIP -> tip: the human hand length for scale="auto".
@@ -59,18 +61,9 @@ def _require():
         from dex_retargeting.retargeting_config import RetargetingConfig
     except ImportError as exc:
         raise ModelUnavailableError(
-            f"retargeting needs dex-retargeting and pinocchio ({exc}): pip install -r requirements/export.txt "
-            "and pip install --no-deps -r requirements/export-nodeps.txt") from exc
+            f"retargeting needs dex-retargeting and pinocchio ({exc}): `make install` installs both "
+            "(requirements/export.in, export-nodeps.in, from the lock)") from exc
     return RetargetingConfig
-
-
-def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising |R src + t - dst| (no scale)."""
-    cs, cd = src.mean(0), dst.mean(0)
-    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, cd - R @ cs
 
 
 def human_hand_length(keypoints_mp: Float[np.ndarray, "T 21 3"]) -> float:
@@ -151,7 +144,7 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
     dummy = np.array([n.startswith(DUMMY_PREFIX) for n in names])
     q0[dummy] = 0.0
     robot_pts = fk(q0, robot.target_link_names)[:, :3, 3]
-    R, t = _kabsch(robot_pts, kp_scaled[0, human_idx])
+    R, t = fit_rigid(robot_pts, kp_scaled[0, human_idx])
     quat = np.asarray(so3.matrix_to_quaternion(R))  # wxyz, as pytransform3d (dex-retargeting) expects
     with contextlib.redirect_stdout(io.StringIO()):
         retargeting.warm_start(t, quat)  # sets the URDF root link's pose (the child of the dummy joints)
@@ -187,10 +180,9 @@ def _retarget(keypoints_mp_world, robot: RobotHand, scale, warm_up_iterations: i
 
 
 def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarray | None = None,
-                      observed: np.ndarray | None = None) -> Path:
+                      observed: np.ndarray | None = None, frame_index: np.ndarray | None = None,
+                      frame_valid: np.ndarray | None = None) -> Path:
     """OUT.npz with the keys of :class:`RetargetResult` (strings as unicode arrays), written atomically."""
-    from reisom_core.io.atomic import atomic_write_npz
-
     arrays = dict(robot=np.array(res.robot), urdf_path=np.array(res.urdf_path),
                   joint_names=np.array(res.joint_names), qpos=res.qpos, joint_limits=res.joint_limits,
                   wrist_link=np.array(res.wrist_link), T_world_robot_wrist=res.T_world_robot_wrist,
@@ -201,4 +193,8 @@ def save_retarget_npz(path: str | Path, res: RetargetResult, stamps_s: np.ndarra
         arrays["stamps_s"] = np.asarray(stamps_s, dtype=np.float64)
     if observed is not None:  # False: the human hand was not seen, its pose is the reconstruction's completion
         arrays["observed"] = np.asarray(observed, dtype=bool)
+    if frame_index is not None:  # index of each frame in the input video (an export cut to valid frames)
+        arrays["frame_index"] = np.asarray(frame_index, dtype=np.int64)
+    if frame_valid is not None:  # the frame passed the reconstruction's per-frame quality checks
+        arrays["frame_valid"] = np.asarray(frame_valid, dtype=bool)
     return atomic_write_npz(path, **arrays)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from reisom_core.errors import ConfigError
+from reisom_core.quality import QualityConfig
 
 
 @dataclass
@@ -334,6 +335,9 @@ class ReconstructConfig:
     # per-frame corrections of both stages add frame-to-frame jitter the estimator's smooth output did not have
     # (not in the paper; 0 = off)
     output_smoothing_sigma_frames: float = 1.0
+    # quality gates applied by `reisom reconstruct` to the finished result (reisom_core.quality; not used by
+    # reconstruct() itself): below them the run exits with code 3 unless --accept-poor
+    quality: QualityConfig = field(default_factory=QualityConfig)
 
     def __post_init__(self) -> None:
         if self.stage_split.m < 1:

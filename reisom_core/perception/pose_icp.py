@@ -12,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..determinism import deterministic_open3d
 from ..errors import InputError
 from ..geometry.camera import depth_to_points, voxel_downsample
 from .config import IcpPoseConfig
-from .protocols import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
+from ..types import CameraEstimate, Frame, MaskEstimate, ObjectModel, PoseEstimate
 
 
 def start_rotations(n: int, seed: int = 0) -> np.ndarray:
@@ -57,6 +58,7 @@ class IcpPoseTracker:
     def __init__(self, config: IcpPoseConfig | None = None) -> None:
         import open3d  # noqa: F401  (fail at build time when missing)
 
+        deterministic_open3d()  # multi-threaded ICP is not repeatable on identical input
         self.config = config or IcpPoseConfig()
         self.name = "icp"
         self._cloud: _ModelCloud | None = None

@@ -15,21 +15,27 @@ from reisom_nodes.perception_base import PerceptionNode, StampSync
 
 
 class MaskNode(PerceptionNode):
-    INPUTS = (T.RGB, T.DEPTH, T.CAMERA_INFO, T.PROMPT, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.HAND_ESTIMATES,
+              T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
-        use_depth = bool(self.declare("use_depth", True, f"synchronize {T.DEPTH.name} with the images"))
+        use_depth = bool(self.declare("use_depth", True, "synchronize the depth (depth_source) with the images"))
+        self.use_hands = bool(self.declare("use_hands", True, f"synchronize {T.HAND_ESTIMATES.name} with the "
+                                                               "images and leave the hands' pixels out of the mask"))
         self.tracker = self.build_backend("mask")
         self.prompt = None  # (stamp_ns, perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
+        self.prompt_masks: dict[int, np.ndarray] = {}  # stamp -> mask prompt (/reisom/prompt/mask)
         self.msg_subscription(T.PROMPT, self._on_prompt)
+        self.msg_subscription(T.PROMPT_MASK, self._on_prompt_mask)
         from reisom_msgs.srv import SetObjectPrompts
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
-        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if use_depth else [])
+        topics = [T.RGB, T.CAMERA_INFO] + ([self.depth_input] if use_depth else []) + \
+            ([T.HAND_ESTIMATES] if self.use_hands else [])
         self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
 
     def _to_prompt(self, data: convert.PromptData):
@@ -42,6 +48,9 @@ class MaskNode(PerceptionNode):
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
+
+    def _on_prompt_mask(self, msg: Any) -> None:
+        self.prompt_masks[convert.header_stamp_ns(msg)] = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
 
     def _on_set_prompts(self, request: Any, response: Any) -> Any:
         if not request.prompts:
@@ -57,12 +66,25 @@ class MaskNode(PerceptionNode):
         return response
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
+        from reisom_core.perception.driver import exclude_hand, hand_exclusion_mask
+
         frame = self.frame_of(stamp_ns, parts)
+        hand_px = None
+        if T.HAND_ESTIMATES.name in parts:
+            hands = [h for h in convert.msg_to_hand_estimates(parts[T.HAND_ESTIMATES.name], T.HAND_ESTIMATES.name)
+                     if h.valid and h.keypoints_2d is not None]
+            hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
         if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-            estimate = self.tracker.reset(frame, self.prompt[1])
+            prompt = self.prompt[1]
+            mask = self.prompt_masks.get(self.prompt[0])
+            if mask is not None and prompt.mask is None:
+                import dataclasses
+
+                prompt = dataclasses.replace(prompt, mask=mask)
+            estimate = exclude_hand(self.tracker.reset(frame, prompt), hand_px)
             self.started = True
         elif self.started:
-            estimate = self.tracker.update(frame)
+            estimate = exclude_hand(self.tracker.update(frame, exclude_mask=hand_px), hand_px)
         else:
             estimate = None
         mask = estimate.mask if estimate is not None and not estimate.lost else np.zeros(frame.rgb.shape[:2], bool)
