@@ -24,6 +24,9 @@ DEPTH = Topic("/camera/depth/image_raw", "sensor_msgs/msg/Image", "sensor",
 CAMERA_INFO = Topic("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", "reliable", "RGB intrinsics")
 PROMPT = Topic("/reisom/prompt", "reisom_msgs/msg/ObjectPrompt", "latched",
                "object prompt (box/points) on the first frame where the object is visible")
+ESTIMATED_DEPTH = Topic("/reisom/scene/depth", "sensor_msgs/msg/Image", "reliable",
+                        "metric depth estimated from RGB by the scene stage (SpatialTrackerV2), registered to RGB, "
+                        "32FC1 (m); the depth of RGB-only input")
 PROMPT_MASK = Topic("/reisom/prompt/mask", "sensor_msgs/msg/Image", "latched",
                     "optional object mask prompt, mono8 (255 object), stamped like its ObjectPrompt")
 OBJECT_MASK = Topic("/reisom/object/mask", "sensor_msgs/msg/Image", "reliable", "object mask, mono8 (255 object)")
@@ -51,9 +54,24 @@ RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
                    "a node's outcome of a run (the optimizer: ok + losses/timings, or the error)")
 
 RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
-PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES)
+PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES,
+                     ESTIMATED_DEPTH)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
 ALL_TOPICS = RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
+
+# Camera drivers' topic layouts: reisom's RGB-D topic -> the driver's name for it (``reisom launch --camera NAME``
+# or ``camera: NAME`` in a graph file remaps every node onto it). Depth must be registered (aligned) to the colour
+# image; 16UC1 (mm) and 32FC1 (m) are both read.
+CAMERA_LAYOUTS: dict[str, dict[str, str]] = {
+    "reisom": {RGB.name: RGB.name, DEPTH.name: DEPTH.name, CAMERA_INFO.name: CAMERA_INFO.name},
+    # realsense2_camera 4.x (ROS 2 Jazzy), launched with align_depth.enable:=true (namespace and name "camera")
+    "realsense": {RGB.name: "/camera/camera/color/image_raw",
+                  DEPTH.name: "/camera/camera/aligned_depth_to_color/image_raw",
+                  CAMERA_INFO.name: "/camera/camera/color/camera_info"},
+    # the generic depth_image_proc / openni2_camera / astra_camera layout (depth registered to the RGB frame)
+    "openni": {RGB.name: "/camera/rgb/image_raw", DEPTH.name: "/camera/depth_registered/image_raw",
+               CAMERA_INFO.name: "/camera/rgb/camera_info"},
+}
 
 # Frame ids (REP-105 style names).
 FRAME_WORLD = "world"  # object-centred, z up (paper supplementary)

@@ -26,11 +26,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hand",),
     ("metrics",),
     ("io",),
+    ("quality",),  # quality gates over a sequence and its result (optim's config holds their thresholds)
     ("perception", "optim"),
     ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
     ("viz",),
     ("export",),
+    ("batch",),  # many recordings -> one dataset (items, keys, report, merge through export)
     ("bench",),
 )
 FORBIDDEN_TOP_LEVEL = ("rclpy", "launch", "launch_ros")
