@@ -17,7 +17,7 @@ import numpy as np
 from jaxtyping import UInt8
 
 from reisom_core.errors import InputError
-from reisom_core.perception.protocols import ObjectPrompt
+from reisom_core.types import ObjectPrompt
 
 
 @dataclass

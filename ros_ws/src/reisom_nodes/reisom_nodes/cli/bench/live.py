@@ -134,7 +134,7 @@ def _subset(obj: Any, index: np.ndarray, n: int) -> Any:
 
 def _metrics_on(gt, result, stamps_ns: np.ndarray) -> dict[str, float]:
     """The reisom row of ``result`` against ``gt``, both on the frames at ``stamps_ns`` (present in both)."""
-    from reisom_core.synth.evaluate import evaluate_against_gt
+    from reisom_core.evaluation import evaluate_against_gt
 
     gt_ns = np.round(np.asarray(gt.stamps_s) * 1e9).astype(np.int64)
     res_ns = np.round(np.asarray(result.stamps_s) * 1e9).astype(np.int64)
@@ -246,7 +246,7 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from reisom_core.synth.evaluate import evaluate_result_dir
+    from reisom_core.evaluation import evaluate_result_dir
     from reisom_core.synth.sequence import load_gt
 
     bag = Path(args.bag)
