@@ -16,18 +16,17 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from jaxtyping import Float
 
 from ..errors import ModelUnavailableError
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
+from .hand_fit import (MANO21_PALM, MP_PALM, HandEvidence, HandFitter, JointSkeleton, hand_depth_points,  # noqa: F401
+                       kabsch, lift_keypoints, patch_median_depth)
 from .protocols import CameraEstimate, Frame, HandEstimate
 
 log = logging.getLogger(__name__)
 
-MP_PALM = np.array([0, 5, 9, 13, 17])  # wrist + index/middle/ring/pinky MCPs (MediaPipe order)
-MANO21_PALM = np.array([0, 1, 4, 10, 7])  # the same joints in MANO21 order
 
 
 @dataclass
@@ -51,187 +50,6 @@ def true_side(raw_label: str, mirror_handedness: bool) -> str:
     return side
 
 
-def patch_median_depth(depth_m: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
-    """Median valid depth in a (2 half + 1)^2 patch around each pixel (NaN when none): (N,)."""
-    H, W = depth_m.shape
-    out = np.full(len(uv), np.nan)
-    for i, (u, v) in enumerate(np.round(uv).astype(int)):
-        if not (0 <= u < W and 0 <= v < H):
-            continue
-        p = depth_m[max(0, v - half):v + half + 1, max(0, u - half):u + half + 1]
-        p = p[np.isfinite(p) & (p > 0)]
-        if len(p):
-            out[i] = np.median(p)
-    return out
-
-
-def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
-                   depth_m: np.ndarray | None, patch_half: int = 5,
-                   palm: np.ndarray = MP_PALM, joint_depth_offset_m: float = 0.0) -> tuple[np.ndarray, bool]:
-    """Camera-frame 3D keypoints (N, 3) from pixels + metric relative 3D + depth; returns (points, used_depth).
-
-    Root depth z0 = median_k (D(u_k) - z_rel_k) + ``joint_depth_offset_m`` over the ``palm`` keypoints with valid
-    depth (the skin seen at a joint's pixel is nearer than the joint inside the hand by about half the palm's
-    thickness: the offset; the median is robust to pixels that miss the hand). Without depth, z0 comes from the hand's metric size against its pixel size
-    (weak perspective, f * size_m / size_px).
-    """
-    z_rel = world_m[:, 2] - world_m[palm, 2].mean()
-    z0 = np.nan
-    used_depth = False
-    if depth_m is not None:
-        d = patch_median_depth(depth_m, keypoints_px[palm], patch_half)
-        ok = np.isfinite(d)
-        if ok.sum() >= 2:
-            z0 = float(np.median(d[ok] - z_rel[palm][ok])) + joint_depth_offset_m
-            used_depth = True
-    if not np.isfinite(z0):
-        f = 0.5 * (K[0, 0] + K[1, 1])
-        size_m = np.linalg.norm(world_m[:, None, :2] - world_m[None, :, :2], axis=-1).max()
-        size_px = np.linalg.norm(keypoints_px[:, None] - keypoints_px[None], axis=-1).max()
-        z0 = float(f * size_m / max(size_px, 1e-6))
-    z = z0 + z_rel
-    x = (keypoints_px[:, 0] - K[0, 2]) / K[0, 0] * z
-    y = (keypoints_px[:, 1] - K[1, 2]) / K[1, 1] * z
-    return np.stack([x, y, z], -1), used_depth
-
-
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising |R src + t - dst|^2 (rows are points)."""
-    cs, cd = src.mean(0), dst.mean(0)
-    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, cd - R @ cs
-
-
-class JointSkeleton(torch.nn.Module):
-    """The 21 MANO21 joints of a HandModel without skinning its whole mesh (for fast IK).
-
-    Built from the model's buffers as a 21-"vertex" LBS: the 16 rest joints, each skinned rigidly to itself
-    (a point at joint j's rest position moves exactly to posed joint j), plus the 5 fingertip vertices with their
-    own skinning weights, shape and pose correctives. Gives the same joints as ``hand_model(...).joints``.
-    """
-
-    def __init__(self, hand_model) -> None:
-        super().__init__()
-        m = hand_model
-        Jr = m.J_regressor.to_dense() if m.J_regressor.is_sparse else m.J_regressor
-        tips = m.fingertip_vertex_ids
-        J = Jr.shape[0]
-        V = m.v_template.shape[0]
-        P = m.posedirs.shape[0]
-        self.register_buffer("v_template", torch.cat([Jr @ m.v_template, m.v_template[tips]]), persistent=False)
-        self.register_buffer("shapedirs", torch.cat([torch.einsum("jv,vcs->jcs", Jr, m.shapedirs),
-                                                     m.shapedirs[tips]]), persistent=False)
-        pd = m.posedirs.reshape(P, V, 3)[:, tips]
-        self.register_buffer("posedirs", torch.cat([torch.zeros(P, J, 3, dtype=pd.dtype), pd], 1).reshape(P, -1),
-                             persistent=False)
-        self.register_buffer("J_regressor", torch.cat([torch.eye(J, dtype=Jr.dtype),
-                                                       torch.zeros(J, len(tips), dtype=Jr.dtype)], 1),
-                             persistent=False)
-        self.register_buffer("weights", torch.cat([torch.eye(J, dtype=m.weights.dtype), m.weights[tips]]),
-                             persistent=False)
-        self.has_pose_correctives = m.has_pose_correctives
-        self._parents = list(m._parents)
-        self._levels = m._levels
-
-    def forward(self, hand_pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
-        """(B, 21, 3) MANO21 joints."""
-        from ..hand.lbs import lbs
-
-        B = hand_pose.shape[0]
-        b = betas[None].expand(B, -1) if betas.ndim == 1 else betas
-        out = lbs(hand_pose, b, transl, self.v_template, self.shapedirs,
-                  self.posedirs if self.has_pose_correctives else None, self.J_regressor, self.weights,
-                  self._parents, self._levels)
-        return out.vertices
-
-
-class ManoIkFitter:
-    """Fits MANO parameters (hand_pose 48, transl 3; betas fixed) to camera-frame joints by Adam in torch."""
-
-    def __init__(self, hand_model, config: MediaPipeHandConfig) -> None:
-        self.model = hand_model
-        self.skeleton = JointSkeleton(hand_model).double()
-        self.config = config
-        self.betas = torch.zeros(10, dtype=torch.float64)
-        with torch.no_grad():
-            rest = hand_model(torch.zeros(1, 48), torch.zeros(10), torch.zeros(1, 3)).joints[0].double().numpy()
-        self.rest_joints = rest
-        self.root = hand_model.root_joint(torch.zeros(10)).double().numpy()
-        self.prev: tuple[torch.Tensor, torch.Tensor] | None = None
-
-    def init_from_palm(self, joints_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Global orientation (axis-angle) and transl aligning the rest hand's palm joints to the observed ones."""
-        from scipy.spatial.transform import Rotation
-
-        R, t = kabsch(self.rest_joints[MANO21_PALM], joints_cam[MANO21_PALM])
-        transl = t - self.root + R @ self.root  # MANO rotates about the root joint
-        return Rotation.from_matrix(R).as_rotvec(), transl
-
-    def _residuals(self, X: torch.Tensor, target: torch.Tensor, target_px: torch.Tensor, K: torch.Tensor,
-                   prev_pose: torch.Tensor | None) -> torch.Tensor:
-        """Stacked weighted residuals (B, R) of parameter rows X (B, 51) = [hand_pose 48, transl 3]."""
-        cfg = self.config
-        B = X.shape[0]
-        j = self.skeleton(X[:, :48], self.betas, X[:, 48:])
-        parts = [np.sqrt(cfg.w_joint3d) * ((j - target) / 0.01).reshape(B, -1)]  # in cm
-        uvz = j @ K.T
-        uv = uvz[..., :2] / uvz[..., 2:3].clamp(min=1e-3)
-        parts.append(np.sqrt(cfg.w_reproj) * (uv - target_px).reshape(B, -1))  # in px
-        parts.append(np.sqrt(cfg.w_pose_prior) * X[:, 3:48])
-        if prev_pose is not None:
-            parts.append(np.sqrt(cfg.w_temporal) * (X[:, :48] - prev_pose))
-        return torch.cat(parts, 1)
-
-    def fit(self, joints_cam: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, warm: bool = True):
-        """-> (hand_pose (48,), transl (3,), joints (21, 3), final joint RMSE m). Joints in MANO21 order.
-
-        Levenberg-Marquardt over [hand_pose, transl] with a forward-difference Jacobian evaluated as one batch
-        of 52 skeleton poses (a few milliseconds per iteration on a CPU).
-        """
-        cfg = self.config
-        dt = torch.float64
-        target = torch.as_tensor(joints_cam, dtype=dt)
-        target_px = torch.as_tensor(keypoints_px, dtype=dt)
-        Kt = torch.as_tensor(K, dtype=dt)
-        ok = torch.isfinite(target).all(-1) & torch.isfinite(target_px).all(-1)
-        target = torch.where(ok[:, None], target, torch.zeros_like(target))
-        target_px = torch.where(ok[:, None], target_px, torch.zeros_like(target_px))
-        with torch.no_grad():
-            if warm and self.prev is not None:
-                x = torch.cat(self.prev).to(dt)
-                j = self.skeleton(x[None, :48], self.betas, x[None, 48:])[0]
-                x[48:] += (target[MANO21_PALM] - j[MANO21_PALM]).mean(0)  # re-anchor on the palm
-                iters, prev_pose = max(2, cfg.ik_iterations // 3), self.prev[0].to(dt)
-            else:
-                go, tr = self.init_from_palm(joints_cam)
-                x = torch.zeros(51, dtype=dt)
-                x[:3] = torch.as_tensor(go, dtype=dt)
-                x[48:] = torch.as_tensor(tr, dtype=dt)
-                iters, prev_pose = cfg.ik_iterations, None
-            eps = 1e-6
-            E = torch.eye(51, dtype=dt) * eps
-            lam = cfg.ik_damping
-            R = self._residuals(torch.cat([x[None], x[None] + E]), target, target_px, Kt, prev_pose)
-            for _ in range(iters):
-                r = R[0]
-                Jm = ((R[1:] - r) / eps).T  # (R, 51)
-                A = Jm.T @ Jm
-                g = Jm.T @ r
-                step = torch.linalg.solve(A + lam * (torch.diag(torch.diagonal(A)) + torch.eye(51, dtype=dt)), g)
-                x_new = x - step
-                R_new = self._residuals(torch.cat([x_new[None], x_new[None] + E]), target, target_px, Kt, prev_pose)
-                if float((R_new[0] ** 2).sum()) < float((r ** 2).sum()):
-                    x, R, lam = x_new, R_new, max(lam / 3.0, 1e-7)
-                else:
-                    lam *= 4.0
-            j = self.skeleton(x[None, :48], self.betas, x[None, 48:])[0]
-            rmse = float(((j - target)[ok] ** 2).sum(-1).mean().sqrt())
-        self.prev = (x[:48].clone(), x[48:].clone())
-        return x[:48].numpy().copy(), x[48:].numpy().copy(), j.numpy().copy(), rmse
-
-
 class MediaPipeHandEstimator:
     """HandEstimator: MediaPipe landmarks + depth lifting + MANO IK (the CPU default)."""
 
@@ -251,7 +69,7 @@ class MediaPipeHandEstimator:
                                      model_complexity=cfg.model_complexity,
                                      min_detection_confidence=cfg.min_detection_confidence,
                                      min_tracking_confidence=cfg.min_tracking_confidence)
-        self._fitters: dict[str, ManoIkFitter] = {}
+        self._fitters: dict[str, HandFitter] = {}
         self._last_index: int | None = None
 
     def close(self) -> None:
@@ -272,29 +90,42 @@ class MediaPipeHandEstimator:
                                        float(c.score)))
         return out
 
-    def _fitter(self, side: str) -> ManoIkFitter:
+    def _fitter(self, side: str) -> HandFitter:
         if side not in self._fitters:
             from ..hand import load_hand_model
 
             model = load_hand_model(side, kind=self.config.hand_model, mano_dir=self.config.mano_dir)
-            self._fitters[side] = ManoIkFitter(model, self.config)
+            self._fitters[side] = HandFitter(model, self.config)
         return self._fitters[side]
 
     def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
+        """Lift one detection to 3D and (``fit_mano``) fit the hand model to it; joints_cam = the fitted joints."""
         depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
         K = frame.intrinsics.K
-        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, self.config.depth_patch_px,
-                                            joint_depth_offset_m=self.config.joint_depth_offset_m)
+        cfg = self.config
+        fitter = self._fitter(det.side) if cfg.fit_mano else None
+        size_m = None
+        if fitter is not None:  # depth-free lifting uses the hand model's own size, not MediaPipe's
+            rest = fitter.rest_joints
+            size_m = float(np.linalg.norm(rest[:, None, :2] - rest[None, :, :2], axis=-1).max())
+        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, cfg.depth_patch_px,
+                                            joint_depth_offset_m=cfg.joint_depth_offset_m, size_m=size_m)
         joints = pts_mp[MEDIAPIPE_TO_MANO21]
         kp = det.keypoints_px[MEDIAPIPE_TO_MANO21]
         conf = det.score * (1.0 if used_depth else 0.5)
-        hand_pose, transl, hand_model = np.zeros(48), np.zeros(3), "none"
-        if self.config.fit_mano:
-            fitter = self._fitter(det.side)
+        hand_pose, transl, hand_model, betas = np.zeros(48), np.zeros(3), "none", np.zeros(10)
+        if fitter is not None:
+            pts = None
+            if used_depth:
+                z_palm = float(np.median(joints[MANO21_PALM, 2]))
+                pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
+            ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
             warm = self._last_index is not None and frame.index == self._last_index + 1
-            hand_pose, transl, j_fit, _ = fitter.fit(joints, kp, K, warm=warm)
+            res = fitter.fit(ev, warm=warm)
+            hand_pose, transl, joints = res.hand_pose, res.transl, res.joints
             hand_model = fitter.model.name
-        return HandEstimate(frame.index, det.side, True, conf, hand_pose, np.zeros(10), transl, joints, kp,
+            betas = fitter.betas.copy()
+        return HandEstimate(frame.index, det.side, True, conf, hand_pose, betas, transl, joints, kp,
                             hand_model=hand_model, source=self.name)
 
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:

@@ -10,8 +10,9 @@ import torch
 
 from reisom_core.hand import load_hand_model
 from reisom_core.perception.config import MediaPipeHandConfig
-from reisom_core.perception.hands_mediapipe import (JointSkeleton, ManoIkFitter, MediaPipeHandEstimator, MP_PALM,
-                                                    lift_keypoints, true_side)
+from reisom_core.perception.hand_fit import (HandEvidence, HandFitter, JointSkeleton, PointSkeleton, joint_limits,
+                                             lift_keypoints, MP_PALM)
+from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator, true_side
 from reisom_core.perception.protocols import Frame
 from reisom_core.types import CameraIntrinsics
 
@@ -42,24 +43,73 @@ def test_lift_keypoints_recovers_exact_joints_from_depth():
     assert abs(lifted2[0, 2] / joints[0, 2] - 1) < 0.15
 
 
+def _posed(model, seed=0):
+    torch.manual_seed(seed)
+    pose = torch.zeros(1, 48)
+    pose[0, :3] = torch.tensor([0.3, -1.2, 0.4])
+    pose[0, 3:] = torch.randn(45) * 0.2
+    out = model(pose, torch.zeros(10), torch.tensor([[0.05, -0.02, 0.6]]))
+    return out.joints[0].double().numpy(), out.vertices[0].double().numpy(), model.vertex_normals(out.vertices)[0].numpy()
+
+
 @pytest.mark.parametrize("side", ["right", "left"])
-def test_skeleton_matches_model_and_ik_fits_known_joints(side):
+def test_skeletons_match_the_model(side):
     model = load_hand_model(side, kind="open")
-    sk = JointSkeleton(model)
     torch.manual_seed(0)
     pose = torch.randn(2, 48) * 0.3
     transl = torch.tensor([[0.0, 0.0, 0.5], [0.05, -0.02, 0.6]])
     betas = torch.zeros(10)
-    torch.testing.assert_close(sk(pose, betas, transl), model(pose, betas, transl).joints, atol=1e-5, rtol=0)
-    gt = model(pose[:1], betas, transl[:1]).joints[0].double().numpy()
+    ref = model(pose, betas, transl)
+    torch.testing.assert_close(JointSkeleton(model)(pose, betas, transl), ref.joints, atol=1e-5, rtol=0)
+    ids = np.arange(0, model.num_vertices, 7)
+    sk = PointSkeleton(model, ids)
+    out = sk(np.concatenate([pose.double().numpy(), transl.double().numpy()], 1))
+    np.testing.assert_allclose(out[:, :21], ref.joints.numpy(), atol=1e-5)
+    np.testing.assert_allclose(out[:, 21:], ref.vertices.numpy()[:, ids], atol=1e-5)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fit_converges_from_keypoints_and_from_depth_points(side):
+    model = load_hand_model(side, kind="open")
+    gt, V, n = _posed(model)
     K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
     px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
-    fitter = ManoIkFitter(model, MediaPipeHandConfig(ik_iterations=15))
-    _, _, joints, rmse = fitter.fit(gt, px, K, warm=False)
-    assert rmse < 0.004, rmse
+    rel = gt - gt.mean(0)
+    guess = gt + np.random.default_rng(0).normal(0, 0.01, gt.shape) + [0, 0, 0.03]  # lifted joints 3 cm too deep
+    # RGB-only: 2D keypoints + relative 3D, depth from the model's own size
+    f = HandFitter(model, MediaPipeHandConfig())
+    r = f.fit(HandEvidence(px, rel, K, None, guess), warm=False)
+    assert np.linalg.norm(r.joints - gt, axis=1).mean() < 0.002 and r.reproj_px < 0.5
+    assert r.iterations < MediaPipeHandConfig().fit_max_iterations  # stopped by the tolerance
+    # RGB-D: the surface term corrects the biased lifted depth
+    pts = V[(n * V).sum(-1) < 0][::3]
+    f = HandFitter(model, MediaPipeHandConfig())
+    r = f.fit(HandEvidence(px, rel, K, pts, guess), warm=False)
+    assert np.linalg.norm(r.joints - gt, axis=1).mean() < 0.006, r
+    assert abs(r.joints[0, 2] - gt[0, 2]) < 0.006 and r.depth_rmse_m < 0.004
     # warm start on the next frame (hand moved 1 cm): still tight
-    _, tr2, _, rmse2 = fitter.fit(gt + [0.01, 0, 0], px + 12.0, K, warm=True)
-    assert rmse2 < 0.007
+    gt2 = gt + [0.01, 0, 0]
+    px2 = gt2[:, :2] / gt2[:, 2:] * 600 + [320, 240]
+    r2 = f.fit(HandEvidence(px2, rel, K, pts + [0.01, 0, 0], guess + [0.01, 0, 0]), warm=True)
+    assert np.linalg.norm(r2.joints - gt2, axis=1).mean() < 0.006
+
+
+def test_joint_limits_mirror_for_the_left_hand_and_bound_the_fit():
+    lo_r, hi_r = joint_limits("right")
+    lo_l, hi_l = joint_limits("left")
+    assert (lo_r < hi_r).all() and (lo_l < hi_l).all()
+    z = np.arange(2, 45, 3)  # flexion components
+    np.testing.assert_allclose(hi_l[z], -lo_r[z])
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model)
+    K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    bent = gt.copy()
+    bent[17] += [0.0, 0.06, 0.0]  # an index tip bent far backwards (a bad keypoint)
+    f = HandFitter(model, MediaPipeHandConfig())
+    r = f.fit(HandEvidence(px, bent - bent.mean(0), K, None, gt), warm=False)
+    fingers = r.hand_pose[3:]
+    assert (fingers <= hi_r + 0.15).all() and (fingers >= lo_r - 0.15).all()
 
 
 def _freihand(real_dir):

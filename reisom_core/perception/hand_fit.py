@@ -1,0 +1,453 @@
+"""Fitting the hand model (MANO or the open hand) to one image's hand evidence: a converged Levenberg-Marquardt fit.
+
+Evidence, each an optional residual block (units in the names of the weights, MediaPipeHandConfig):
+- 2D keypoints (px): the 21 detected keypoints against the projected model joints;
+- relative 3D (cm): MediaPipe's metric hand-centred landmarks against the model's joints about their palm centre
+  (orientation and finger articulation; carries no absolute depth);
+- sensor depth points (cm, point-to-plane): back-projected depth pixels of the hand itself (near its 2D skeleton,
+  in a depth band about the hand) against the nearest camera-facing model surface point, correspondences refound
+  each outer iteration, the worst ones trimmed (they are the object, the background, the other hand). This is what
+  makes the wrist depth and the palm's out-of-plane orientation observable; without depth (RGB-only input) the
+  absolute depth comes from the 2D fit alone, with the hand model's own size (perspective, not MediaPipe's
+  relative depths);
+- priors: finger pose toward the flat hand, joint limits (hinge on each joint's axis-angle components in MANO's
+  rest frame: flexion about z, spread about y, twist about x, mirrored for a left hand), a temporal term to the
+  previous frame's solution (warm start).
+Iterations stop when the cost falls by less than ``fit_tolerance`` (relative) or after ``fit_max_iterations``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from jaxtyping import Float
+
+from .config import MediaPipeHandConfig
+
+MP_PALM = np.array([0, 5, 9, 13, 17])  # wrist + index/middle/ring/pinky MCPs (MediaPipe order)
+MANO21_PALM = np.array([0, 1, 4, 10, 7])  # the same joints in MANO21 order
+
+# Joint limits of the 15 finger joints (MANO order: index 1-3, middle 4-6, pinky 7-9, ring 10-12, thumb 13-15),
+# right-hand convention, radians, per axis (x twist, y spread, z flexion). The thumb's axes are oblique: loose box.
+_MCP = ((-0.25, 0.25), (-0.5, 0.5), (-0.6, 1.8))
+_PIP = ((-0.15, 0.15), (-0.2, 0.2), (-0.15, 2.0))
+_DIP = ((-0.15, 0.15), (-0.2, 0.2), (-0.25, 1.6))
+_THUMB = ((-1.2, 1.2), (-1.2, 1.2), (-1.2, 1.2))
+JOINT_LIMITS_RIGHT = np.array([_MCP, _PIP, _DIP] * 4 + [_THUMB] * 3, dtype=np.float64)  # (15, 3, 2)
+
+
+def joint_limits(side: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (45,) of the finger pose for ``side``; a left hand's y and z components change sign."""
+    lim = JOINT_LIMITS_RIGHT.copy()
+    if side == "left":
+        lim[:, 1:] = -lim[:, 1:, ::-1]
+    return lim[..., 0].reshape(-1), lim[..., 1].reshape(-1)
+
+
+def patch_median_depth(depth_m: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
+    """Median valid depth in a (2 half + 1)^2 patch around each pixel (NaN when none): (N,)."""
+    H, W = depth_m.shape
+    out = np.full(len(uv), np.nan)
+    for i, (u, v) in enumerate(np.round(uv).astype(int)):
+        if not (0 <= u < W and 0 <= v < H):
+            continue
+        p = depth_m[max(0, v - half):v + half + 1, max(0, u - half):u + half + 1]
+        p = p[np.isfinite(p) & (p > 0)]
+        if len(p):
+            out[i] = np.median(p)
+    return out
+
+
+def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
+                   depth_m: np.ndarray | None, patch_half: int = 5,
+                   palm: np.ndarray = MP_PALM, joint_depth_offset_m: float = 0.0,
+                   size_m: float | None = None) -> tuple[np.ndarray, bool]:
+    """Camera-frame 3D keypoints (N, 3) from pixels + metric relative 3D + depth; returns (points, used_depth).
+
+    Root depth z0 = median_k (D(u_k) - z_rel_k) + ``joint_depth_offset_m`` over the ``palm`` keypoints with valid
+    depth (the skin seen at a joint's pixel is nearer than the joint inside the hand by about half the palm's
+    thickness: the offset; the median is robust to pixels that miss the hand). Without depth, z0 comes from the
+    hand's metric size (``size_m``, default MediaPipe's) against its pixel size (weak perspective).
+    """
+    z_rel = world_m[:, 2] - world_m[palm, 2].mean()
+    z0 = np.nan
+    used_depth = False
+    if depth_m is not None:
+        d = patch_median_depth(depth_m, keypoints_px[palm], patch_half)
+        ok = np.isfinite(d)
+        if ok.sum() >= 2:
+            z0 = float(np.median(d[ok] - z_rel[palm][ok])) + joint_depth_offset_m
+            used_depth = True
+    if not np.isfinite(z0):
+        f = 0.5 * (K[0, 0] + K[1, 1])
+        if size_m is None:
+            size_m = np.linalg.norm(world_m[:, None, :2] - world_m[None, :, :2], axis=-1).max()
+        size_px = np.linalg.norm(keypoints_px[:, None] - keypoints_px[None], axis=-1).max()
+        z0 = float(f * size_m / max(size_px, 1e-6))
+    z = z0 + z_rel
+    x = (keypoints_px[:, 0] - K[0, 2]) / K[0, 0] * z
+    y = (keypoints_px[:, 1] - K[1, 2]) / K[1, 1] * z
+    return np.stack([x, y, z], -1), used_depth
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """R, t minimising |R src + t - dst|^2 (rows are points)."""
+    cs, cd = src.mean(0), dst.mean(0)
+    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return R, cd - R @ cs
+
+
+class JointSkeleton(torch.nn.Module):
+    """The 21 MANO21 joints of a HandModel (and optionally a subset of its vertices) without skinning the mesh.
+
+    Built from the model's buffers as a small LBS: the 16 rest joints, each skinned rigidly to itself (a point at
+    joint j's rest position moves exactly to posed joint j), then the 5 fingertip vertices and ``vertex_ids``
+    with their own skinning weights, shape and pose correctives. Output rows: 21 joints (as
+    ``hand_model(...).joints``), then the vertices.
+    """
+
+    def __init__(self, hand_model, vertex_ids: np.ndarray | None = None) -> None:
+        super().__init__()
+        m = hand_model
+        Jr = m.J_regressor.to_dense() if m.J_regressor.is_sparse else m.J_regressor
+        tips = m.fingertip_vertex_ids
+        if vertex_ids is not None:
+            tips = torch.cat([tips, torch.as_tensor(np.asarray(vertex_ids), dtype=torch.long)])
+        J = Jr.shape[0]
+        V = m.v_template.shape[0]
+        P = m.posedirs.shape[0]
+        self.register_buffer("v_template", torch.cat([Jr @ m.v_template, m.v_template[tips]]), persistent=False)
+        self.register_buffer("shapedirs", torch.cat([torch.einsum("jv,vcs->jcs", Jr, m.shapedirs),
+                                                     m.shapedirs[tips]]), persistent=False)
+        pd = m.posedirs.reshape(P, V, 3)[:, tips]
+        self.register_buffer("posedirs", torch.cat([torch.zeros(P, J, 3, dtype=pd.dtype), pd], 1).reshape(P, -1),
+                             persistent=False)
+        self.register_buffer("J_regressor", torch.cat([torch.eye(J, dtype=Jr.dtype),
+                                                       torch.zeros(J, len(tips), dtype=Jr.dtype)], 1),
+                             persistent=False)
+        self.register_buffer("weights", torch.cat([torch.eye(J, dtype=m.weights.dtype), m.weights[tips]]),
+                             persistent=False)
+        self.has_pose_correctives = m.has_pose_correctives
+        self._parents = list(m._parents)
+        self._levels = m._levels
+
+    def forward(self, hand_pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+        """(B, 21 + n_vertices, 3): MANO21 joints, then the chosen vertices."""
+        from ..hand.lbs import lbs
+
+        B = hand_pose.shape[0]
+        b = betas[None].expand(B, -1) if betas.ndim == 1 else betas
+        out = lbs(hand_pose, b, transl, self.v_template, self.shapedirs,
+                  self.posedirs if self.has_pose_correctives else None, self.J_regressor, self.weights,
+                  self._parents, self._levels)
+        return out.vertices
+
+
+@dataclass
+class HandEvidence:
+    """One image's evidence for one hand (MANO21 order, camera frame, metres / pixels)."""
+
+    keypoints_px: Float[np.ndarray, "21 2"]
+    relative_m: Float[np.ndarray, "21 3"] | None  # MediaPipe's metric hand-centred landmarks (camera-aligned axes)
+    K: Float[np.ndarray, "3 3"]
+    depth_points: Float[np.ndarray, "N 3"] | None  # sensor points on the hand's surface (camera frame)
+    init_joints: Float[np.ndarray, "21 3"]  # a 3D guess (lifted keypoints) for a cold start
+
+
+@dataclass
+class FitResult:
+    hand_pose: Float[np.ndarray, "48"]
+    transl: Float[np.ndarray, "3"]
+    joints: Float[np.ndarray, "21 3"]  # fitted model joints, MANO21 order
+    iterations: int
+    cost: float  # final weighted cost
+    reproj_px: float  # mean 2D keypoint error
+    depth_rmse_m: float  # RMS point-to-plane distance of the kept depth points (NaN without depth)
+
+
+def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, z_guess: float,
+                      band_m: float = 0.08, width_frac: float = 0.12, stride: int = 2,
+                      max_points: int = 400) -> np.ndarray:
+    """Sensor points on the hand: depth pixels under the 2D skeleton (bones drawn ``width_frac`` of the hand's
+    pixel size wide), within ``band_m`` of ``z_guess``; subsampled to at most ``max_points``. (N, 3) camera frame."""
+    import cv2
+
+    from ..hand.joints import MANO21_PARENTS
+
+    H, W = depth_m.shape
+    ok = np.isfinite(keypoints_px).all(-1)
+    if ok.sum() < 5 or not np.isfinite(z_guess):
+        return np.zeros((0, 3))
+    lo = np.floor(keypoints_px[ok].min(0)).astype(int) - 20
+    hi = np.ceil(keypoints_px[ok].max(0)).astype(int) + 20
+    x0, y0 = max(0, lo[0]), max(0, lo[1])
+    x1, y1 = min(W, hi[0]), min(H, hi[1])
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 3))
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    w = int(max(3, width_frac * np.ptp(keypoints_px[ok], axis=0).max()))
+    for j, p in enumerate(MANO21_PARENTS):
+        if p >= 0 and ok[j] and ok[p]:
+            a = tuple(int(v) for v in np.round(keypoints_px[j] - [x0, y0]))
+            b = tuple(int(v) for v in np.round(keypoints_px[p] - [x0, y0]))
+            cv2.line(m, a, b, 1, w)
+    palm = np.round(keypoints_px[MANO21_PALM] - [x0, y0]).astype(np.int32)
+    if ok[MANO21_PALM].all():
+        cv2.fillConvexPoly(m, cv2.convexHull(palm), 1)
+    d = depth_m[y0:y1, x0:x1]
+    sel = (m > 0) & np.isfinite(d) & (d > 0) & (np.abs(d - z_guess) < band_m)
+    sel[1::stride] = False
+    sel[:, 1::stride] = False
+    ys, xs = np.nonzero(sel)
+    if len(xs) > max_points:
+        keep = np.linspace(0, len(xs) - 1, max_points).astype(int)
+        ys, xs = ys[keep], xs[keep]
+    z = d[ys, xs].astype(np.float64)
+    u, v = xs + x0, ys + y0
+    return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)
+
+
+def _rodrigues(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle -> (..., 3, 3) rotation matrices (numpy)."""
+    th2 = (aa * aa).sum(-1)[..., None, None]
+    small = th2 < 1e-8
+    th = np.sqrt(np.where(small, 1.0, th2))
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
+    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
+    zero = np.zeros_like(x)
+    Km = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(*aa.shape[:-1], 3, 3)
+    return np.eye(3) + a * Km + b * (Km @ Km)
+
+
+class PointSkeleton:
+    """The hand model's 21 MANO21 joints and a subset of its surface vertices as a numpy function of (pose,
+    transl) for a fixed shape: the same LBS as ``HandModel.forward`` (checked by a test), without torch's
+    per-operation overhead (the fit evaluates it ~50 times per iteration)."""
+
+    def __init__(self, hand_model, vertex_ids: np.ndarray) -> None:
+        m = hand_model
+        f = lambda t: t.detach().double().cpu().numpy()  # noqa: E731
+        Jr = m.J_regressor.to_dense() if m.J_regressor.is_sparse else m.J_regressor
+        self.Jr = f(Jr)
+        self.ids = np.concatenate([f(m.fingertip_vertex_ids).astype(np.int64), np.asarray(vertex_ids, np.int64)])
+        self.v_template, self.shapedirs, self.weights = f(m.v_template), f(m.shapedirs), f(m.weights)
+        V = self.v_template.shape[0]
+        self.posedirs = None
+        if m.has_pose_correctives:
+            P = m.posedirs.shape[0]
+            self.posedirs = f(m.posedirs).reshape(P, V, 3)[:, self.ids].reshape(P, -1)
+        self.parents = [int(p) for p in m._parents]
+        self.levels = [np.asarray(l) for l in m._levels]
+        W = self.weights[self.ids]  # (P, 16)
+        k = int(max(1, (W > 0).sum(1).max()))
+        self.Jk = np.argsort(-W, axis=1)[:, :k]  # each point's k most weighted joints (all its nonzero ones)
+        self.Wk = np.take_along_axis(W, self.Jk, 1)
+        self.W = W
+        self.set_betas(np.zeros(self.shapedirs.shape[-1]))
+
+    def set_betas(self, betas: np.ndarray) -> None:
+        v = self.v_template + np.einsum("vcs,s->vc", self.shapedirs, np.asarray(betas, np.float64))
+        self.J_rest = self.Jr @ v  # (16, 3)
+        self.pts_rest = v[self.ids]  # (P, 3)
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """(B, 51) [pose 48, transl 3] -> (B, 21 + n, 3): joints (MANO21), then the vertex subset."""
+        B = X.shape[0]
+        J = len(self.parents)
+        R = _rodrigues(X[:, :48].reshape(B, J, 3))
+        pts = np.broadcast_to(self.pts_rest, (B, *self.pts_rest.shape))
+        if self.posedirs is not None:
+            pts = pts + ((R[:, 1:] - np.eye(3)).reshape(B, -1) @ self.posedirs).reshape(B, -1, 3)
+        Rg = np.empty_like(R)
+        Pg = np.empty((B, J, 3))
+        for lvl in self.levels:
+            par = np.array([self.parents[j] for j in lvl])
+            if par[0] < 0:
+                Rg[:, lvl], Pg[:, lvl] = R[:, lvl], self.J_rest[lvl]
+            else:
+                Rp = Rg[:, par]
+                Rg[:, lvl] = Rp @ R[:, lvl]
+                Pg[:, lvl] = Pg[:, par] + (Rp @ (self.J_rest[lvl] - self.J_rest[par])[None, :, :, None])[..., 0]
+        t_all = Pg - (Rg @ self.J_rest[None, :, :, None])[..., 0]
+        n = self.W.shape[0]
+        # blend over each point's few joints (no BLAS call: its threads contend on a busy machine)
+        Rb = (self.Wk[None, :, :, None] * Rg.reshape(B, J, 9)[:, self.Jk]).sum(2).reshape(B, n, 3, 3)
+        tb = (self.Wk[None, :, :, None] * t_all[:, self.Jk]).sum(2)
+        v = (Rb * pts[:, :, None, :]).sum(-1) + tb  # (B, n, 3)
+        return np.concatenate([Pg, v], 1) + X[:, None, 48:]
+
+
+class HandFitter:
+    """Fits hand_pose (48) and transl (3) of one hand model (betas fixed, settable per sequence) to HandEvidence."""
+
+    def __init__(self, hand_model, config: MediaPipeHandConfig) -> None:
+        self.model = hand_model
+        self.config = config
+        self.side = getattr(hand_model, "side", "right")
+        V = hand_model.v_template.shape[0]
+        n = min(config.fit_surface_vertices, V)
+        rng = np.random.default_rng(0)
+        self.surface_ids = np.sort(rng.choice(V, n, replace=False)) if n > 0 else np.zeros(0, np.int64)
+        self.skeleton = PointSkeleton(hand_model, self.surface_ids)
+        self.lim_lo, self.lim_hi = joint_limits(self.side)
+        self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
+        self.set_betas(np.zeros(hand_model.num_betas))
+
+    def set_betas(self, betas: np.ndarray) -> None:
+        self.betas = np.asarray(betas, np.float64).copy()
+        self.skeleton.set_betas(self.betas)
+        self.rest_joints = self.skeleton(np.zeros((1, 51)))[0, :21]
+        self.root = self.rest_joints[0]
+
+    def reset(self) -> None:
+        self.prev = None
+
+    def init_from_joints(self, joints_cam: np.ndarray) -> np.ndarray:
+        """x (51) whose flat hand's palm joints align (Kabsch) to ``joints_cam``'s."""
+        from scipy.spatial.transform import Rotation
+
+        ok = np.isfinite(joints_cam[MANO21_PALM]).all(-1)
+        R, t = kabsch(self.rest_joints[MANO21_PALM][ok], joints_cam[MANO21_PALM][ok])
+        x = np.zeros(51)
+        x[:3] = Rotation.from_matrix(R).as_rotvec()
+        x[48:] = t - self.root + R @ self.root  # MANO rotates about the root joint
+        return x
+
+    def _normals(self, x: np.ndarray) -> np.ndarray:
+        """Unit outward normals of the surface subset at parameters x (from the full mesh)."""
+        m = self.model
+        dt = m.v_template.dtype
+        with torch.no_grad():
+            xt = torch.as_tensor(x[None], dtype=dt)
+            v = m(xt[:, :48], torch.as_tensor(self.betas, dtype=dt), xt[:, 48:]).vertices
+            n = m.vertex_normals(v)[0]
+        return n.double().numpy()[self.surface_ids]
+
+    def _match(self, x: np.ndarray, pts: np.ndarray, max_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Correspondences: each depth point -> its nearest camera-facing surface vertex; the farthest trimmed
+        (they are the object, the background, the other hand). -> (point idx, subset vertex idx, normals)."""
+        from scipy.spatial import cKDTree
+
+        out = self.skeleton(x[None])[0, 21:]
+        nrm = self._normals(x)
+        facing = (nrm * out).sum(-1) < 0  # normal toward the camera (at the origin)
+        if facing.sum() < 10:
+            facing[:] = True
+        cand = np.flatnonzero(facing)
+        dist, k = cKDTree(out[cand]).query(pts)
+        vid = cand[k]
+        cut = max(float(np.quantile(dist, self.config.fit_depth_keep)), 0.005)
+        keep = dist <= min(cut, max_m)
+        return np.flatnonzero(keep), vid[keep], nrm[vid[keep]]
+
+    def _residuals(self, X: np.ndarray, ev: dict, prev: np.ndarray | None) -> np.ndarray:
+        """Stacked weighted residuals (B, R) of parameter rows X (B, 51)."""
+        cfg = self.config
+        B = X.shape[0]
+        out = self.skeleton(X)
+        j = out[:, :21]
+        parts = []
+        uvz = j @ ev["K"].T
+        uv = uvz[..., :2] / np.maximum(uvz[..., 2:3], 1e-3)
+        parts.append(np.sqrt(cfg.w_reproj) * ((uv - ev["px"]) * ev["px_ok"]).reshape(B, -1))
+        if ev.get("rel") is not None:
+            jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
+            parts.append(np.sqrt(cfg.w_relative3d) * ((jc - ev["rel"]) / 0.01).reshape(B, -1))
+        if ev.get("abs") is not None:
+            parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) / 0.01).reshape(B, -1))
+        if ev.get("pts") is not None:
+            v = out[:, 21:][:, ev["vid"]]
+            r = ((v - ev["pts"]) * ev["nrm"]).sum(-1) / 0.01
+            parts.append(np.sqrt(cfg.w_depth / max(len(ev["vid"]), 1) * 21) * r)
+        fingers = X[:, 3:48]
+        parts.append(np.sqrt(cfg.w_pose_prior) * fingers)
+        parts.append(np.sqrt(cfg.w_joint_limits) * (np.maximum(fingers - self.lim_hi, 0) +
+                                                    np.maximum(self.lim_lo - fingers, 0)))
+        if prev is not None:
+            parts.append(np.sqrt(cfg.w_temporal) * (X[:, :48] - prev[:48]))
+        return np.concatenate(parts, 1)
+
+    def _lm(self, x: np.ndarray, ev: dict, prev: np.ndarray | None, iters: int) -> tuple[np.ndarray, int, float]:
+        """Levenberg-Marquardt from x: forward-difference Jacobian as one batch of 52 evaluations; a trial step
+        costs one evaluation. Stops at ``fit_tolerance`` relative decrease or after ``iters`` accepted steps."""
+        cfg = self.config
+        eps = 1e-6
+        E = np.eye(51) * eps
+        I = np.eye(51)
+        lam = cfg.ik_damping
+        it = 0
+        R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
+        cost = float((R[0] ** 2).sum())
+        while it < iters:
+            r = R[0]
+            Jt = (R[1:] - r) / eps  # (51, R): the Jacobian, transposed
+            # normal equations by einsum, not BLAS: OpenBLAS threads contend badly on a busy 2-core machine
+            A = np.einsum("ir,jr->ij", Jt, Jt)
+            g = np.einsum("ir,r->i", Jt, r)
+            c_new = float("inf")
+            for _ in range(8):
+                step = np.linalg.solve(A + lam * (np.diag(np.diagonal(A)) + I), g)
+                x_new = x - step
+                c_new = float((self._residuals(x_new[None], ev, prev)[0] ** 2).sum())
+                if c_new < cost:
+                    break
+                lam *= 4.0
+            if not c_new < cost:
+                break
+            it += 1
+            rel = (cost - c_new) / max(cost, 1e-12)
+            x, cost, lam = x_new, c_new, max(lam / 3.0, 1e-7)
+            if rel < cfg.fit_tolerance:
+                break
+            R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
+        return x, it, cost
+
+    def fit(self, ev: HandEvidence, warm: bool = True) -> FitResult:
+        """Fit to ``ev``; ``warm`` starts from (and regularises toward) the previous frame's solution."""
+        cfg = self.config
+        px_ok = np.isfinite(ev.keypoints_px).all(-1)
+        e: dict = {"K": np.asarray(ev.K, np.float64), "px": np.nan_to_num(ev.keypoints_px),
+                   "px_ok": px_ok[:, None].astype(np.float64)}
+        if ev.relative_m is not None and cfg.w_relative3d > 0:
+            e["rel"] = ev.relative_m - ev.relative_m[MANO21_PALM].mean(0)
+        use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
+        if warm and self.prev is not None:
+            x = self.prev.copy()
+            j = self.skeleton(x[None])[0, :21]
+            # re-anchor on the palm: the new 3D guess (depth, or the 2D shift at the model's size)
+            shift = np.nanmean(ev.init_joints[MANO21_PALM] - j[MANO21_PALM], 0)
+            if np.isfinite(shift).all():
+                x[48:] += shift
+            prev, iters = self.prev.copy(), cfg.fit_max_iterations_warm
+        else:
+            x = self.init_from_joints(ev.init_joints)
+            prev, iters = None, cfg.fit_max_iterations
+        # stage 1: keypoints + relative 3D; with depth, the depth-lifted joints anchor it until the surface term
+        e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
+        x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 3))
+        depth_rmse = float("nan")
+        if use_depth:
+            e["abs"] = None
+            pts = np.asarray(ev.depth_points, np.float64)
+            for k in range(cfg.fit_depth_rounds):
+                # the first round matches loosely (the lifted depth may be centimetres off), then tighter
+                pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 else 1.0))
+                if len(pi) < cfg.fit_min_depth_points:
+                    break
+                e.update(pts=pts[pi], vid=vid, nrm=nrm)
+                x, n, cost = self._lm(x, e, prev, iters)
+                n_total += n
+            if "vid" in e:
+                v = self.skeleton(x[None])[0, 21:][e["vid"]]
+                depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
+        j = self.skeleton(x[None])[0, :21]
+        uvz = j @ e["K"].T
+        uv = uvz[:, :2] / uvz[:, 2:3]
+        reproj = float(np.linalg.norm(uv - e["px"], axis=-1)[px_ok].mean()) if px_ok.any() else float("nan")
+        self.prev = x.copy()
+        return FitResult(x[:48].copy(), x[48:].copy(), j.copy(), n_total, cost, reproj, depth_rmse)
