@@ -310,7 +310,7 @@ def bench_hand_images(log=print) -> dict:
             k = int(np.argmin(errs))
             if errs[k] > 0.5 * np.ptp(uv_m, axis=0).max():
                 continue
-            est._last_index = None
+            est._seen.clear()
             h = score(dets[k], frame, uv_m, X_m, K)
             side_ok.append(h.side == side)
     # FreiHAND: 2D GT only (no K in the sample: a 224 px crop, focal ~ crop size is only used for the fit's scale)
@@ -327,7 +327,7 @@ def bench_hand_images(log=print) -> dict:
             continue
         uv_m = kp[:, :2][MEDIAPIPE_TO_MANO21]
         errs = [np.linalg.norm(d.keypoints_px[MEDIAPIPE_TO_MANO21] - uv_m, axis=1).mean() for d in dets]
-        est._last_index = None
+        est._seen.clear()
         score(dets[int(np.argmin(errs))], frame, uv_m, None, K)
     est.close()
     out = {"hands": hands, "detected": len(rec["raw"]["e2d"]), "hands_with_3d": len(rec["raw"]["pa"]),

@@ -174,7 +174,8 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
                              ) -> PerceptionSequence:
     """The PerceptionSequence recorded in a bag; frames are the stamps of /reisom/hand/estimates.
 
-    ``side``: the hand to take ("right"/"left"); default the side most often seen valid."""
+    ``side``: the hand to take ("right"/"left"); default the hand that manipulates the object (nearest to it over
+    time, ``reisom_core.hand.manipulating``)."""
     with BagReader(path) as reader:
         require_stage_topics(reader, PERCEPTION_REQUIRED)
         where = str(reader.path)
@@ -227,8 +228,9 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
     T_cam_obj[~valid_obj] = np.eye(4)  # lost tracks: valid=False, rows kept finite
     frames = [hands[s] for s in stamps]
     if side is None:
-        counts = {s: sum(1 for hs in frames for h in hs if h.valid and h.side == s) for s in convert.hand.SIDES}
-        side = max(convert.hand.SIDES, key=lambda s: counts[s])
+        from reisom_core.hand.manipulating import choose_manipulating_side
+
+        side = choose_manipulating_side(frames, T_cam_obj, valid_obj, model.vertices_obj).side
     hand_obs = convert.hand_observations_from_frames(frames, side)
     obj = ObjectObservations(vertices_obj=model.vertices_obj, faces=model.faces, T_cam_obj=T_cam_obj,
                              valid=valid_obj, object_id=model.object_id, vertex_colors=model.vertex_colors,

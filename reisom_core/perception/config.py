@@ -201,6 +201,11 @@ class MediaPipeHandConfig:
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
+    redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
+    redetect_size_px: int = 320  # the crop's longer side is upscaled to this
+    redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size
+    redetect_max_gap: int = 15  # frames since a hand was last seen for its region to be searched
+    redetect_min_confidence: float = 0.4  # MediaPipe detection confidence on the crops
     hand_model: str = "auto"  # reisom_core.hand.load_hand_model kind
     mano_dir: str | None = None
 

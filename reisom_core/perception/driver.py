@@ -9,7 +9,6 @@ object model exists.
 from __future__ import annotations
 
 import time
-from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
@@ -61,12 +60,70 @@ def hand_exclusion_mask(hands: list[HandEstimate], shape: tuple[int, int], width
     return out.astype(bool)
 
 
-def choose_hand_side(hands: list[list[HandEstimate]], side: str) -> str:
-    """The configured side, or with "auto" the side detected most often (right when none)."""
+def _mask_box(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)
+
+
+def _prompt_box(prompt: ObjectPrompt, shape: tuple[int, int]) -> np.ndarray | None:
+    if prompt.box_xyxy is not None:
+        return np.asarray(prompt.box_xyxy, float)
+    if prompt.mask is not None and prompt.mask.any():
+        return _mask_box(prompt.mask)
+    if prompt.points_uv is not None and len(prompt.points_uv):
+        c = prompt.points_uv.mean(0)
+        half = 0.1 * max(shape)
+        return np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half])
+    return None
+
+
+def search_hands_backwards(estimator, frames: list[Frame], hands: list[list[HandEstimate]],
+                           box_scale: float = 2.0, max_misses: int = 2) -> int:
+    """Find each hand as early as it is visible: from its first detection, step back frame by frame, re-detecting
+    on an upscaled crop around where it was one frame later, until ``max_misses`` frames in a row give nothing.
+    Adds the estimates to ``hands`` in place; returns how many frames gained a hand."""
+    added = 0
+    for side in ("right", "left"):
+        first = next((t for t, per in enumerate(hands) if any(h.valid and h.side == side for h in per)), None)
+        if not first:
+            continue
+        ref = next(h for h in hands[first] if h.valid and h.side == side)
+        kp = ref.keypoints_2d
+        misses = 0
+        for t in range(first - 1, -1, -1):
+            ok = np.isfinite(kp).all(-1)
+            c, half = kp[ok].mean(0), 0.5 * box_scale * float(np.ptp(kp[ok], axis=0).max())
+            dets = estimator.detect_in_box(frames[t].rgb, np.array([c[0] - half, c[1] - half, c[0] + half,
+                                                                    c[1] + half]))
+            # the detection nearest to the hand one frame later (the crop may hold the other hand too)
+            dets = sorted(dets, key=lambda d: np.linalg.norm(d.keypoints_px.mean(0) - c))
+            if not dets or np.linalg.norm(dets[0].keypoints_px.mean(0) - c) > half:
+                misses += 1
+                if misses >= max_misses:
+                    break
+                continue
+            misses = 0
+            d = dets[0]
+            d.side = side  # the same physical hand as the one tracked forward
+            est = estimator.estimate(d, frames[t], None)
+            hands[t] = [h for h in hands[t] if h.side != side] + [est]
+            kp = est.keypoints_2d
+            added += 1
+    return added
+
+
+def choose_hand_side(hands: list[list[HandEstimate]], side: str, poses: list[PoseEstimate] | None = None,
+                     model: ObjectModel | None = None) -> tuple[str, str]:
+    """(side, why): the configured side, or with "auto" the hand that manipulates the object (nearest to it over
+    time, ``hand.manipulating``), never the side labelled most often."""
+    from ..hand.manipulating import choose_manipulating_side
+
     if side in ("right", "left"):
-        return side
-    counts = Counter(h.side for per in hands for h in per if h.valid)
-    return counts.most_common(1)[0][0] if counts else "right"
+        return side, f"hand.side is {side}"
+    T_cam_obj = np.stack([p.T_cam_obj for p in poses]) if poses else None
+    valid = np.array([not p.lost for p in poses]) if poses else None
+    choice = choose_manipulating_side(hands, T_cam_obj, valid, model.vertices_obj if model is not None else None)
+    return choice.side, choice.reason
 
 
 def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, config: PerceptionConfig | None = None,
@@ -86,6 +143,7 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
                          f"({frames[0].index}..{frames[-1].index})")
     T = len(frames)
     H, W = frames[0].height, frames[0].width
+    prompt_box = _prompt_box(prompt, (H, W))
     timings: dict[str, list[float]] = {k: [] for k in stages}
     masks: list[MaskEstimate] = []
     cameras: list[CameraEstimate] = []
@@ -95,6 +153,9 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         t0 = time.perf_counter()
         per_hands: list[HandEstimate] = []
         if with_hands:
+            if hasattr(backends.hand, "search_box"):  # where to look again when no hand is found: the object
+                last = next((m for m in reversed(masks) if not m.lost and m.mask.any()), None)
+                backends.hand.search_box = (_mask_box(last.mask) if last is not None else prompt_box)
             per_hands = backends.hand.update_all(frame)
             timings["hand"].append(time.perf_counter() - t0)
         hand_px = hand_exclusion_mask(per_hands, (H, W))
@@ -119,6 +180,9 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         hands.append(per_hands)
         if progress:
             progress("frames", i + 1, T)
+    backward = 0
+    if with_hands and hasattr(backends.hand, "detect_in_box"):
+        backward = search_hands_backwards(backends.hand, frames, hands)
     if model is None:
         model = backends.object_model.model()
     poses: list[PoseEstimate] = []
@@ -133,9 +197,12 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
             progress("pose", i + 1, T)
 
     warnings = list(model.warnings)
+    if backward:
+        warnings.append(f"hand: {backward} earlier frame(s) found by searching backwards from the first detection")
     if any(c.static for c in cameras[-1:]):
         warnings.append("scene: the camera was detected as static; T_scene_cam fixed to identity")
-    side = choose_hand_side(hands, config.hand.side)
+    side, why = choose_hand_side(hands, config.hand.side, poses, model)
+    warnings.append(f"hand: took the {side} hand: {why}")
     per_frame_hand = []
     for per, frame in zip(hands, frames):
         same = [h for h in per if h.valid and h.side == side]

@@ -28,6 +28,19 @@ from .protocols import CameraEstimate, Frame, HandEstimate
 log = logging.getLogger(__name__)
 
 
+@dataclass
+class _Track:
+    """One physical hand followed across frames in the image (palm centre, size in px, handedness votes)."""
+
+    centre: np.ndarray
+    size: float
+    last_index: int
+    votes: dict = None  # side -> summed detector score
+
+    def __post_init__(self) -> None:
+        self.votes = {} if self.votes is None else self.votes
+
+
 
 @dataclass
 class HandDetection2D:
@@ -69,16 +82,51 @@ class MediaPipeHandEstimator:
                                      model_complexity=cfg.model_complexity,
                                      min_detection_confidence=cfg.min_detection_confidence,
                                      min_tracking_confidence=cfg.min_tracking_confidence)
+        self._mp_hands = mp_hands
+        self._crop_hands = None  # a static-image instance for re-detection on crops (built when first needed)
         self._fitters: dict[str, HandFitter] = {}
         self._last_index: int | None = None
+        self._tracks: list[_Track] = []
+        self.search_box: np.ndarray | None = None  # optional (x0, y0, x1, y1) to search when no hand is found
+        self.frames_redetected = 0
+        self._seen: dict[str, int] = {}  # side -> last frame index it was fitted (warm start)
 
     def close(self) -> None:
         self._hands.close()
+        if self._crop_hands is not None:
+            self._crop_hands.close()
 
     def detect(self, rgb: np.ndarray) -> list[HandDetection2D]:
         """MediaPipe detections in an RGB uint8 image."""
+        return self._detect_with(self._hands, rgb)
+
+    def detect_in_box(self, rgb: np.ndarray, box_xyxy: np.ndarray) -> list[HandDetection2D]:
+        """MediaPipe (static image mode) on the box, upscaled to ``redetect_size_px``; pixels in the full image."""
+        import cv2
+
+        cfg = self.config
         H, W = rgb.shape[:2]
-        res = self._hands.process(np.ascontiguousarray(rgb))
+        x0, y0, x1, y1 = (int(round(v)) for v in box_xyxy)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(W, x1), min(H, y1)
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return []
+        if self._crop_hands is None:
+            self._crop_hands = self._mp_hands.Hands(static_image_mode=True, max_num_hands=cfg.max_num_hands,
+                                                    model_complexity=cfg.model_complexity,
+                                                    min_detection_confidence=cfg.redetect_min_confidence)
+        crop = rgb[y0:y1, x0:x1]
+        scale = cfg.redetect_size_px / max(crop.shape[:2])
+        big = cv2.resize(crop, (int(round(crop.shape[1] * scale)), int(round(crop.shape[0] * scale))),
+                         interpolation=cv2.INTER_CUBIC) if scale > 1 else crop
+        s = big.shape[1] / crop.shape[1]
+        out = self._detect_with(self._crop_hands, big)
+        for d in out:
+            d.keypoints_px = d.keypoints_px / s + [x0, y0]
+        return out
+
+    def _detect_with(self, hands, rgb: np.ndarray) -> list[HandDetection2D]:
+        H, W = rgb.shape[:2]
+        res = hands.process(np.ascontiguousarray(rgb))
         out = []
         if not res.multi_hand_landmarks:
             return out
@@ -120,21 +168,71 @@ class MediaPipeHandEstimator:
                 z_palm = float(np.median(joints[MANO21_PALM, 2]))
                 pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
             ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
-            warm = self._last_index is not None and frame.index == self._last_index + 1
+            warm = self._seen.get(det.side) == frame.index - 1
             res = fitter.fit(ev, warm=warm)
+            self._seen[det.side] = frame.index
             hand_pose, transl, joints = res.hand_pose, res.transl, res.joints
             hand_model = fitter.model.name
             betas = fitter.betas.copy()
         return HandEstimate(frame.index, det.side, True, conf, hand_pose, betas, transl, joints, kp,
                             hand_model=hand_model, source=self.name)
 
+    def _search_boxes(self, frame: Frame) -> list[np.ndarray]:
+        """Where to look again when the tracker found no hand: around the hands seen in recent frames, then the
+        search box (the object, set by the caller)."""
+        cfg = self.config
+        boxes = []
+        for tr in self._tracks:
+            if frame.index - tr.last_index <= cfg.redetect_max_gap:
+                c, half = tr.centre, 0.5 * tr.size * cfg.redetect_box_scale
+                boxes.append(np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half]))
+        if self.search_box is not None:
+            x0, y0, x1, y1 = self.search_box
+            c = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])
+            half = 0.5 * max(x1 - x0, y1 - y0) * cfg.redetect_box_scale
+            boxes.append(np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half]))
+        return boxes
+
+    def _associate(self, dets: list[HandDetection2D], index: int) -> None:
+        """Match detections to hand tracks (nearest palm centre); each track's side is the score-weighted vote of
+        its detections' labels over time, and replaces the per-frame label (a flickering label does not switch
+        the hand)."""
+        used: set[int] = set()
+        for d in sorted(dets, key=lambda d: -d.score):
+            c = d.keypoints_px[MP_PALM].mean(0)
+            size = float(np.ptp(d.keypoints_px, axis=0).max())
+            best, best_dist = None, np.inf
+            for k, tr in enumerate(self._tracks):
+                dist = float(np.linalg.norm(tr.centre - c))
+                if k not in used and dist < max(tr.size, size) and index - tr.last_index <= 10 and dist < best_dist:
+                    best, best_dist = k, dist
+            if best is None:
+                self._tracks.append(_Track(c, size, index))
+                best = len(self._tracks) - 1
+            used.add(best)
+            tr = self._tracks[best]
+            tr.centre, tr.size, tr.last_index = c, size, index
+            tr.votes[d.side] = tr.votes.get(d.side, 0.0) + d.score
+            d.side = max(tr.votes, key=lambda s: tr.votes[s])
+        self._tracks = [t for t in self._tracks if index - t.last_index <= 30]
+
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
+        """Every hand in the frame (one per side), or only ``side``'s when a side is configured."""
         dets = self.detect(frame.rgb)
+        if not dets and self.config.redetect:
+            for box in self._search_boxes(frame):
+                dets = self.detect_in_box(frame.rgb, box)
+                if dets:
+                    self.frames_redetected += 1
+                    break
+        self._associate(dets, frame.index)
         # one hand per side (the most confident), as MediaPipe may label two hands alike
         best: dict[str, HandDetection2D] = {}
         for d in dets:
             if d.side not in best or d.score > best[d.side].score:
                 best[d.side] = d
+        if self.side in ("right", "left"):
+            best = {k: v for k, v in best.items() if k == self.side}
         out = [self.estimate(d, frame, camera) for d in best.values()]
         self._last_index = frame.index
         return out
