@@ -185,7 +185,7 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
-    fit_max_iterations_warm: int = 15  # ... warm-started from the previous frame
+    fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     ik_damping: float = 1e-3
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
@@ -195,12 +195,12 @@ class MediaPipeHandConfig:
     w_pose_prior: float = 1e-3  # per rad^2 of finger pose (towards the flat hand)
     w_joint_limits: float = 10.0  # per rad^2 beyond a joint limit (hand_fit.JOINT_LIMITS_RIGHT)
     w_temporal: float = 0.1  # per rad^2 of change from the previous frame
-    fit_surface_vertices: int = 300  # model surface vertices the depth points are matched to
     fit_depth_rounds: int = 3  # correspondence rounds of the depth-point fit
     fit_depth_keep: float = 0.8  # keep this fraction of depth points (nearest to the model) per round
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
+    betas_frames: int = 5  # fit the hand's shape (betas) to the bone lengths of this many detections (0: betas 0)
     redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
     redetect_size_px: int = 320  # the crop's longer side is upscaled to this
     redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size

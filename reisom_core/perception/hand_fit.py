@@ -171,7 +171,7 @@ class FitResult:
 
 def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, z_guess: float,
                       band_m: float = 0.08, width_frac: float = 0.12, stride: int = 2,
-                      max_points: int = 400) -> np.ndarray:
+                      max_points: int = 200) -> np.ndarray:
     """Sensor points on the hand: depth pixels under the 2D skeleton (bones drawn ``width_frac`` of the hand's
     pixel size wide), within ``band_m`` of ``z_guess``; subsampled to at most ``max_points``. (N, 3) camera frame."""
     import cv2
@@ -255,14 +255,20 @@ class PointSkeleton:
         self.J_rest = self.Jr @ v  # (16, 3)
         self.pts_rest = v[self.ids]  # (P, 3)
 
-    def __call__(self, X: np.ndarray) -> np.ndarray:
-        """(B, 51) [pose 48, transl 3] -> (B, 21 + n, 3): joints (MANO21), then the vertex subset."""
+    def __call__(self, X: np.ndarray, sel: np.ndarray | None = None) -> np.ndarray:
+        """(B, 51) [pose 48, transl 3] -> (B, 21 + n, 3): joints (MANO21), then the vertex subset (its rows
+        ``sel`` only, when given)."""
         B = X.shape[0]
         J = len(self.parents)
+        rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
+        pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
+        Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
         R = _rodrigues(X[:, :48].reshape(B, J, 3))
-        pts = np.broadcast_to(self.pts_rest, (B, *self.pts_rest.shape))
+        pts = np.broadcast_to(pts_rest, (B, *pts_rest.shape))
         if self.posedirs is not None:
-            pts = pts + ((R[:, 1:] - np.eye(3)).reshape(B, -1) @ self.posedirs).reshape(B, -1, 3)
+            pd = self.posedirs if rows is None else \
+                self.posedirs.reshape(len(self.posedirs), -1, 3)[:, rows].reshape(len(self.posedirs), -1)
+            pts = pts + ((R[:, 1:] - np.eye(3)).reshape(B, -1) @ pd).reshape(B, -1, 3)
         Rg = np.empty_like(R)
         Pg = np.empty((B, J, 3))
         for lvl in self.levels:
@@ -274,10 +280,10 @@ class PointSkeleton:
                 Rg[:, lvl] = Rp @ R[:, lvl]
                 Pg[:, lvl] = Pg[:, par] + (Rp @ (self.J_rest[lvl] - self.J_rest[par])[None, :, :, None])[..., 0]
         t_all = Pg - (Rg @ self.J_rest[None, :, :, None])[..., 0]
-        n = self.W.shape[0]
+        n = Wk.shape[0]
         # blend over each point's few joints (no BLAS call: its threads contend on a busy machine)
-        Rb = (self.Wk[None, :, :, None] * Rg.reshape(B, J, 9)[:, self.Jk]).sum(2).reshape(B, n, 3, 3)
-        tb = (self.Wk[None, :, :, None] * t_all[:, self.Jk]).sum(2)
+        Rb = (Wk[None, :, :, None] * Rg.reshape(B, J, 9)[:, Jk]).sum(2).reshape(B, n, 3, 3)
+        tb = (Wk[None, :, :, None] * t_all[:, Jk]).sum(2)
         v = (Rb * pts[:, :, None, :]).sum(-1) + tb  # (B, n, 3)
         return np.concatenate([Pg, v], 1) + X[:, None, 48:]
 
@@ -290,10 +296,8 @@ class HandFitter:
         self.config = config
         self.side = getattr(hand_model, "side", "right")
         V = hand_model.v_template.shape[0]
-        n = min(config.fit_surface_vertices, V)
-        rng = np.random.default_rng(0)
-        self.surface_ids = np.sort(rng.choice(V, n, replace=False)) if n > 0 else np.zeros(0, np.int64)
-        self.skeleton = PointSkeleton(hand_model, self.surface_ids)
+        self.skeleton = PointSkeleton(hand_model, np.arange(V))  # evaluated on the matched vertices only
+        self._none = np.zeros(0, np.int64)
         self.lim_lo, self.lim_hi = joint_limits(self.side)
         self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
         self.set_betas(np.zeros(hand_model.num_betas))
@@ -301,7 +305,7 @@ class HandFitter:
     def set_betas(self, betas: np.ndarray) -> None:
         self.betas = np.asarray(betas, np.float64).copy()
         self.skeleton.set_betas(self.betas)
-        self.rest_joints = self.skeleton(np.zeros((1, 51)))[0, :21]
+        self.rest_joints = self.skeleton(np.zeros((1, 51)), self._none)[0, :21]
         self.root = self.rest_joints[0]
 
     def reset(self) -> None:
@@ -318,28 +322,25 @@ class HandFitter:
         x[48:] = t - self.root + R @ self.root  # MANO rotates about the root joint
         return x
 
-    def _normals(self, x: np.ndarray) -> np.ndarray:
-        """Unit outward normals of the surface subset at parameters x (from the full mesh)."""
+    def _surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All mesh vertices and their unit outward normals at parameters x."""
         m = self.model
         dt = m.v_template.dtype
         with torch.no_grad():
             xt = torch.as_tensor(x[None], dtype=dt)
             v = m(xt[:, :48], torch.as_tensor(self.betas, dtype=dt), xt[:, 48:]).vertices
             n = m.vertex_normals(v)[0]
-        return n.double().numpy()[self.surface_ids]
+        return v[0].double().numpy(), n.double().numpy()
 
     def _match(self, x: np.ndarray, pts: np.ndarray, max_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Correspondences: each depth point -> its nearest camera-facing surface vertex; the farthest trimmed
-        (they are the object, the background, the other hand). -> (point idx, subset vertex idx, normals)."""
+        """Correspondences: each depth point -> its nearest camera-facing mesh vertex; the farthest trimmed
+        (they are the object, the background, the other hand). -> (point idx, vertex ids, their normals)."""
         from scipy.spatial import cKDTree
 
-        out = self.skeleton(x[None])[0, 21:]
-        nrm = self._normals(x)
-        facing = (nrm * out).sum(-1) < 0  # normal toward the camera (at the origin)
-        if facing.sum() < 10:
-            facing[:] = True
-        cand = np.flatnonzero(facing)
-        dist, k = cKDTree(out[cand]).query(pts)
+        v, nrm = self._surface(x)
+        facing = (nrm * v).sum(-1) < 0  # normal toward the camera (at the origin)
+        cand = np.flatnonzero(facing) if facing.sum() >= 10 else np.arange(len(v))
+        dist, k = cKDTree(v[cand]).query(pts)
         vid = cand[k]
         cut = max(float(np.quantile(dist, self.config.fit_depth_keep)), 0.005)
         keep = dist <= min(cut, max_m)
@@ -349,7 +350,7 @@ class HandFitter:
         """Stacked weighted residuals (B, R) of parameter rows X (B, 51)."""
         cfg = self.config
         B = X.shape[0]
-        out = self.skeleton(X)
+        out = self.skeleton(X, ev.get("sel", self._none))
         j = out[:, :21]
         parts = []
         uvz = j @ ev["K"].T
@@ -361,7 +362,7 @@ class HandFitter:
         if ev.get("abs") is not None:
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) / 0.01).reshape(B, -1))
         if ev.get("pts") is not None:
-            v = out[:, 21:][:, ev["vid"]]
+            v = out[:, 21:][:, ev["vpos"]]
             r = ((v - ev["pts"]) * ev["nrm"]).sum(-1) / 0.01
             parts.append(np.sqrt(cfg.w_depth / max(len(ev["vid"]), 1) * 21) * r)
         fingers = X[:, 3:48]
@@ -418,7 +419,7 @@ class HandFitter:
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
         if warm and self.prev is not None:
             x = self.prev.copy()
-            j = self.skeleton(x[None])[0, :21]
+            j = self.skeleton(x[None], self._none)[0, :21]
             # re-anchor on the palm: the new 3D guess (depth, or the 2D shift at the model's size)
             shift = np.nanmean(ev.init_joints[MANO21_PALM] - j[MANO21_PALM], 0)
             if np.isfinite(shift).all():
@@ -429,7 +430,9 @@ class HandFitter:
             prev, iters = None, cfg.fit_max_iterations
         # stage 1: keypoints + relative 3D; with depth, the depth-lifted joints anchor it until the surface term
         e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
-        x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 3))
+        n_total, cost = 0, float("nan")
+        if not (use_depth and prev is not None):  # warm with depth: the surface term alone from last frame's hand
+            x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 3))
         depth_rmse = float("nan")
         if use_depth:
             e["abs"] = None
@@ -439,15 +442,48 @@ class HandFitter:
                 pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 else 1.0))
                 if len(pi) < cfg.fit_min_depth_points:
                     break
-                e.update(pts=pts[pi], vid=vid, nrm=nrm)
+                sel, vpos = np.unique(vid, return_inverse=True)
+                e.update(pts=pts[pi], vid=vid, nrm=nrm, sel=sel, vpos=vpos)
                 x, n, cost = self._lm(x, e, prev, iters)
                 n_total += n
             if "vid" in e:
-                v = self.skeleton(x[None])[0, 21:][e["vid"]]
+                v = self.skeleton(x[None], e["sel"])[0, 21:][e["vpos"]]
                 depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
-        j = self.skeleton(x[None])[0, :21]
+        j = self.skeleton(x[None], self._none)[0, :21]
         uvz = j @ e["K"].T
         uv = uvz[:, :2] / uvz[:, 2:3]
         reproj = float(np.linalg.norm(uv - e["px"], axis=-1)[px_ok].mean()) if px_ok.any() else float("nan")
         self.prev = x.copy()
         return FitResult(x[:48].copy(), x[48:].copy(), j.copy(), n_total, cost, reproj, depth_rmse)
+
+
+def bone_lengths(joints: np.ndarray) -> np.ndarray:
+    """(..., 20) lengths of the MANO21 bones (each joint to its parent)."""
+    from ..hand.joints import MANO21_PARENTS
+
+    child = np.array([j for j, p in enumerate(MANO21_PARENTS) if p >= 0])
+    parent = np.array([p for p in MANO21_PARENTS if p >= 0])
+    return np.linalg.norm(joints[..., child, :] - joints[..., parent, :], axis=-1)
+
+
+def fit_betas_to_bones(skeleton: PointSkeleton, target_bones: np.ndarray, prior: float = 0.05,
+                       iterations: int = 8) -> np.ndarray:
+    """Betas whose rest skeleton has the bone lengths ``target_bones`` (20,) (Gauss-Newton, relative errors,
+    ``prior`` per unit beta^2 toward the template)."""
+    S = skeleton.shapedirs.shape[-1]
+    b = np.zeros(S)
+
+    def res(betas):
+        skeleton.set_betas(betas)
+        L = bone_lengths(skeleton(np.zeros((1, 51)), np.zeros(0, np.int64))[0, :21])
+        return np.concatenate([(L - target_bones) / np.maximum(target_bones, 1e-3), np.sqrt(prior) * betas])
+
+    for _ in range(iterations):
+        r = res(b)
+        Jm = np.stack([(res(b + 1e-4 * e) - r) / 1e-4 for e in np.eye(S)], 1)
+        step = np.linalg.lstsq(Jm, -r, rcond=None)[0]
+        b = b + step
+        if np.abs(step).max() < 1e-3:
+            break
+    skeleton.set_betas(np.zeros(S))
+    return b

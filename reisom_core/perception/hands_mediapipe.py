@@ -90,6 +90,8 @@ class MediaPipeHandEstimator:
         self.search_box: np.ndarray | None = None  # optional (x0, y0, x1, y1) to search when no hand is found
         self.frames_redetected = 0
         self._seen: dict[str, int] = {}  # side -> last frame index it was fitted (warm start)
+        self._bones: dict[str, list[np.ndarray]] = {}
+        self._betas_done: set[str] = set()
 
     def close(self) -> None:
         self._hands.close()
@@ -167,6 +169,7 @@ class MediaPipeHandEstimator:
             if used_depth:
                 z_palm = float(np.median(joints[MANO21_PALM, 2]))
                 pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
+            self._shape_from_bones(det, fitter)
             ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
             warm = self._seen.get(det.side) == frame.index - 1
             res = fitter.fit(ev, warm=warm)
@@ -215,6 +218,20 @@ class MediaPipeHandEstimator:
             tr.votes[d.side] = tr.votes.get(d.side, 0.0) + d.score
             d.side = max(tr.votes, key=lambda s: tr.votes[s])
         self._tracks = [t for t in self._tracks if index - t.last_index <= 30]
+
+    def _shape_from_bones(self, det: HandDetection2D, fitter: HandFitter) -> None:
+        """Per-sequence hand shape: after ``betas_frames`` detections of a side, its betas are fitted to the median
+        bone lengths of MediaPipe's metric landmarks (proportions of this person's hand), once."""
+        from .hand_fit import bone_lengths, fit_betas_to_bones
+
+        n = self.config.betas_frames
+        if n <= 0 or det.side in self._betas_done:
+            return
+        acc = self._bones.setdefault(det.side, [])
+        acc.append(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]))
+        if len(acc) >= n:
+            fitter.set_betas(fit_betas_to_bones(fitter.skeleton, np.median(acc, 0)))
+            self._betas_done.add(det.side)
 
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
         """Every hand in the frame (one per side), or only ``side``'s when a side is configured."""
