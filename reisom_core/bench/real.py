@@ -252,7 +252,7 @@ def bench_hand_images(log=print) -> dict:
     from reisom_core.hand.joints import MEDIAPIPE_TO_MANO21
     from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
-    from reisom_core.perception.protocols import Frame
+    from reisom_core.types import Frame
     from reisom_core.types import CameraIntrinsics
 
     root = real_data_dir() / "mmpose_hand_testdata"
@@ -346,7 +346,7 @@ def bench_hand_fps(frames: int = 60, log=print) -> dict:
     from reisom_core.io.dexycb import load_view, sequence_serials
     from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
-    from reisom_core.perception.protocols import Frame
+    from reisom_core.types import Frame
 
     seq_dir = dexycb_root() / "20200709_141754"
     if not seq_dir.is_dir():

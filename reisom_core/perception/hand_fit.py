@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from jaxtyping import Float
 
+from ..geometry import so3
 from .config import MediaPipeHandConfig
 
 MP_PALM = np.array([0, 5, 9, 13, 17])  # wrist + index/middle/ring/pinky MCPs (MediaPipe order)
@@ -211,19 +212,6 @@ def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarr
     return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)
 
 
-def _rodrigues(aa: np.ndarray) -> np.ndarray:
-    """(..., 3) axis-angle -> (..., 3, 3) rotation matrices (numpy)."""
-    th2 = (aa * aa).sum(-1)[..., None, None]
-    small = th2 < 1e-8
-    th = np.sqrt(np.where(small, 1.0, th2))
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
-    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
-    zero = np.zeros_like(x)
-    Km = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(*aa.shape[:-1], 3, 3)
-    return np.eye(3) + a * Km + b * (Km @ Km)
-
-
 class PointSkeleton:
     """The hand model's 21 MANO21 joints and a subset of its surface vertices as a numpy function of (pose,
     transl) for a fixed shape: the same LBS as ``HandModel.forward`` (checked by a test), without torch's
@@ -263,7 +251,7 @@ class PointSkeleton:
         rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
         pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
         Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
-        R = _rodrigues(X[:, :48].reshape(B, J, 3))
+        R = so3.axis_angle_to_matrix(X[:, :48].reshape(B, J, 3))
         pts = np.broadcast_to(pts_rest, (B, *pts_rest.shape))
         if self.posedirs is not None:
             pd = self.posedirs if rows is None else \
@@ -313,12 +301,10 @@ class HandFitter:
 
     def init_from_joints(self, joints_cam: np.ndarray) -> np.ndarray:
         """x (51) whose flat hand's palm joints align (Kabsch) to ``joints_cam``'s."""
-        from scipy.spatial.transform import Rotation
-
         ok = np.isfinite(joints_cam[MANO21_PALM]).all(-1)
         R, t = kabsch(self.rest_joints[MANO21_PALM][ok], joints_cam[MANO21_PALM][ok])
         x = np.zeros(51)
-        x[:3] = Rotation.from_matrix(R).as_rotvec()
+        x[:3] = so3.matrix_to_axis_angle(R)
         x[48:] = t - self.root + R @ self.root  # MANO rotates about the root joint
         return x
 

@@ -23,7 +23,7 @@ from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
 from .hand_fit import (MANO21_PALM, MP_PALM, HandEvidence, HandFitter, JointSkeleton, hand_depth_points,  # noqa: F401
                        kabsch, lift_keypoints, patch_median_depth)
-from .protocols import CameraEstimate, Frame, HandEstimate
+from ..types import CameraEstimate, Frame, HandEstimate
 
 log = logging.getLogger(__name__)
 

@@ -13,8 +13,7 @@ from reisom_core.perception.config import MediaPipeHandConfig
 from reisom_core.perception.hand_fit import (HandEvidence, HandFitter, JointSkeleton, PointSkeleton, joint_limits,
                                              lift_keypoints, MP_PALM)
 from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator, true_side
-from reisom_core.perception.protocols import Frame
-from reisom_core.types import CameraIntrinsics
+from reisom_core.types import CameraIntrinsics, Frame
 
 
 def test_handedness_mirror_convention():
@@ -172,7 +171,7 @@ def test_backward_search_finds_the_hand_before_its_first_detection():
     from types import SimpleNamespace
 
     from reisom_core.perception.driver import search_hands_backwards
-    from reisom_core.perception.protocols import HandEstimate
+    from reisom_core.types import HandEstimate
 
     kp = np.stack([np.linspace(100, 140, 21), np.linspace(80, 120, 21)], -1)
 

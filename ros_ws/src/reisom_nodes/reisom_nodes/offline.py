@@ -4,6 +4,7 @@ bag (``reisom perceive``). Everything goes to a temporary name first and is move
 
 from __future__ import annotations
 
+import glob
 import json
 import logging
 import os
@@ -17,7 +18,8 @@ from typing import Any
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
 
-from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec, private_domain_id
+from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
+from reisom_nodes.run_scope import RunScope
 from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
 
 log = logging.getLogger("reisom.offline")
@@ -56,7 +58,8 @@ class OfflineRun:
 
 
 class _Staging:
-    """A temporary directory next to ``final`` that replaces it only by ``commit()``."""
+    """A temporary directory next to ``final`` that replaces it only by ``commit()``. Its name carries the owning
+    process id, so a later run into the same ``final`` removes what a killed run (SIGKILL) left behind."""
 
     def __init__(self, final: Path, overwrite: bool) -> None:
         self.final = final
@@ -64,8 +67,24 @@ class _Staging:
             raise InputError(f"output {final} exists and is not a directory")
         if final.is_dir() and any(final.iterdir()) and not overwrite:
             raise InputError(f"output directory {final} is not empty (use --overwrite to replace it)")
+        prefix = f".{final.name}.{os.getpid()}-"
+        max_name = os.pathconf(final.parent if final.parent.is_dir() else ".", "PC_NAME_MAX") \
+            if hasattr(os, "pathconf") else 255
+        if len(os.fsencode(prefix)) + 12 > max_name:  # + mkdtemp's random part and ".tmp"
+            raise InputError(f"output name {final.name[:40]}... is {len(os.fsencode(final.name))} bytes long: with "
+                             f"the staging prefix it would pass this file system's {max_name}-byte name limit; "
+                             "choose a shorter --out name")
         final.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent))
+        self._remove_stale(final)
+        self.path = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=final.parent))
+
+    @staticmethod
+    def _remove_stale(final: Path) -> None:
+        for old in final.parent.glob(f".{glob.escape(final.name)}.*-*.tmp"):
+            pid = old.name[len(final.name) + 2:].split("-", 1)[0]
+            if pid.isdigit() and int(pid) != os.getpid() and not Path(f"/proc/{pid}").exists():
+                log.info("removing %s, left by a run that was killed (process %s)", old, pid)
+                shutil.rmtree(old, ignore_errors=True)
 
     def commit(self) -> Path:
         os.chmod(self.path, 0o755)
@@ -120,7 +139,16 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
                with_optimizer: bool, done_when: Any) -> OfflineRun:
     """Start the graph (computed stages [+ optimizer]), a recorder in this process and the player; wait until
     ``done_when(recorder, run)`` is true; write ``out_bag``."""
-    domain = options.domain_id if options.domain_id is not None else private_domain_id()
+    scope = RunScope.acquire(options.domain_id)  # a domain no other run holds, this process's DDS partition
+    try:
+        return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when)
+    finally:
+        scope.release()
+
+
+def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, frames: int,
+                  options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
+    domain = scope.domain_id
     offline = {"offline": True}
     depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
     specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
@@ -141,8 +169,8 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
-    local = Graph([recorder_spec], "in_process", domain)
-    graph = Graph(specs, options.mode, domain, log_dir=options.log_dir) if options.mode == "processes" else local
+    local = Graph([recorder_spec], "in_process", scope=scope)
+    graph = Graph(specs, options.mode, log_dir=options.log_dir, scope=scope) if options.mode == "processes" else local
     bar = None
     try:
         local.start()
