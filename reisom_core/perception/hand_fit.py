@@ -406,10 +406,15 @@ class HandFitter:
         if warm and self.prev is not None:
             x = self.prev.copy()
             j = self.skeleton(x[None], self._none)[0, :21]
-            # re-anchor on the palm: the new 3D guess (depth, or the 2D shift at the model's size)
-            shift = np.nanmean(ev.init_joints[MANO21_PALM] - j[MANO21_PALM], 0)
-            if np.isfinite(shift).all():
-                x[48:] += shift
+            # re-anchor on the palm in the image, at the same depth (the lifted joints' depth is biased: the surface
+            # term, not the lift, says how far the hand is)
+            ok = px_ok[MANO21_PALM]
+            if ok.any():
+                P = j[MANO21_PALM][ok].mean(0)
+                c = e["px"][MANO21_PALM][ok].mean(0)
+                Kc = e["K"]
+                target = np.array([(c[0] - Kc[0, 2]) / Kc[0, 0] * P[2], (c[1] - Kc[1, 2]) / Kc[1, 1] * P[2], P[2]])
+                x[48:] += target - P
             prev, iters = self.prev.copy(), cfg.fit_max_iterations_warm
         else:
             x = self.init_from_joints(ev.init_joints)
@@ -423,9 +428,10 @@ class HandFitter:
         if use_depth:
             e["abs"] = None
             pts = np.asarray(ev.depth_points, np.float64)
-            for k in range(cfg.fit_depth_rounds):
+            rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
+            for k in range(rounds):
                 # the first round matches loosely (the lifted depth may be centimetres off), then tighter
-                pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 else 1.0))
+                pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 and prev is None else 1.0))
                 if len(pi) < cfg.fit_min_depth_points:
                     break
                 sel, vpos = np.unique(vid, return_inverse=True)
