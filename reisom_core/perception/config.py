@@ -196,7 +196,7 @@ class MediaPipeHandConfig:
     w_joint_limits: float = 10.0  # per rad^2 beyond a joint limit (hand_fit.JOINT_LIMITS_RIGHT)
     w_temporal: float = 0.1  # per rad^2 of change from the previous frame
     fit_depth_rounds: int = 3  # correspondence rounds of the depth-point fit
-    fit_depth_rounds_warm: int = 1  # ... when warm-started (last frame's correspondences are close already)
+    fit_depth_rounds_warm: int = 2  # ... when warm-started (last frame's correspondences are close already)
     fit_depth_keep: float = 0.8  # keep this fraction of depth points (nearest to the model) per round
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term

@@ -346,7 +346,8 @@ class HandFitter:
             jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
             parts.append(np.sqrt(cfg.w_relative3d) * ((jc - ev["rel"]) / 0.01).reshape(B, -1))
         if ev.get("abs") is not None:
-            parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) / 0.01).reshape(B, -1))
+            w = ev.get("abs_w", 1.0)
+            parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
         if ev.get("pts") is not None:
             v = out[:, 21:][:, ev["vpos"]]
             r = ((v - ev["pts"]) * ev["nrm"]).sum(-1) / 0.01
@@ -359,27 +360,31 @@ class HandFitter:
             parts.append(np.sqrt(cfg.w_temporal) * (X[:, :48] - prev[:48]))
         return np.concatenate(parts, 1)
 
-    def _lm(self, x: np.ndarray, ev: dict, prev: np.ndarray | None, iters: int) -> tuple[np.ndarray, int, float]:
-        """Levenberg-Marquardt from x: forward-difference Jacobian as one batch of 52 evaluations; a trial step
-        costs one evaluation. Stops at ``fit_tolerance`` relative decrease or after ``iters`` accepted steps."""
+    def _lm(self, x: np.ndarray, ev: dict, prev: np.ndarray | None, iters: int,
+            free: np.ndarray | None = None) -> tuple[np.ndarray, int, float]:
+        """Levenberg-Marquardt from x over the parameters ``free`` (default all 51): forward-difference Jacobian as
+        one batch of 1 + len(free) evaluations; a trial step costs one evaluation. Stops at ``fit_tolerance``
+        relative decrease or after ``iters`` accepted steps."""
         cfg = self.config
         eps = 1e-6
-        E = np.eye(51) * eps
-        I = np.eye(51)
+        free = np.arange(51) if free is None else np.asarray(free)
+        E = np.eye(51)[free] * eps
+        I = np.eye(len(free))
         lam = cfg.ik_damping
         it = 0
         R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
         cost = float((R[0] ** 2).sum())
         while it < iters:
             r = R[0]
-            Jt = (R[1:] - r) / eps  # (51, R): the Jacobian, transposed
+            Jt = (R[1:] - r) / eps  # (n_free, R): the Jacobian, transposed
             # normal equations by einsum, not BLAS: OpenBLAS threads contend badly on a busy 2-core machine
             A = np.einsum("ir,jr->ij", Jt, Jt)
             g = np.einsum("ir,r->i", Jt, r)
             c_new = float("inf")
             for _ in range(8):
                 step = np.linalg.solve(A + lam * (np.diag(np.diagonal(A)) + I), g)
-                x_new = x - step
+                x_new = x.copy()
+                x_new[free] -= step
                 c_new = float((self._residuals(x_new[None], ev, prev)[0] ** 2).sum())
                 if c_new < cost:
                     break
@@ -419,14 +424,16 @@ class HandFitter:
         else:
             x = self.init_from_joints(ev.init_joints)
             prev, iters = None, cfg.fit_max_iterations
-        # stage 1: keypoints + relative 3D; with depth, the depth-lifted joints anchor it until the surface term
-        e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
-        n_total, cost = 0, float("nan")
-        if not (use_depth and prev is not None):  # warm with depth: the surface term alone from last frame's hand
-            x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 3))
+        # stage 1, every parameter on the joints alone (cheap): keypoints + relative 3D (+ on a cold start with
+        # depth, the depth-lifted joints as an anchor; warm, last frame's depth holds until the surface term)
+        e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None and prev is None else None
+        x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
         depth_rmse = float("nan")
         if use_depth:
+            # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
+            # as well: fingers stay as the keypoints put them; correspondences refound each round
             e["abs"] = None
+            rigid = np.r_[0:3, 48:51]
             pts = np.asarray(ev.depth_points, np.float64)
             rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
             for k in range(rounds):
@@ -436,11 +443,17 @@ class HandFitter:
                     break
                 sel, vpos = np.unique(vid, return_inverse=True)
                 e.update(pts=pts[pi], vid=vid, nrm=nrm, sel=sel, vpos=vpos)
-                x, n, cost = self._lm(x, e, prev, iters)
+                x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                 n_total += n
             if "vid" in e:
                 v = self.skeleton(x[None], e["sel"])[0, 21:][e["vpos"]]
                 depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
+                # stage 3, the fingers again on the joints alone, the palm held where the surface put it
+                palm_w = np.zeros((21, 1))
+                palm_w[MANO21_PALM] = 1.0
+                e.update(abs=self.skeleton(x[None], self._none)[0, :21], abs_w=palm_w, pts=None)
+                x, n, cost = self._lm(x, e, prev, iters)
+                n_total += n
         j = self.skeleton(x[None], self._none)[0, :21]
         uvz = j @ e["K"].T
         uv = uvz[:, :2] / uvz[:, 2:3]
