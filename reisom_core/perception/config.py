@@ -185,6 +185,8 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
+    fit_warm_start: bool = False  # start from the previous frame's fit (off: every frame from its own lifted
+    #   joints + the depth surface; on one held-out DexYCB view the warm start drifted in depth: wrist 75 vs 23 mm)
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     ik_damping: float = 1e-3

@@ -426,8 +426,15 @@ class HandFitter:
             prev, iters = None, cfg.fit_max_iterations
         # stage 1, every parameter on the joints alone (cheap): keypoints + relative 3D (+ on a cold start with
         # depth, the depth-lifted joints as an anchor; warm, last frame's depth holds until the surface term)
-        e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None and prev is None else None
+        palm_w = np.zeros((21, 1))
+        palm_w[MANO21_PALM] = 1.0
+        e["abs"] = None
+        if ev.depth_points is not None and prev is None:
+            e["abs"] = np.nan_to_num(ev.init_joints)
+        elif use_depth:  # warm: the palm stays where last frame's surface fit put it (moved in the image)
+            e["abs"], e["abs_w"] = self.skeleton(x[None], self._none)[0, :21], palm_w
         x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
+        e.pop("abs_w", None)
         depth_rmse = float("nan")
         if use_depth:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
@@ -438,7 +445,7 @@ class HandFitter:
             rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
             for k in range(rounds):
                 # the first round matches loosely (the lifted depth may be centimetres off), then tighter
-                pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 and prev is None else 1.0))
+                pi, vid, nrm = self._match(x, pts, cfg.fit_depth_max_m * (2.5 if k == 0 else 1.0))
                 if len(pi) < cfg.fit_min_depth_points:
                     break
                 sel, vpos = np.unique(vid, return_inverse=True)
@@ -449,8 +456,6 @@ class HandFitter:
                 v = self.skeleton(x[None], e["sel"])[0, 21:][e["vpos"]]
                 depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
-                palm_w = np.zeros((21, 1))
-                palm_w[MANO21_PALM] = 1.0
                 e.update(abs=self.skeleton(x[None], self._none)[0, :21], abs_w=palm_w, pts=None)
                 x, n, cost = self._lm(x, e, prev, iters)
                 n_total += n

@@ -171,7 +171,7 @@ class MediaPipeHandEstimator:
                 pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
             self._shape_from_bones(det, fitter)
             ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
-            warm = self._seen.get(det.side) == frame.index - 1
+            warm = cfg.fit_warm_start and self._seen.get(det.side) == frame.index - 1
             res = fitter.fit(ev, warm=warm)
             self._seen[det.side] = frame.index
             hand_pose, transl, joints = res.hand_pose, res.transl, res.joints

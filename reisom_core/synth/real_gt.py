@@ -78,8 +78,49 @@ def register_scan_to_gt(vertices: np.ndarray, faces: np.ndarray, observed_obj: n
     return best[1], best[2], best[3]
 
 
-def dexycb_ground_truth(source, max_frames: int | None = None) -> GroundTruth:
-    """The GroundTruth of the DexYCB view opened as ``source`` (reisom_core.io.importers.dexycb.DexYcbSource)."""
+def register_sequence_object(source) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(vertices, faces, rmse_m, fitness): the grasped object's YCB scan (watertight) in the GT object frame, from
+    the GT-posed depth of frame 0 in every view of ``source``'s sequence on disk."""
+    import cv2
+    import trimesh
+    import yaml
+
+    from reisom_core.io.importers.dexycb import camera_serials
+    from reisom_core.synth.objects import ycb_mesh_path
+
+    g = source.grasp_index
+    mesh = trimesh.load_mesh(ycb_mesh_path(source.object_name), process=False)
+    calib = yaml.safe_load(open(source.seq_dir.parent / "calibration" / "intrinsics_color_640x480.yml"))["intrinsics"]
+    observed = []
+    for serial in camera_serials(source.seq_dir):
+        cam = source.seq_dir / serial
+        lab = np.load(cam / "labels_000000.npz")
+        d = cv2.imread(str(cam / "aligned_depth_to_color_000000.png"), cv2.IMREAD_UNCHANGED)
+        if d is None:
+            raise InputError(f"DexYCB: {cam / 'aligned_depth_to_color_000000.png'} cannot be read")
+        k = calib[serial]
+        Kc = np.array([[k["fx"], 0, k["ppx"]], [0, k["fy"], k["ppy"]], [0, 0, 1]], float)
+        mask = cv2.erode((lab["seg"] == source.object_id).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        p = _back_project(d.astype(np.float64) / 1000.0, mask, Kc)
+        P = np.eye(4)
+        P[:3] = lab["pose_y"][g]
+        T_obj_cam = np.linalg.inv(P)
+        observed.append(p @ T_obj_cam[:3, :3].T + T_obj_cam[:3, 3])
+    from reisom_core.perception.object_mesh import make_watertight
+
+    v, f, _ = make_watertight(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64))
+    f = np.asarray(f, np.int64)
+    T_gt_scan, rmse, fitness = register_scan_to_gt(v, f, np.concatenate(observed))
+    v_gt = v @ T_gt_scan[:3, :3].T + T_gt_scan[:3, 3]
+    return v_gt, f, rmse, fitness
+
+
+def dexycb_ground_truth(source, max_frames: int | None = None, registered_object: tuple | None = None
+                        ) -> GroundTruth:
+    """The GroundTruth of the DexYCB view opened as ``source`` (reisom_core.io.importers.dexycb.DexYcbSource).
+
+    ``registered_object``: (vertices, faces, rmse_m, fitness) of the scan already registered for this sequence
+    (the registration uses every view, so it is the same for all of them; benchmarks compute it once)."""
     import cv2
     import yaml
 
@@ -108,30 +149,10 @@ def dexycb_ground_truth(source, max_frames: int | None = None) -> GroundTruth:
     onset = int(np.argmax(moved))
     grasp_frame = max(onset - 1, 0)
     stage = (np.arange(n) > grasp_frame).astype(np.int64)
-    # the object mesh in the GT object frame, from frame 0 of every view on disk
-    mesh = trimesh.load_mesh(ycb_mesh_path(source.object_name), process=False)
-    calib = yaml.safe_load(open(source.seq_dir.parent / "calibration" / "intrinsics_color_640x480.yml"))["intrinsics"]
-    observed = []
-    for serial in camera_serials(source.seq_dir):
-        cam = source.seq_dir / serial
-        lab = np.load(cam / "labels_000000.npz")
-        d = cv2.imread(str(cam / "aligned_depth_to_color_000000.png"), cv2.IMREAD_UNCHANGED)
-        if d is None:
-            raise InputError(f"DexYCB: {cam / 'aligned_depth_to_color_000000.png'} cannot be read")
-        k = calib[serial]
-        Kc = np.array([[k["fx"], 0, k["ppx"]], [0, k["fy"], k["ppy"]], [0, 0, 1]], float)
-        mask = cv2.erode((lab["seg"] == source.object_id).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-        p = _back_project(d.astype(np.float64) / 1000.0, mask, Kc)
-        P = np.eye(4)
-        P[:3] = lab["pose_y"][g]
-        T_obj_cam = np.linalg.inv(P)
-        observed.append(p @ T_obj_cam[:3, :3].T + T_obj_cam[:3, 3])
-    from reisom_core.perception.object_mesh import make_watertight
-
-    v, f, _ = make_watertight(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64))
-    f = np.asarray(f, np.int64)
-    T_gt_scan, rmse, fitness = register_scan_to_gt(v, f, np.concatenate(observed))
-    v_gt = v @ T_gt_scan[:3, :3].T + T_gt_scan[:3, 3]
+    if registered_object is not None:
+        v_gt, f, rmse, fitness = registered_object
+    else:
+        v_gt, f, rmse, fitness = register_sequence_object(source)
     betas = source.betas()
     info = {"dataset": "dexycb", "sequence": source.seq_dir.name, "serial": source.serial,
             "object": source.object_name, "scan_registration": {"rmse_m": rmse, "fitness": fitness},
