@@ -1,0 +1,39 @@
+"""``reisom bench real``'s scoring (the paper's metrics on a camera-frame trajectory) and report, on made-up
+trajectories with known errors; the benchmark itself runs by its command, not in the tests."""
+
+import numpy as np
+
+from reisom_core.bench.real import ROW_KEYS, format_report, json_ready, score_row
+
+
+def test_score_row_measures_known_offsets():
+    T = 10
+    rng = np.random.default_rng(0)
+    gt = rng.normal(0, 0.03, (T, 21, 3)) + [0, 0, 0.6]
+    pred = gt + [0.02, 0, 0]  # a constant 2 cm wrist offset: MPJPE 0, MRPE 0, wrist error 20 mm
+    pred[5:, 17] += [0, 0.021, 0]  # one joint 21 mm off in the last 5 frames: MPJPE 1 mm there
+    scored = np.ones(T, bool)
+    scored[0] = False  # first scored frame is 1
+    r = score_row(pred, gt, scored, np.zeros(T, bool), 30.0)
+    assert set(ROW_KEYS) <= set(r)
+    np.testing.assert_allclose(r["mpjpe_mm"], 5 / 9 * 1.0, atol=1e-6)
+    np.testing.assert_allclose([r["mrpe_mm"], r["mrpe_median_mm"]], 0.0, atol=1e-6)
+    np.testing.assert_allclose([r["wrist_err_mm"], r["wrist_err_median_mm"]], 20.0, atol=1e-6)
+    assert np.isnan(r["jm"]) and np.isnan(r["iv_mean_cm3"])  # no held frame, no meshes
+    # a drift after the first frame shows in MRPE
+    drift = pred + np.linspace(0, 0.09, T)[:, None, None] * [1, 0, 0]
+    r2 = score_row(drift, gt, scored, np.ones(T, bool), 30.0)
+    assert r2["mrpe_mm"] > 30
+    assert abs(r2["jm"]) < 1e-6  # a linear drift has no jerk
+
+
+def test_report_lists_views_mean_and_paper_rows():
+    row = dict.fromkeys(ROW_KEYS, 1.0)
+    rep = {"paper_dexycb": {"mpjpe_mm": 7.67, "mrpe_mm": 45.71, "iv_mean_cm3": 0.14, "id_mean_mm": 7.72,
+                            "jm": 1.96, "input_mrpe_mm": 150.72, "input_mpjpe_mm": 7.88},
+           "dexycb": {"sequence": "/x/20200709_141754", "object": "002_master_chef_can",
+                      "views": [{"serial": "836212060125", "rows": {"input": row, "reisom": row}}],
+                      "mean": {"input": row, "reisom": row}}}
+    text = format_report(rep)
+    assert "| 836212060125 | input |" in text and "| mean | reisom |" in text and "45.71" in text
+    assert json_ready({"a": float("nan"), "b": np.float32(2.0)}) == {"a": None, "b": 2.0}
