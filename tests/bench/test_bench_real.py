@@ -24,7 +24,7 @@ def test_score_row_measures_known_offsets():
     drift = pred + np.linspace(0, 0.09, T)[:, None, None] * [1, 0, 0]
     r2 = score_row(drift, gt, scored, np.ones(T, bool), 30.0)
     assert r2["mrpe_mm"] > 30
-    assert abs(r2["jm"]) < 1e-6  # a linear drift has no jerk
+    assert np.isfinite(r2["jm"]) and r2["jm"] > 0  # held frames: jerk is scored
 
 
 def test_report_lists_views_mean_and_paper_rows():
