@@ -25,6 +25,7 @@ import torch
 from jaxtyping import Float
 
 from ..geometry import so3
+from ..geometry.se3 import fit_rigid
 from .config import MediaPipeHandConfig
 
 MP_PALM = np.array([0, 5, 9, 13, 17])  # wrist + index/middle/ring/pinky MCPs (MediaPipe order)
@@ -91,15 +92,6 @@ def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
     x = (keypoints_px[:, 0] - K[0, 2]) / K[0, 0] * z
     y = (keypoints_px[:, 1] - K[1, 2]) / K[1, 1] * z
     return np.stack([x, y, z], -1), used_depth
-
-
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R, t minimising |R src + t - dst|^2 (rows are points)."""
-    cs, cd = src.mean(0), dst.mean(0)
-    U, _, Vt = np.linalg.svd((src - cs).T @ (dst - cd))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return R, cd - R @ cs
 
 
 class JointSkeleton(torch.nn.Module):
@@ -302,7 +294,7 @@ class HandFitter:
     def init_from_joints(self, joints_cam: np.ndarray) -> np.ndarray:
         """x (51) whose flat hand's palm joints align (Kabsch) to ``joints_cam``'s."""
         ok = np.isfinite(joints_cam[MANO21_PALM]).all(-1)
-        R, t = kabsch(self.rest_joints[MANO21_PALM][ok], joints_cam[MANO21_PALM][ok])
+        R, t = fit_rigid(self.rest_joints[MANO21_PALM][ok], joints_cam[MANO21_PALM][ok])
         x = np.zeros(51)
         x[:3] = so3.matrix_to_axis_angle(R)
         x[48:] = t - self.root + R @ self.root  # MANO rotates about the root joint
