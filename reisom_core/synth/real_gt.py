@@ -121,13 +121,7 @@ def dexycb_ground_truth(source, max_frames: int | None = None, registered_object
 
     ``registered_object``: (vertices, faces, rmse_m, fitness) of the scan already registered for this sequence
     (the registration uses every view, so it is the same for all of them; benchmarks compute it once)."""
-    import cv2
-    import yaml
-
-    import trimesh
-
-    from reisom_core.io.importers.dexycb import FPS, HAND_LABEL, camera_serials
-    from reisom_core.synth.objects import ycb_mesh_path
+    from reisom_core.io.importers.dexycb import FPS, HAND_LABEL
 
     n = source.num_frames if max_frames is None else min(source.num_frames, max_frames)
     K = source.color.intrinsics
@@ -160,7 +154,7 @@ def dexycb_ground_truth(source, max_frames: int | None = None, registered_object
     nan48, nan3 = np.full((n, 48), np.nan), np.full((n, 3), np.nan)
     return GroundTruth(
         intrinsics=K, stamps_s=np.arange(n) / FPS, T_world_cam=np.tile(np.eye(4), (n, 1, 1)),
-        object_name=source.object_name, obj_vertices=v_gt, obj_faces=f, obj_vertex_colors=np.full((len(v), 3), 0.6),
+        object_name=source.object_name, obj_vertices=v_gt, obj_faces=f, obj_vertex_colors=np.full((len(v_gt), 3), 0.6),
         T_world_obj=T_cam_obj, hand_model="auto", side=source.side or "right",
         betas=np.zeros(10) if betas is None else betas, hand_pose=nan48, transl=nan3, joints_world=joints,
         visible=visible, hand_occluded=np.full(n, np.nan), grasp_frame=grasp_frame, stage=stage, task="dexycb",
