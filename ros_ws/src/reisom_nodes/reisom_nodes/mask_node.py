@@ -1,5 +1,7 @@
 """The mask node: follows the prompted object through the video with the configured MaskTracker (SAM2 or the CPU
-box tracker + depth band) and publishes one mono8 mask per frame (empty before the prompt and when lost)."""
+box tracker + depth band) and publishes one mono8 mask per frame it processes (empty before the prompt and when
+lost). The tracker starts on the first processed frame at or after the prompt's stamp; live, when that is not the
+prompt's own frame (the stage skipped it), the prompt is first moved there with optical flow from its frame."""
 
 from __future__ import annotations
 
@@ -11,10 +13,11 @@ from reisom_core import topics as T
 from reisom_core.io import convert
 
 from reisom_nodes.node_base import main_for
-from reisom_nodes.perception_base import PerceptionNode, StampSync
+from reisom_nodes.perception_base import PerceptionNode
 
 
 class MaskNode(PerceptionNode):
+    stage = "mask"
     INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK, T.HAND_ESTIMATES,
               T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_MASK,)
@@ -25,7 +28,7 @@ class MaskNode(PerceptionNode):
         self.use_hands = bool(self.declare("use_hands", True, f"synchronize {T.HAND_ESTIMATES.name} with the "
                                                                "images and leave the hands' pixels out of the mask"))
         self.tracker = self.build_backend("mask")
-        self.prompt = None  # (stamp_ns, perception ObjectPrompt)
+        self.prompt = None  # (stamp_ns of its frame, or None: the next frame; perception ObjectPrompt)
         self.started = False
         self.pub = self.raw_publisher(T.OBJECT_MASK)
         self.prompt_masks: dict[int, np.ndarray] = {}  # stamp -> mask prompt (/reisom/prompt/mask)
@@ -36,7 +39,7 @@ class MaskNode(PerceptionNode):
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
         topics = [T.RGB, T.CAMERA_INFO] + ([self.depth_input] if use_depth else []) + \
             ([T.HAND_ESTIMATES] if self.use_hands else [])
-        self.sync = StampSync(self, topics, self.guarded(self._on_frame, "mask tracking"))
+        self.sync = self.frame_sync(topics, self._on_frame, "mask tracking", history=(T.RGB.name,))
 
     def _to_prompt(self, data: convert.PromptData):
         from reisom_core.perception import ObjectPrompt
@@ -46,8 +49,13 @@ class MaskNode(PerceptionNode):
 
     def _on_prompt(self, msg: Any) -> None:
         data = convert.msg_to_prompt(msg, T.PROMPT.name)
+        key = (data.stamp_ns, data.object_id, repr(data.box), repr(data.points))
+        if key == getattr(self, "_prompt_key", None):
+            return  # the same prompt again (a latched topic re-sent): keep tracking
+        self._prompt_key = key
         self.prompt = (data.stamp_ns, self._to_prompt(data))
         self.started = False
+        self.get_logger().info(f"prompt for {data.object_id} on the frame at {data.stamp_ns} ns")
 
     def _on_prompt_mask(self, msg: Any) -> None:
         self.prompt_masks[convert.header_stamp_ns(msg)] = convert.msg_to_mask(msg, T.PROMPT_MASK.name)
@@ -58,12 +66,38 @@ class MaskNode(PerceptionNode):
             return response
         try:
             data = convert.msg_to_prompt(request.prompts[0], "~/set_prompts")
-            self.prompt = (0, self._to_prompt(data))  # applies from the next frame on
+            self.prompt = (None, self._to_prompt(data))  # applies from the next frame on
             self.started = False
             response.success, response.message = True, f"tracking {data.object_id} from the next frame"
         except Exception as exc:  # a bad prompt is the caller's error, not the node's
             response.success, response.message = False, str(exc)
         return response
+
+    def _prompt_on(self, frame, stamp_ns: int):
+        """The prompt for ``frame``: as given when the frame is the prompt's (or the prompt has no frame), else
+        moved from the prompt's frame by optical flow (live: that frame was skipped)."""
+        prompt_stamp, prompt = self.prompt
+        mask = self.prompt_masks.get(prompt_stamp) if prompt_stamp is not None else None
+        if mask is not None and prompt.mask is None:  # the mask prompt of that frame (/reisom/prompt/mask)
+            import dataclasses
+
+            prompt = dataclasses.replace(prompt, mask=mask)
+        if prompt_stamp is None or prompt_stamp == stamp_ns or self.offline:
+            return prompt
+        from reisom_nodes.perception_base import LatestFrameSync
+
+        source = self.sync.recent(T.RGB.name, prompt_stamp) if isinstance(self.sync, LatestFrameSync) else None
+        if source is None:
+            self.get_logger().warning(f"the prompt's frame ({prompt_stamp} ns) is no longer kept: starting from the "
+                                      f"prompt as given on the frame at {stamp_ns} ns")
+            return prompt
+        from reisom_core.perception.prompt_flow import move_prompt
+
+        moved = move_prompt(prompt, convert.msg_to_rgb(source, T.RGB.name), frame.rgb,
+                            where=f" (prompt frame {prompt_stamp} ns -> processed frame {stamp_ns} ns)")
+        self.get_logger().info(f"prompt frame {prompt_stamp} ns was skipped: prompt moved by optical flow to the "
+                               f"frame at {stamp_ns} ns (box {np.round(moved.bbox(), 1).tolist()})")
+        return moved
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         from reisom_core.perception.driver import exclude_hand, hand_exclusion_mask
@@ -74,14 +108,8 @@ class MaskNode(PerceptionNode):
             hands = [h for h in convert.msg_to_hand_estimates(parts[T.HAND_ESTIMATES.name], T.HAND_ESTIMATES.name)
                      if h.valid and h.keypoints_2d is not None]
             hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
-        if self.prompt is not None and not self.started and stamp_ns >= self.prompt[0]:
-            prompt = self.prompt[1]
-            mask = self.prompt_masks.get(self.prompt[0])
-            if mask is not None and prompt.mask is None:
-                import dataclasses
-
-                prompt = dataclasses.replace(prompt, mask=mask)
-            estimate = exclude_hand(self.tracker.reset(frame, prompt), hand_px)
+        if self.prompt is not None and not self.started and (self.prompt[0] is None or stamp_ns >= self.prompt[0]):
+            estimate = exclude_hand(self.tracker.reset(frame, self._prompt_on(frame, stamp_ns)), hand_px)
             self.started = True
         elif self.started:
             estimate = exclude_hand(self.tracker.update(frame, exclude_mask=hand_px), hand_px)
