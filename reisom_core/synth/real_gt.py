@@ -78,37 +78,17 @@ def register_scan_to_gt(vertices: np.ndarray, faces: np.ndarray, observed_obj: n
     return best[1], best[2], best[3]
 
 
-def dexycb_ground_truth(source, max_frames: int | None = None) -> GroundTruth:
-    """The GroundTruth of the DexYCB view opened as ``source`` (reisom_core.io.importers.dexycb.DexYcbSource)."""
+def register_sequence_object(source) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(vertices, faces, rmse_m, fitness): the grasped object's YCB scan (watertight) in the GT object frame, from
+    the GT-posed depth of frame 0 in every view of ``source``'s sequence on disk."""
     import cv2
+    import trimesh
     import yaml
 
-    import trimesh
-
-    from reisom_core.io.importers.dexycb import FPS, HAND_LABEL, camera_serials
+    from reisom_core.io.importers.dexycb import camera_serials
     from reisom_core.synth.objects import ycb_mesh_path
 
-    n = source.num_frames if max_frames is None else min(source.num_frames, max_frames)
-    K = source.color.intrinsics
-    joints = np.full((n, 21, 3), np.nan)
-    visible = np.zeros(n, bool)
-    T_cam_obj = np.tile(np.eye(4), (n, 1, 1))
     g = source.grasp_index
-    for t in range(n):
-        lab = source.labels(t)
-        j = lab["joint_3d"][0].astype(np.float64)
-        if not (j == -1).all():
-            joints[t] = j[MEDIAPIPE_TO_MANO21]
-            visible[t] = int((lab["seg"] == HAND_LABEL).sum()) >= VISIBLE_HAND_PIXELS
-        T_cam_obj[t, :3] = lab["pose_y"][g]
-    moved = np.linalg.norm(T_cam_obj[:, :3, 3] - T_cam_obj[0, :3, 3], axis=1) > HELD_MOVE_M
-    if not moved.any():
-        raise InputError(f"DexYCB {source.path}: the object never moves {HELD_MOVE_M * 100:.0f} cm in {n} frames; "
-                         "no interaction to score")
-    onset = int(np.argmax(moved))
-    grasp_frame = max(onset - 1, 0)
-    stage = (np.arange(n) > grasp_frame).astype(np.int64)
-    # the object mesh in the GT object frame, from frame 0 of every view on disk
     mesh = trimesh.load_mesh(ycb_mesh_path(source.object_name), process=False)
     calib = yaml.safe_load(open(source.seq_dir.parent / "calibration" / "intrinsics_color_640x480.yml"))["intrinsics"]
     observed = []
@@ -132,6 +112,41 @@ def dexycb_ground_truth(source, max_frames: int | None = None) -> GroundTruth:
     f = np.asarray(f, np.int64)
     T_gt_scan, rmse, fitness = register_scan_to_gt(v, f, np.concatenate(observed))
     v_gt = v @ T_gt_scan[:3, :3].T + T_gt_scan[:3, 3]
+    return v_gt, f, rmse, fitness
+
+
+def dexycb_ground_truth(source, max_frames: int | None = None, registered_object: tuple | None = None
+                        ) -> GroundTruth:
+    """The GroundTruth of the DexYCB view opened as ``source`` (reisom_core.io.importers.dexycb.DexYcbSource).
+
+    ``registered_object``: (vertices, faces, rmse_m, fitness) of the scan already registered for this sequence
+    (the registration uses every view, so it is the same for all of them; benchmarks compute it once)."""
+    from reisom_core.io.importers.dexycb import FPS, HAND_LABEL
+
+    n = source.num_frames if max_frames is None else min(source.num_frames, max_frames)
+    K = source.color.intrinsics
+    joints = np.full((n, 21, 3), np.nan)
+    visible = np.zeros(n, bool)
+    T_cam_obj = np.tile(np.eye(4), (n, 1, 1))
+    g = source.grasp_index
+    for t in range(n):
+        lab = source.labels(t)
+        j = lab["joint_3d"][0].astype(np.float64)
+        if not (j == -1).all():
+            joints[t] = j[MEDIAPIPE_TO_MANO21]
+            visible[t] = int((lab["seg"] == HAND_LABEL).sum()) >= VISIBLE_HAND_PIXELS
+        T_cam_obj[t, :3] = lab["pose_y"][g]
+    moved = np.linalg.norm(T_cam_obj[:, :3, 3] - T_cam_obj[0, :3, 3], axis=1) > HELD_MOVE_M
+    if not moved.any():
+        raise InputError(f"DexYCB {source.path}: the object never moves {HELD_MOVE_M * 100:.0f} cm in {n} frames; "
+                         "no interaction to score")
+    onset = int(np.argmax(moved))
+    grasp_frame = max(onset - 1, 0)
+    stage = (np.arange(n) > grasp_frame).astype(np.int64)
+    if registered_object is not None:
+        v_gt, f, rmse, fitness = registered_object
+    else:
+        v_gt, f, rmse, fitness = register_sequence_object(source)
     betas = source.betas()
     info = {"dataset": "dexycb", "sequence": source.seq_dir.name, "serial": source.serial,
             "object": source.object_name, "scan_registration": {"rmse_m": rmse, "fitness": fitness},
@@ -139,7 +154,7 @@ def dexycb_ground_truth(source, max_frames: int | None = None) -> GroundTruth:
     nan48, nan3 = np.full((n, 48), np.nan), np.full((n, 3), np.nan)
     return GroundTruth(
         intrinsics=K, stamps_s=np.arange(n) / FPS, T_world_cam=np.tile(np.eye(4), (n, 1, 1)),
-        object_name=source.object_name, obj_vertices=v_gt, obj_faces=f, obj_vertex_colors=np.full((len(v), 3), 0.6),
+        object_name=source.object_name, obj_vertices=v_gt, obj_faces=f, obj_vertex_colors=np.full((len(v_gt), 3), 0.6),
         T_world_obj=T_cam_obj, hand_model="auto", side=source.side or "right",
         betas=np.zeros(10) if betas is None else betas, hand_pose=nan48, transl=nan3, joints_world=joints,
         visible=visible, hand_occluded=np.full(n, np.nan), grasp_frame=grasp_frame, stage=stage, task="dexycb",

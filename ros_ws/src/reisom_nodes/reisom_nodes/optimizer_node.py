@@ -457,6 +457,7 @@ class OptimizerNode(ReisomNode):
 
         result = reconstruct(sequence, config, hand_model=model, progress=progress)
         details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
+                   "evidence_gate": result.evidence_gate,
                    "hand_model": result.hand_model, "config": to_dict(config)}
         return result, details
 
