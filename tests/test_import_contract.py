@@ -21,17 +21,18 @@ CORE = Path(__file__).resolve().parents[1] / "reisom_core"
 # Bottom first. A module or package of reisom_core may import from a lower layer only.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors",),
-    ("types", "topics", "configio", "shared_data", "upstream"),
+    ("types", "topics", "configio", "shared_data", "upstream", "determinism"),
     ("geometry",),
     ("hand",),
     ("metrics",),
     ("io",),
-    ("quality",),  # quality gates of a result; optim's ReconstructConfig holds their QualityConfig
+    ("quality",),  # quality gates over a sequence and its result (optim's config holds their thresholds)
     ("perception", "optim"),
     ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
     ("viz",),
     ("export",),
+    ("batch",),  # many recordings -> one dataset (items, keys, report, merge through export)
     ("bench",),
 )
 FORBIDDEN_TOP_LEVEL = ("rclpy", "launch", "launch_ros")

@@ -185,6 +185,11 @@ class GraspingConfig:
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
     reg_translation_weight: float = 10.0
+    # after both stages, the junction t*/t*+1 is smoothed (grasping.smooth_junction: Gaussian of this sigma in
+    # frames, fully within junction_half_window_frames of it, tapering over as many again; 0 = off; not in the
+    # paper): the two stages are optimized apart and their velocities meet abruptly there
+    junction_sigma_frames: float = 2.0
+    junction_half_window_frames: int = 4
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -242,6 +247,10 @@ class MotionPriorConfig:
     kind: Literal["kinematic", "egoallo"] = "kinematic"
     approach_distance_m: float = 0.10
     relax_fingers: float = 0.3
+    # the leading frames start back along the approach at the first observed speed times their count, capped by
+    # approach_distance_m (a hand detected a frame late was a few mm back, not 10 cm; frames the hand is visible
+    # in are completed from what the images say, not from a prior); false = always approach_distance_m
+    extrapolate_speed: bool = True
     egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
 
 
@@ -261,6 +270,32 @@ class WorldFrameConfig:
 
 
 @dataclass
+class EvidenceGateConfig:
+    """How far the contact evidence may move the estimated hand (not in the paper; reisom_core.optim.evidence).
+
+    The interaction stage's main correction is one sequence-level offset (the geometric median over all contact
+    pairs of object point - hand vertex). It is applied with the weight w = |d|^2 / (|d|^2 + (z sigma)^2), sigma
+    = sqrt(sigma_pairs^2 + sigma_track^2 + floor_m^2): sigma_pairs the scatter of the per-frame offsets over the
+    frames with contacts / sqrt(their count), sigma_track the object track's noise (raw against processed
+    poses). An offset within its own uncertainty (an input already consistent with the object, few or
+    disagreeing contacts, a noisy track) moves the hand little; a clear one moves it fully. With fewer than
+    ``min_frames_with_contacts`` frames with pairs the offset is not applied. ``enabled: false`` = w = 1 always.
+    """
+
+    enabled: bool = True
+    z: float = 2.0
+    floor_m: float = 0.005  # the contact model's own resolution (skin vs surface, mesh error), metres
+    frame_floor_m: float = 0.02  # the least scatter of one frame's offset (a few pairs on a smoothed mesh)
+    min_frames_with_contacts: int = 3
+    # grasp onset confirmed by contact: t* moves later when the hand touches the object (a frame's contact offset
+    # within onset_contact_m of the next frames', in onset_frames consecutive observed frames) only from 2 to
+    # onset_max_shift_frames frames after t*+1 (a tracker's jitter read as the object moving); 0 frames = off
+    onset_contact_m: float = 0.02
+    onset_frames: int = 3
+    onset_max_shift_frames: int = 12
+
+
+@dataclass
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
@@ -272,6 +307,7 @@ class ReconstructConfig:
     loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
+    evidence: EvidenceGateConfig = field(default_factory=EvidenceGateConfig)
     # express the observed hand relative to the raw object pose of its frame (hand and object come from the same
     # image, so the camera-pose estimate's jitter cancels) and carry it by the processed object trajectory (the
     # stationary mean before t*, the One-Euro-smoothed one after), with a light Gaussian smoothing of its global
@@ -295,6 +331,10 @@ class ReconstructConfig:
     # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
     # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
     num_threads: int = 1
+    # a light Gaussian smoothing (sigma in frames) of the whole output trajectory's pose and translation: the
+    # per-frame corrections of both stages add frame-to-frame jitter the estimator's smooth output did not have
+    # (not in the paper; 0 = off)
+    output_smoothing_sigma_frames: float = 1.0
     # quality gates applied by `reisom reconstruct` to the finished result (reisom_core.quality; not used by
     # reconstruct() itself): below them the run exits with code 3 unless --accept-poor
     quality: QualityConfig = field(default_factory=QualityConfig)

@@ -16,21 +16,30 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from jaxtyping import Float
 
 from ..errors import ModelUnavailableError
-from ..geometry import so3
-from ..geometry.se3 import fit_rigid
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
+from .hand_fit import (MANO21_PALM, MP_PALM, HandEvidence, HandFitter, JointSkeleton, hand_depth_points,  # noqa: F401
+                       lift_keypoints, patch_median_depth)
 from ..types import CameraEstimate, Frame, HandEstimate
-from ..hand.lbs import lbs
 
 log = logging.getLogger(__name__)
 
-MP_PALM = np.array([0, 5, 9, 13, 17])  # wrist + index/middle/ring/pinky MCPs (MediaPipe order)
-MANO21_PALM = np.array([0, 1, 4, 10, 7])  # the same joints in MANO21 order
+
+@dataclass
+class _Track:
+    """One physical hand followed across frames in the image (palm centre, size in px, handedness votes)."""
+
+    centre: np.ndarray
+    size: float
+    last_index: int
+    votes: dict = None  # side -> summed detector score
+
+    def __post_init__(self) -> None:
+        self.votes = {} if self.votes is None else self.votes
+
 
 
 @dataclass
@@ -54,174 +63,6 @@ def true_side(raw_label: str, mirror_handedness: bool) -> str:
     return side
 
 
-def patch_median_depth(depth_m: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
-    """Median valid depth in a (2 half + 1)^2 patch around each pixel (NaN when none): (N,)."""
-    H, W = depth_m.shape
-    out = np.full(len(uv), np.nan)
-    for i, (u, v) in enumerate(np.round(uv).astype(int)):
-        if not (0 <= u < W and 0 <= v < H):
-            continue
-        p = depth_m[max(0, v - half):v + half + 1, max(0, u - half):u + half + 1]
-        p = p[np.isfinite(p) & (p > 0)]
-        if len(p):
-            out[i] = np.median(p)
-    return out
-
-
-def lift_keypoints(keypoints_px: np.ndarray, world_m: np.ndarray, K: np.ndarray,
-                   depth_m: np.ndarray | None, patch_half: int = 5,
-                   palm: np.ndarray = MP_PALM, joint_depth_offset_m: float = 0.0) -> tuple[np.ndarray, bool]:
-    """Camera-frame 3D keypoints (N, 3) from pixels + metric relative 3D + depth; returns (points, used_depth).
-
-    Root depth z0 = median_k (D(u_k) - z_rel_k) + ``joint_depth_offset_m`` over the ``palm`` keypoints with valid
-    depth (the skin seen at a joint's pixel is nearer than the joint inside the hand by about half the palm's
-    thickness: the offset; the median is robust to pixels that miss the hand). Without depth, z0 comes from the hand's metric size against its pixel size
-    (weak perspective, f * size_m / size_px).
-    """
-    z_rel = world_m[:, 2] - world_m[palm, 2].mean()
-    z0 = np.nan
-    used_depth = False
-    if depth_m is not None:
-        d = patch_median_depth(depth_m, keypoints_px[palm], patch_half)
-        ok = np.isfinite(d)
-        if ok.sum() >= 2:
-            z0 = float(np.median(d[ok] - z_rel[palm][ok])) + joint_depth_offset_m
-            used_depth = True
-    if not np.isfinite(z0):
-        f = 0.5 * (K[0, 0] + K[1, 1])
-        size_m = np.linalg.norm(world_m[:, None, :2] - world_m[None, :, :2], axis=-1).max()
-        size_px = np.linalg.norm(keypoints_px[:, None] - keypoints_px[None], axis=-1).max()
-        z0 = float(f * size_m / max(size_px, 1e-6))
-    z = z0 + z_rel
-    x = (keypoints_px[:, 0] - K[0, 2]) / K[0, 0] * z
-    y = (keypoints_px[:, 1] - K[1, 2]) / K[1, 1] * z
-    return np.stack([x, y, z], -1), used_depth
-
-
-class JointSkeleton(torch.nn.Module):
-    """The 21 MANO21 joints of a HandModel without skinning its whole mesh (for fast IK).
-
-    Built from the model's buffers as a 21-"vertex" LBS: the 16 rest joints, each skinned rigidly to itself
-    (a point at joint j's rest position moves exactly to posed joint j), plus the 5 fingertip vertices with their
-    own skinning weights, shape and pose correctives. Gives the same joints as ``hand_model(...).joints``.
-    """
-
-    def __init__(self, hand_model) -> None:
-        super().__init__()
-        m = hand_model
-        Jr = m.J_regressor.to_dense() if m.J_regressor.is_sparse else m.J_regressor
-        tips = m.fingertip_vertex_ids
-        J = Jr.shape[0]
-        V = m.v_template.shape[0]
-        P = m.posedirs.shape[0]
-        self.register_buffer("v_template", torch.cat([Jr @ m.v_template, m.v_template[tips]]), persistent=False)
-        self.register_buffer("shapedirs", torch.cat([torch.einsum("jv,vcs->jcs", Jr, m.shapedirs),
-                                                     m.shapedirs[tips]]), persistent=False)
-        pd = m.posedirs.reshape(P, V, 3)[:, tips]
-        self.register_buffer("posedirs", torch.cat([torch.zeros(P, J, 3, dtype=pd.dtype), pd], 1).reshape(P, -1),
-                             persistent=False)
-        self.register_buffer("J_regressor", torch.cat([torch.eye(J, dtype=Jr.dtype),
-                                                       torch.zeros(J, len(tips), dtype=Jr.dtype)], 1),
-                             persistent=False)
-        self.register_buffer("weights", torch.cat([torch.eye(J, dtype=m.weights.dtype), m.weights[tips]]),
-                             persistent=False)
-        self.has_pose_correctives = m.has_pose_correctives
-        self._parents = list(m._parents)
-        self._levels = m._levels
-
-    def forward(self, hand_pose: torch.Tensor, betas: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
-        """(B, 21, 3) MANO21 joints."""
-        B = hand_pose.shape[0]
-        b = betas[None].expand(B, -1) if betas.ndim == 1 else betas
-        out = lbs(hand_pose, b, transl, self.v_template, self.shapedirs,
-                  self.posedirs if self.has_pose_correctives else None, self.J_regressor, self.weights,
-                  self._parents, self._levels)
-        return out.vertices
-
-
-class ManoIkFitter:
-    """Fits MANO parameters (hand_pose 48, transl 3; betas fixed) to camera-frame joints by Adam in torch."""
-
-    def __init__(self, hand_model, config: MediaPipeHandConfig) -> None:
-        self.model = hand_model
-        self.skeleton = JointSkeleton(hand_model).double()
-        self.config = config
-        self.betas = torch.zeros(10, dtype=torch.float64)
-        with torch.no_grad():
-            rest = hand_model(torch.zeros(1, 48), torch.zeros(10), torch.zeros(1, 3)).joints[0].double().numpy()
-        self.rest_joints = rest
-        self.root = hand_model.root_joint(torch.zeros(10)).double().numpy()
-        self.prev: tuple[torch.Tensor, torch.Tensor] | None = None
-
-    def init_from_palm(self, joints_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Global orientation (axis-angle) and transl aligning the rest hand's palm joints to the observed ones."""
-        R, t = fit_rigid(self.rest_joints[MANO21_PALM], joints_cam[MANO21_PALM])
-        transl = t - self.root + R @ self.root  # MANO rotates about the root joint
-        return so3.matrix_to_axis_angle(np.asarray(R, dtype=np.float64)), transl
-
-    def _residuals(self, X: torch.Tensor, target: torch.Tensor, target_px: torch.Tensor, K: torch.Tensor,
-                   prev_pose: torch.Tensor | None) -> torch.Tensor:
-        """Stacked weighted residuals (B, R) of parameter rows X (B, 51) = [hand_pose 48, transl 3]."""
-        cfg = self.config
-        B = X.shape[0]
-        j = self.skeleton(X[:, :48], self.betas, X[:, 48:])
-        parts = [np.sqrt(cfg.w_joint3d) * ((j - target) / 0.01).reshape(B, -1)]  # in cm
-        uvz = j @ K.T
-        uv = uvz[..., :2] / uvz[..., 2:3].clamp(min=1e-3)
-        parts.append(np.sqrt(cfg.w_reproj) * (uv - target_px).reshape(B, -1))  # in px
-        parts.append(np.sqrt(cfg.w_pose_prior) * X[:, 3:48])
-        if prev_pose is not None:
-            parts.append(np.sqrt(cfg.w_temporal) * (X[:, :48] - prev_pose))
-        return torch.cat(parts, 1)
-
-    def fit(self, joints_cam: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, warm: bool = True):
-        """-> (hand_pose (48,), transl (3,), joints (21, 3), final joint RMSE m). Joints in MANO21 order.
-
-        Levenberg-Marquardt over [hand_pose, transl] with a forward-difference Jacobian evaluated as one batch
-        of 52 skeleton poses (a few milliseconds per iteration on a CPU).
-        """
-        cfg = self.config
-        dt = torch.float64
-        target = torch.as_tensor(joints_cam, dtype=dt)
-        target_px = torch.as_tensor(keypoints_px, dtype=dt)
-        Kt = torch.as_tensor(K, dtype=dt)
-        ok = torch.isfinite(target).all(-1) & torch.isfinite(target_px).all(-1)
-        target = torch.where(ok[:, None], target, torch.zeros_like(target))
-        target_px = torch.where(ok[:, None], target_px, torch.zeros_like(target_px))
-        with torch.no_grad():
-            if warm and self.prev is not None:
-                x = torch.cat(self.prev).to(dt)
-                j = self.skeleton(x[None, :48], self.betas, x[None, 48:])[0]
-                x[48:] += (target[MANO21_PALM] - j[MANO21_PALM]).mean(0)  # re-anchor on the palm
-                iters, prev_pose = max(2, cfg.ik_iterations // 3), self.prev[0].to(dt)
-            else:
-                go, tr = self.init_from_palm(joints_cam)
-                x = torch.zeros(51, dtype=dt)
-                x[:3] = torch.as_tensor(go, dtype=dt)
-                x[48:] = torch.as_tensor(tr, dtype=dt)
-                iters, prev_pose = cfg.ik_iterations, None
-            eps = 1e-6
-            E = torch.eye(51, dtype=dt) * eps
-            lam = cfg.ik_damping
-            R = self._residuals(torch.cat([x[None], x[None] + E]), target, target_px, Kt, prev_pose)
-            for _ in range(iters):
-                r = R[0]
-                Jm = ((R[1:] - r) / eps).T  # (R, 51)
-                A = Jm.T @ Jm
-                g = Jm.T @ r
-                step = torch.linalg.solve(A + lam * (torch.diag(torch.diagonal(A)) + torch.eye(51, dtype=dt)), g)
-                x_new = x - step
-                R_new = self._residuals(torch.cat([x_new[None], x_new[None] + E]), target, target_px, Kt, prev_pose)
-                if float((R_new[0] ** 2).sum()) < float((r ** 2).sum()):
-                    x, R, lam = x_new, R_new, max(lam / 3.0, 1e-7)
-                else:
-                    lam *= 4.0
-            j = self.skeleton(x[None, :48], self.betas, x[None, 48:])[0]
-            rmse = float(((j - target)[ok] ** 2).sum(-1).mean().sqrt())
-        self.prev = (x[:48].clone(), x[48:].clone())
-        return x[:48].numpy().copy(), x[48:].numpy().copy(), j.numpy().copy(), rmse
-
-
 class MediaPipeHandEstimator:
     """HandEstimator: MediaPipe landmarks + depth lifting + MANO IK (the CPU default)."""
 
@@ -241,16 +82,61 @@ class MediaPipeHandEstimator:
                                      model_complexity=cfg.model_complexity,
                                      min_detection_confidence=cfg.min_detection_confidence,
                                      min_tracking_confidence=cfg.min_tracking_confidence)
-        self._fitters: dict[str, ManoIkFitter] = {}
+        self._mp_hands = mp_hands
+        self._crop_hands = None  # a static-image instance for re-detection on crops (built when first needed)
+        self._fitters: dict[str, HandFitter] = {}
         self._last_index: int | None = None
+        self._tracks: list[_Track] = []
+        self.search_box: np.ndarray | None = None  # optional (x0, y0, x1, y1) to search when no hand is found
+        self.frames_redetected = 0
+        self._seen: dict[str, int] = {}  # side -> last frame index it was fitted (warm start)
+        self._bones: dict[str, list[np.ndarray]] = {}
+        self._betas_done: set[str] = set()
 
     def close(self) -> None:
         self._hands.close()
+        if self._crop_hands is not None:
+            self._crop_hands.close()
+
+    def warm_up(self, width: int = 640, height: int = 480) -> None:
+        """Load what the first frame would (the detector's graph, both hand models for the IK fit), so a live
+        stream's first frames are not spent on it."""
+        self._hands.process(np.zeros((height, width, 3), np.uint8))
+        if self.config.fit_mano:
+            for side in ("right", "left"):
+                self._fitter(side)
 
     def detect(self, rgb: np.ndarray) -> list[HandDetection2D]:
         """MediaPipe detections in an RGB uint8 image."""
+        return self._detect_with(self._hands, rgb)
+
+    def detect_in_box(self, rgb: np.ndarray, box_xyxy: np.ndarray) -> list[HandDetection2D]:
+        """MediaPipe (static image mode) on the box, upscaled to ``redetect_size_px``; pixels in the full image."""
+        import cv2
+
+        cfg = self.config
         H, W = rgb.shape[:2]
-        res = self._hands.process(np.ascontiguousarray(rgb))
+        x0, y0, x1, y1 = (int(round(v)) for v in box_xyxy)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(W, x1), min(H, y1)
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return []
+        if self._crop_hands is None:
+            self._crop_hands = self._mp_hands.Hands(static_image_mode=True, max_num_hands=cfg.max_num_hands,
+                                                    model_complexity=cfg.model_complexity,
+                                                    min_detection_confidence=cfg.redetect_min_confidence)
+        crop = rgb[y0:y1, x0:x1]
+        scale = cfg.redetect_size_px / max(crop.shape[:2])
+        big = cv2.resize(crop, (int(round(crop.shape[1] * scale)), int(round(crop.shape[0] * scale))),
+                         interpolation=cv2.INTER_CUBIC) if scale > 1 else crop
+        s = big.shape[1] / crop.shape[1]
+        out = self._detect_with(self._crop_hands, big)
+        for d in out:
+            d.keypoints_px = d.keypoints_px / s + [x0, y0]
+        return out
+
+    def _detect_with(self, hands, rgb: np.ndarray) -> list[HandDetection2D]:
+        H, W = rgb.shape[:2]
+        res = hands.process(np.ascontiguousarray(rgb))
         out = []
         if not res.multi_hand_landmarks:
             return out
@@ -262,38 +148,116 @@ class MediaPipeHandEstimator:
                                        float(c.score)))
         return out
 
-    def _fitter(self, side: str) -> ManoIkFitter:
+    def _fitter(self, side: str) -> HandFitter:
         if side not in self._fitters:
             from ..hand import load_hand_model
 
             model = load_hand_model(side, kind=self.config.hand_model, mano_dir=self.config.mano_dir)
-            self._fitters[side] = ManoIkFitter(model, self.config)
+            self._fitters[side] = HandFitter(model, self.config)
         return self._fitters[side]
 
     def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
+        """Lift one detection to 3D and (``fit_mano``) fit the hand model to it; joints_cam = the fitted joints."""
         depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
         K = frame.intrinsics.K
-        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, self.config.depth_patch_px,
-                                            joint_depth_offset_m=self.config.joint_depth_offset_m)
+        cfg = self.config
+        fitter = self._fitter(det.side) if cfg.fit_mano else None
+        size_m = None
+        if fitter is not None:  # depth-free lifting uses the hand model's own size, not MediaPipe's
+            rest = fitter.rest_joints
+            size_m = float(np.linalg.norm(rest[:, None, :2] - rest[None, :, :2], axis=-1).max())
+        pts_mp, used_depth = lift_keypoints(det.keypoints_px, det.world_m, K, depth, cfg.depth_patch_px,
+                                            joint_depth_offset_m=cfg.joint_depth_offset_m, size_m=size_m)
         joints = pts_mp[MEDIAPIPE_TO_MANO21]
         kp = det.keypoints_px[MEDIAPIPE_TO_MANO21]
         conf = det.score * (1.0 if used_depth else 0.5)
-        hand_pose, transl, hand_model = np.zeros(48), np.zeros(3), "none"
-        if self.config.fit_mano:
-            fitter = self._fitter(det.side)
-            warm = self._last_index is not None and frame.index == self._last_index + 1
-            hand_pose, transl, j_fit, _ = fitter.fit(joints, kp, K, warm=warm)
+        hand_pose, transl, hand_model, betas = np.zeros(48), np.zeros(3), "none", np.zeros(10)
+        if fitter is not None:
+            pts = None
+            if used_depth:
+                z_palm = float(np.median(joints[MANO21_PALM, 2]))
+                pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
+            self._shape_from_bones(det, fitter)
+            ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
+            warm = cfg.fit_warm_start and self._seen.get(det.side) == frame.index - 1
+            res = fitter.fit(ev, warm=warm)
+            self._seen[det.side] = frame.index
+            hand_pose, transl, joints = res.hand_pose, res.transl, res.joints
             hand_model = fitter.model.name
-        return HandEstimate(frame.index, det.side, True, conf, hand_pose, np.zeros(10), transl, joints, kp,
+            betas = fitter.betas.copy()
+        return HandEstimate(frame.index, det.side, True, conf, hand_pose, betas, transl, joints, kp,
                             hand_model=hand_model, source=self.name)
 
+    def _search_boxes(self, frame: Frame) -> list[np.ndarray]:
+        """Where to look again when the tracker found no hand: around the hands seen in recent frames, then the
+        search box (the object, set by the caller)."""
+        cfg = self.config
+        boxes = []
+        for tr in self._tracks:
+            if frame.index - tr.last_index <= cfg.redetect_max_gap:
+                c, half = tr.centre, 0.5 * tr.size * cfg.redetect_box_scale
+                boxes.append(np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half]))
+        if self.search_box is not None:
+            x0, y0, x1, y1 = self.search_box
+            c = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])
+            half = 0.5 * max(x1 - x0, y1 - y0) * cfg.redetect_box_scale
+            boxes.append(np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half]))
+        return boxes
+
+    def _associate(self, dets: list[HandDetection2D], index: int) -> None:
+        """Match detections to hand tracks (nearest palm centre); each track's side is the score-weighted vote of
+        its detections' labels over time, and replaces the per-frame label (a flickering label does not switch
+        the hand)."""
+        used: set[int] = set()
+        for d in sorted(dets, key=lambda d: -d.score):
+            c = d.keypoints_px[MP_PALM].mean(0)
+            size = float(np.ptp(d.keypoints_px, axis=0).max())
+            best, best_dist = None, np.inf
+            for k, tr in enumerate(self._tracks):
+                dist = float(np.linalg.norm(tr.centre - c))
+                if k not in used and dist < max(tr.size, size) and index - tr.last_index <= 10 and dist < best_dist:
+                    best, best_dist = k, dist
+            if best is None:
+                self._tracks.append(_Track(c, size, index))
+                best = len(self._tracks) - 1
+            used.add(best)
+            tr = self._tracks[best]
+            tr.centre, tr.size, tr.last_index = c, size, index
+            tr.votes[d.side] = tr.votes.get(d.side, 0.0) + d.score
+            d.side = max(tr.votes, key=lambda s: tr.votes[s])
+        self._tracks = [t for t in self._tracks if index - t.last_index <= 30]
+
+    def _shape_from_bones(self, det: HandDetection2D, fitter: HandFitter) -> None:
+        """Per-sequence hand shape: after ``betas_frames`` detections of a side, its betas are fitted to the median
+        bone lengths of MediaPipe's metric landmarks (proportions of this person's hand), once."""
+        from .hand_fit import bone_lengths, fit_betas_to_bones
+
+        n = self.config.betas_frames
+        if n <= 0 or det.side in self._betas_done:
+            return
+        acc = self._bones.setdefault(det.side, [])
+        acc.append(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]))
+        if len(acc) >= n:
+            fitter.set_betas(fit_betas_to_bones(fitter.skeleton, np.median(acc, 0)))
+            self._betas_done.add(det.side)
+
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
+        """Every hand in the frame (one per side), or only ``side``'s when a side is configured."""
         dets = self.detect(frame.rgb)
+        if not dets and self.config.redetect:
+            for box in self._search_boxes(frame):
+                dets = self.detect_in_box(frame.rgb, box)
+                if dets:
+                    self.frames_redetected += 1
+                    break
+        self._associate(dets, frame.index)
         # one hand per side (the most confident), as MediaPipe may label two hands alike
         best: dict[str, HandDetection2D] = {}
         for d in dets:
             if d.side not in best or d.score > best[d.side].score:
                 best[d.side] = d
+        if self.side in ("right", "left"):
+            best = {k: v for k, v in best.items() if k == self.side}
         out = [self.estimate(d, frame, camera) for d in best.values()]
         self._last_index = frame.index
         return out

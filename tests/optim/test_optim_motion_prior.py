@@ -15,7 +15,8 @@ from reisom_core.geometry import so3
 from reisom_core.geometry import se3
 from reisom_core.optim import motion_prior_egoallo as egoallo
 from reisom_core.optim.config import EgoAlloConfig, MotionPriorConfig
-from reisom_core.optim.motion_prior import KinematicCompletion, MotionContext, MotionPrior, build_motion_prior
+from reisom_core.optim.motion_prior import (KinematicCompletion, MotionContext, MotionPrior, build_motion_prior,
+                                            require_motion_prior)
 
 
 def test_interior_gap_slerp_and_min_jerk():
@@ -43,10 +44,16 @@ def test_leading_frames_start_back_along_the_approach():
     transl = np.zeros((n, 3))
     transl[:, 2] = 0.5 - 0.01 * np.arange(n)  # approaching along -z when observed
     obs = np.arange(n) >= 4
-    cfg = MotionPriorConfig(approach_distance_m=0.1, relax_fingers=0.5)
+    cfg = MotionPriorConfig(approach_distance_m=0.1, relax_fingers=0.5, extrapolate_speed=False)
     p, t = KinematicCompletion(cfg).complete(obs, pose, transl)
     assert np.allclose(t[0], transl[4] + [0, 0, 0.1], atol=1e-9)
     assert np.allclose(p[0, 3:], 0.2)
+    # by default the 4 leading frames go back at the first observed speed (1 cm/frame): where the hand was
+    _, t_x = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.1)).complete(obs, pose, transl)
+    assert np.allclose(t_x[0], transl[0], atol=1e-9)
+    # capped by approach_distance_m
+    _, t_c = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.02)).complete(obs, pose, transl)
+    assert np.allclose(t_c[0], transl[4] + [0, 0, 0.02], atol=1e-9)
     assert np.allclose(p[4:], pose[4:])
     assert np.all(np.diff(t[:5, 2]) <= 1e-12)
 
@@ -70,6 +77,9 @@ def test_egoallo_not_installed_says_what_to_install():
     ctx = MotionContext(np.eye(4)[None].repeat(3, 0))
     with pytest.raises(ModelUnavailableError, match="git clone https://github.com/brentyi/egoallo"):
         build_motion_prior(MotionPriorConfig(kind="egoallo"), ctx)
+    with pytest.raises(ModelUnavailableError, match="git clone https://github.com/brentyi/egoallo"):
+        require_motion_prior(MotionPriorConfig(kind="egoallo"))  # what the CLI checks before perception
+    require_motion_prior(MotionPriorConfig())
 
 
 def test_egoallo_head_trajectory():
@@ -208,6 +218,9 @@ def test_egoallo_adapter_errors_name_the_way_out(fake_egoallo):
     ctx = MotionContext(_level_cameras(3))
     with pytest.raises(ModelUnavailableError, match="checkpoint_dir"):
         build_motion_prior(_egoallo_config(fake_egoallo, checkpoint_dir=None), ctx)
+    with pytest.raises(ModelUnavailableError, match="smplh_path"):
+        require_motion_prior(_egoallo_config(fake_egoallo, smplh_path=None))
+    require_motion_prior(_egoallo_config(fake_egoallo))
     with pytest.raises(InputError, match="camera trajectory"):
         build_motion_prior(_egoallo_config(fake_egoallo), None)
     prior = build_motion_prior(_egoallo_config(fake_egoallo), ctx)

@@ -210,7 +210,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
-                                                     "stamp_source": "header"})
+                                                     "stamp_source": "header", "stream": False})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
         "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,
@@ -361,6 +361,7 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.losses = dict(details.get("losses", {}))
     result.timings_s = dict(details.get("timings_s", {}))
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
+    result.evidence_gate = dict(details.get("evidence_gate", {}))
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
     if prepared is not None:
@@ -395,6 +396,23 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     run.seconds["previews"] = time.monotonic() - t0 - run.seconds["files"]
 
 
+def _with_import_record(input_bag: Path, bag: Path) -> Path:
+    """``bag`` with the input's ``reisom.import`` metadata record (source, calibration origin, prompt, side,
+    warnings) copied in, so a reconstruction of the perception bag knows how its input was made."""
+    from reisom_core.io import BagReader, BagWriter
+
+    with BagReader(input_bag, verify=False) as reader:
+        record = reader.metadata(T.IMPORT_METADATA)
+    if record is None:
+        return bag
+    out = bag.with_name(bag.stem + ".with-import" + bag.suffix)
+    with BagReader(bag, verify=False) as reader, BagWriter(out) as writer:
+        for raw in reader.raw_messages():
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+        writer.add_metadata(T.IMPORT_METADATA, record)
+    return out
+
+
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
                      stages: tuple[str, ...] | None = None, prepare: Any = None) -> OfflineRun:
     """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``.
@@ -425,6 +443,7 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
             return all(c.get(t, 0) >= frames for t in per_frame) and all(c.get(t, 0) >= 1 for t in once)
 
         run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished)
+        tmp_bag = _with_import_record(input_bag, tmp_bag)
         os.replace(tmp_bag, out_bag)
         return run
     finally:
