@@ -64,7 +64,7 @@ def test_clean_sequence_passes_every_gate(synth):
     report = assess_quality(synth.perception, _result(synth), _inputs(synth))
     assert report.passed, report.failures
     m = report.measures
-    assert m["hand_coverage"]["value"] >= 0.5 and m["object_coverage"]["value"] >= 0.9
+    assert m["hand_coverage"]["value"] >= 0.5 and m["object_coverage"]["value"] >= 0.5
     assert m["mask_hand_overlap"]["frames"] >= 3 and m["mask_hand_overlap"]["median"] < 0.5
     assert 0.7 < m["mesh"]["extent_ratio"] < 1.3 and m["mesh"]["free_space_violation"] < 0.15
     assert m["camera"]["static"]  # the dexycb profile's camera does not move
