@@ -42,6 +42,9 @@ MARKERS = Topic("/reisom/viz/markers", "visualization_msgs/msg/MarkerArray", "re
                 "hand and object meshes for viewers (Foxglove)")
 END_OF_SEQUENCE = Topic("/reisom/end_of_sequence", "std_msgs/msg/Header", "latched",
                         "the player's last stamp: the sequence is complete")
+SEQUENCE = Topic("/reisom/sequence", "reisom_msgs/msg/RunReport", "latched",
+                 "the player's announcement before the first frame: num_frames, and the frame stamps in "
+                 "details_json ({\"stamps_ns\": [...]}), so the optimizer checks it got every frame")
 
 RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
                    "a node's outcome of a run (the optimizer: ok + losses/timings, or the error)")
@@ -49,7 +52,7 @@ RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
 RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
 PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
-ALL_TOPICS = RAW_INPUT_TOPICS + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
+ALL_TOPICS = RAW_INPUT_TOPICS + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, SEQUENCE, RUN_REPORT)
 
 # Frame ids (REP-105 style names).
 FRAME_WORLD = "world"  # object-centred, z up (paper supplementary)

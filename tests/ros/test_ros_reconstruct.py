@@ -106,14 +106,14 @@ def test_missing_topic_names_it(synth_dir, tmp_path, capsys):
     assert not out.exists()
 
 
-def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path):
+def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path, capsys):
+    """A deleted message is refused at the edge, before any node starts (reisom_core.io.frame_plan)."""
     bag = tmp_path / "pose_gap.mcap"
     _copy_bag(synth_dir / "input.mcap", bag, drop=lambda topic, i: topic == "/reisom/object/pose" and i == 5)
     out = tmp_path / "out"
-    proc = reisom("reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
-    assert proc.returncode != 0
-    assert "reisom_optimizer" in proc.stderr and "/reisom/object/pose" in proc.stderr and "5" in proc.stderr, \
-        proc.stderr[-2000:]
+    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
+    assert code == 2
+    assert "/reisom/object/pose has no message for frame(s) 5 (" in err, err[-2000:]
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
 
 

@@ -38,6 +38,13 @@ class OfflineOptions:
     optimizer_parameters: dict[str, Any] = field(default_factory=dict)
     force_stages: tuple[str, ...] = ()
     timeout_s: float = 3600.0
+    accept_partial: bool = False  # reconstruct the frames that arrived when some did not (flagged in summary.json)
+    # Stage watchdog: a computed stage that published nothing new for this long ends the run naming the stage
+    # and frame. Before its first output a stage gets ``stall_first_s`` (start-up, first frame); after that
+    # ``stall_factor`` x its slowest frame so far, at least ``stall_min_s``: sized to the input, not fixed.
+    stall_first_s: float = 180.0
+    stall_factor: float = 10.0
+    stall_min_s: float = 20.0
     progress: bool = True
     overwrite: bool = False
     log_dir: Path | None = None
@@ -114,14 +121,47 @@ def _resolve_mode(options: OfflineOptions, plan: Plan) -> OfflineOptions:
 
 
 def _bag_summary(input_bag: Path) -> tuple[dict[str, int], int]:
+    """Topic counts and the frame count of a bag whose per-frame stamps were checked (frame_plan: a missing,
+    duplicated or corrupt-stamped frame is refused here, before any node starts)."""
     from reisom_core.io import BagReader
+    from reisom_core.io.frame_plan import frame_plan
 
     with BagReader(input_bag) as reader:
         counts = {name: info.count for name, info in reader.topics.items()}
-    frames = counts.get(T.CAMERA_INFO.name, 0) or counts.get(T.RGB.name, 0)
-    if frames == 0:
-        raise InputError(f"bag {input_bag} has no camera frames (no {T.CAMERA_INFO.name} or {T.RGB.name} messages)")
-    return counts, frames
+    return counts, frame_plan(input_bag).frames
+
+
+class _StageWatchdog:
+    """Ends a run whose computed stage stopped publishing, naming the stage, its topic and the frame it is at."""
+
+    def __init__(self, plan: Plan, frames: int, options: OfflineOptions) -> None:
+        self.topics = {o.name: k for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"}
+        self.frames, self.options = frames, options
+        now = time.monotonic()
+        self.last: dict[str, tuple[int, float]] = {t: (0, now) for t in self.topics}
+        self.slowest: dict[str, float] = {t: 0.0 for t in self.topics}
+        self.progress = now  # last time any stage published (a stage waiting on a busy one is not stalled)
+
+    def check(self, counts: dict[str, int]) -> None:
+        now = time.monotonic()
+        if any(counts.get(t, 0) != self.last[t][0] for t in self.topics):
+            self.progress = now
+        for topic, stage in self.topics.items():
+            n, since = self.last[topic]
+            c = counts.get(topic, 0)
+            if c != n:
+                if n > 0:
+                    self.slowest[topic] = max(self.slowest[topic], (now - since) / max(1, c - n))
+                self.last[topic] = (c, now)
+                continue
+            if c >= self.frames:
+                continue
+            limit = self.options.stall_first_s if c == 0 else max(self.options.stall_min_s,
+                                                                  self.options.stall_factor * self.slowest[topic])
+            if now - max(since, self.progress) > limit:
+                raise GraphError(f"stage {stage} stalled at frame {c} of {self.frames}: nothing new on {topic} for "
+                                 f"{now - since:.0f} s (its slowest frame so far took {self.slowest[topic]:.1f} s); "
+                                 "see the stage's log above")
 
 
 def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: list[str]) -> list[str]:
@@ -155,6 +195,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                                         **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
+                                                      "accept_partial": options.accept_partial,
                                                       **options.optimizer_parameters}))
     record = [t.name for t in RECORD_TOPICS]
     waits = _subscriber_counts(specs, record, plan.player_topics)
@@ -165,7 +206,8 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                                                      "stamp_source": "header"})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
-        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,
+        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace, "announce_sequence": True,
+        "pace_timeout_s": options.stall_first_s + 60.0,  # the stage watchdog below names a stall first
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
@@ -186,6 +228,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
 
             bar = tqdm(total=frames, desc="perception", unit="frame", leave=False, mininterval=1.0)
         deadline = t0 + options.timeout_s
+        watchdog = _StageWatchdog(plan, frames, options)
         while True:
             graph.check()
             if graph is not local:
@@ -205,6 +248,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                         bar.set_description("optimizing")
             if done_when(recorder, run):
                 break
+            watchdog.check(counts)
             if time.monotonic() > deadline:
                 raise GraphError(f"the graph did not finish within {options.timeout_s:.0f} s; recorded so far: "
                                  f"{json.dumps(counts)}")
@@ -257,6 +301,10 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
             run.report = report
             c = recorder.counts()
             n = report["num_frames"]
+            accepted = (report["details"].get("completeness") or {}).get("accepted_partial", False)
+            if n != frames and not accepted:
+                raise GraphError(f"node {report['node']} reconstructed {n} of the input's {frames} frames "
+                                 "(incomplete input; --accept-partial keeps such a result, flagged in summary.json)")
             return c.get(T.HAND_STATE.name, 0) >= n and c.get(T.HAND_TRAJECTORY.name, 0) >= 1 and \
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
@@ -289,7 +337,11 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                                                    "computed_stages": run.plan.run,
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
-             "recorded_messages": run.counts}
+             "recorded_messages": run.counts,
+             "completeness": {"frames_in_input": run.frames, "frames_reconstructed": result.num_frames,
+                              "complete": result.num_frames == run.frames,
+                              **({"accepted_partial": True, "missing_frames": details["completeness"]["missing"]}
+                                 if details.get("completeness") else {})}}
     write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:

@@ -51,6 +51,9 @@ class OptimizerNode(ReisomNode):
                                                  "after the end-of-sequence marker, run with what arrived once no "
                                                  "input came for this long (missing frames are then reported)"))
         self.publish_markers = bool(self.declare("publish_markers", True, "publish hand/object mesh markers"))
+        self.accept_partial = bool(self.declare(
+            "accept_partial", False, f"when {T.SEQUENCE.name} announced the frames and some did not arrive: "
+            "reconstruct the frames that did (flagged partial in the report) instead of failing"))
         self.exit_after_run = bool(self.declare("exit_after_run", False,
                                                 "end the node after one run (set by reisom reconstruct); its "
                                                 "exit code then says whether the run failed"))
@@ -62,6 +65,8 @@ class OptimizerNode(ReisomNode):
         self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
         self._once: dict[str, tuple[int, bytes]] = {}
         self._eos_stamp: int | None = None
+        self._expected: list[int] | None = None  # frame stamps the player announced (offline runs)
+        self._partial: dict[str, Any] | None = None  # what an accepted partial run lacks
         self._last_input = time.monotonic()
         self._running = False
         self._worker: threading.Thread | None = None
@@ -73,6 +78,7 @@ class OptimizerNode(ReisomNode):
         for topic in PER_FRAME + ONCE:
             self.raw_subscription(topic, lambda raw, name=topic.name: self._on_input(name, raw))
         self.msg_subscription(T.END_OF_SEQUENCE, self._on_end_of_sequence)
+        self.msg_subscription(T.SEQUENCE, self._on_sequence)
         from std_srvs.srv import Trigger
 
         self.create_service(Trigger, "~/reconstruct", self._on_trigger)
@@ -109,6 +115,34 @@ class OptimizerNode(ReisomNode):
             self._last_input = time.monotonic()
         self.get_logger().info(f"end of sequence at {self._eos_stamp} ns; waiting for every stage to catch up")
 
+    def _on_sequence(self, msg: Any) -> None:
+        details = json.loads(msg.details_json or "{}")
+        stamps = details.get("stamps_ns")
+        if not isinstance(stamps, list) or len(stamps) != int(msg.num_frames):
+            raise InputError(f"{T.SEQUENCE.name}: announcement of {msg.num_frames} frames without their stamps")
+        with self._lock:
+            self._expected = sorted(int(s) for s in stamps)
+        self.get_logger().info(f"sequence announced: {len(stamps)} frames")
+
+    def _missing_frames(self) -> dict[str, list[int]]:
+        """Announced frames not received yet, per per-frame input topic (caller holds the lock)."""
+        assert self._expected is not None
+        out = {}
+        for name, by_stamp in self._per_frame.items():
+            lacking = [s for s in self._expected if s not in by_stamp]
+            if lacking:
+                out[name] = lacking
+        return out
+
+    def _describe_missing(self, missing: dict[str, list[int]]) -> str:
+        index = {s: i for i, s in enumerate(self._expected or [])}
+        parts = []
+        for topic, stamps in missing.items():
+            frames = ", ".join(f"{index.get(s, '?')} ({s / 1e9:.3f} s)" for s in stamps[:8])
+            more = f" and {len(stamps) - 8} more" if len(stamps) > 8 else ""
+            parts.append(f"{topic} lacks {len(stamps)} of {len(self._expected or [])} frames: {frames}{more}")
+        return "; ".join(parts)
+
     def _missing_for_eos(self) -> list[str]:
         assert self._eos_stamp is not None
         missing = [name for name, by_stamp in self._per_frame.items()
@@ -124,10 +158,31 @@ class OptimizerNode(ReisomNode):
             if self._eos_stamp is None:
                 return
             missing = self._missing_for_eos()
+            frames_missing = self._missing_frames() if self._expected is not None else {}
             idle = time.monotonic() - self._last_input
-        if not missing:
+        if not missing and not frames_missing:
             self._start_run("end of sequence")
         elif idle > self.idle_timeout_s:
+            if self._expected is not None:
+                what = self._describe_missing(frames_missing) or f"missing {', '.join(missing)}"
+                if not self.accept_partial:
+                    message = (f"incomplete input: no input for {idle:.0f} s after the end of the sequence and "
+                               f"{what}; the stage publishing it stalled or dropped frames (see its log). Rerun, "
+                               "or accept a partial reconstruction (reisom reconstruct --accept-partial)")
+                    with self._lock:
+                        self._eos_stamp = None
+                    self._report("error", message, len(self._expected), self._expected[-1], {})
+                    if self.exit_after_run:
+                        self.fail(message)
+                    else:
+                        self.get_logger().error(message)
+                    return
+                self._partial = {"frames_announced": len(self._expected), "missing": {
+                    t: [self._expected.index(s) for s in v] for t, v in frames_missing.items()},
+                    "description": what}
+                self.get_logger().warning(f"accepting a partial reconstruction: {what}")
+                self._start_run("end of sequence (accepted partial)")
+                return
             self.get_logger().warning(f"no input for {idle:.0f} s after the end of the sequence; still missing "
                                       f"the last frames of {', '.join(missing)}: running with what arrived")
             self._start_run("end of sequence (incomplete)")
@@ -174,7 +229,16 @@ class OptimizerNode(ReisomNode):
         last_stamp = eos or max(per_frame[T.HAND_ESTIMATES.name], default=0)
         n = len(per_frame[T.HAND_ESTIMATES.name])
         try:
+            if self._partial is not None:  # an accepted partial run: the frames every per-frame topic has
+                common = set.intersection(*(set(v) for v in per_frame.values()))
+                per_frame = {k: {s: r for s, r in v.items() if s in common} for k, v in per_frame.items()}
+                n = len(common)
             result, details = self._reconstruct(per_frame, once)
+            if self._partial is not None:  # an accepted partial run says so in its report (-> summary.json)
+                details["completeness"] = dict(self._partial, accepted_partial=True)
+                details["warnings"] = list(details.get("warnings", [])) + [
+                    f"partial reconstruction (accepted): {self._partial['description']}"]
+                self._partial = None
             self._publish_result(result)
             self.last_result = result
             self._report("ok", "", result.num_frames, last_stamp, details)

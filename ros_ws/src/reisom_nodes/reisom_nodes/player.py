@@ -75,6 +75,9 @@ class PlayerNode(ReisomNode):
                                                  "fail when a pace topic makes no progress for this long"))
         self.end_of_sequence = bool(self.declare("end_of_sequence", True,
                                                  f"publish {T.END_OF_SEQUENCE.name} after the last message"))
+        self.announce_sequence = bool(self.declare(
+            "announce_sequence", False, f"check the bag's frame stamps (reisom_core.io.frame_plan) and publish "
+            f"the frame count and stamps on {T.SEQUENCE.name} before the first frame (set by reisom reconstruct)"))
         if not self.bag_path:
             raise InputError("player: parameter 'bag' is empty (give the .mcap to play)")
         if self.rate < 0:
@@ -89,6 +92,13 @@ class PlayerNode(ReisomNode):
         self.publishers_by_topic: dict[str, RawPublisher] = {
             t: self.raw_publisher(t, self.reader.topics[t].msgtype) for t in names}
         self.eos_pub = self.raw_publisher(T.END_OF_SEQUENCE) if self.end_of_sequence else None
+        self.frame_plan = None
+        self.sequence_pub = None
+        if self.announce_sequence:
+            from reisom_core.io.frame_plan import frame_plan
+
+            self.frame_plan = frame_plan(self.bag_path)  # refuses inconsistent stamps before anything is played
+            self.sequence_pub = self.raw_publisher(T.SEQUENCE)
         self.total = sum(self.reader.topics[t].count for t in names)
         self.stats = PlayStats()
         self._progress = progress
@@ -146,8 +156,22 @@ class PlayerNode(ReisomNode):
                 raise InputError(f"player: subscribers did not appear within {self.wait_timeout_s:.0f} s ({detail})")
             time.sleep(0.02)
 
+    def _announce(self) -> None:
+        import json
+
+        from reisom_core.io import new_msg
+
+        plan = self.frame_plan
+        self.sequence_pub.publish_msg(new_msg(
+            "reisom_msgs/msg/RunReport", header=header(plan.stamps_ns[-1], T.FRAME_CAMERA), node=self.get_name(),
+            status="sequence", message=f"{plan.frames} frames from {self.reader.path}", num_frames=plan.frames,
+            details_json=json.dumps({"stamps_ns": plan.stamps_ns, "reference": plan.reference,
+                                     "topics": plan.topics})))
+
     def _play(self) -> None:
         self._wait_for_subscribers()
+        if self.sequence_pub is not None:
+            self._announce()
         if self.start_delay_s > 0:
             time.sleep(self.start_delay_s)
         t_wall0 = time.monotonic()

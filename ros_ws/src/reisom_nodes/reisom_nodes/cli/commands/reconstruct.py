@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS domain of the run (default: a private one, so a live graph is not disturbed)")
     parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    parser.add_argument("--accept-partial", action="store_true",
+                        help="when some frames never arrive (a stage dropped them), keep the reconstruction of the "
+                             "others (exit 0, flagged in summary.json extra.completeness) instead of failing")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,9 +54,11 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-        overwrite=args.overwrite)
+        overwrite=args.overwrite, accept_partial=args.accept_partial)
     run_ = reconstruct_offline(args.input, args.out, options, to_dict(config))
-    print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
+    done = (run_.report or {}).get("num_frames", 0)
+    frames = f"{done} frames" if done == run_.frames else f"{done} of {run_.frames} frames (PARTIAL, accepted)"
+    print(f"reisom reconstruct: {frames} -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
           f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
           f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
     return 0
