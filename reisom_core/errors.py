@@ -17,3 +17,8 @@ class InputError(ReisomError):
 
 class ModelUnavailableError(ReisomError):
     """A foundation model's code or weights are not installed here; the message says what to install where."""
+
+
+class OutputError(ReisomError):
+    """An output cannot be written (disk full, read-only file system, permissions, name too long); the message
+    names the path and what to do. ``reisom`` exits 74 (EX_IOERR) on it."""

@@ -109,6 +109,7 @@ class PerceptionSequence:
     scene_colors: Float[np.ndarray, "N 3"] | None = None  # 0..1 RGB
     masks: Bool[np.ndarray, "T H W"] | None = None
     name: str = "sequence"
+    warnings: list[str] = field(default_factory=list)  # input values masked at the edge (reported in the result)
 
     @property
     def num_frames(self) -> int:

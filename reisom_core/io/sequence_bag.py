@@ -233,9 +233,50 @@ def read_perception_sequence(path: str | Path, side: str | None = None, name: st
     obj = ObjectObservations(vertices_obj=model.vertices_obj, faces=model.faces, T_cam_obj=T_cam_obj,
                              valid=valid_obj, object_id=model.object_id, vertex_colors=model.vertex_colors,
                              source=model.source)
-    return PerceptionSequence(stamps_s=np.array(stamps, dtype=np.int64) / 1e9, intrinsics=intrinsics,
-                              T_scene_cam=T_scene_cam, hand=hand_obs, obj=obj, scene_points=scene_points,
-                              scene_colors=scene_colors, masks=masks, name=name or Path(path).stem)
+    seq = PerceptionSequence(stamps_s=np.array(stamps, dtype=np.int64) / 1e9, intrinsics=intrinsics,
+                             T_scene_cam=T_scene_cam, hand=hand_obs, obj=obj, scene_points=scene_points,
+                             scene_colors=scene_colors, masks=masks, name=name or Path(path).stem)
+    check_scene_bounds(seq, where)
+    return seq
+
+
+# Beyond this distance (m) from the scene/camera origin a value is no hand-object manipulation but corrupt input.
+SCENE_BOUND_M = 100.0
+
+
+def check_scene_bounds(seq: PerceptionSequence, where: str, bound_m: float = SCENE_BOUND_M) -> None:
+    """Absurd finite values at the edge: a camera pose or object mesh beyond ``bound_m`` is refused (InputError
+    naming topic and frame); an object pose or hand translation beyond it marks that frame lost, and scene points
+    beyond it are dropped, each with a warning in ``seq.warnings`` (never propagated into the result)."""
+    t_cam = np.abs(seq.T_scene_cam[:, :3, 3]).max(axis=1)
+    if np.any(t_cam > bound_m):
+        bad = np.flatnonzero(t_cam > bound_m)
+        raise InputError(f"camera pose on {T.TF.name} in {where} is {t_cam[bad[0]]:.3g} m from the scene origin at "
+                         f"frame(s) {bad[:8].tolist()} (beyond {bound_m:g} m: corrupt input)")
+    v = np.asarray(seq.obj.vertices_obj)
+    if v.size and np.abs(v).max() > bound_m:
+        raise InputError(f"object mesh on {T.OBJECT_MODEL.name} in {where} extends {np.abs(v).max():.3g} m from its "
+                         f"origin (beyond {bound_m:g} m: corrupt input)")
+    for label, topic, valid, transl in (
+            ("object pose", T.OBJECT_POSE.name, seq.obj.valid, seq.obj.T_cam_obj[:, :3, 3]),
+            ("hand translation", T.HAND_ESTIMATES.name, seq.hand.valid, seq.hand.transl_cam)):
+        far = np.asarray(valid, dtype=bool) & (np.abs(np.asarray(transl)).max(axis=1) > bound_m)
+        if far.any():
+            valid[far] = False
+            if label == "object pose":
+                seq.obj.T_cam_obj[far] = np.eye(4)  # as lost tracks: rows kept finite and harmless
+            else:
+                seq.hand.transl_cam[far] = 0.0
+            seq.warnings.append(f"{label} on {topic} beyond {bound_m:g} m from the camera in frame(s) "
+                                f"{np.flatnonzero(far)[:8].tolist()}: treated as not observed")
+    if seq.scene_points is not None and len(seq.scene_points):
+        keep = np.isfinite(seq.scene_points).all(axis=1) & (np.abs(seq.scene_points).max(axis=1) <= bound_m)
+        if not keep.all():
+            seq.warnings.append(f"{int((~keep).sum())} scene points on {T.SCENE_CLOUD.name} non-finite or beyond "
+                                f"{bound_m:g} m: dropped")
+            seq.scene_points = seq.scene_points[keep]
+            if seq.scene_colors is not None:
+                seq.scene_colors = seq.scene_colors[keep]
 
 
 def _per_frame(by_stamp: dict[int, Any], stamps: list[int], topic: str, where: str) -> list[Any]:

@@ -405,6 +405,7 @@ def reconstruct(
     # 1. object trajectory and stage split (3.3.1)
     t0 = time.perf_counter()
     track = object_trajectory_step(sequence, config)
+    warnings[:0] = list(getattr(sequence, "warnings", []))  # values masked at the edge
     warnings.extend(track.warnings)
     t_star = track.grasp_frame
     timings["split_s"] = time.perf_counter() - t0

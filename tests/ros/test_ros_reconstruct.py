@@ -245,3 +245,32 @@ def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["hand_model"] == "mano", summary.get("hand_model")
+
+
+@pytest.mark.parametrize("err", ["ENOSPC", "EROFS", "EACCES"])
+def test_disk_errors_are_one_message(synth_dir, tmp_path, capsys, monkeypatch, err):
+    """A full disk, a read-only file system or a permission error while writing the result: one message naming
+    the path and what to do, exit 74, nothing half-written under the output name."""
+    import errno
+
+    import reisom_nodes.offline as offline
+
+    target = tmp_path / "out" / "summary.json"
+
+    def failing(*args, **kwargs):
+        raise OSError(getattr(errno, err), os.strerror(getattr(errno, err)), str(target))
+
+    monkeypatch.setattr(offline, "_write_result_files", failing)
+    out = tmp_path / "out"
+    code, err_text = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out),
+                                 "--in-process", *FAST)
+    assert code == 74, err_text[-2000:]
+    assert f"cannot write {target}" in err_text and "Traceback" not in err_text
+    assert {"ENOSPC": "disk is full", "EROFS": "read-only", "EACCES": "permission denied"}[err] in err_text
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_output_name_too_long_is_refused_up_front(synth_dir, tmp_path, capsys):
+    out = tmp_path / ("x" * 250)
+    code, err = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST)
+    assert code == 2 and "choose a shorter --out name" in err and "Traceback" not in err, err

@@ -6,6 +6,7 @@ in metres (float32, 0 or NaN = invalid).
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,8 @@ from reisom_core.io.convert._buffers import as_bytes
 from reisom_core.io.convert.stamps import header
 from reisom_core.io.messages import new_msg
 from reisom_core.topics import FRAME_CAMERA
+
+log = logging.getLogger(__name__)
 
 # encoding -> (numpy dtype, channels)
 ENCODINGS: dict[str, tuple[type, int]] = {
@@ -131,11 +134,22 @@ def msg_to_rgb(msg: Any, topic: str = "") -> np.ndarray:
                      "or mono8")
 
 
+# No RGB-D sensor measures beyond this (m): farther, infinite or negative 32FC1 depth is invalid input.
+MAX_SENSOR_DEPTH_M = 20.0
+
+
 def msg_to_depth(msg: Any, topic: str = "") -> np.ndarray:
-    """float32 (H, W) metric depth in metres of a 32FC1 (m) or 16UC1/mono16 (mm) Image; 0/NaN stay invalid."""
+    """float32 (H, W) metric depth in metres of a 32FC1 (m) or 16UC1/mono16 (mm) Image; 0/NaN stay invalid, and
+    infinite, negative or beyond-``MAX_SENSOR_DEPTH_M`` pixels become invalid (0) with a logged warning."""
     pixels, encoding = msg_to_array(msg, topic)
     if encoding == "32FC1":
-        return pixels.astype(np.float32, copy=False)
+        depth = pixels.astype(np.float32, copy=False)
+        bad = np.isinf(depth) | (depth < 0) | (depth > MAX_SENSOR_DEPTH_M)  # NaN already means invalid
+        if bad.any():
+            log.warning("depth image%s: %d pixels infinite, negative or beyond %g m set invalid (0)", _where(topic),
+                        int(bad.sum()), MAX_SENSOR_DEPTH_M)
+            depth = np.where(bad, np.float32(0.0), depth)
+        return depth
     if encoding in DEPTH_MM_ENCODINGS:
         return (pixels.astype(np.float32) / np.float32(MM_PER_M)).astype(np.float32)
     raise InputError(f"depth image{_where(topic)} has encoding {encoding!r}; expected 32FC1 (m) or 16UC1 (mm)")

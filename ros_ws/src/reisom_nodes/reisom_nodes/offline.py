@@ -17,6 +17,7 @@ from typing import Any
 
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
+from reisom_core.io.disk_errors import output_error
 
 from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
 from reisom_nodes.run_scope import RunScope
@@ -288,7 +289,10 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
     plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
     log.info("%s", plan.describe())
     options = _resolve_mode(options, plan)
-    staging = _Staging(out_dir, options.overwrite)
+    try:
+        staging = _Staging(out_dir, options.overwrite)
+    except OSError as exc:
+        raise output_error(exc, out_dir) or exc from None
     try:
         result_bag = staging.path / RESULT_BAG
 
@@ -312,6 +316,9 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
         _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
         staging.commit()
         return run
+    except OSError as exc:
+        staging.discard()
+        raise output_error(exc, out_dir) or exc from None
     except BaseException:
         staging.discard()
         raise
@@ -369,7 +376,10 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
     options = _resolve_mode(options, plan)
     per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
     once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
+    try:
+        tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
+    except OSError as exc:
+        raise output_error(exc, out_bag) or exc from None
     try:
         tmp_bag = tmp_dir / out_bag.name
 
@@ -380,6 +390,8 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
         run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished)
         os.replace(tmp_bag, out_bag)
         return run
+    except OSError as exc:
+        raise output_error(exc, out_bag) or exc from None
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
 
