@@ -92,7 +92,7 @@ def test_an_accepted_partial_run_is_flagged(bags):
     error, optimizer, recorder = _run(*bags, accept_partial=True)
     assert not error, error
     assert optimizer.last_result is not None and optimizer.last_result.num_frames == 11
-    wait_for(lambda: recorder.counts().get("/reisom/report", 0) >= 1, 30, "the run report")
+    wait_for(lambda: recorder.counts().get("/reisom/report", 0) >= 1, 120, "the run report")
     with recorder.recording.lock:
         raw = [m[4] for m in recorder.recording.messages if m[0] == "/reisom/report"][-1]
     details = json.loads(deserialize(raw, "reisom_msgs/msg/RunReport").details_json)

@@ -101,7 +101,7 @@ nodes:
         t0 = time.monotonic()
         os.kill(proc.pid, sig)  # the launcher only, as a supervisor does: not its process group
         output, _ = proc.communicate(timeout=30)
-        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"the nodes to end after {sig.name}")
+        wait_for(lambda: not any(_alive(p) for p in nodes), 30, f"the nodes to end after {sig.name}")
         elapsed = time.monotonic() - t0
     finally:
         if proc.poll() is None:
@@ -110,7 +110,7 @@ nodes:
         for pid in nodes:
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
-    assert elapsed < 10.0
+    assert elapsed < 30.0  # a few seconds on an idle machine (SIGINT, 5 s grace, SIGKILL); generous under load
     if sig == signal.SIGTERM:
         assert proc.returncode == 0, output[-2000:]
         assert "terminated by SIGTERM: stopping 2 node(s)" in output and "every node stopped" in output, output

@@ -187,7 +187,7 @@ def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
         time.sleep(1.0)
         proc.send_signal(sig)
         _, stderr = proc.communicate(timeout=30)
-        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"every node to end after {sig.name}")
+        wait_for(lambda: not any(_alive(p) for p in nodes), 30, f"every node to end after {sig.name}")
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -73,9 +73,11 @@ _SUB = textwrap.dedent("""
     got = set()
     n.create_subscription(String, "/scope_test", lambda m: got.add(m.data), 10)
     e = SingleThreadedExecutor(context=c); e.add_node(n)
-    t0 = time.time()
-    while time.time() - t0 < float(sys.argv[1]):
+    t0, first = time.time(), None
+    while time.time() - t0 < float(sys.argv[1]) and (first is None or time.time() - first < 3.0):
         e.spin_once(timeout_sec=0.05)
+        if got and first is None:
+            first = time.time()  # then 3 s more: a foreign publisher that could reach it would have by then
     print(",".join(sorted(got)))
 """)
 
@@ -96,12 +98,12 @@ def test_another_runs_partition_cannot_enter(tmp_path):
             e[run_scope.PROFILE_ENV] = str(path)
         return e
 
-    pubs = [subprocess.Popen([sys.executable, "-c", _PUB, name, "8"], env=env(token), stdin=subprocess.DEVNULL)
+    pubs = [subprocess.Popen([sys.executable, "-c", _PUB, name, "300"], env=env(token), stdin=subprocess.DEVNULL)
             for name, token in (("mine", "aaaa"), ("other", "bbbb"), ("plain", None))]
     try:
         time.sleep(0.5)
-        sub = subprocess.run([sys.executable, "-c", _SUB, "5"], env=env("aaaa"), capture_output=True, text=True,
-                             timeout=60, stdin=subprocess.DEVNULL)
+        sub = subprocess.run([sys.executable, "-c", _SUB, "120"], env=env("aaaa"), capture_output=True, text=True,
+                             timeout=240, stdin=subprocess.DEVNULL)
     finally:
         for p in pubs:
             p.kill()

@@ -21,6 +21,9 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from reisom_core.hand.mano_loader import read_mano_pkl  # imported before the worker says ready (no start-up
+# time counted against the first file)
+
 OUTCOMES = ("ok", "refused", "traceback", "crash", "hang")
 BAD_OUTCOMES = ("traceback", "crash", "hang")
 
@@ -35,8 +38,6 @@ class Probe:
 
 def load_mano(path: str) -> str:
     """The MANO loader under test (no cache): a short description of what loaded."""
-    from reisom_core.hand.mano_loader import read_mano_pkl
-
     arrays = read_mano_pkl(path)
     return f"{len(arrays)} arrays"
 
@@ -91,7 +92,7 @@ class _Worker:
         return self.proc.returncode
 
 
-def classify_files(files: dict[str, Path], target: str = f"{__name__}:load_mano", timeout_s: float = 30.0,
+def classify_files(files: dict[str, Path], target: str = f"{__name__}:load_mano", timeout_s: float = 60.0,
                    memory_mb: int = 4096) -> list[Probe]:
     """Load every file with ``target`` ("module:function") in a worker; one Probe per file, in order."""
     out: list[Probe] = []
