@@ -21,14 +21,14 @@ from reisom_core.io.disk_errors import output_error
 
 from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
 from reisom_nodes.run_scope import RunScope
-from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, plan_offline
+from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, depth_source_of, plan_offline, stages_for
 
 log = logging.getLogger("reisom.offline")
 
 RESULT_BAG = "result.mcap"
 # Recorded into result.mcap: the camera image and calibration, every perception topic, every result topic.
-RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + (T.END_OF_SEQUENCE,
-                                                                                            T.RUN_REPORT)
+RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + \
+    (T.END_OF_SEQUENCE, T.RUN_REPORT)
 
 
 @dataclass
@@ -136,7 +136,8 @@ class _StageWatchdog:
     """Ends a run whose computed stage stopped publishing, naming the stage, its topic and the frame it is at."""
 
     def __init__(self, plan: Plan, frames: int, options: OfflineOptions) -> None:
-        self.topics = {o.name: k for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"}
+        table = stages_for(plan.depth_source)
+        self.topics = {o.name: k for k in plan.run for o in table[k].outputs if o.qos != "latched"}
         self.frames, self.options = frames, options
         now = time.monotonic()
         self.last: dict[str, tuple[int, float]] = {t: (0, now) for t in self.topics}
@@ -170,10 +171,53 @@ def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: 
     counts = {t: (1 if t in record_topics else 0) for t in topics}
     for spec in specs:
         inputs = [i.name for i in getattr(spec.node_class(), "INPUTS", ())]
+        p = spec.parameters or {}
+        unused = {T.DEPTH.name, T.ESTIMATED_DEPTH.name} if p.get("use_depth") is False else \
+            {T.ESTIMATED_DEPTH.name if p.get("depth_source", "sensor") == "sensor" else T.DEPTH.name}
+        if spec.kind == "scene":  # a scene backend estimating depth takes none (and publishes its own)
+            from reisom_core.perception.backends import scene_estimates_depth
+
+            from reisom_nodes.perception_params import perception_config_of
+
+            config = perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
+            unused = {T.ESTIMATED_DEPTH.name} | ({T.DEPTH.name} if scene_estimates_depth(config) else set())
+        inputs = [i for i in inputs if i not in unused]
         for t in topics:
             if t in inputs:
                 counts[t] += 1
     return [f"{t}={n}" for t, n in sorted(counts.items()) if n > 0]
+
+
+def _depth_parameters(plan: Plan) -> dict[str, dict[str, Any]]:
+    """Per computed stage: where its depth comes from (sensor or the scene's estimate) and, for the stages that
+    can run without depth (mask, hand), whether any depth reaches them at all."""
+    estimated = plan.depth_source == "estimated"
+    available = T.DEPTH.name in plan.player_topics or T.ESTIMATED_DEPTH.name in plan.player_topics or \
+        (estimated and "scene" in plan.run)
+    out: dict[str, dict[str, Any]] = {}
+    for kind in plan.run:
+        params: dict[str, Any] = {"depth_source": plan.depth_source} if kind != "scene" else {}
+        if kind in ("mask", "hand") and not available:
+            params["use_depth"] = False
+        out[kind] = params
+    return out
+
+
+def check_depth_source(plan: Plan, options: OfflineOptions, bag: Path) -> None:
+    """An RGB-only run whose scene stage is computed needs a scene backend that estimates depth: InputError
+    naming the stages that need depth and how to get it, before anything starts."""
+    if plan.depth_source != "estimated" or "scene" not in plan.run:
+        return
+    from reisom_core.perception.backends import require_depth_source
+
+    from reisom_nodes.perception_params import perception_config_of
+
+    table = stages_for("estimated")
+    users = [k for k in plan.run if T.ESTIMATED_DEPTH in table[k].inputs]
+    p = options.stage_parameters.get("scene", {})
+    config = perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
+    require_depth_source(config, has_depth=False,
+                         where=f"bag {bag}" + (f" (the {', '.join(users)} stage(s) need depth)" if users else ""))
 
 
 def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options: OfflineOptions,
@@ -191,9 +235,9 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                   options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
     domain = scope.domain_id
     offline = {"offline": True}
-    depth = {} if T.DEPTH.name in plan.player_topics else {"use_depth": False}  # RGB-only input
-    specs = [NodeSpec(kind, parameters={**offline, **(depth if kind in ("mask", "hand") else {}),
-                                        **options.stage_parameters.get(kind, {})}) for kind in plan.run]
+    depth = _depth_parameters(plan)
+    specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **options.stage_parameters.get(kind, {})})
+             for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       "accept_partial": options.accept_partial,
@@ -201,7 +245,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     record = [t.name for t in RECORD_TOPICS]
     waits = _subscriber_counts(specs, record, plan.player_topics)
     # computed per-frame outputs pace the player (bounded queues in the stage nodes)
-    pace = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
+    pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
                                                      "stamp_source": "header"})
@@ -280,20 +324,48 @@ def _report_of(recorder: Any) -> dict[str, Any] | None:
             "details": details}
 
 
+def _resolved_bag(input_bag: str | Path) -> Path:
+    """The .mcap file of a bag path (a rosbag2 folder's single .mcap), checked readable before anything runs."""
+    from reisom_core.io.bag_reader import BagReader
+
+    with BagReader(input_bag, verify=False) as reader:
+        return Path(reader.path)
+
+
+def _apply_side(options: OfflineOptions, side: str | None) -> OfflineOptions:
+    """The hand side chosen for the run (``--side`` or the bag's import record) into the hand and optimizer nodes."""
+    import copy
+
+    if not side:
+        return options
+    options = copy.deepcopy(options)
+    hand = options.stage_parameters.setdefault("hand", {})
+    hand["overrides"] = list(hand.get("overrides", [])) + [f"hand.side={side}"]
+    options.optimizer_parameters["side"] = side
+    return options
+
+
 def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: OfflineOptions | None = None,
-                        config_dict: dict | None = None) -> OfflineRun:
-    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/."""
+                        config_dict: dict | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom reconstruct``: DIR/result.mcap, DIR/trajectory.npz, DIR/summary.json and DIR/preview/.
+
+    ``prepare(staging_dir)`` (optional) turns the source into the input bag inside the staging directory first
+    (``reisom import``), returning a PreparedInput (bag, info, side, warnings); it ends up as DIR/input.mcap."""
     options = options or OfflineOptions()
-    input_bag, out_dir = Path(input_bag), Path(out_dir)
-    counts, frames = _bag_summary(input_bag)
-    plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
-    log.info("%s", plan.describe())
-    options = _resolve_mode(options, plan)
+    out_dir = Path(out_dir)
     try:
         staging = _Staging(out_dir, options.overwrite)
     except OSError as exc:
         raise output_error(exc, out_dir) or exc from None
     try:
+        prepared = prepare(staging.path) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+        check_depth_source(plan, options, input_bag)
+        log.info("%s", plan.describe())
+        options = _resolve_mode(options, plan)
         result_bag = staging.path / RESULT_BAG
 
         def finished(recorder: Any, run: OfflineRun) -> bool:
@@ -313,7 +385,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
         run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
-        _write_result_files(staging.path, input_bag, run, config_dict, options.previews)
+        _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared)
         staging.commit()
         return run
     except OSError as exc:
@@ -325,7 +397,7 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
 
 
 def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict: dict | None,
-                        previews: bool = True) -> None:
+                        previews: bool = True, prepared: Any = None) -> None:
     from reisom_core.io.result_bag import read_result_bag
     from reisom_core.io.results import write_result_dir
     from reisom_core.io.sequence_bag import read_perception_sequence
@@ -339,6 +411,8 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
+    if prepared is not None:
+        result.warnings = list(prepared.warnings) + list(result.warnings)
     sequence = read_perception_sequence(result_bag, side=result.hand.side, name=input_bag.stem)
     extra = {"input_bag": str(input_bag), "graph": {"mode": run.mode, "domain_id": run.domain_id,
                                                    "computed_stages": run.plan.run,
@@ -349,6 +423,10 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                               "complete": result.num_frames == run.frames,
                               **({"accepted_partial": True, "missing_frames": details["completeness"]["missing"]}
                                  if details.get("completeness") else {})}}
+    if prepared is not None:
+        extra["input"] = {**(prepared.info or {}), "imported": prepared.imported, "kind": prepared.kind}
+        if prepared.imported:
+            extra["input_bag"] = input_bag.name  # imported into the result directory (relative path)
     write_result_dir(out, result, sequence, config_dict or details.get("config", {}), extra)
     run.seconds["files"] = time.monotonic() - t0
     if not previews:
@@ -363,24 +441,31 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
 
 
 def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: OfflineOptions | None = None,
-                     stages: tuple[str, ...] | None = None) -> OfflineRun:
-    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``."""
+                     stages: tuple[str, ...] | None = None, prepare: Any = None) -> OfflineRun:
+    """``reisom perceive``: run the perception nodes on a bag and record their topics into ``out_bag``.
+    ``prepare(tmp_dir)``: as for reconstruct_offline (the imported bag is discarded afterwards)."""
     options = options or OfflineOptions()
-    input_bag, out_bag = Path(input_bag), Path(out_bag)
+    out_bag = Path(out_bag)
     if out_bag.exists() and not options.overwrite:
         raise InputError(f"{out_bag} exists (use --overwrite to replace it)")
-    counts, frames = _bag_summary(input_bag)
-    stages = tuple(stages or STAGES)
-    required = tuple(o for k in stages for o in STAGES[k].outputs)
-    plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
-    options = _resolve_mode(options, plan)
-    per_frame = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos != "latched"]
-    once = [o.name for k in plan.run for o in STAGES[k].outputs if o.qos == "latched"]
+    out_bag.parent.mkdir(parents=True, exist_ok=True)
     try:
         tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
     except OSError as exc:
         raise output_error(exc, out_bag) or exc from None
     try:
+        prepared = prepare(tmp_dir) if prepare is not None else None
+        input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
+        options = _apply_side(options, getattr(prepared, "side", None))
+        counts, frames = _bag_summary(input_bag)
+        stages = tuple(stages or STAGES)
+        table = stages_for(depth_source_of(counts))
+        required = tuple(o for k in stages for o in table[k].outputs)
+        plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+        check_depth_source(plan, options, input_bag)
+        options = _resolve_mode(options, plan)
+        per_frame = [o.name for k in plan.run for o in table[k].outputs if o.qos != "latched"]
+        once = [o.name for k in plan.run for o in table[k].outputs if o.qos == "latched"]
         tmp_bag = tmp_dir / out_bag.name
 
         def finished(recorder: Any, run: OfflineRun) -> bool:
