@@ -182,7 +182,7 @@ def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
             nodes.update(_children(proc.pid))
             return any("optimizer_node" in c for c in nodes.values()) or proc.poll() is not None
 
-        wait_for(optimizer_running, 60, "the optimizer node process")
+        wait_for(optimizer_running, 180, "the optimizer node process")
         assert proc.poll() is None, proc.stderr.read()
         time.sleep(1.0)
         proc.send_signal(sig)

@@ -80,7 +80,10 @@ def mutate_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagMutan
         return BagMutant(f"duplicated {topic} frame {k}", path, "refuse")
 
     def far_pose(path: Path) -> BagMutant:
-        k = rng.randrange(frames)
+        with BagReader(src) as reader:  # a frame whose pose is tracked (a lost one would hide the fault)
+            tracked = [i for i, (_, _, m) in enumerate(reader.messages(T.OBJECT_POSE.name))
+                       if np.isfinite(m.pose.orientation.w)]
+        k = rng.choice(tracked or [0])
 
         def change(m):
             m.pose.position.z = 1e30
@@ -94,7 +97,7 @@ def mutate_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagMutan
 
         def change(m):
             for h in m.hands:
-                h.transl_cam.z = 1e30
+                h.transl.z = 1e30
 
         _copy(src, path, lambda t, ty, i, raw, ns: [(_edit_msg(raw, ty, change)
                                                     if (t, i) == (T.HAND_ESTIMATES.name, k) else raw, ns)])
