@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 
 from reisom_core.errors import InputError
+from reisom_core.export.validity import apply_invalid_frames, check_quality
 from reisom_core.io.export_source import ExportSource, load_export_source
 from reisom_core.export.wrist_frame import wrist_pose_from_joints
 from reisom_core.hand.joints import MANO16_JOINT_NAMES, MANO21_TO_MEDIAPIPE
 from reisom_core.export.lerobot_dataset import LeRobotEpisode, write_lerobot_dataset
 from reisom_core.export.retarget import retarget_keypoints
-from reisom_core.export.robots import named_robot, urdf_robot
+from reisom_core.export.robots import check_robot_side, named_robot, urdf_robot
 from reisom_core.export.sim_replay import export_sim
 from reisom_core.geometry import so3
 from reisom_core.viz.input_frames import read_input_frames
@@ -40,6 +41,9 @@ class ExportOptions:
     task: str = ""  # lerobot: the task description
     camera: str = "camera"  # lerobot: observation.images.<camera>
     overwrite: bool = False  # lerobot: replace an existing dataset folder
+    invalid_frames: str = "refuse"  # frames that failed the quality checks: refuse, cut (longest valid run), keep
+    accept_poor: bool = False  # export a result below its quality gates
+    robot_side: str | None = None  # --urdf: the robot hand's side when its geometry and name cannot tell
 
 
 @dataclass
@@ -55,8 +59,11 @@ def _robot(options: ExportOptions, side: str):
     if bool(options.robot) == bool(options.urdf):
         raise InputError("give exactly one of --robot NAME or --urdf PATH")
     if options.robot:
-        return named_robot(options.robot, side=side, robot_dirs=options.robot_dirs)
-    return urdf_robot(options.urdf, tip_links=options.tip_links, wrist_link=options.wrist_link)
+        robot = named_robot(options.robot, side=side, robot_dirs=options.robot_dirs)
+    else:
+        robot = urdf_robot(options.urdf, tip_links=options.tip_links, wrist_link=options.wrist_link)
+    robot.side = check_robot_side(robot, side, options.robot_side)
+    return robot
 
 
 def retarget_source(src: ExportSource, options: ExportOptions):
@@ -85,11 +92,12 @@ def robot_state(rt) -> tuple[np.ndarray, list[str]]:
     return np.concatenate([T[:, :3, 3], _rotvec(T[:, :3, :3]), rt.qpos], axis=1), names
 
 
-def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
-    """A LeRobot v3.0 dataset: observation.state = the state at t, action = the state at t+1 (absolute target;
-    the last frame repeats), video = the input camera frames."""
+def lerobot_episode(src: ExportSource, options: ExportOptions, task: str | None = None):
+    """The LeRobot episode of one result: observation.state = the state at t, action = the state at t+1 (absolute
+    target; the last frame repeats), video = the input camera frames; plus lines for the report."""
     res = src.result
-    if not options.task:
+    task = task or options.task
+    if not task:
         raise InputError("lerobot export needs --task 'what the demonstration does'")
     bag = Path(options.bag) if options.bag else (src.result_dir / "result.mcap" if src.result_dir else None)
     if bag is None or not bag.is_file():
@@ -113,12 +121,19 @@ def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> Expo
     if np.max(np.abs(np.diff(res.stamps_s) - 1.0 / fps)) > 0.5 / fps:
         log.warning("lerobot: input stamps are irregular; LeRobot timestamps are frame_index / %d fps", fps)
     video = np.stack([even_size(f) for f in frames.rgb])
-    root = write_lerobot_dataset(out, LeRobotEpisode(state=state, action=action, state_names=names,
-                                                     action_names=names, frames=video, fps=fps, task=options.task,
-                                                     camera=options.camera, robot_type=robot_type),
-                                 overwrite=options.overwrite)
-    lines.append(f"LeRobot v3.0 dataset {root}: {res.num_frames} frames at {fps} fps, state/action {state.shape[1]}, "
-                 f"video observation.images.{options.camera} {video.shape[2]}x{video.shape[1]}")
+    episode = LeRobotEpisode(state=state, action=action, state_names=names, action_names=names, frames=video,
+                             fps=fps, task=task, camera=options.camera, robot_type=robot_type)
+    return episode, lines
+
+
+def export_lerobot(src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
+    """A LeRobot v3.0 dataset of one episode (see ``lerobot_episode``)."""
+    episode, lines = lerobot_episode(src, options)
+    root = write_lerobot_dataset(out, episode, overwrite=options.overwrite)
+    video = episode.frames
+    lines.append(f"LeRobot v3.0 dataset {root}: {src.result.num_frames} frames at {episode.fps} fps, state/action "
+                 f"{episode.state.shape[1]}, video observation.images.{options.camera} {video.shape[2]}x"
+                 f"{video.shape[1]}")
     return ExportReport({"dataset": root}, lines)
 
 
@@ -131,6 +146,14 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         raise InputError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}")
     src = load_export_source(result_dir, with_vertices=fmt in ("npz", "json") and options.vertices,
                              hand_model=hand_model)
+    notes = check_quality(src, options.accept_poor)
+    src, cut = apply_invalid_frames(src, options.invalid_frames)
+    report = _export(fmt, src, out, options)
+    report.lines[:0] = notes + cut
+    return report
+
+
+def _export(fmt: str, src: ExportSource, out: Path, options: ExportOptions) -> ExportReport:
     if fmt in ("npz", "json"):
         from reisom_core.export.trajectory_file import export_trajectory
 
@@ -144,7 +167,8 @@ def export_result(fmt: str, result_dir: str | Path, out: str | Path, options: Ex
         if out.suffix != ".npz":
             out = out.with_name(out.name + ".npz")
         rt = retarget_source(src, options)
-        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s, observed=src.result.observed)
+        path = save_retarget_npz(out, rt, stamps_s=src.result.stamps_s, observed=src.result.observed,
+                                 frame_index=src.frame_indices, frame_valid=src.frame_valid)
         lim = rt.joint_limits
         inside = bool(np.all((rt.qpos >= lim[:, 0]) & (rt.qpos <= lim[:, 1])))
         mean_mm = 1000 * rt.mean_fingertip_error_m

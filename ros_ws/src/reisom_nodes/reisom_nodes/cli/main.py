@@ -8,18 +8,21 @@ import sys
 from reisom_nodes.cli.discovery import attach
 
 
-# Exit codes of every reisom command (documented in README "Exit codes"): 0 success (a complete result, or a
-# partial one accepted with --accept-partial), 1 a node or step failed unexpectedly, 2 the input, configuration
-# or environment was refused (ReisomError: the message says what and where), 3 the result's quality is poor
-# (reisom reconstruct, see --accept-poor), 74 an output could not be written (disk full, read-only, permissions,
-# name too long), 130 Ctrl-C, 143 SIGTERM.
+EXIT_CODES = """exit codes (every command):
+  0    success (reconstruct: a complete result, or a partial one accepted with --accept-partial)
+  2    error: bad input, configuration, missing model or a failed stage (the message names what and where)
+  3    poor quality: reconstruct finished, but the result is below the quality gates (summary.json 'quality'
+       names each one); --accept-poor accepts it, flagged
+  74   an output could not be written (disk full, read-only file system, permissions, name too long)
+  130  interrupted (Ctrl-C); 128+N: stopped by signal N (e.g. 143 for SIGTERM)"""
 EXIT_OUTPUT = 74
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="reisom",
-        description="Reconstruct in-scene hand-object manipulation from RGB-D video (ROS 2 Jazzy + reisom_core).")
+        description="Reconstruct in-scene hand-object manipulation from RGB-D video (ROS 2 Jazzy + reisom_core).",
+        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     attach(sub, "reisom_nodes.cli.commands")
@@ -46,8 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"reisom {args.command}: error: {err}", file=sys.stderr)
         return EXIT_OUTPUT
     except ReisomError as exc:
-        print(f"reisom {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"reisom {args.command}: {'poor quality' if exc.exit_code == 3 else 'error'}: {exc}", file=sys.stderr)
+        return int(exc.exit_code)
     except KeyboardInterrupt:
         print(f"reisom {args.command}: interrupted", file=sys.stderr)
         return 130

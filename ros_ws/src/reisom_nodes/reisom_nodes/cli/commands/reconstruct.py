@@ -7,6 +7,17 @@ import logging
 
 NAME = "reconstruct"
 HELP = "reconstruct a bag through the ROS 2 node graph into DIR (result.mcap, trajectory.npz, summary.json, preview/)"
+EPILOG = """quality gates (reisom_core.quality.QualityConfig, --set quality.KEY=VALUE): hand coverage of the
+interaction, object-track coverage, mask-hand overlap, contact pairs, posed mesh vs mask and sensor depth, wrist
+speed, the hand stage's confidence in which hand it reconstructed. They are printed and written to summary.json
+('quality'); per-frame validity goes to trajectory.npz (frame_valid, frame_flags).
+
+exit codes:
+  0    success (quality gates passed, or failed and accepted with --accept-poor)
+  2    error: bad input, configuration, missing model or a failed stage; no result directory is written
+  3    poor quality: the result is below the quality gates; DIR is written for inspection, its summary.json
+       names each failed gate, and exports refuse it
+  130  interrupted"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,6 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--accept-partial", action="store_true",
                         help="when some frames never arrive (a stage dropped them), keep the reconstruction of the "
                              "others (exit 0, flagged in summary.json extra.completeness) instead of failing")
+    parser.add_argument("--accept-poor", action="store_true",
+                        help="accept a result below the quality gates (exit 0; flagged in summary.json, exports "
+                             "take it)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     raise_on_sigterm()  # SIGTERM stops the run as Ctrl-C does (nodes stopped, staging removed)
     from reisom_core.configio import load_yaml, to_dict
+    from reisom_core.errors import PoorQualityError
     from reisom_core.optim import ReconstructConfig
 
     from reisom_nodes.offline import OfflineOptions, reconstruct_offline
@@ -57,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-        overwrite=args.overwrite, accept_partial=args.accept_partial)
+        overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor,
+        accept_partial=args.accept_partial)
     from reisom_nodes.cli.source_args import prepare_input
 
     prepared = []
@@ -74,6 +90,11 @@ def run(args: argparse.Namespace) -> int:
 
         print(f"ground truth: {Path(args.out) / Path(gt).name}; score with: reisom evaluate {args.out} --gt "
               f"{Path(args.out) / Path(gt).name} --align camera")
+    report = run_.quality
+    if report is not None:
+        print("\n".join(report.console_lines()))
+        if not report.passed and not report.accepted_poor:
+            raise PoorQualityError(report.message())
     return 0
 
 
