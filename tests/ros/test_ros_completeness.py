@@ -47,7 +47,7 @@ def _run(full: Path, gap: Path, accept_partial: bool):
     specs = [NodeSpec("optimizer", parameters={**off, "exit_after_run": True, "eos_idle_timeout_s": 1.0,
                                                "overrides": FAST, "publish_markers": False,
                                                "accept_partial": accept_partial, "hand_model": "open"}),
-             NodeSpec("recorder", parameters={**off, "output": str(gap.with_suffix(".rec.mcap")),
+             NodeSpec("recorder", parameters={**off, "output": str(gap.with_suffix(".rec.mcap")), "stream": False,
                                               "topics": ["/reisom/report"]})]
     announcer = NodeSpec("player", "announcer", parameters={
         **off, "bag": str(full), "rate": 0.0, "topics": ["/camera/color/camera_info"], "announce_sequence": True,
