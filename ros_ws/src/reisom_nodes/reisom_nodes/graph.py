@@ -128,11 +128,6 @@ def camera_remaps(layout: str, where: str = "camera") -> dict[str, str]:
     return {k: v for k, v in T.CAMERA_LAYOUTS[layout].items() if k != v}
 
 
-def private_domain_id() -> int:
-    """A ROS domain for an offline run, away from the default 0 so it does not mix with a live graph."""
-    return random.Random(os.getpid() ^ time.time_ns()).randrange(101, 201)
-
-
 _PR_SET_PDEATHSIG = 1
 
 
@@ -173,6 +168,13 @@ def raise_on_sigterm() -> None:
         raise Terminated(signum)
 
     signal.signal(signal.SIGTERM, handler)
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """Writes a value shared by two parameters twice: rcl's params-file parser refuses YAML aliases."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
 
 
 def _ros_param_value(v: Any) -> Any:
@@ -263,7 +265,8 @@ class Graph:
     def _start_process(self, spec: NodeSpec) -> None:
         params_file = Path(self._tmp.name) / f"{spec.name}.params.yaml"
         params = {k: _ros_param_value(v) for k, v in spec.parameters.items()}
-        params_file.write_text(yaml.safe_dump({spec.name: {"ros__parameters": params}}, sort_keys=True))
+        params_file.write_text(yaml.dump({spec.name: {"ros__parameters": params}}, Dumper=_NoAliasDumper,
+                                         sort_keys=True))
         log_path = self.log_dir / f"{spec.name}.log"
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log = open(log_path, "wb")
