@@ -29,3 +29,10 @@ class PoorQualityError(ReisomError):
     failed gate and the way out (``--accept-poor``)."""
 
     exit_code = 3
+
+
+class OutputError(ReisomError):
+    """An output cannot be written (disk full, read-only file system, permissions, name too long); the message
+    names the path and what to do. ``reisom`` exits 74 (EX_IOERR) on it."""
+
+    exit_code = 74

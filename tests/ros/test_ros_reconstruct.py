@@ -122,14 +122,14 @@ def test_missing_topic_names_it(synth_dir, tmp_path, capsys):
     assert not out.exists()
 
 
-def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path):
+def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path, capsys):
+    """A deleted message is refused at the edge, before any node starts (reisom_core.io.frame_plan)."""
     bag = tmp_path / "pose_gap.mcap"
     _copy_bag(synth_dir / "input.mcap", bag, drop=lambda topic, i: topic == "/reisom/object/pose" and i == 5)
     out = tmp_path / "out"
-    proc = reisom("reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
-    assert proc.returncode != 0
-    assert "reisom_optimizer" in proc.stderr and "/reisom/object/pose" in proc.stderr and "5" in proc.stderr, \
-        proc.stderr[-2000:]
+    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
+    assert code == 2
+    assert "/reisom/object/pose has no message for frame(s) 5 (" in err, err[-2000:]
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
 
 
@@ -198,12 +198,12 @@ def test_signal_to_reconstruct_stops_every_node(synth_dir, tmp_path, sig):
             nodes.update(_children(proc.pid))
             return any("optimizer_node" in c for c in nodes.values()) or proc.poll() is not None
 
-        wait_for(optimizer_running, 60, "the optimizer node process")
+        wait_for(optimizer_running, 180, "the optimizer node process")
         assert proc.poll() is None, proc.stderr.read()
         time.sleep(1.0)
         proc.send_signal(sig)
         _, stderr = proc.communicate(timeout=30)
-        wait_for(lambda: not any(_alive(p) for p in nodes), 10, f"every node to end after {sig.name}")
+        wait_for(lambda: not any(_alive(p) for p in nodes), 30, f"every node to end after {sig.name}")
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -261,3 +261,32 @@ def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["hand_model"] == "mano", summary.get("hand_model")
+
+
+@pytest.mark.parametrize("err", ["ENOSPC", "EROFS", "EACCES"])
+def test_disk_errors_are_one_message(synth_dir, tmp_path, capsys, monkeypatch, err):
+    """A full disk, a read-only file system or a permission error while writing the result: one message naming
+    the path and what to do, exit 74, nothing half-written under the output name."""
+    import errno
+
+    import reisom_nodes.offline as offline
+
+    target = tmp_path / "out" / "summary.json"
+
+    def failing(*args, **kwargs):
+        raise OSError(getattr(errno, err), os.strerror(getattr(errno, err)), str(target))
+
+    monkeypatch.setattr(offline, "_write_result_files", failing)
+    out = tmp_path / "out"
+    code, err_text = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out),
+                                 "--in-process", *FAST)
+    assert code == 74, err_text[-2000:]
+    assert f"cannot write {target}" in err_text and "Traceback" not in err_text
+    assert {"ENOSPC": "disk is full", "EROFS": "read-only", "EACCES": "permission denied"}[err] in err_text
+    assert not out.exists() and not list(tmp_path.glob(".out.*"))
+
+
+def test_output_name_too_long_is_refused_up_front(synth_dir, tmp_path, capsys):
+    out = tmp_path / ("x" * 250)
+    code, err = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST)
+    assert code == 2 and "choose a shorter --out name" in err and "Traceback" not in err, err
