@@ -47,6 +47,9 @@ MARKERS = Topic("/reisom/viz/markers", "visualization_msgs/msg/MarkerArray", "re
                 "hand and object meshes for viewers (Foxglove)")
 END_OF_SEQUENCE = Topic("/reisom/end_of_sequence", "std_msgs/msg/Header", "latched",
                         "the player's last stamp: the sequence is complete")
+SEQUENCE = Topic("/reisom/sequence", "reisom_msgs/msg/RunReport", "latched",
+                 "the player's announcement before the first frame: num_frames, and the frame stamps in "
+                 "details_json ({\"stamps_ns\": [...]}), so the optimizer checks it got every frame")
 
 IMPORT_METADATA = "reisom.import"  # mcap metadata record of `reisom import`: source, calibration origin, options
 
@@ -57,7 +60,8 @@ RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
 PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES,
                      ESTIMATED_DEPTH)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
-ALL_TOPICS = RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS + (END_OF_SEQUENCE, RUN_REPORT)
+ALL_TOPICS = (RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS
+              + (END_OF_SEQUENCE, SEQUENCE, RUN_REPORT))
 
 # Camera drivers' topic layouts: reisom's RGB-D topic -> the driver's name for it (``reisom launch --camera NAME``
 # or ``camera: NAME`` in a graph file remaps every node onto it). Depth must be registered (aligned) to the colour

@@ -17,6 +17,7 @@ from typing import Any
 
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
+from reisom_core.io.disk_errors import output_error
 
 from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
 from reisom_nodes.run_scope import RunScope
@@ -38,6 +39,13 @@ class OfflineOptions:
     optimizer_parameters: dict[str, Any] = field(default_factory=dict)
     force_stages: tuple[str, ...] = ()
     timeout_s: float = 3600.0
+    accept_partial: bool = False  # reconstruct the frames that arrived when some did not (flagged in summary.json)
+    # Stage watchdog: a computed stage that published nothing new for this long ends the run naming the stage
+    # and frame. Before its first output a stage gets ``stall_first_s`` (start-up, first frame); after that
+    # ``stall_factor`` x its slowest frame so far, at least ``stall_min_s``: sized to the input, not fixed.
+    stall_first_s: float = 180.0
+    stall_factor: float = 10.0
+    stall_min_s: float = 20.0
     progress: bool = True
     overwrite: bool = False
     log_dir: Path | None = None
@@ -117,14 +125,48 @@ def _resolve_mode(options: OfflineOptions, plan: Plan) -> OfflineOptions:
 
 
 def _bag_summary(input_bag: Path) -> tuple[dict[str, int], int]:
+    """Topic counts and the frame count of a bag whose per-frame stamps were checked (frame_plan: a missing,
+    duplicated or corrupt-stamped frame is refused here, before any node starts)."""
     from reisom_core.io import BagReader
+    from reisom_core.io.frame_plan import frame_plan
 
     with BagReader(input_bag) as reader:
         counts = {name: info.count for name, info in reader.topics.items()}
-    frames = counts.get(T.CAMERA_INFO.name, 0) or counts.get(T.RGB.name, 0)
-    if frames == 0:
-        raise InputError(f"bag {input_bag} has no camera frames (no {T.CAMERA_INFO.name} or {T.RGB.name} messages)")
-    return counts, frames
+    return counts, frame_plan(input_bag).frames
+
+
+class _StageWatchdog:
+    """Ends a run whose computed stage stopped publishing, naming the stage, its topic and the frame it is at."""
+
+    def __init__(self, plan: Plan, frames: int, options: OfflineOptions) -> None:
+        table = stages_for(plan.depth_source)
+        self.topics = {o.name: k for k in plan.run for o in table[k].outputs if o.qos != "latched"}
+        self.frames, self.options = frames, options
+        now = time.monotonic()
+        self.last: dict[str, tuple[int, float]] = {t: (0, now) for t in self.topics}
+        self.slowest: dict[str, float] = {t: 0.0 for t in self.topics}
+        self.progress = now  # last time any stage published (a stage waiting on a busy one is not stalled)
+
+    def check(self, counts: dict[str, int]) -> None:
+        now = time.monotonic()
+        if any(counts.get(t, 0) != self.last[t][0] for t in self.topics):
+            self.progress = now
+        for topic, stage in self.topics.items():
+            n, since = self.last[topic]
+            c = counts.get(topic, 0)
+            if c != n:
+                if n > 0:
+                    self.slowest[topic] = max(self.slowest[topic], (now - since) / max(1, c - n))
+                self.last[topic] = (c, now)
+                continue
+            if c >= self.frames:
+                continue
+            limit = self.options.stall_first_s if c == 0 else max(self.options.stall_min_s,
+                                                                  self.options.stall_factor * self.slowest[topic])
+            if now - max(since, self.progress) > limit:
+                raise GraphError(f"stage {stage} stalled at frame {c} of {self.frames}: nothing new on {topic} for "
+                                 f"{now - since:.0f} s (its slowest frame so far took {self.slowest[topic]:.1f} s); "
+                                 "see the stage's log above")
 
 
 def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: list[str]) -> list[str]:
@@ -203,6 +245,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                                         **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
+                                                      "accept_partial": options.accept_partial,
                                                       **options.optimizer_parameters}))
     record = [t.name for t in RECORD_TOPICS]
     waits = _subscriber_counts(specs, record, plan.player_topics)
@@ -213,7 +256,8 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                                                      "stamp_source": "header", "stream": False})
     player_spec = NodeSpec("player", parameters={
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
-        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace,
+        "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace, "announce_sequence": True,
+        "pace_timeout_s": options.stall_first_s + 60.0,  # the stage watchdog below names a stall first
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
@@ -234,6 +278,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
 
             bar = tqdm(total=frames, desc="perception", unit="frame", leave=False, mininterval=1.0)
         deadline = t0 + options.timeout_s
+        watchdog = _StageWatchdog(plan, frames, options)
         while True:
             graph.check()
             if graph is not local:
@@ -253,6 +298,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                         bar.set_description("optimizing")
             if done_when(recorder, run):
                 break
+            watchdog.check(counts)
             if time.monotonic() > deadline:
                 raise GraphError(f"the graph did not finish within {options.timeout_s:.0f} s; recorded so far: "
                                  f"{json.dumps(counts)}")
@@ -312,7 +358,10 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
     (``reisom import``), returning a PreparedInput (bag, info, side, warnings); it ends up as DIR/input.mcap."""
     options = options or OfflineOptions()
     out_dir = Path(out_dir)
-    staging = _Staging(out_dir, options.overwrite)
+    try:
+        staging = _Staging(out_dir, options.overwrite)
+    except OSError as exc:
+        raise output_error(exc, out_dir) or exc from None
     try:
         prepared = prepare(staging.path) if prepare is not None else None
         input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
@@ -333,6 +382,10 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
             run.report = report
             c = recorder.counts()
             n = report["num_frames"]
+            accepted = (report["details"].get("completeness") or {}).get("accepted_partial", False)
+            if n != frames and not accepted:
+                raise GraphError(f"node {report['node']} reconstructed {n} of the input's {frames} frames "
+                                 "(incomplete input; --accept-partial keeps such a result, flagged in summary.json)")
             return c.get(T.HAND_STATE.name, 0) >= n and c.get(T.HAND_TRAJECTORY.name, 0) >= 1 and \
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
@@ -341,6 +394,9 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
                             options.accept_poor)
         staging.commit()
         return run
+    except OSError as exc:
+        staging.discard()
+        raise output_error(exc, out_dir) or exc from None
     except BaseException:
         staging.discard()
         raise
@@ -371,7 +427,11 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                                                    "computed_stages": run.plan.run,
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
-             "recorded_messages": run.counts}
+             "recorded_messages": run.counts,
+             "completeness": {"frames_in_input": run.frames, "frames_reconstructed": result.num_frames,
+                              "complete": result.num_frames == run.frames,
+                              **({"accepted_partial": True, "missing_frames": details["completeness"]["missing"]}
+                                 if details.get("completeness") else {})}}
     if prepared is not None:
         extra["input"] = {**(prepared.info or {}), "imported": prepared.imported, "kind": prepared.kind}
         if prepared.imported:
@@ -422,7 +482,10 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
     if out_bag.exists() and not options.overwrite:
         raise InputError(f"{out_bag} exists (use --overwrite to replace it)")
     out_bag.parent.mkdir(parents=True, exist_ok=True)
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
+    try:
+        tmp_dir = Path(tempfile.mkdtemp(prefix=f".{out_bag.name}.", suffix=".tmp", dir=out_bag.parent))
+    except OSError as exc:
+        raise output_error(exc, out_bag) or exc from None
     try:
         prepared = prepare(tmp_dir) if prepare is not None else None
         input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
@@ -446,6 +509,8 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
         tmp_bag = _with_import_record(input_bag, tmp_bag)
         os.replace(tmp_bag, out_bag)
         return run
+    except OSError as exc:
+        raise output_error(exc, out_bag) or exc from None
     finally:
         shutil.rmtree(tmp_dir, ignore_errors=True)
 

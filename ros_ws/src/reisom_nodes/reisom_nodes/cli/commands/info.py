@@ -57,5 +57,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.repair:
         print(f"reisom info: {args.bag} is a finished bag; nothing to repair", file=sys.stderr)
+    from reisom_core.io.summary_check import summary_problems
+
+    problems = summary_problems(args.bag)  # the summary's statistics against the chunk index
+    if args.json:
+        info["summary_problems"] = problems
     _print(info, args.json)
+    if problems:
+        print(f"reisom info: the summary of {args.bag} disagrees with its index (tampered or damaged; the counts "
+              "above are the summary's):\n  " + "\n  ".join(problems), file=sys.stderr)
+        return 2
     return 0

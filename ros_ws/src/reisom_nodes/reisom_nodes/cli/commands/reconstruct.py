@@ -44,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS domain of the run (default: a private one, so a live graph is not disturbed)")
     parser.add_argument("--timeout", type=float, default=3600.0, help="give up after this many seconds")
     parser.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    parser.add_argument("--accept-partial", action="store_true",
+                        help="when some frames never arrive (a stage dropped them), keep the reconstruction of the "
+                             "others (exit 0, flagged in summary.json extra.completeness) instead of failing")
     parser.add_argument("--accept-poor", action="store_true",
                         help="accept a result below the quality gates (exit 0; flagged in summary.json, exports "
                              "take it)")
@@ -71,13 +74,16 @@ def run(args: argparse.Namespace) -> int:
         optimizer_parameters={"config_file": args.config or "", "overrides": list(args.overrides),
                               "hand_model": args.hand_model, "mano_dir": mano_dir},
         force_stages=tuple(s for s in args.recompute.split(",") if s), timeout_s=args.timeout,
-        overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor)
+        overwrite=args.overwrite, quality=config.quality, accept_poor=args.accept_poor,
+        accept_partial=args.accept_partial)
     from reisom_nodes.cli.source_args import prepare_input
 
     prepared = []
     run_ = reconstruct_offline(args.input, args.out, options, to_dict(config),
                                prepare=lambda staging: prepared.append(prepare_input(args, staging)) or prepared[-1])
-    print(f"reisom reconstruct: {run_.frames} frames -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
+    done = (run_.report or {}).get("num_frames", 0)
+    frames = f"{done} frames" if done == run_.frames else f"{done} of {run_.frames} frames (PARTIAL, accepted)"
+    print(f"reisom reconstruct: {frames} -> {args.out}/ (result.mcap, trajectory.npz, summary.json"
           f"{', preview/' if __import__('pathlib').Path(args.out, 'preview').is_dir() else ''}); "
           f"{run_.plan.describe()}; graph {run_.seconds.get('graph', 0):.1f} s ({run_.mode})")
     gt = prepared[-1].extras.get("gt") if prepared else None
