@@ -71,7 +71,10 @@ def _run(full: Path, gap: Path, accept_partial: bool):
                     return True
 
             wait_for(ended, 180, "the optimizer to end")
-            return error, graph.nodes["reisom_optimizer"], graph.nodes["reisom_recorder"]
+            recorder = graph.nodes["reisom_recorder"]
+            if not error:  # the report goes out as the optimizer ends: receive it before the graph stops
+                wait_for(lambda: recorder.counts().get("/reisom/report", 0) >= 1, 120, "the run report")
+            return error, graph.nodes["reisom_optimizer"], recorder
         finally:
             graph.stop()
 
