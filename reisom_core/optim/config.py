@@ -265,6 +265,7 @@ class WorldFrameConfig:
     """
 
     use_scene_plane: bool = True
+    use_resting_plane: bool = True  # no scene cloud (RGB-only): the plane the object rests on at frame 0
     max_tilt_deg: float = 75.0
     ransac_threshold_m: float = 0.01
 

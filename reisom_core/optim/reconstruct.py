@@ -50,7 +50,7 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import gaussian_weights, smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
-from .world_frame import world_from_scene
+from .world_frame import support_points, world_from_scene
 
 ProgressFn = Callable[[str, int, int], None]
 
@@ -448,8 +448,9 @@ def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, 
     """Step 5 (supplementary, "Application of Egoallo"): the object-centred, z-up world frame from the support
     plane; returns (T_world_scene, hand pose, translation and joints in the world frame, warnings)."""
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
-    T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], sequence.scene_points,
-                                        config.world)
+    scene_points, w0 = support_points(sequence, track.T_scene_obj[0], config.world)
+    T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], scene_points, config.world)
+    w = list(w0) + list(w)
     pose_w, transl_w = transform_hand_params(hand_pose_scene, transl_scene, hand.root, T_world_scene)
     pose_w = np.asarray(pose_w, dtype=np.float64)
     transl_w = np.asarray(transl_w, dtype=np.float64)

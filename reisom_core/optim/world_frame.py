@@ -4,7 +4,8 @@ Origin: the object's position (its mesh-frame origin) at frame 0, i.e. its resti
 z: the normal of the dominant plane of the scene cloud (RANSAC, ``geometry.plane``), turned to agree with the
 camera's up direction (image -y of the first frame, "against gravity as seen by the camera"); when there is no
 cloud, or the plane is tilted more than ``max_tilt_deg`` from that up direction (a wall, not the table), the
-camera's up direction itself is z and a warning says so. x: the first camera's viewing direction projected onto
+camera's up direction itself is z and a warning says so. Without a scene cloud (RGB-only input on the CPU: the
+scene is the plane) the plane is the one the object rests on at frame 0 (``geometry.resting_plane``). x: the first camera's viewing direction projected onto
 the plane (the world looks "away from the viewer"), y = z cross x.
 """
 
@@ -66,3 +67,24 @@ def world_from_scene(
     T_scene_world[:3, :3] = np.stack([x, y, z], 1)
     T_scene_world[:3, 3] = np.asarray(object_origin_scene, dtype=np.float64)
     return se3.invert_T(T_scene_world), warnings
+
+
+def support_points(sequence, T_scene_obj0: Float[np.ndarray, "4 4"], config: WorldFrameConfig | None = None
+                   ) -> tuple[Float[np.ndarray, "N 3"] | None, list[str]]:
+    """The points the support plane is fitted to: the scene cloud, or, without one (``use_resting_plane``), a
+    disc of the plane the object rests on in its frame-0 pose (the face of its hull nearest to the camera's
+    down direction); and a warning saying which."""
+    config = config or WorldFrameConfig()
+    pts = sequence.scene_points
+    if pts is not None and len(pts) >= 3 or not (config.use_scene_plane and config.use_resting_plane):
+        return pts, []
+    from reisom_core.geometry.resting_plane import plane_points, resting_support_plane
+
+    verts = np.asarray(sequence.obj.vertices_obj, dtype=np.float64)
+    up = camera_up_in_scene(np.asarray(sequence.T_scene_cam, dtype=np.float64)[0])
+    normal, offset = resting_support_plane(verts, T_scene_obj0, up)
+    radius = max(0.1, 2.0 * float(np.linalg.norm(np.ptp(verts, axis=0))))
+    tilt = math.degrees(math.acos(float(np.clip(normal @ up / np.linalg.norm(up), -1.0, 1.0))))
+    return plane_points(normal, offset, np.asarray(T_scene_obj0)[:3, 3], radius), [
+        f"world frame: no scene cloud; the support plane is the face the object rests on at frame 0 "
+        f"({tilt:.0f} deg from the camera's up direction)"]

@@ -42,9 +42,25 @@ class Sam2Config:
 
 
 @dataclass
+class GrabCutMaskConfig:
+    """RGB-only mask tracking by GrabCut."""
+
+    iterations_first: int = 5  # GrabCut iterations on the prompt frame
+    iterations: int = 2  # ... on every later frame
+    search_margin: float = 0.35  # the search window: the last mask's box grown by this fraction of its size per side
+    box_shrink: float = 0.0  # prompt box: shrink by this fraction per side before the cut (a loose box)
+    sure_erode_frac: float = 0.25  # the moved mask eroded by this fraction of its size = certain foreground
+    max_area_ratio: float = 2.5  # the mask's area changing more than this factor between frames = lost
+    min_area_px: int = 80  # fewer pixels than this = lost
+    flow_corners: int = 60  # corners inside the last mask tracked by Lucas-Kanade to move it
+    morph_kernel_px: int = 3  # opening of the cut
+
+
+@dataclass
 class MaskConfig:
-    backend: str = "cpu"  # "cpu" | "csrt" | "kcf" | "foundation" | "sam2"
+    backend: str = "cpu"  # "cpu" | "csrt" | "kcf" | "grabcut" (RGB-only) | "foundation" | "sam2"
     box: BoxMaskConfig = field(default_factory=BoxMaskConfig)
+    grabcut: GrabCutMaskConfig = field(default_factory=GrabCutMaskConfig)
     sam2: Sam2Config = field(default_factory=Sam2Config)
 
 
@@ -80,9 +96,22 @@ class SpaTrackerV2Config:
 
 
 @dataclass
+class StaticCameraConfig:
+    """The static-camera check of RGB-only input."""
+
+    max_corners: int = 400  # background corners of the first frame
+    min_corners: int = 30  # fewer found on the first frame: the check cannot run (warned, camera taken static)
+    work_width: int = 320  # tracked on images downscaled to this width
+    max_background_shift_px: float = 2.0  # median background displacement (full-resolution px) above this = moving
+    min_tracked_fraction: float = 0.3  # fewer of the corners found again than this = the view changed = moving
+    check_every: int = 1  # check every n-th frame
+
+
+@dataclass
 class SceneConfig:
-    backend: str = "cpu"  # "cpu" | "rgbd_odometry" | "foundation" | "spatracker_v2"
+    backend: str = "cpu"  # "cpu" | "rgbd_odometry" | "static_camera" (RGB-only) | "foundation" | "spatracker_v2"
     odometry: OdometryConfig = field(default_factory=OdometryConfig)
+    static: StaticCameraConfig = field(default_factory=StaticCameraConfig)
     spatracker: SpaTrackerV2Config = field(default_factory=SpaTrackerV2Config)
 
 
@@ -163,9 +192,33 @@ class FoundationPoseConfig:
 
 
 @dataclass
+class SilhouettePoseConfig:
+    """Silhouette alignment of a given mesh (RGB-only, CPU)."""
+
+    model_points: int = 1200  # points sampled on the mesh surface (inside term)
+    cover_points: int = 1200  # points for the coverage term (evenly spread: gaps bias it)
+    contour_points: int = 160  # points sampled on the mask's boundary
+    register_rotations: int = 48  # starting rotations of the registration (the 24 of the cube group, then random)
+    register_points: int = 300  # model points (inside term), ...
+    register_cover_points: int = 600  # ... model points (coverage term) and
+    register_contour_points: int = 100  # ... boundary points of the short refinement of every start
+    register_iterations: int = 5  # least-squares iterations per start (short refinement)
+    register_keep: int = 6  # best starts (after the short refinement) refined fully; the best rendered IoU wins
+    refine_iterations: int = 30  # ... of the full refinement and of tracking
+    robust_px: float = 3.0  # soft-L1 scale of the residuals: occlusions (a hand over the object) count less
+    prior_rotation_px_per_rad: float = 4.0  # tracking: pull towards the previous rotation (px of residual per rad)
+    prior_translation_px_per_m: float = 20.0  # ... and translation
+    lost_mask_coverage: float = 0.75  # fraction of the mask inside the rendered silhouette below this = lost
+    lost_iou: float = 0.35  # rendered silhouette vs mask IoU below this = lost (a hand may hide half the object)
+    min_mask_px: int = 80  # fewer mask pixels than this = lost
+    reregister_every: int = 5  # while lost, a fresh registration every n frames
+
+
+@dataclass
 class PoseConfig:
-    backend: str = "cpu"  # "cpu" | "icp" | "foundation" | "foundationpose"
+    backend: str = "cpu"  # "cpu" | "icp" | "silhouette" (RGB-only) | "foundation" | "foundationpose"
     icp: IcpPoseConfig = field(default_factory=IcpPoseConfig)
+    silhouette: SilhouettePoseConfig = field(default_factory=SilhouettePoseConfig)
     foundationpose: FoundationPoseConfig = field(default_factory=FoundationPoseConfig)
 
 
@@ -249,12 +302,13 @@ STAGES = ("mask", "scene", "object_model", "pose", "hand")
 
 # Per stage: accepted names -> canonical backend.
 BACKEND_NAMES: dict[str, dict[str, str]] = {
-    "mask": {"cpu": "kcf", "csrt": "csrt", "kcf": "kcf", "foundation": "sam2", "sam2": "sam2"},
-    "scene": {"cpu": "rgbd_odometry", "rgbd_odometry": "rgbd_odometry", "foundation": "spatracker_v2",
-              "spatracker_v2": "spatracker_v2"},
+    "mask": {"cpu": "kcf", "csrt": "csrt", "kcf": "kcf", "grabcut": "grabcut", "foundation": "sam2", "sam2": "sam2"},
+    "scene": {"cpu": "rgbd_odometry", "rgbd_odometry": "rgbd_odometry", "static_camera": "static_camera",
+              "foundation": "spatracker_v2", "spatracker_v2": "spatracker_v2"},
     "object_model": {"cpu": "cpu", "mesh_file": "mesh_file", "tsdf_fusion": "tsdf_fusion",
                      "foundation": "generative", "generative": "generative"},
-    "pose": {"cpu": "icp", "icp": "icp", "foundation": "foundationpose", "foundationpose": "foundationpose"},
+    "pose": {"cpu": "icp", "icp": "icp", "silhouette": "silhouette", "foundation": "foundationpose",
+             "foundationpose": "foundationpose"},
     "hand": {"cpu": "mediapipe", "mediapipe": "mediapipe", "foundation": "haptic", "haptic": "haptic"},
 }
 

@@ -17,7 +17,8 @@ import numpy as np
 from ..errors import InputError
 from ..types import (CameraEstimate, Frame, HandEstimate, MaskEstimate, ObjectModel, ObjectObservations, ObjectPrompt,
                      PerceptionSequence, PoseEstimate, hand_observations_from_estimates)
-from .backends import Backends, build_backends, require_depth_source
+from .backends import (Backends, build_backends, require_depth_source, require_object_model_without_depth,
+                       rgb_only_config)
 from .config import PerceptionConfig
 from ..hand.joints import MANO21_PARENTS
 
@@ -162,6 +163,10 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
     frames = list(frames)
     if not frames:
         raise InputError("run_perception: no frames")
+    if frames[0].depth_m is None:  # RGB-only: the stages left on "cpu" take their RGB-only CPU backends
+        config = rgb_only_config(config)
+        if backends is None or backends.object_model is None:
+            require_object_model_without_depth(config, where=f"frame {frames[0].index}")
     require_depth_source(config, has_depth=frames[0].depth_m is not None, where=f"frame {frames[0].index}")
     stages = ("mask", "scene", "object_model", "pose") + (("hand",) if with_hands else ())
     backends = backends or build_backends(config, stages=stages)

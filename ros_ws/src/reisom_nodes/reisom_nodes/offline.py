@@ -135,10 +135,15 @@ def _bag_summary(input_bag: Path) -> tuple[dict[str, int], int]:
     return counts, frame_plan(input_bag).frames
 
 
-class _StageWatchdog:
-    """Ends a run whose computed stage stopped publishing, naming the stage, its topic and the frame it is at."""
+PACE_WINDOW = 32  # the player keeps the computed stages within this many frames of each other
 
-    def __init__(self, plan: Plan, frames: int, options: OfflineOptions) -> None:
+
+class _StageWatchdog:
+    """Ends a run whose computed stage stopped publishing, naming the stage, its topic and the frame it is at. A
+    stage ``pace_window`` frames ahead of the slowest one waits for the player (paced), and is not stalled."""
+
+    def __init__(self, plan: Plan, frames: int, options: OfflineOptions, pace_window: int = PACE_WINDOW) -> None:
+        self.pace_window = pace_window
         table = stages_for(plan.depth_source)
         self.topics = {o.name: k for k in plan.run for o in table[k].outputs if o.qos != "latched"}
         self.frames, self.options = frames, options
@@ -161,6 +166,8 @@ class _StageWatchdog:
                 continue
             if c >= self.frames:
                 continue
+            if c - min(counts.get(t, 0) for t in self.topics) >= self.pace_window - 1:
+                continue  # ahead of the slowest stage by the player's pace window: waiting for it, not stalled
             limit = self.options.stall_first_s if c == 0 else max(self.options.stall_min_s,
                                                                   self.options.stall_factor * self.slowest[topic])
             if now - max(since, self.progress) > limit:
@@ -199,16 +206,46 @@ def _depth_parameters(plan: Plan) -> dict[str, dict[str, Any]]:
         (estimated and "scene" in plan.run)
     out: dict[str, dict[str, Any]] = {}
     for kind in plan.run:
-        params: dict[str, Any] = {"depth_source": plan.depth_source} if kind != "scene" else {}
+        # the scene stage's own backend decides whether it estimates depth; without any ("none") it is told too
+        params: dict[str, Any] = {"depth_source": plan.depth_source} \
+            if kind != "scene" or plan.depth_source == "none" else {}
         if kind in ("mask", "hand") and not available:
             params["use_depth"] = False
         out[kind] = params
     return out
 
 
+def _stage_config(options: OfflineOptions, kind: str):
+    """The PerceptionConfig the ``kind`` stage's node will build from its parameters."""
+    from reisom_nodes.perception_params import perception_config_of
+
+    p = options.stage_parameters.get(kind, {})
+    return perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
+
+
+def scene_estimates_depth_of(options: OfflineOptions) -> bool:
+    """Whether the run's scene backend estimates depth from RGB (the foundation one): an RGB-only bag then runs
+    on estimated depth, else on none (the CPU RGB-only default)."""
+    from reisom_core.perception.backends import scene_estimates_depth
+
+    return scene_estimates_depth(_stage_config(options, "scene"))
+
+
 def check_depth_source(plan: Plan, options: OfflineOptions, bag: Path) -> None:
-    """An RGB-only run whose scene stage is computed needs a scene backend that estimates depth: InputError
-    naming the stages that need depth and how to get it, before anything starts."""
+    """Before anything starts: an RGB-only run on the CPU (no depth at all) needs the object's mesh when the
+    object model is computed, and the CPU scene backend taking sensor depth must not have been chosen
+    explicitly; InputError naming the ways out."""
+    if plan.depth_source == "none":
+        from reisom_core.perception.backends import (require_depth_source, require_object_model_without_depth,
+                                                     rgb_only_config)
+
+        if "object_model" in plan.run:
+            require_object_model_without_depth(rgb_only_config(_stage_config(options, "object_model")),
+                                               where=f"bag {bag}")
+        if "scene" in plan.run:
+            require_depth_source(rgb_only_config(_stage_config(options, "scene")), has_depth=False,
+                                 where=f"bag {bag}")
+        return
     if plan.depth_source != "estimated" or "scene" not in plan.run:
         return
     from reisom_core.perception.backends import require_depth_source
@@ -258,7 +295,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
         **offline, "bag": str(input_bag), "rate": 0.0, "topics": played,
         "wait_for_subscribers": waits, "wait_timeout_s": 120.0, "pace_topics": pace, "announce_sequence": True,
         "pace_timeout_s": options.stall_first_s + 60.0,  # the stage watchdog below names a stall first
-        "pace_window": 32})
+        "pace_window": PACE_WINDOW})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
     local = Graph([recorder_spec], "in_process", scope=scope)
@@ -278,7 +315,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
 
             bar = tqdm(total=frames, desc="perception", unit="frame", leave=False, mininterval=1.0)
         deadline = t0 + options.timeout_s
-        watchdog = _StageWatchdog(plan, frames, options)
+        watchdog = _StageWatchdog(plan, frames, options, PACE_WINDOW)
         while True:
             graph.check()
             if graph is not local:
@@ -367,7 +404,8 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
         input_bag = prepared.bag if prepared is not None else _resolved_bag(input_bag)
         options = _apply_side(options, getattr(prepared, "side", None))
         counts, frames = _bag_summary(input_bag)
-        plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}")
+        plan = plan_offline(counts, OPTIMIZER_REQUIRED, options.force_stages, bag=f"bag {input_bag}",
+                            estimates_depth=scene_estimates_depth_of(options))
         check_depth_source(plan, options, input_bag)
         log.info("%s", plan.describe())
         options = _resolve_mode(options, plan)
@@ -492,9 +530,10 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
         options = _apply_side(options, getattr(prepared, "side", None))
         counts, frames = _bag_summary(input_bag)
         stages = tuple(stages or STAGES)
-        table = stages_for(depth_source_of(counts))
+        estimates = scene_estimates_depth_of(options)
+        table = stages_for(depth_source_of(counts, estimates))
         required = tuple(o for k in stages for o in table[k].outputs)
-        plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}")
+        plan = plan_offline(counts, required, force=stages, bag=f"bag {input_bag}", estimates_depth=estimates)
         check_depth_source(plan, options, input_bag)
         options = _resolve_mode(options, plan)
         per_frame = [o.name for k in plan.run for o in table[k].outputs if o.qos != "latched"]

@@ -230,20 +230,25 @@ class PerceptionNode(ReisomNode):
                                                      "share the cores; 0: the libraries' default)"))
         depth_source = self.declare("depth_source", "sensor",
                                     f"sensor: {T.DEPTH.name}; estimated: the scene stage's {T.ESTIMATED_DEPTH.name} "
-                                    "(RGB-only input)")
-        if depth_source not in ("sensor", "estimated"):
-            raise InputError(f"{node_name}: depth_source must be sensor or estimated, got {depth_source!r}")
-        self.depth_input = T.DEPTH if depth_source == "sensor" else T.ESTIMATED_DEPTH
+                                    "(RGB-only input); none: no depth at all (the CPU RGB-only default)")
+        if depth_source not in ("sensor", "estimated", "none"):
+            raise InputError(f"{node_name}: depth_source must be sensor, estimated or none, got {depth_source!r}")
+        self.depth_input = {"sensor": T.DEPTH, "estimated": T.ESTIMATED_DEPTH, "none": None}[depth_source]
+        if depth_source == "none":  # the stages left on "cpu" take their RGB-only CPU backends
+            from reisom_core.perception.backends import rgb_only_config
+
+            self.config = rgb_only_config(self.config)
         self.frames_seen = 0
         self.sync: StampSync | LatestFrameSync | None = None
         self._status_pub = None
         self.subscribe_end_of_sequence()
 
-    def frame_sync(self, topics: list[T.Topic], on_frame: Callable[[int, dict[str, Any]], Any],
+    def frame_sync(self, topics: list[T.Topic | None], on_frame: Callable[[int, dict[str, Any]], Any],
                    where: str, history: tuple[str, ...] = ()) -> StampSync | LatestFrameSync:
         """The synchronizer of this node's per-frame inputs: every frame offline, the newest frame live (``history``:
         topics whose recent messages stay available through ``sync.recent``). ``on_frame`` returning False
-        means the frame could not be used yet (counted as skipped)."""
+        means the frame could not be used yet (counted as skipped). ``None`` topics (no depth) are left out."""
+        topics = [t for t in topics if t is not None]
         guarded = self.guarded(on_frame, where)
         if self.offline:
             return StampSync(self, topics, guarded)
@@ -301,7 +306,7 @@ class PerceptionNode(ReisomNode):
 
         rgb = convert.msg_to_rgb(parts[T.RGB.name], T.RGB.name)
         intrinsics = convert.msg_to_intrinsics(parts[T.CAMERA_INFO.name], T.CAMERA_INFO.name)
-        name = self.depth_input.name
+        name = self.depth_input.name if self.depth_input is not None else None
         depth = convert.msg_to_depth(parts[name], name) if name in parts else None
         frame = Frame(index=self.frames_seen, stamp_s=stamp_ns / 1e9, rgb=rgb, depth_m=depth, intrinsics=intrinsics)
         self.frames_seen += 1

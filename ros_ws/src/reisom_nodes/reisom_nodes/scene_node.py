@@ -1,4 +1,5 @@
-"""The scene node: camera poses from the configured SceneReconstructor (RGB-D odometry or SpatialTrackerV2) as
+"""The scene node: camera poses from the configured SceneReconstructor (RGB-D odometry, SpatialTrackerV2, or the
+static-camera check of RGB-only input) as
 /tf scene -> camera optical frame per frame, the scene point cloud (PointCloud2, scene frame) at the end of the
 sequence, and, when the backend estimates depth from RGB (SpatialTrackerV2), that depth per frame on
 /reisom/scene/depth for the other stages (RGB-only input)."""
@@ -23,7 +24,7 @@ class SceneNode(PerceptionNode):
         super().__init__(node_name, context=context, parameters=parameters)
         self.cloud_every = int(self.declare("cloud_every_frames", 0,
                                             "also publish the scene cloud every N frames (0: only at the end)"))
-        from reisom_core.perception.backends import scene_estimates_depth
+        from reisom_core.perception.backends import scene_estimates_depth, scene_needs_depth
 
         self.reconstructor = self.build_backend("scene")
         self.estimates_depth = scene_estimates_depth(self.config)
@@ -32,8 +33,9 @@ class SceneNode(PerceptionNode):
         self.cloud_pub = self.raw_publisher(T.SCENE_CLOUD)
         self.last_stamp = -1
         self.eos_stamp: int | None = None
-        # a backend that estimates depth needs only RGB (+ calibration) and publishes its depth for the other stages
-        topics = [T.RGB, T.CAMERA_INFO] + ([] if self.estimates_depth else [T.DEPTH])
+        # a backend that estimates depth needs only RGB (+ calibration) and publishes its depth for the other stages;
+        # the static-camera check of RGB-only input takes none either
+        topics = [T.RGB, T.CAMERA_INFO] + ([T.DEPTH] if scene_needs_depth(self.config) else [])
         self.sync = self.frame_sync(topics, self._on_frame, "scene")
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> None:

@@ -3,7 +3,8 @@ plan of an offline run (replay every stage whose outputs the input bag already h
 
 Depth is a role: the stages that use depth take the sensor's (/camera/depth/image_raw) when the bag has it, else
 the depth the scene stage estimates from RGB (/reisom/scene/depth, SpatialTrackerV2): ``stages_for("estimated")``
-is the table of an RGB-only run (the scene stage then needs no depth and publishes it)."""
+is the table of an RGB-only run (the scene stage then needs no depth and publishes it). ``stages_for("none")`` is
+the CPU RGB-only default (static camera, given mesh): no stage takes depth at all."""
 
 from __future__ import annotations
 
@@ -30,15 +31,21 @@ STAGES: dict[str, Stage] = {
     "hand": Stage("hand", (T.HAND_ESTIMATES,), (T.RGB, T.CAMERA_INFO), (T.DEPTH,)),
 }
 PRODUCED_BY = {topic.name: stage for stage in STAGES.values() for topic in stage.outputs}
-DEPTH_SOURCES = ("sensor", "estimated")
+DEPTH_SOURCES = ("sensor", "estimated", "none")
 
 
 def stages_for(depth_source: str) -> dict[str, Stage]:
-    """The stage table when depth comes from the sensor (STAGES) or is estimated by the scene stage."""
+    """The stage table when depth comes from the sensor (STAGES), is estimated by the scene stage, or is absent."""
     if depth_source == "sensor":
         return STAGES
-    if depth_source != "estimated":
+    if depth_source not in DEPTH_SOURCES:
         raise InputError(f"depth source must be one of {DEPTH_SOURCES}, got {depth_source!r}")
+
+    if depth_source == "none":
+        def drop(topics: tuple[T.Topic, ...]) -> tuple[T.Topic, ...]:
+            return tuple(t for t in topics if t != T.DEPTH)
+
+        return {k: Stage(s.kind, s.outputs, drop(s.inputs), drop(s.optional_inputs)) for k, s in STAGES.items()}
 
     def swap(topics: tuple[T.Topic, ...]) -> tuple[T.Topic, ...]:
         return tuple(T.ESTIMATED_DEPTH if t == T.DEPTH else t for t in topics)
@@ -50,9 +57,12 @@ def stages_for(depth_source: str) -> dict[str, Stage]:
     return out
 
 
-def depth_source_of(bag_topics: dict[str, int]) -> str:
-    """``sensor`` when the bag has sensor depth, else ``estimated`` (RGB-only input)."""
-    return "sensor" if bag_topics.get(T.DEPTH.name, 0) > 0 else "estimated"
+def depth_source_of(bag_topics: dict[str, int], estimates_depth: bool = True) -> str:
+    """``sensor`` when the bag has sensor depth, else (RGB-only input) ``estimated`` when the scene backend
+    estimates depth, ``none`` when it does not (the CPU RGB-only default)."""
+    if bag_topics.get(T.DEPTH.name, 0) > 0:
+        return "sensor"
+    return "estimated" if estimates_depth else "none"
 
 # What the optimizer needs (the scene cloud is optional).
 OPTIMIZER_REQUIRED = (T.CAMERA_INFO, T.TF, T.OBJECT_MODEL, T.OBJECT_POSE, T.HAND_ESTIMATES)
@@ -80,13 +90,14 @@ def _replayable(stage: Stage, have: set[str], topic: T.Topic | None) -> bool:
 
 
 def plan_offline(bag_topics: dict[str, int], required: tuple[T.Topic, ...] = OPTIMIZER_REQUIRED,
-                 force: tuple[str, ...] = (), bag: str = "input bag") -> Plan:
+                 force: tuple[str, ...] = (), bag: str = "input bag", estimates_depth: bool = True) -> Plan:
     """The stages to compute so that every ``required`` topic exists, given ``bag_topics`` (name -> count).
 
     A stage whose outputs are all in the bag is replayed unless named in ``force``; a raw input (camera topics,
     prompt) missing from the bag is an InputError naming it and the stage that needs it. Without sensor depth
-    the table of ``stages_for("estimated")`` is used."""
-    depth_source = depth_source_of(bag_topics)
+    the table of ``stages_for("estimated")`` is used (``estimates_depth``: the scene backend estimates depth),
+    else that of ``stages_for("none")``."""
+    depth_source = depth_source_of(bag_topics, estimates_depth)
     table = stages_for(depth_source)
     produced_by = {topic.name: stage for stage in table.values() for topic in stage.outputs}
     for name in force:

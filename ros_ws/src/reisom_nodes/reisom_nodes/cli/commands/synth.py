@@ -21,6 +21,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=["lift", "move", "rotate", "place", "pour"], default=None,
                         help="manipulation task (default: chosen by the seed)")
     parser.add_argument("--raw-only", action="store_true", help="write only the raw camera topics and the prompt")
+    given = parser.add_mutually_exclusive_group()
+    given.add_argument("--rgb-only", action="store_true",
+                       help="a user's RGB-only recording with a given mesh: the raw topics without depth, the true "
+                            "mesh as the object model and the simulated hand estimates (mask, scene and object pose "
+                            "are computed: the CPU RGB-only default)")
+    given.add_argument("--rgbd-mesh", action="store_true",
+                       help="the same with depth: the RGB-D baseline of --rgb-only on the same sequence")
     parser.add_argument("--size", default="640x480", help="image size WxH")
     parser.add_argument("--rgb-noise", type=float, default=2.0, help="RGB sensor noise std (0..255 levels)")
     parser.add_argument("--hand-model", choices=["auto", "mano", "open"], default="auto", help="hand model")
@@ -38,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
                          profile=args.profile, width=width, height=height, raw_only=args.raw_only, task=args.task,
                          hand_model=args.hand_model, rgb_noise_sigma=args.rgb_noise)
     seq = generate_sequence(config)
-    bag, gt = write_synth_dir(args.out, seq, raw_only=args.raw_only)
+    given = "rgb" if args.rgb_only else ("rgbd" if args.rgbd_mesh else None)
+    bag, gt = write_synth_dir(args.out, seq, raw_only=args.raw_only, given=given)
     g = seq.gt
     print(f"wrote {bag} ({g.num_frames} frames {width}x{height}, object {g.object_name}, task {g.task}, "
           f"grasp frame {g.grasp_frame}, hand visible in {int(g.visible.sum())} frames, hand model {g.hand_model})")

@@ -1,0 +1,245 @@
+"""CPU object pose without depth: the given mesh aligned to the object's mask silhouette (render-and-compare).
+
+RGB-only input from a static camera with a known mesh (the CPU RGB-only default). The pose is the one whose
+projected mesh fills the mask and nothing else, found by robust least squares over the 6 pose parameters on two
+distance-transform residuals (pixels, so smooth in the pose, unlike an IoU):
+
+- every sample point of the mesh surface must project inside the mask: its distance (bilinear, from the mask's
+  outside distance transform) to the mask;
+- every point of the mask's boundary must be covered: its distance to the nearest projected mesh point.
+
+The metric depth comes from the mesh's own size against the silhouette's (perspective), as the hand's comes from
+the hand model's size. Registration (first frame, and again after a loss) starts from the mask's centroid at the
+depth where the mesh's projected extent matches the mask's, under ``register_rotations`` spread rotations; the best
+``register_keep`` are refined and the lowest cost wins. Tracking refines the previous pose, with a small prior
+towards it (a symmetric object's rotation about its axis is not seen in a silhouette). The result is checked by
+rendering the mesh's silhouette (``geometry.rasterize.render_mask``): too little of the mask covered, or too little
+overlap, marks the frame lost (the last good pose is reported with ``lost=True``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from jaxtyping import Bool, Float
+from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from ..errors import InputError
+from .config import SilhouettePoseConfig
+from ..types import CameraEstimate, CameraIntrinsics, Frame, MaskEstimate, ObjectModel, PoseEstimate
+from .pose_icp import start_rotations
+
+
+def mask_contour(mask: Bool[np.ndarray, "H W"], n: int) -> Float[np.ndarray, "N 2"]:
+    """About ``n`` points (u, v) evenly spaced along the outer boundaries of the mask's components."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2))
+    pts = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float64)
+    if len(pts) > n:
+        pts = pts[np.linspace(0, len(pts) - 1, n).astype(int)]
+    return pts
+
+
+def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``img`` sampled at (u, v) (pixel centres at integers), clamped at the border."""
+    H, W = img.shape
+    u = np.clip(u, 0.0, W - 1.001)
+    v = np.clip(v, 0.0, H - 1.001)
+    u0, v0 = np.floor(u).astype(int), np.floor(v).astype(int)
+    a, b = u - u0, v - v0
+    return ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u0 + 1] + (1 - a) * b * img[v0 + 1, u0]
+            + a * b * img[v0 + 1, u0 + 1])
+
+
+class SilhouetteTarget:
+    """What one mask offers the alignment: its outside distance transform and its boundary points."""
+
+    def __init__(self, mask: Bool[np.ndarray, "H W"], K: Float[np.ndarray, "3 3"], contour_points: int,
+                 dist_out: np.ndarray | None = None) -> None:
+        self.mask = mask
+        self.K = np.asarray(K, np.float64)
+        self.dist_out = dist_out if dist_out is not None else \
+            cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64)
+        self.contour = mask_contour(mask, contour_points)
+        vv, uu = np.nonzero(mask)
+        self.centroid = np.array([uu.mean(), vv.mean()]) if len(uu) else np.zeros(2)
+        self.extent_px = float(max(np.ptp(uu), np.ptp(vv))) + 1.0 if len(uu) else 0.0
+        self.area = int(len(uu))
+
+    def project(self, p_cam: np.ndarray) -> np.ndarray:
+        z = np.maximum(p_cam[:, 2], 1e-4)
+        return np.stack([self.K[0, 0] * p_cam[:, 0] / z + self.K[0, 2], self.K[1, 1] * p_cam[:, 1] / z + self.K[1, 2]],
+                        -1)
+
+    def residuals(self, p_cam: np.ndarray, robust_px: float, cover_cam: np.ndarray | None = None) -> np.ndarray:
+        """Inside term (per model point) and coverage term (per boundary point), each a robust distance (soft L1
+        at ``robust_px``: about the distance below it, growing as its square root above) scaled to a mean (px).
+        ``cover_cam``: denser mesh points for the coverage term (sparse ones leave gaps that bias it), else
+        ``p_cam``."""
+        uv = self.project(p_cam)
+        H, W = self.mask.shape
+        inside = _bilinear(self.dist_out, uv[:, 0], uv[:, 1])
+        # beyond the image border the distance keeps growing (the clamped lookup alone would flatten it)
+        over = np.hypot(np.maximum(0, -uv[:, 0]) + np.maximum(0, uv[:, 0] - (W - 1)),
+                        np.maximum(0, -uv[:, 1]) + np.maximum(0, uv[:, 1] - (H - 1)))
+        behind = np.where(p_cam[:, 2] > 1e-3, 0.0, 1e3)
+        r_in = _soft_l1(inside + over + behind, robust_px) / np.sqrt(len(uv))
+        if len(self.contour):
+            d, _ = cKDTree(uv if cover_cam is None else self.project(cover_cam)).query(self.contour, k=1)
+            r_cov = _soft_l1(d, robust_px) / np.sqrt(len(self.contour))
+        else:
+            r_cov = np.zeros(0)
+        return np.concatenate([r_in, r_cov])
+
+
+def _soft_l1(d: np.ndarray, scale: float) -> np.ndarray:
+    """A residual whose square is the soft-L1 cost of distance ``d``: ~d below ``scale``, ~sqrt(2 scale d) above."""
+    return scale * np.sqrt(2.0 * (np.sqrt(1.0 + (d / scale) ** 2) - 1.0))
+
+
+def _pose(x: np.ndarray, R0: np.ndarray, t0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of parameters x = (rotation vector applied on the left of R0, translation offset)."""
+    return Rotation.from_rotvec(x[:3]).as_matrix() @ R0, t0 + x[3:]
+
+
+def _T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+class SilhouettePoseTracker:
+    """ObjectPoseTracker for RGB-only input with a given mesh (the CPU RGB-only default)."""
+
+    def __init__(self, config: SilhouettePoseConfig | None = None) -> None:
+        self.config = config or SilhouettePoseConfig()
+        self.name = "silhouette"
+        self._model: ObjectModel | None = None
+        self._points: np.ndarray | None = None
+        self._cover: np.ndarray | None = None
+        self._T: np.ndarray | None = None  # last good T_cam_obj
+        self._lost_frames = 0
+
+    def _set_model(self, model: ObjectModel) -> None:
+        import trimesh
+
+        if len(model.faces) == 0:
+            raise InputError(f"pose tracker {self.name}: the object model has no faces (a mesh is needed)")
+        mesh = trimesh.Trimesh(model.vertices_obj, model.faces, process=False)
+        cover, _ = trimesh.sample.sample_surface_even(mesh, self.config.cover_points, seed=0)  # even: no gaps
+        if len(cover) < self.config.cover_points // 2:
+            cover, _ = trimesh.sample.sample_surface(mesh, self.config.cover_points, seed=0)
+        pts = cover[np.linspace(0, len(cover) - 1, min(self.config.model_points, len(cover))).astype(int)]
+        self._model, self._T = model, None
+        self._points, self._cover = np.asarray(pts, np.float64), np.asarray(cover, np.float64)
+
+    # -- alignment ------------------------------------------------------------------------------------------------
+    def _fit(self, target: SilhouetteTarget, R0: np.ndarray, t0: np.ndarray, iterations: int,
+             prior: bool, points: np.ndarray | None = None,
+             cover: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """Refine (R0, t0) on ``target`` with ``points`` (inside term) and ``cover`` (coverage term), by default
+        the model's; returns (T_cam_obj, cost = mean squared residual, px^2)."""
+        cfg = self.config
+        P = self._points if points is None else points
+        C = self._cover if cover is None else cover
+        z = max(float(t0[2]), 0.05)
+
+        def res(x: np.ndarray) -> np.ndarray:
+            R, t = _pose(x, R0, t0)
+            r = target.residuals(P @ R.T + t, cfg.robust_px, C @ R.T + t)
+            if prior:
+                r = np.concatenate([r, cfg.prior_rotation_px_per_rad * x[:3], cfg.prior_translation_px_per_m * x[3:]])
+            return r
+
+        sol = least_squares(res, np.zeros(6), x_scale=np.array([0.05, 0.05, 0.05, 0.005, 0.005, 0.02 * z]),
+                            max_nfev=iterations * 7 + 1,
+                            method="trf")
+        R, t = _pose(sol.x, R0, t0)
+        return _T(R, t), float(2.0 * sol.cost)
+
+    def _start(self, target: SilhouetteTarget, R: np.ndarray) -> np.ndarray:
+        """The translation that puts the mesh (rotated by R) at the mask's centroid, at the depth where its
+        projected extent equals the mask's (perspective, from the mesh's metric size)."""
+        K = target.K
+        p = self._points @ R.T
+        extent_m = float(max(np.ptp(p[:, 0]), np.ptp(p[:, 1])))
+        f = 0.5 * (K[0, 0] + K[1, 1])
+        z = f * extent_m / max(target.extent_px, 1.0)
+        u, v = target.centroid
+        ray = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+        return ray * z
+
+    def register(self, target: SilhouetteTarget, intrinsics: CameraIntrinsics) -> tuple[np.ndarray, float]:
+        """Global registration on one mask: multi-start alignment -> (T_cam_obj, cost)."""
+        cfg = self.config
+        coarse = []
+        def subset(P: np.ndarray, n: int) -> np.ndarray:
+            return P[np.linspace(0, len(P) - 1, min(n, len(P))).astype(int)]
+
+        few, cover = subset(self._points, cfg.register_points), subset(self._cover, cfg.register_cover_points)
+        small = SilhouetteTarget(target.mask, target.K, cfg.register_contour_points, dist_out=target.dist_out)
+        for R in start_rotations(cfg.register_rotations):
+            T, cost = self._fit(small, R, self._start(target, R), cfg.register_iterations, prior=False, points=few,
+                                cover=cover)
+            coarse.append((cost, T))
+        coarse.sort(key=lambda c: c[0])
+        best = None
+        for _, T in coarse[:max(1, cfg.register_keep)]:
+            T2, cost = self._fit(target, T[:3, :3], T[:3, 3], cfg.refine_iterations, prior=False)
+            covered, iou = self.silhouette_agreement(T2, target.mask, intrinsics)
+            if best is None or covered + iou > best[2]:  # the rendered silhouette decides (no sampling bias)
+                best = (T2, cost, covered + iou)
+        return best[0], best[1]
+
+    def silhouette_agreement(self, T_cam_obj: np.ndarray, mask: np.ndarray,
+                             intrinsics: CameraIntrinsics) -> tuple[float, float]:
+        """(fraction of the mask inside the rendered silhouette, IoU) of the mesh at ``T_cam_obj``."""
+        from ..geometry.rasterize import render_mask
+        from ..geometry.se3 import transform_points
+
+        sil = render_mask(transform_points(T_cam_obj, self._model.vertices_obj), self._model.faces, intrinsics,
+                          cull_back_faces=self._model.watertight)
+        inter = float((sil & mask).sum())
+        union = float((sil | mask).sum())
+        return inter / max(float(mask.sum()), 1.0), inter / max(union, 1.0)
+
+    def estimate(self, mask: np.ndarray, intrinsics: CameraIntrinsics,
+                 previous: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:
+        """The pose for one mask: (T_cam_obj, cost px^2, registered afresh)."""
+        cfg = self.config
+        target = SilhouetteTarget(mask, intrinsics.K, cfg.contour_points)
+        if previous is None:
+            T, cost = self.register(target, intrinsics)
+            return T, cost, True
+        T, cost = self._fit(target, previous[:3, :3], previous[:3, 3], cfg.refine_iterations, prior=True)
+        return T, cost, False
+
+    def update(self, frame: Frame, mask: MaskEstimate, model: ObjectModel,
+               camera: CameraEstimate | None = None) -> PoseEstimate:
+        cfg = self.config
+        if self._model is not model:
+            self._set_model(model)
+        last = self._T if self._T is not None else np.eye(4)
+        if mask.lost or int(mask.mask.sum()) < cfg.min_mask_px:
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
+        previous = self._T
+        if previous is not None and self._lost_frames > 0 and self._lost_frames % max(1, cfg.reregister_every) == 0:
+            previous = None  # lost for a while: register afresh
+        T, cost, registered = self.estimate(mask.mask, frame.intrinsics, previous)
+        covered, iou = self.silhouette_agreement(T, mask.mask, frame.intrinsics)
+        if (covered < cfg.lost_mask_coverage or iou < cfg.lost_iou) and not registered:
+            T2, cost2, _ = self.estimate(mask.mask, frame.intrinsics, None)  # tracking failed: try a registration
+            c2, i2 = self.silhouette_agreement(T2, mask.mask, frame.intrinsics)
+            if c2 + i2 > covered + iou:
+                T, cost, registered, covered, iou = T2, cost2, True, c2, i2
+        lost = covered < cfg.lost_mask_coverage or iou < cfg.lost_iou
+        if lost:
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=iou, reregistered=registered)
+        self._lost_frames = 0
+        self._T = T
+        return PoseEstimate(frame.index, T.copy(), lost=False, score=iou, reregistered=registered)
