@@ -103,7 +103,8 @@ class StaticCameraConfig:
     min_corners: int = 30  # fewer found on the first frame: the check cannot run (warned, camera taken static)
     work_width: int = 320  # tracked on images downscaled to this width
     max_background_shift_px: float = 2.0  # median background displacement (full-resolution px) above this = moving
-    min_tracked_fraction: float = 0.3  # fewer of the corners found again than this = the view changed = moving
+    min_tracked_fraction: float = 0.1  # fewer of the corners found again than this = the view changed = moving
+    #                                    (a person in front of the background hides many: not lower than this)
     check_every: int = 1  # check every n-th frame
 
 
@@ -195,12 +196,12 @@ class FoundationPoseConfig:
 class SilhouettePoseConfig:
     """Silhouette alignment of a given mesh (RGB-only, CPU)."""
 
-    model_points: int = 1200  # points sampled on the mesh surface (inside term)
-    cover_points: int = 1200  # points for the coverage term (evenly spread: gaps bias it)
+    model_points: int = 1000  # points sampled on the mesh surface (inside term)
+    rim_spacing_m: float = 0.002  # spacing of the outline points along the mesh edges (coverage term)
     contour_points: int = 160  # points sampled on the mask's boundary
     register_rotations: int = 48  # starting rotations of the registration (the 24 of the cube group, then random)
     register_points: int = 300  # model points (inside term), ...
-    register_cover_points: int = 600  # ... model points (coverage term) and
+    register_rim_stride: int = 3  # ... every n-th outline point (coverage term) and
     register_contour_points: int = 100  # ... boundary points of the short refinement of every start
     register_iterations: int = 5  # least-squares iterations per start (short refinement)
     register_keep: int = 6  # best starts (after the short refinement) refined fully; the best rendered IoU wins

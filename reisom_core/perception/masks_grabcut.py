@@ -31,18 +31,22 @@ def _window(box: np.ndarray, margin: float, W: int, H: int) -> tuple[int, int, i
             int(min(W, np.ceil(box[2] + g))), int(min(H, np.ceil(box[3] + g))))
 
 
-def _largest_overlapping(mask: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
-    """The connected component of ``mask`` overlapping ``ref`` most (the largest when ``ref`` is None)."""
+def _largest_overlapping(mask: np.ndarray, ref: np.ndarray | None, keep_frac: float = 0.5) -> np.ndarray:
+    """The connected components of ``mask`` lying mostly (``keep_frac`` of their pixels) inside ``ref`` (a hand
+    across the object splits it in parts), else the one overlapping ``ref`` most; the largest when ``ref`` is
+    None."""
     n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
     if n <= 2:
         return mask.astype(bool)
-    ids = np.arange(1, n)
+    sizes = np.bincount(labels.ravel(), minlength=n)[1:]
     if ref is not None and ref.any():
         score = np.bincount(labels[ref], minlength=n)[1:]
         if score.max() > 0:
-            return labels == ids[int(np.argmax(score))]
-    sizes = np.bincount(labels.ravel(), minlength=n)[1:]
-    return labels == ids[int(np.argmax(sizes))]
+            keep = np.nonzero((score >= keep_frac * sizes) & (score > 0))[0] + 1
+            if len(keep) == 0:
+                keep = [int(np.argmax(score)) + 1]
+            return np.isin(labels, keep)
+    return labels == int(np.argmax(sizes)) + 1
 
 
 class GrabCutMaskTracker:

@@ -6,7 +6,9 @@ distance-transform residuals (pixels, so smooth in the pose, unlike an IoU):
 
 - every sample point of the mesh surface must project inside the mask: its distance (bilinear, from the mask's
   outside distance transform) to the mask;
-- every point of the mask's boundary must be covered: its distance to the nearest projected mesh point.
+- every point of the mask's boundary must be covered: its distance to the nearest point of the projected mesh's
+  outline (points every ``rim_spacing_m`` along the contour edges, the mesh edges between a face turned towards
+  the camera and one turned away: dense, so the term has no sampling bias; found again each round).
 
 The metric depth comes from the mesh's own size against the silhouette's (perspective), as the hand's comes from
 the hand model's size. Registration (first frame, and again after a loss) starts from the mask's centroid at the
@@ -63,7 +65,16 @@ class SilhouetteTarget:
         self.K = np.asarray(K, np.float64)
         self.dist_out = dist_out if dist_out is not None else \
             cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64)
-        self.contour = mask_contour(mask, contour_points)
+        # the silhouette's edge lies half a pixel beyond the mask's boundary pixels (pixel centres): the contour
+        # points are moved out by that much along the outward normal (the signed distance's gradient)
+        contour = mask_contour(mask, contour_points)
+        if len(contour):
+            inside = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64)
+            gy, gx = np.gradient(cv2.GaussianBlur(self.dist_out - inside, (5, 5), 0))
+            iu, iv = contour[:, 0].astype(int), contour[:, 1].astype(int)
+            g = np.stack([gx[iv, iu], gy[iv, iu]], -1)
+            contour = contour + 0.5 * g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
+        self.contour = contour
         vv, uu = np.nonzero(mask)
         self.centroid = np.array([uu.mean(), vv.mean()]) if len(uu) else np.zeros(2)
         self.extent_px = float(max(np.ptp(uu), np.ptp(vv))) + 1.0 if len(uu) else 0.0
@@ -81,7 +92,7 @@ class SilhouetteTarget:
         ``p_cam``."""
         uv = self.project(p_cam)
         H, W = self.mask.shape
-        inside = _bilinear(self.dist_out, uv[:, 0], uv[:, 1])
+        inside = np.maximum(0.0, _bilinear(self.dist_out, uv[:, 0], uv[:, 1]) - 0.5)  # 0.5: the edge, not centres
         # beyond the image border the distance keeps growing (the clamped lookup alone would flatten it)
         over = np.hypot(np.maximum(0, -uv[:, 0]) + np.maximum(0, uv[:, 0] - (W - 1)),
                         np.maximum(0, -uv[:, 1]) + np.maximum(0, uv[:, 1] - (H - 1)))
@@ -111,6 +122,33 @@ def _T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
+class _ContourEdges:
+    """Points along the mesh edges (object frame), and which of them lie on the silhouette's outline at a pose."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, spacing_m: float) -> None:
+        import trimesh
+
+        mesh = trimesh.Trimesh(vertices, faces, process=True)  # merged vertices: edge adjacency
+        self.adjacent = np.asarray(mesh.face_adjacency)
+        edges = np.asarray(mesh.face_adjacency_edges)
+        self.normals = np.asarray(mesh.face_normals, np.float64)
+        self.centres = np.asarray(mesh.triangles_center, np.float64)
+        V = np.asarray(mesh.vertices, np.float64)
+        a, b = V[edges[:, 0]], V[edges[:, 1]]
+        n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / spacing_m).astype(int))
+        self.edge_of = np.repeat(np.arange(len(edges)), n)
+        k = np.arange(len(self.edge_of)) - np.repeat(np.cumsum(n) - n, n)
+        s = ((k + 0.5) / n[self.edge_of])[:, None]
+        self.samples = a[self.edge_of] * (1 - s) + b[self.edge_of] * s
+
+    def outline(self, R: np.ndarray, t: np.ndarray, stride: int = 1) -> np.ndarray:
+        """The samples (object frame) on the contour edges at pose (R, t): (N, 3), every ``stride``-th."""
+        front = np.einsum("ij,ij->i", self.normals @ R.T, self.centres @ R.T + t) < 0
+        contour = front[self.adjacent[:, 0]] != front[self.adjacent[:, 1]]
+        pts = self.samples[contour[self.edge_of]]
+        return pts[::max(1, stride)] if len(pts) >= 8 * stride else pts
+
+
 class SilhouettePoseTracker:
     """ObjectPoseTracker for RGB-only input with a given mesh (the CPU RGB-only default)."""
 
@@ -119,7 +157,7 @@ class SilhouettePoseTracker:
         self.name = "silhouette"
         self._model: ObjectModel | None = None
         self._points: np.ndarray | None = None
-        self._cover: np.ndarray | None = None
+        self._edges: _ContourEdges | None = None
         self._T: np.ndarray | None = None  # last good T_cam_obj
         self._lost_frames = 0
 
@@ -129,36 +167,44 @@ class SilhouettePoseTracker:
         if len(model.faces) == 0:
             raise InputError(f"pose tracker {self.name}: the object model has no faces (a mesh is needed)")
         mesh = trimesh.Trimesh(model.vertices_obj, model.faces, process=False)
-        cover, _ = trimesh.sample.sample_surface_even(mesh, self.config.cover_points, seed=0)  # even: no gaps
-        if len(cover) < self.config.cover_points // 2:
-            cover, _ = trimesh.sample.sample_surface(mesh, self.config.cover_points, seed=0)
-        pts = cover[np.linspace(0, len(cover) - 1, min(self.config.model_points, len(cover))).astype(int)]
+        pts, _ = trimesh.sample.sample_surface_even(mesh, self.config.model_points, seed=0)
+        if len(pts) < self.config.model_points // 2:
+            pts, _ = trimesh.sample.sample_surface(mesh, self.config.model_points, seed=0)
         self._model, self._T = model, None
-        self._points, self._cover = np.asarray(pts, np.float64), np.asarray(cover, np.float64)
+        self._points = np.asarray(pts, np.float64)
+        self._edges = _ContourEdges(model.vertices_obj, model.faces, self.config.rim_spacing_m)
 
     # -- alignment ------------------------------------------------------------------------------------------------
     def _fit(self, target: SilhouetteTarget, R0: np.ndarray, t0: np.ndarray, iterations: int,
-             prior: bool, points: np.ndarray | None = None,
-             cover: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        """Refine (R0, t0) on ``target`` with ``points`` (inside term) and ``cover`` (coverage term), by default
-        the model's; returns (T_cam_obj, cost = mean squared residual, px^2)."""
+             prior: bool, points: np.ndarray | None = None, rounds: int = 2,
+             rim_stride: int = 1) -> tuple[np.ndarray, float]:
+        """Refine (R0, t0) on ``target`` with ``points`` (inside term; by default the model's) and the outline
+        (coverage term; every ``rim_stride``-th point, found again at the start of each of ``rounds``); returns
+        (T_cam_obj, cost = mean squared residual, px^2)."""
         cfg = self.config
         P = self._points if points is None else points
-        C = self._cover if cover is None else cover
         z = max(float(t0[2]), 0.05)
+        R_start, t_start = R0, t0
+        cost = float("inf")
+        for _ in range(max(1, rounds)):
+            C = self._edges.outline(R0, t0, rim_stride)
+            if len(C) == 0:
+                C = P
 
-        def res(x: np.ndarray) -> np.ndarray:
-            R, t = _pose(x, R0, t0)
-            r = target.residuals(P @ R.T + t, cfg.robust_px, C @ R.T + t)
-            if prior:
-                r = np.concatenate([r, cfg.prior_rotation_px_per_rad * x[:3], cfg.prior_translation_px_per_m * x[3:]])
-            return r
+            def res(x: np.ndarray, R0=R0, t0=t0, C=C) -> np.ndarray:
+                R, t = _pose(x, R0, t0)
+                r = target.residuals(P @ R.T + t, cfg.robust_px, C @ R.T + t)
+                if prior:  # towards the previous frame's pose (the start of the first round)
+                    dr = Rotation.from_matrix(R @ R_start.T).as_rotvec()
+                    r = np.concatenate([r, cfg.prior_rotation_px_per_rad * dr,
+                                        cfg.prior_translation_px_per_m * (t - t_start)])
+                return r
 
-        sol = least_squares(res, np.zeros(6), x_scale=np.array([0.05, 0.05, 0.05, 0.005, 0.005, 0.02 * z]),
-                            max_nfev=iterations * 7 + 1,
-                            method="trf")
-        R, t = _pose(sol.x, R0, t0)
-        return _T(R, t), float(2.0 * sol.cost)
+            sol = least_squares(res, np.zeros(6), x_scale=np.array([0.05, 0.05, 0.05, 0.005, 0.005, 0.02 * z]),
+                                max_nfev=iterations * 7 + 1, method="trf")
+            R0, t0 = _pose(sol.x, R0, t0)
+            cost = float(2.0 * sol.cost)
+        return _T(R0, t0), cost
 
     def _start(self, target: SilhouetteTarget, R: np.ndarray) -> np.ndarray:
         """The translation that puts the mesh (rotated by R) at the mask's centroid, at the depth where its
@@ -179,11 +225,11 @@ class SilhouettePoseTracker:
         def subset(P: np.ndarray, n: int) -> np.ndarray:
             return P[np.linspace(0, len(P) - 1, min(n, len(P))).astype(int)]
 
-        few, cover = subset(self._points, cfg.register_points), subset(self._cover, cfg.register_cover_points)
+        few = subset(self._points, cfg.register_points)
         small = SilhouetteTarget(target.mask, target.K, cfg.register_contour_points, dist_out=target.dist_out)
         for R in start_rotations(cfg.register_rotations):
             T, cost = self._fit(small, R, self._start(target, R), cfg.register_iterations, prior=False, points=few,
-                                cover=cover)
+                                rounds=1, rim_stride=cfg.register_rim_stride)
             coarse.append((cost, T))
         coarse.sort(key=lambda c: c[0])
         best = None

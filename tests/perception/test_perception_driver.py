@@ -58,13 +58,20 @@ def test_run_perception_static_camera_fused_object_tracked():
     assert set(run.timings_s) == {"mask", "scene", "object_model", "pose"}
 
 
-def test_rgb_only_input_is_refused_before_any_work():
+def test_rgb_only_input_without_mesh_or_with_a_depth_backend_is_refused_before_any_work():
+    """RGB-only frames take the CPU RGB-only default, which needs the object's mesh; a scene backend that takes
+    sensor depth, chosen explicitly, is refused naming the ways out."""
     frames, _, _ = _video(2, 64, 48)
     rgb_only = [Frame(f.index, f.stamp_s, f.rgb, None, f.intrinsics) for f in frames]
-    with pytest.raises(InputError) as exc:
+    with pytest.raises(InputError, match=r"no object mesh.*--mesh"):
         run_perception_detailed(rgb_only, ObjectPrompt(box_xyxy=[10, 10, 30, 30]), PerceptionConfig())
+    explicit = select_backends(load_yaml(PerceptionConfig, None, ["object_model.mesh.path=can.ply"]),
+                               "scene=rgbd_odometry")
+    with pytest.raises(InputError) as exc:
+        run_perception_detailed(rgb_only, ObjectPrompt(box_xyxy=[10, 10, 30, 30]), explicit)
     msg = str(exc.value)
     assert "depth topic" in msg and "SpatialTrackerV2" in msg and "scene=spatracker_v2" in msg
+    assert "static_camera" in msg
     with pytest.raises(InputError):
         build_backends(PerceptionConfig(), has_depth=False)
 
@@ -74,7 +81,7 @@ def test_backend_selection_and_config():
     assert cfg.mask.backend == "kcf" and cfg.scene.backend == "cpu"
     assert canonical_backend("scene", select_backends(cfg, "foundation").scene.backend) == "spatracker_v2"
     with pytest.raises(ConfigError, match="not one of"):
-        select_backends(cfg, "mask=grabcut")
+        select_backends(cfg, "mask=watershed")
     with pytest.raises(ConfigError):
         build_backends(load_yaml(PerceptionConfig, None, ["pose.backend=nope"]))
     b = build_backends(select_backends(PerceptionConfig(), "mask=kcf"), stages=("mask",))

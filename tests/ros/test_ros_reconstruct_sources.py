@@ -128,13 +128,14 @@ def test_rgb_only_bag_stages_take_the_scene_stages_estimated_depth(synth_seq, tm
     iou = (masks[t] & seq.object_mask[t]).sum() / (masks[t] | seq.object_mask[t]).sum()
     assert iou > 0.5
     assert sum(np.isfinite(P).all() for P in poses[seq.prompt_frame:]) >= (n - seq.prompt_frame) // 2
-    # the same bag without the estimated depth: the CPU scene backend cannot make it, refused before the graph
+    # the same bag without the estimated depth and without the mesh: the CPU RGB-only default needs the mesh (it
+    # cannot fuse one without depth), refused before the graph
     bare = tmp_path / "bare.mcap"
     with BagReader(bag) as reader, BagWriter(bare) as writer:
         for raw in reader.raw_messages():
-            if raw.topic not in (T.ESTIMATED_DEPTH.name, T.TF.name, T.SCENE_CLOUD.name):
+            if raw.topic not in (T.ESTIMATED_DEPTH.name, T.TF.name, T.SCENE_CLOUD.name, T.OBJECT_MODEL.name):
                 writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
     proc = reisom("reconstruct", str(bare), "--out", str(tmp_path / "res"), timeout=60)
-    assert proc.returncode == 2 and "need depth" in proc.stderr and "SpatialTrackerV2" in proc.stderr, \
+    assert proc.returncode == 2 and "no object mesh" in proc.stderr and "--mesh" in proc.stderr, \
         proc.stderr[-2000:]
     assert "perception" not in proc.stderr  # nothing ran

@@ -73,6 +73,25 @@ def test_rgb_only_plan_takes_depth_from_the_scene_stage():
     # poses without estimated depth: the optimizer can use them, the depth-using stages cannot
     no_est = plan_offline({**no_depth, **{k: v for k, v in PERCEPTION.items() if k != "/reisom/object/pose"}})
     assert no_est.run == ["scene", "object_pose"]
+    # the CPU RGB-only default (static camera, given mesh): no stage takes depth; without a mesh it is refused
+    cpu = plan_offline({**no_depth, "/reisom/hand/estimates": 10, "/reisom/object/model": 1}, estimates_depth=False)
+    assert cpu.depth_source == "none" and cpu.run == ["scene", "mask", "object_pose"]
+    assert all("/camera/depth/image_raw" not in {t.name for t in s.inputs + s.optional_inputs}
+               for s in stages_for("none").values())
+    assert _depth_parameters(cpu) == {"scene": {"depth_source": "none"},
+                                      "mask": {"depth_source": "none", "use_depth": False},
+                                      "object_pose": {"depth_source": "none"}}
+    check_depth_source(cpu, OfflineOptions(stage_parameters=stage_parameters("cpu", None)), Path("in.mcap"))
+    no_mesh = plan_offline({**no_depth, "/reisom/hand/estimates": 10}, estimates_depth=False)
+    assert "object_model" in no_mesh.run
+    with pytest.raises(InputError, match=r"no object mesh.*--mesh"):
+        check_depth_source(no_mesh, OfflineOptions(stage_parameters=stage_parameters("cpu", None)), Path("in.mcap"))
+    with pytest.raises(InputError, match="needs sensor depth"):  # the RGB-D odometry chosen explicitly
+        check_depth_source(cpu, OfflineOptions(stage_parameters=stage_parameters("scene=rgbd_odometry", None)),
+                           Path("in.mcap"))
+    # estimated depth recorded in the bag is taken even with the CPU scene backend
+    assert plan_offline({**no_depth, "/tf": 10, "/reisom/scene/depth": 10, "/reisom/hand/estimates": 10},
+                        estimates_depth=False).depth_source == "estimated"
     sensor = plan_offline({**RAW, "/reisom/hand/estimates": 10})
     assert sensor.depth_source == "sensor" and _depth_parameters(sensor)["mask"] == {"depth_source": "sensor"}
 

@@ -59,10 +59,11 @@ def stages_for(depth_source: str) -> dict[str, Stage]:
 
 def depth_source_of(bag_topics: dict[str, int], estimates_depth: bool = True) -> str:
     """``sensor`` when the bag has sensor depth, else (RGB-only input) ``estimated`` when the scene backend
-    estimates depth, ``none`` when it does not (the CPU RGB-only default)."""
+    estimates depth or the bag carries estimated depth already (a perception bag from a GPU machine), ``none``
+    otherwise (the CPU RGB-only default)."""
     if bag_topics.get(T.DEPTH.name, 0) > 0:
         return "sensor"
-    return "estimated" if estimates_depth else "none"
+    return "estimated" if estimates_depth or bag_topics.get(T.ESTIMATED_DEPTH.name, 0) > 0 else "none"
 
 # What the optimizer needs (the scene cloud is optional).
 OPTIMIZER_REQUIRED = (T.CAMERA_INFO, T.TF, T.OBJECT_MODEL, T.OBJECT_POSE, T.HAND_ESTIMATES)
