@@ -199,20 +199,20 @@ class SilhouettePoseConfig:
     model_points: int = 1000  # points sampled on the mesh surface (inside term)
     rim_spacing_m: float = 0.002  # spacing of the outline points along the mesh edges (coverage term)
     contour_points: int = 160  # points sampled on the mask's boundary
-    register_rotations: int = 48  # starting rotations of the registration (the 24 of the cube group, then random)
+    register_rotations: int = 24  # starting rotations of the registration (the 24 of the cube group, then random)
     register_points: int = 300  # model points (inside term), ...
     register_rim_stride: int = 3  # ... every n-th outline point (coverage term) and
     register_contour_points: int = 100  # ... boundary points of the short refinement of every start
     register_iterations: int = 5  # least-squares iterations per start (short refinement)
-    register_keep: int = 6  # best starts (after the short refinement) refined fully; the best rendered IoU wins
-    refine_iterations: int = 30  # ... of the full refinement and of tracking
+    register_keep: int = 3  # best starts (after the short refinement) refined fully; the best rendered IoU wins
+    refine_iterations: int = 15  # least-squares iterations per round of the full refinement and of tracking
     robust_px: float = 3.0  # soft-L1 scale of the residuals: occlusions (a hand over the object) count less
     prior_rotation_px_per_rad: float = 4.0  # tracking: pull towards the previous rotation (px of residual per rad)
     prior_translation_px_per_m: float = 20.0  # ... and translation
     lost_mask_coverage: float = 0.75  # fraction of the mask inside the rendered silhouette below this = lost
     lost_iou: float = 0.35  # rendered silhouette vs mask IoU below this = lost (a hand may hide half the object)
     min_mask_px: int = 80  # fewer mask pixels than this = lost
-    reregister_every: int = 5  # while lost, a fresh registration every n frames
+    reregister_every: int = 5  # while lost, a fresh registration every n frames (tracking from the last pose between)
 
 
 @dataclass

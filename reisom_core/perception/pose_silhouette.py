@@ -273,15 +273,13 @@ class SilhouettePoseTracker:
             self._lost_frames += 1
             return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
         previous = self._T
-        if previous is not None and self._lost_frames > 0 and self._lost_frames % max(1, cfg.reregister_every) == 0:
+        if self._lost_frames > 0 and self._lost_frames % max(1, cfg.reregister_every) == 0:
             previous = None  # lost for a while: register afresh
+        elif previous is None and self._lost_frames > 0:  # no pose yet, the last registration failed: wait
+            self._lost_frames += 1
+            return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
         T, cost, registered = self.estimate(mask.mask, frame.intrinsics, previous)
         covered, iou = self.silhouette_agreement(T, mask.mask, frame.intrinsics)
-        if (covered < cfg.lost_mask_coverage or iou < cfg.lost_iou) and not registered:
-            T2, cost2, _ = self.estimate(mask.mask, frame.intrinsics, None)  # tracking failed: try a registration
-            c2, i2 = self.silhouette_agreement(T2, mask.mask, frame.intrinsics)
-            if c2 + i2 > covered + iou:
-                T, cost, registered, covered, iou = T2, cost2, True, c2, i2
         lost = covered < cfg.lost_mask_coverage or iou < cfg.lost_iou
         if lost:
             self._lost_frames += 1

@@ -281,8 +281,11 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **(hands if kind == "mask" else {}),
                                         **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
+        # the stage watchdog below names a stalled stage (sized to its slowest frame); the optimizer's own wait
+        # after the end of the sequence must not end the run first while a slow stage is still working
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       "accept_partial": options.accept_partial,
+                                                      "eos_idle_timeout_s": options.stall_first_s + 60.0,
                                                       **options.optimizer_parameters}))
     record = [t.name for t in RECORD_TOPICS]
     waits = _subscriber_counts(specs, record, plan.player_topics)
