@@ -250,6 +250,7 @@ class MaskEstimate:
     lost: bool
     score: float  # tracker confidence 0..1 (1 for a mask taken from the prompt)
     box_xyxy: Float[np.ndarray, "4"] | None = None
+    occluded: Bool[np.ndarray, "H W"] | None = None  # pixels known to be in front of the object (the hand), if known
 
 
 @dataclass

@@ -49,7 +49,8 @@ class GrabCutMaskConfig:
     iterations: int = 2  # ... on every later frame
     search_margin: float = 0.35  # the search window: the last mask's box grown by this fraction of its size per side
     box_shrink: float = 0.0  # prompt box: shrink by this fraction per side before the cut (a loose box)
-    sure_erode_frac: float = 0.25  # the moved mask eroded by this fraction of its size = certain foreground
+    sure_erode_frac: float = 0.15  # the moved mask eroded by this fraction of its size = certain foreground
+    min_cut_fraction: float = 0.6  # a cut smaller than this fraction of the moved mask's visible part: use that
     max_area_ratio: float = 2.5  # the mask's area changing more than this factor between frames = lost
     min_area_px: int = 80  # fewer pixels than this = lost
     flow_corners: int = 60  # corners inside the last mask tracked by Lucas-Kanade to move it

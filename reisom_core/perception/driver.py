@@ -208,6 +208,10 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         if model is None and i >= start and not m.lost:
             model = backends.object_model.update(frame, m, cam)
         timings["object_model"].append(time.perf_counter() - t3)
+        if hand_px.any() and not m.lost:
+            import dataclasses
+
+            m = dataclasses.replace(m, occluded=hand_px)
         masks.append(m)
         cameras.append(cam)
         hands.append(per_hands)

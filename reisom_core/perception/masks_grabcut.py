@@ -4,8 +4,11 @@ RGB-only input (the CPU RGB-only default). On the prompt frame the object is cut
 mask is taken as given, or the clicked points seed it). On each later frame the last mask, moved by the median
 sparse optical flow of its corners, is the probable foreground of a GrabCut inside a search window around it (the
 last mask's box grown by ``search_margin``); everything outside the window and the hand's pixels (the hand stage's
-exclusion mask) are certain background. The connected component that overlaps the moved mask most is kept. A mask
-that vanishes, or whose area jumps by more than ``max_area_ratio``, is lost (the last mask stays the reference).
+exclusion mask) are certain background. The connected components lying mostly inside the moved mask are kept.
+The part of the object the hand hides stays in the reference as last seen (moved), so its shape survives a grasp;
+a cut much smaller than the moved mask's visible part (object colours like the hand's beside it) gives way to the
+moved mask itself. A mask that vanishes, or whose area jumps by more than ``max_area_ratio``, is lost (the last
+mask stays the reference).
 """
 
 from __future__ import annotations
@@ -149,23 +152,20 @@ class GrabCutMaskTracker:
         if exclude_mask is not None:
             init[exclude_mask] = cv2.GC_BGD
         mask = _largest_overlapping(self._cut(frame.rgb, init, window, cfg.iterations), moved)
+        hidden = moved & exclude_mask if exclude_mask is not None else np.zeros_like(moved)
         if exclude_mask is not None:
             mask &= ~exclude_mask
-        area, last = int(mask.sum()), int(self._mask.sum())
-        lost = area < cfg.min_area_px or area > cfg.max_area_ratio * last
+        expected = moved & ~hidden
+        carried = int(mask.sum()) < cfg.min_cut_fraction * int(expected.sum())
+        if carried:  # the cut lost the object (colours like the hand's next to it): the moved mask carries it
+            mask = expected
+        # the reference keeps the part the hand hides (as last seen, moved), so the object's shape survives a grasp
+        full = mask | hidden
+        area, last = int(full.sum()), int(self._mask.sum())
         self._grey = grey
-        if lost:
+        if int(mask.sum()) < cfg.min_area_px or area > cfg.max_area_ratio * last or area < last / cfg.max_area_ratio:
             return MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0,
                                 box_xyxy=np.array(window, np.float64))
-        # the reference follows unless the hand hides much of it (then the fuller last mask stays the reference)
-        if exclude_mask is None or area >= 0.6 * last:
-            self._mask = mask
-        else:
-            self._mask = self._moved_keep(moved, mask)
-        return MaskEstimate(frame.index, mask, lost=False, score=float(min(1.0, area / max(last, 1))),
-                            box_xyxy=_box_of(mask))
-
-    @staticmethod
-    def _moved_keep(moved: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """While the hand covers part of the object: the moved last mask, where it does not contradict the cut."""
-        return moved | mask
+        self._mask = full
+        score = 0.5 if carried else float(min(1.0, mask.sum() / max(area, 1)))
+        return MaskEstimate(frame.index, mask, lost=False, score=score, box_xyxy=_box_of(mask))

@@ -14,7 +14,9 @@ The metric depth comes from the mesh's own size against the silhouette's (perspe
 the hand model's size. Registration (first frame, and again after a loss) starts from the mask's centroid at the
 depth where the mesh's projected extent matches the mask's, under ``register_rotations`` spread rotations; the best
 ``register_keep`` are refined and the lowest cost wins. Tracking refines the previous pose, with a small prior
-towards it (a symmetric object's rotation about its axis is not seen in a silhouette). The result is checked by
+towards it (a symmetric object's rotation about its axis is not seen in a silhouette). Pixels known to hide the
+object (``MaskEstimate.occluded``: the hand region) take no penalty and the mask's edge along them is no outline.
+The result is checked by
 rendering the mesh's silhouette (``geometry.rasterize.render_mask``): too little of the mask covered, or too little
 overlap, marks the frame lost (the last good pose is reported with ``lost=True``).
 """
@@ -60,11 +62,14 @@ class SilhouetteTarget:
     """What one mask offers the alignment: its outside distance transform and its boundary points."""
 
     def __init__(self, mask: Bool[np.ndarray, "H W"], K: Float[np.ndarray, "3 3"], contour_points: int,
-                 dist_out: np.ndarray | None = None) -> None:
+                 dist_out: np.ndarray | None = None, occluded: Bool[np.ndarray, "H W"] | None = None) -> None:
         self.mask = mask
+        self.occluded = occluded if occluded is not None and occluded.any() else None
         self.K = np.asarray(K, np.float64)
+        # mesh points may project where something in front hides the object (the hand): no penalty there
+        free = mask if self.occluded is None else mask | self.occluded
         self.dist_out = dist_out if dist_out is not None else \
-            cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64)
+            cv2.distanceTransform((~free).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64)
         # the silhouette's edge lies half a pixel beyond the mask's boundary pixels (pixel centres): the contour
         # points are moved out by that much along the outward normal (the signed distance's gradient)
         contour = mask_contour(mask, contour_points)
@@ -74,6 +79,9 @@ class SilhouetteTarget:
             iu, iv = contour[:, 0].astype(int), contour[:, 1].astype(int)
             g = np.stack([gx[iv, iu], gy[iv, iu]], -1)
             contour = contour + 0.5 * g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
+            if self.occluded is not None:  # the mask's edge along the hand is the hand's outline, not the object's
+                near = cv2.dilate(self.occluded.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+                contour = contour[~near[iv, iu]]
         self.contour = contour
         vv, uu = np.nonzero(mask)
         self.centroid = np.array([uu.mean(), vv.mean()]) if len(uu) else np.zeros(2)
@@ -226,7 +234,8 @@ class SilhouettePoseTracker:
             return P[np.linspace(0, len(P) - 1, min(n, len(P))).astype(int)]
 
         few = subset(self._points, cfg.register_points)
-        small = SilhouetteTarget(target.mask, target.K, cfg.register_contour_points, dist_out=target.dist_out)
+        small = SilhouetteTarget(target.mask, target.K, cfg.register_contour_points, dist_out=target.dist_out,
+                                 occluded=target.occluded)
         for R in start_rotations(cfg.register_rotations):
             T, cost = self._fit(small, R, self._start(target, R), cfg.register_iterations, prior=False, points=few,
                                 rounds=1, rim_stride=cfg.register_rim_stride)
@@ -235,28 +244,32 @@ class SilhouettePoseTracker:
         best = None
         for _, T in coarse[:max(1, cfg.register_keep)]:
             T2, cost = self._fit(target, T[:3, :3], T[:3, 3], cfg.refine_iterations, prior=False)
-            covered, iou = self.silhouette_agreement(T2, target.mask, intrinsics)
+            covered, iou = self.silhouette_agreement(T2, target.mask, intrinsics, target.occluded)
             if best is None or covered + iou > best[2]:  # the rendered silhouette decides (no sampling bias)
                 best = (T2, cost, covered + iou)
         return best[0], best[1]
 
-    def silhouette_agreement(self, T_cam_obj: np.ndarray, mask: np.ndarray,
-                             intrinsics: CameraIntrinsics) -> tuple[float, float]:
-        """(fraction of the mask inside the rendered silhouette, IoU) of the mesh at ``T_cam_obj``."""
+    def silhouette_agreement(self, T_cam_obj: np.ndarray, mask: np.ndarray, intrinsics: CameraIntrinsics,
+                             occluded: np.ndarray | None = None) -> tuple[float, float]:
+        """(fraction of the mask inside the rendered silhouette, IoU) of the mesh at ``T_cam_obj``; rendered
+        pixels that are ``occluded`` (the hand in front) count neither way."""
         from ..geometry.rasterize import render_mask
         from ..geometry.se3 import transform_points
 
         sil = render_mask(transform_points(T_cam_obj, self._model.vertices_obj), self._model.faces, intrinsics,
                           cull_back_faces=self._model.watertight)
+        if occluded is not None:
+            sil = sil & ~(occluded & ~mask)
         inter = float((sil & mask).sum())
         union = float((sil | mask).sum())
         return inter / max(float(mask.sum()), 1.0), inter / max(union, 1.0)
 
-    def estimate(self, mask: np.ndarray, intrinsics: CameraIntrinsics,
-                 previous: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:
-        """The pose for one mask: (T_cam_obj, cost px^2, registered afresh)."""
+    def estimate(self, mask: np.ndarray, intrinsics: CameraIntrinsics, previous: np.ndarray | None = None,
+                 occluded: np.ndarray | None = None) -> tuple[np.ndarray, float, bool]:
+        """The pose for one mask (``occluded``: pixels hiding the object, e.g. the hand): (T_cam_obj, cost px^2,
+        registered afresh)."""
         cfg = self.config
-        target = SilhouetteTarget(mask, intrinsics.K, cfg.contour_points)
+        target = SilhouetteTarget(mask, intrinsics.K, cfg.contour_points, occluded=occluded)
         if previous is None:
             T, cost = self.register(target, intrinsics)
             return T, cost, True
@@ -278,8 +291,8 @@ class SilhouettePoseTracker:
         elif previous is None and self._lost_frames > 0:  # no pose yet, the last registration failed: wait
             self._lost_frames += 1
             return PoseEstimate(frame.index, last.copy(), lost=True, score=0.0)
-        T, cost, registered = self.estimate(mask.mask, frame.intrinsics, previous)
-        covered, iou = self.silhouette_agreement(T, mask.mask, frame.intrinsics)
+        T, cost, registered = self.estimate(mask.mask, frame.intrinsics, previous, mask.occluded)
+        covered, iou = self.silhouette_agreement(T, mask.mask, frame.intrinsics, mask.occluded)
         lost = covered < cfg.lost_mask_coverage or iou < cfg.lost_iou
         if lost:
             self._lost_frames += 1

@@ -19,7 +19,8 @@ from reisom_nodes.perception_base import PerceptionNode
 
 class ObjectPoseNode(PerceptionNode):
     stage = "pose"
-    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.OBJECT_MODEL, T.END_OF_SEQUENCE)
+    INPUTS = (T.RGB, T.DEPTH, T.ESTIMATED_DEPTH, T.CAMERA_INFO, T.OBJECT_MASK, T.OBJECT_MODEL, T.HAND_ESTIMATES,
+              T.END_OF_SEQUENCE)
     OUTPUTS = (T.OBJECT_POSE,)
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_object_pose") -> None:
@@ -37,8 +38,10 @@ class ObjectPoseNode(PerceptionNode):
         self.backlog: list[tuple[int, dict[str, Any]]] = []
         self.pub = self.raw_publisher(T.OBJECT_POSE)
         self.msg_subscription(T.OBJECT_MODEL, self._on_model)
-        self.sync = self.frame_sync([T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK], self._on_frame,
-                                    "object pose")
+        self.use_hands = bool(self.declare("use_hands", False, f"synchronize {T.HAND_ESTIMATES.name}: the hands' "
+                                                                "pixels are known to hide the object (silhouettes)"))
+        self.sync = self.frame_sync([T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK] +
+                                    ([T.HAND_ESTIMATES] if self.use_hands else []), self._on_frame, "object pose")
 
     def _on_model(self, msg: Any) -> None:
         from reisom_core.perception import ObjectModel
@@ -76,7 +79,17 @@ class ObjectPoseNode(PerceptionNode):
 
     def _track(self, stamp_ns: int, parts: dict[str, Any]) -> None:
         frame = self.frame_of(stamp_ns, parts)
-        estimate = self.tracker.update(frame, self.mask_of(frame.index, parts), self.model)
+        mask = self.mask_of(frame.index, parts)
+        if T.HAND_ESTIMATES.name in parts and not mask.lost:
+            import dataclasses
+
+            from reisom_core.perception.driver import hand_exclusion_mask
+
+            hands = [h for h in convert.msg_to_hand_estimates(parts[T.HAND_ESTIMATES.name], T.HAND_ESTIMATES.name)
+                     if h.valid and h.keypoints_2d is not None]
+            if hands:
+                mask = dataclasses.replace(mask, occluded=hand_exclusion_mask(hands, frame.rgb.shape[:2]))
+        estimate = self.tracker.update(frame, mask, self.model)
         pose = None if estimate.lost else estimate.T_cam_obj
         self.pub.publish_msg(convert.T_to_pose_stamped(pose, stamp_ns, T.FRAME_CAMERA))
 

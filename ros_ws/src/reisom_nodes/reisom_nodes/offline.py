@@ -191,6 +191,8 @@ def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: 
 
             config = perception_config_of(p.get("config_file", ""), p.get("backend", ""), list(p.get("overrides", [])))
             unused = {T.ESTIMATED_DEPTH.name} | ({T.DEPTH.name} if scene_estimates_depth(config) else set())
+        if not p.get("use_hands", spec.kind != "object_pose"):  # the pose stage takes the hands only when told
+            unused = set(unused) | {T.HAND_ESTIMATES.name}
         inputs = [i for i in inputs if i not in unused]
         for t in topics:
             if t in inputs:
@@ -278,7 +280,10 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     depth = _depth_parameters(plan)
     # the mask node leaves the hands out when hand estimates exist in this graph (computed or replayed)
     hands = {} if (T.HAND_ESTIMATES.name in plan.player_topics or "hand" in plan.run) else {"use_hands": False}
+    # without depth (silhouettes) the pose stage also takes the hands: their pixels are known to hide the object
+    pose_hands = {"use_hands": True} if plan.depth_source == "none" and not hands else {}
     specs = [NodeSpec(kind, parameters={**offline, **depth[kind], **(hands if kind == "mask" else {}),
+                                        **(pose_hands if kind == "object_pose" else {}),
                                         **options.stage_parameters.get(kind, {})}) for kind in plan.run]
     if with_optimizer:
         # the stage watchdog below names a stalled stage (sized to its slowest frame); the optimizer's own wait
