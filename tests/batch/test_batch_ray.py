@@ -14,17 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import FAST_OPTIMIZER, reisom
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest.importorskip("ray")
 
-FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
 COMPARED = ("stamps_s", "hand_pose", "transl", "joints_world", "T_world_obj", "T_world_cam", "observed", "stage")
-
-
-def reisom(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, stdin=subprocess.DEVNULL, env=env)
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +45,7 @@ def recordings(tmp_path_factory) -> Path:
 def first_batch(recordings, tmp_path_factory):
     out = tmp_path_factory.mktemp("batch") / "out"
     proc = reisom("batch", str(recordings / "batch.jsonl"), "--out", str(out), "--workers", "2", "--no-progress",
-                  *FAST)
+                  *FAST_OPTIMIZER, timeout=900)
     return proc, out
 
 
@@ -98,7 +93,7 @@ def test_concurrent_items_equal_sequential_runs(first_batch, recordings, tmp_pat
     np.testing.assert_array_equal(_arrays(out / "items" / "s1")["stamps_s"],
                                   _arrays(out / "items" / "s1_copy")["stamps_s"])
     alone = tmp_path / "alone"
-    proc = reisom("reconstruct", str(recordings / "s1" / "input.mcap"), "--out", str(alone), *FAST)
+    proc = reisom("reconstruct", str(recordings / "s1" / "input.mcap"), "--out", str(alone), *FAST_OPTIMIZER)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for item_id in ("s1", "s1_copy"):
         batch = _arrays(out / "items" / item_id)
@@ -112,7 +107,7 @@ def test_rerun_skips_finished_items(first_batch, recordings):
     _, out = first_batch
     before = {p: p.stat().st_mtime_ns for p in (out / "items").glob("*/trajectory.npz")}
     proc = reisom("batch", str(recordings / "batch.jsonl"), "--out", str(out), "--workers", "2", "--no-progress",
-                  *FAST)
+                  *FAST_OPTIMIZER, timeout=900)
     assert proc.returncode == 4, proc.stdout[-3000:] + proc.stderr[-3000:]
     report = json.loads((out / "batch.json").read_text())
     assert report["counts"] == {"skipped": 5, "input_error": 1}
@@ -122,7 +117,8 @@ def test_rerun_skips_finished_items(first_batch, recordings):
     from reisom_nodes.batch import BatchOptions, plan
 
     items = load_items([recordings / "batch.jsonl"])
-    same = BatchOptions(reconstruct_args=["--backend", "cpu", "--hand-model", "auto", "--timeout", "3600.0", *FAST])
+    same = BatchOptions(reconstruct_args=["--backend", "cpu", "--hand-model", "auto", "--timeout", "3600.0",
+                                          *FAST_OPTIMIZER])
     todo, skipped = plan(items, out, same)
     assert [p.item.item_id for p in todo] == ["broken"] and len(skipped) == 5
     todo, skipped = plan(items, out, BatchOptions(reconstruct_args=same.reconstruct_args + ["--set", "x=1"]))
@@ -148,10 +144,10 @@ def test_stopping_a_batch_cancels_running_items_and_a_rerun_continues(recordings
 
     out = tmp_path / "out"
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "batch", str(recordings / "s0" / "input.mcap"),
-                             str(recordings / "s2" / "input.mcap"), "--out", str(out), "--workers", "1",
-                             "--no-progress", *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL, env=env)
+    proc = subprocess.Popen([sys.executable, "-m", "reisom_nodes.cli.main", "batch",
+                             str(recordings / "s0" / "input.mcap"), str(recordings / "s2" / "input.mcap"),
+                             "--out", str(out), "--workers", "1", "--no-progress", *FAST_OPTIMIZER],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL, env=env)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and not list((out / "items").glob(".*.tmp")):  # an item's graph is running
         assert proc.poll() is None, proc.communicate()
@@ -174,5 +170,5 @@ def test_stopping_a_batch_cancels_running_items_and_a_rerun_continues(recordings
 
     todo, _ = plan(load_items([recordings / "s0" / "input.mcap", recordings / "s2" / "input.mcap"]), out,
                    BatchOptions(reconstruct_args=["--backend", "cpu", "--hand-model", "auto", "--timeout",
-                                                  "3600.0", *FAST]))
+                                                  "3600.0", *FAST_OPTIMIZER]))
     assert len(todo) == report["counts"]["interrupted"]  # what did not finish is what a rerun does

@@ -5,33 +5,26 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+from cli_helpers import FAST_OPTIMIZER, reisom, write_small_synth
 
-FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
 def synth_bag(tmp_path_factory) -> Path:
-    synth = pytest.importorskip("reisom_core.synth")
     out = tmp_path_factory.mktemp("synth_det")
-    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
-                                                    seed=3, hand_model="open"))
-    synth.write_synth_dir(out, seq)
+    write_small_synth(out, seed=3)
     return out / "input.mcap"
 
 
 def _reconstruct(bag: Path, out: Path) -> dict:
     # OMP_NUM_THREADS=4 on 2 cores: a result that depends on the order threads finish in shows up here
-    env = dict(os.environ, OMP_NUM_THREADS="4", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct", str(bag), "--out", str(out),
-                           "--in-process", "--recompute", "object_pose", *FAST], capture_output=True, text=True,
-                          timeout=400, stdin=subprocess.DEVNULL, env=env)
+    proc = reisom("reconstruct", str(bag), "--out", str(out), "--in-process", "--recompute", "object_pose",
+                  *FAST_OPTIMIZER, timeout=400, env=dict(os.environ, OMP_NUM_THREADS="4"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads((out / "summary.json").read_text())
 

@@ -8,16 +8,14 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+from cli_helpers import FAST_OPTIMIZER, reisom
 
-FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
@@ -34,15 +32,10 @@ def unseen_hand_dir(tmp_path_factory) -> Path:
     return out
 
 
-def reisom(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
-                          timeout=300, stdin=subprocess.DEVNULL)
-
-
 def test_unseen_hand_exits_3_and_accept_poor_flags_it(unseen_hand_dir, tmp_path):
     bag = str(unseen_hand_dir / "input.mcap")
     out = tmp_path / "poor"
-    proc = reisom("reconstruct", bag, "--out", str(out), "--in-process", *FAST)
+    proc = reisom("reconstruct", bag, "--out", str(out), "--in-process", *FAST_OPTIMIZER)
     assert proc.returncode == 3, proc.stderr[-3000:]
     assert "hand_coverage" in proc.stderr and "--accept-poor" in proc.stderr, proc.stderr[-2000:]
     assert re.search(r"seen in [01] of the \d+ interaction frames", proc.stderr) and "Traceback" not in proc.stderr
@@ -55,7 +48,7 @@ def test_unseen_hand_exits_3_and_accept_poor_flags_it(unseen_hand_dir, tmp_path)
         assert npz["frame_valid"].shape == (12,) and not npz["frame_valid"].all()
 
     accepted = tmp_path / "accepted"
-    proc = reisom("reconstruct", bag, "--out", str(accepted), "--in-process", "--accept-poor", *FAST)
+    proc = reisom("reconstruct", bag, "--out", str(accepted), "--in-process", "--accept-poor", *FAST_OPTIMIZER)
     assert proc.returncode == 0, proc.stderr[-3000:]
     q = json.loads((accepted / "summary.json").read_text())["quality"]
     assert q["passed"] is False and q["accepted_poor"] is True

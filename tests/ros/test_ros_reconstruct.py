@@ -15,25 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import FAST_OPTIMIZER, reisom, write_small_synth
 from ros_helpers import wait_for
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
-
-
-def reisom(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, stdin=subprocess.DEVNULL)
-
 
 @pytest.fixture(scope="module")
 def synth_dir(tmp_path_factory) -> Path:
-    synth = pytest.importorskip("reisom_core.synth")
     out = tmp_path_factory.mktemp("synth")
-    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
-                                                    seed=2, hand_model="open"))
-    synth.write_synth_dir(out, seq)
+    write_small_synth(out, seed=2)
     return out
 
 
@@ -64,7 +55,8 @@ def test_reconstruct_through_graph_computes_what_the_library_does(synth_dir, tmp
     from reisom_core.optim import ReconstructConfig, reconstruct
 
     out = tmp_path / "result"
-    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes", *FAST)
+    proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--mode", "processes",
+                  *FAST_OPTIMIZER)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("result.mcap", "trajectory.npz", "summary.json"):
         assert (out / name).is_file(), name
@@ -105,7 +97,7 @@ def test_corrupt_bag_fails_cleanly(synth_dir, tmp_path, capsys):
     bad = tmp_path / "truncated.mcap"
     bad.write_bytes(data[: len(data) // 2])
     out = tmp_path / "out"
-    code, err = reisom_here(capsys, "reconstruct", str(bad), "--out", str(out), *FAST)
+    code, err = reisom_here(capsys, "reconstruct", str(bad), "--out", str(out), *FAST_OPTIMIZER)
     assert code != 0
     assert "truncated.mcap" in err and ("truncated" in err or "corrupt" in err)
     assert "Traceback" not in err
@@ -116,7 +108,7 @@ def test_missing_topic_names_it(synth_dir, tmp_path, capsys):
     bag = tmp_path / "no_pose_no_depth.mcap"
     _copy_bag(synth_dir / "input.mcap", bag, drop_topics=("/reisom/object/pose", "/camera/depth/image_raw"))
     out = tmp_path / "out"
-    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), *FAST)
+    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), *FAST_OPTIMIZER)
     assert code != 0
     assert "/camera/depth/image_raw" in err and "object_pose" in err, err
     assert not out.exists()
@@ -127,7 +119,7 @@ def test_missing_frame_in_process_names_topic_and_frame(synth_dir, tmp_path, cap
     bag = tmp_path / "pose_gap.mcap"
     _copy_bag(synth_dir / "input.mcap", bag, drop=lambda topic, i: topic == "/reisom/object/pose" and i == 5)
     out = tmp_path / "out"
-    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), "--in-process", *FAST)
+    code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), "--in-process", *FAST_OPTIMIZER)
     assert code == 2
     assert "/reisom/object/pose has no message for frame(s) 5 (" in err, err[-2000:]
     assert not out.exists() and not list(tmp_path.glob(".out.*"))
@@ -257,7 +249,7 @@ def test_mano_dir_is_used_by_the_run(synth_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("REISOM_MANO_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "out"
     proc = reisom("reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), "--hand-model", "mano",
-                  "--mano-dir", str(mano), "--accept-poor", *FAST)  # a fake MANO: poor contacts
+                  "--mano-dir", str(mano), "--accept-poor", *FAST_OPTIMIZER)  # a fake MANO: poor contacts
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["hand_model"] == "mano", summary.get("hand_model")
@@ -279,7 +271,7 @@ def test_disk_errors_are_one_message(synth_dir, tmp_path, capsys, monkeypatch, e
     monkeypatch.setattr(offline, "_write_result_files", failing)
     out = tmp_path / "out"
     code, err_text = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out),
-                                 "--in-process", *FAST)
+                                 "--in-process", *FAST_OPTIMIZER)
     assert code == 74, err_text[-2000:]
     assert f"cannot write {target}" in err_text and "Traceback" not in err_text
     assert {"ENOSPC": "disk is full", "EROFS": "read-only", "EACCES": "permission denied"}[err] in err_text
@@ -288,5 +280,5 @@ def test_disk_errors_are_one_message(synth_dir, tmp_path, capsys, monkeypatch, e
 
 def test_output_name_too_long_is_refused_up_front(synth_dir, tmp_path, capsys):
     out = tmp_path / ("x" * 250)
-    code, err = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST)
+    code, err = reisom_here(capsys, "reconstruct", str(synth_dir / "input.mcap"), "--out", str(out), *FAST_OPTIMIZER)
     assert code == 2 and "choose a shorter --out name" in err and "Traceback" not in err, err

@@ -7,31 +7,20 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from cli_helpers import FAST_OPTIMIZER, reisom, write_small_synth
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-FAST = ["--set", "interaction.steps=30", "--set", "grasping.steps=30", "--set", "sdf_resolution=32"]
-
-
-def reisom(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *args], capture_output=True, text=True,
-                          timeout=timeout, stdin=subprocess.DEVNULL)
 
 
 @pytest.fixture(scope="module")
 def synth_seq(tmp_path_factory):
-    synth = pytest.importorskip("reisom_core.synth")
     out = tmp_path_factory.mktemp("synth")
-    seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
-                                                    seed=2, hand_model="open"))
-    synth.write_synth_dir(out, seq)
+    seq = write_small_synth(out, seed=2)
     return out, seq
 
 
@@ -42,7 +31,7 @@ def test_rosbag2_folder_runs_as_its_bag_with_previews(synth_seq, tmp_path):
     shutil.copy(synth_dir / "input.mcap", folder / "input.mcap")
     (folder / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n")
     out = tmp_path / "res"
-    proc = reisom("reconstruct", str(folder), "--out", str(out), "--side", "right", *FAST)
+    proc = reisom("reconstruct", str(folder), "--out", str(out), "--side", "right", *FAST_OPTIMIZER)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["extra"]["input_bag"] == str(folder / "input.mcap")
@@ -57,7 +46,7 @@ def test_folder_that_is_not_one_bag_fails_before_the_graph(synth_seq, tmp_path):
     for name in ("a.mcap", "b.mcap"):
         shutil.copy(synth_dir / "input.mcap", folder / name)
     out = tmp_path / "res"
-    proc = reisom("reconstruct", str(folder), "--out", str(out), *FAST, timeout=60)
+    proc = reisom("reconstruct", str(folder), "--out", str(out), *FAST_OPTIMIZER, timeout=60)
     assert proc.returncode == 2 and "holds 2 bag files (a.mcap, b.mcap)" in proc.stderr, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr and "perception" not in proc.stderr  # nothing ran
     assert not out.exists() and not list(tmp_path.glob(".res.*"))

@@ -3,6 +3,7 @@ and what it knows about its cameras; the common options of ``reisom import``."""
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -48,7 +49,7 @@ class SourceFrame:
 
 
 @dataclass
-class Source:
+class Source(abc.ABC):
     """A recording opened for import. ``frames()`` yields SourceFrames in order. Calibrations are None when the
     source has none; ``depth_aligned`` = depth is already registered to colour (same pixels)."""
 
@@ -69,8 +70,9 @@ class Source:
     notes: list[str] = field(default_factory=list)
     details: dict[str, Any] = field(default_factory=dict)  # kind-specific facts for the metadata (topics, ...)
 
-    def frames(self) -> Iterator[SourceFrame]:  # pragma: no cover - every kind overrides it
-        raise NotImplementedError
+    @abc.abstractmethod
+    def frames(self) -> Iterator[SourceFrame]:
+        """The source's frames in order, each read when it is reached (a recording can exceed memory)."""
 
     def write_extras(self, bag: Path, report: Any) -> dict[str, str]:
         """Files a source writes beside the bag (e.g. a dataset's ground truth); name -> path."""
