@@ -79,3 +79,28 @@ def test_one_batch_at_a_time_per_directory(items, tmp_path):
                                        (["--backend", "hand=haptic"], True), (["--backend", "mask=csrt"], False)])
 def test_items_ask_for_a_gpu_only_when_a_stage_uses_a_foundation_model(args, gpu):
     assert batch.needs_gpu(args) is gpu
+
+
+def test_abandoned_staging_of_ended_runs_is_removed_and_live_ones_kept(tmp_path):
+    """A stopped batch sweeps its items' staging folders: an ended owner's goes, a live process's stays."""
+    import subprocess
+    import sys
+
+    from reisom_nodes.offline import remove_abandoned_staging
+
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(ended.stdout)
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        dead_dir = tmp_path / f".s0_input-d2bf.v1.{dead_pid}-0i0qx.tmp"
+        live_dir = tmp_path / f".s1_input-77aa.{live.pid}-9zz1k.tmp"
+        for d in (dead_dir, live_dir):
+            (d / "result").mkdir(parents=True)
+        keep = tmp_path / "s2"  # a finished item
+        keep.mkdir()
+        assert remove_abandoned_staging(tmp_path) == [dead_dir]
+        assert not dead_dir.exists() and live_dir.is_dir() and keep.is_dir()
+    finally:
+        live.kill()
+        live.wait()
+    assert remove_abandoned_staging(tmp_path, wait_s=5.0) == [live_dir]

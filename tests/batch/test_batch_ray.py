@@ -153,7 +153,7 @@ def test_stopping_a_batch_cancels_running_items_and_a_rerun_continues(recordings
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.2)
     proc.send_signal(getattr(signal, sig))
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=240)  # cancel grace 30 s + Ray shutdown, on a loaded machine
     assert proc.returncode in (130, 143), err[-3000:]
     report = json.loads((out / "batch.json").read_text())
     assert set(report["counts"]) <= {"interrupted", "done"} and report["counts"].get("interrupted", 0) >= 1

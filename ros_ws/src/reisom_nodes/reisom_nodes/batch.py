@@ -40,6 +40,7 @@ from reisom_core.export.export_result import ExportOptions
 from reisom_core.perception.config import STAGES, canonical_backend
 
 from reisom_nodes.graph import Terminated, die_with_parent, raise_on_sigterm
+from reisom_nodes.offline import remove_abandoned_staging
 from reisom_nodes.perception_params import perception_config_of
 
 log = logging.getLogger("reisom.batch")
@@ -425,6 +426,8 @@ def run_batch(items: list[BatchItem], out_dir: str | Path, options: BatchOptions
                 bar.close()
             if engine is not None:
                 engine.shutdown()
+            if (out_dir / ITEMS_DIR).is_dir():  # items stopped mid-run: their reconstruct removes its own staging
+                remove_abandoned_staging(out_dir / ITEMS_DIR, wait_s=30.0)  # folder, unless it was killed first
         if options.merge:
             _merge(report, items, options)
         report.seconds = time.monotonic() - t0

@@ -86,16 +86,8 @@ class _Staging:
                              f"the staging prefix it would pass this file system's {max_name}-byte name limit; "
                              "choose a shorter --out name")
         final.parent.mkdir(parents=True, exist_ok=True)
-        self._remove_stale(final)
+        remove_abandoned_staging(final.parent, glob.escape(final.name))
         self.path = Path(tempfile.mkdtemp(prefix=prefix, suffix=".tmp", dir=final.parent))
-
-    @staticmethod
-    def _remove_stale(final: Path) -> None:
-        for old in final.parent.glob(f".{glob.escape(final.name)}.*-*.tmp"):
-            pid = old.name[len(final.name) + 2:].split("-", 1)[0]
-            if pid.isdigit() and int(pid) != os.getpid() and not Path(f"/proc/{pid}").exists():
-                log.info("removing %s, left by a run that was killed (process %s)", old, pid)
-                shutil.rmtree(old, ignore_errors=True)
 
     def commit(self) -> Path:
         os.chmod(self.path, 0o755)
@@ -110,6 +102,25 @@ class _Staging:
 
     def discard(self) -> None:
         shutil.rmtree(self.path, ignore_errors=True)
+
+
+def remove_abandoned_staging(parent: Path, name_pattern: str = "*", wait_s: float = 0.0) -> list[Path]:
+    """Remove the staging directories (``.NAME.PID-XXXX.tmp``) under ``parent`` whose owning process has ended
+    (a run killed before it could clean up), waiting up to ``wait_s`` for owners still alive (a run stopping).
+    Directories of live processes, this one included, are kept. Returns what was removed."""
+    deadline = time.monotonic() + wait_s
+    removed = []
+    for old in sorted(parent.glob(f".{name_pattern}.*-*.tmp")):
+        pid = old.name[:-len(".tmp")].rsplit(".", 1)[-1].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        while Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        if not Path(f"/proc/{pid}").exists() and old.exists():
+            log.info("removing %s, left by a run that was killed (process %s)", old, pid)
+            shutil.rmtree(old, ignore_errors=True)
+            removed.append(old)
+    return removed
 
 
 def _resolve_mode(options: OfflineOptions, plan: Plan) -> OfflineOptions:
