@@ -9,7 +9,15 @@ import os
 # Before anything imports rclpy (DDS discovery range is read when a participant is created).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+import signal  # noqa: E402
+
 import pytest  # noqa: E402
+
+# A shell starts background jobs with SIGINT ignored, and children inherit an ignored signal (Python then installs
+# no KeyboardInterrupt handler): the tests that stop a child with SIGINT would test nothing. A handler of this process
+# is reset to the default in every child it starts.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 _domains = itertools.count((os.getpid() * 7) % 60)
 
