@@ -20,6 +20,7 @@ from reisom_core.errors import InputError, ReisomError
 from reisom_core.io.disk_errors import output_error
 
 from reisom_nodes.graph import Graph, GraphError, GraphMode, NodeSpec
+from reisom_nodes.record_plan import add_optimizer, perception_plan
 from reisom_nodes.run_scope import RunScope
 from reisom_nodes.stages import OPTIMIZER_REQUIRED, STAGES, Plan, depth_source_of, plan_offline, stages_for
 
@@ -29,6 +30,7 @@ RESULT_BAG = "result.mcap"
 # Recorded into result.mcap: the camera image and calibration, every perception topic, every result topic.
 RECORD_TOPICS = (T.RGB, T.CAMERA_INFO, T.PROMPT, T.PROMPT_MASK) + T.PERCEPTION_TOPICS + T.RESULT_TOPICS + \
     (T.END_OF_SEQUENCE, T.RUN_REPORT)
+RECORDED = tuple(t.name for t in RECORD_TOPICS)
 
 
 @dataclass
@@ -46,6 +48,10 @@ class OfflineOptions:
     stall_first_s: float = 180.0
     stall_factor: float = 10.0
     stall_min_s: float = 20.0
+    # After the run ended (report / every output there), the recording waits for the messages still in flight
+    # until every topic reached its count in the plan (reisom_nodes.record_plan); it gives up after this long
+    # without a new message, and the count check then names what is missing.
+    settle_s: float = 30.0
     progress: bool = True
     overwrite: bool = False
     log_dir: Path | None = None
@@ -61,7 +67,8 @@ class OfflineRun:
     plan: Plan
     frames: int
     report: dict[str, Any] | None = None
-    counts: dict[str, int] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)  # per recorded topic, the messages the result bag holds
+    record_plan: Any = None  # reisom_nodes.record_plan.RecordPlan the counts were checked against
     seconds: dict[str, float] = field(default_factory=dict)
     mode: str = "processes"
     domain_id: int = 0
@@ -224,18 +231,33 @@ def check_depth_source(plan: Plan, options: OfflineOptions, bag: Path) -> None:
 
 
 def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options: OfflineOptions,
-               with_optimizer: bool, done_when: Any) -> OfflineRun:
+               with_optimizer: bool, done_when: Any, record_plan_of: Any) -> OfflineRun:
     """Start the graph (computed stages [+ optimizer]), a recorder in this process and the player; wait until
-    ``done_when(recorder, run)`` is true; write ``out_bag``."""
+    ``done_when(recorder, run)`` is true, then until the recording holds what ``record_plan_of(run)`` (a
+    record_plan.RecordPlan) expects; write ``out_bag`` and check its counts against that plan (GraphError)."""
     scope = RunScope.acquire(options.domain_id)  # a domain no other run holds, this process's DDS partition
     try:
-        return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when)
+        return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when,
+                             record_plan_of)
     finally:
         scope.release()
 
 
+def _settle(recorder: Any, expected: Any, graph: Graph, local: Graph, settle_s: float) -> None:
+    """Wait until the recording reached every count of ``expected``, or nothing new arrived for ``settle_s``."""
+    last, since = recorder.counts(), time.monotonic()
+    while not expected.reached(last) and time.monotonic() - since < settle_s:
+        time.sleep(0.05)
+        graph.check()
+        if graph is not local:
+            local.check()
+        now = recorder.counts()
+        if now != last:
+            last, since = now, time.monotonic()
+
+
 def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, frames: int,
-                  options: OfflineOptions, with_optimizer: bool, done_when: Any) -> OfflineRun:
+                  options: OfflineOptions, with_optimizer: bool, done_when: Any, record_plan_of: Any) -> OfflineRun:
     domain = scope.domain_id
     offline = {"offline": True}
     depth = _depth_parameters(plan)
@@ -247,7 +269,7 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
         specs.append(NodeSpec("optimizer", parameters={**offline, "exit_after_run": True,
                                                       "accept_partial": options.accept_partial,
                                                       **options.optimizer_parameters}))
-    record = [t.name for t in RECORD_TOPICS]
+    record = list(RECORDED)
     waits = _subscriber_counts(specs, record, plan.player_topics)
     # computed per-frame outputs pace the player (bounded queues in the stage nodes)
     pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
@@ -303,9 +325,12 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
                 raise GraphError(f"the graph did not finish within {options.timeout_s:.0f} s; recorded so far: "
                                  f"{json.dumps(counts)}")
             time.sleep(0.05)
+        run.record_plan = record_plan_of(run)
+        _settle(recorder, run.record_plan, graph, local, options.settle_s)
         run.seconds["graph"] = time.monotonic() - t0
-        run.counts = recorder.counts()
         recorder.finish()
+        run.counts = dict(recorder.written_counts)
+        run.record_plan.check(run.counts)  # a lost, duplicated or foreign message fails the run
     finally:
         if bar is not None:
             bar.close()
@@ -389,7 +414,15 @@ def reconstruct_offline(input_bag: str | Path, out_dir: str | Path, options: Off
             return c.get(T.HAND_STATE.name, 0) >= n and c.get(T.HAND_TRAJECTORY.name, 0) >= 1 and \
                 c.get(T.GRASP_EVENT.name, 0) >= 1
 
-        run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished)
+        def record_plan_of(run: OfflineRun) -> Any:
+            details = (run.report or {}).get("details", {})
+            partial = bool((details.get("completeness") or {}).get("accepted_partial"))
+            expected = perception_plan(plan, counts, frames, RECORDED, options.stage_parameters, partial)
+            add_optimizer(expected, run.report["num_frames"], details.get("published"),
+                          bool(options.optimizer_parameters.get("publish_markers", True)))
+            return expected
+
+        run = _run_graph(input_bag, result_bag, plan, frames, options, True, finished, record_plan_of)
         _write_result_files(staging.path, input_bag, run, config_dict, options.previews, prepared, options.quality,
                             options.accept_poor)
         staging.commit()
@@ -428,6 +461,7 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
                                                    "replayed_stages": run.plan.replayed,
                                                    "seconds": {k: round(v, 3) for k, v in run.seconds.items()}},
              "recorded_messages": run.counts,
+             "recorded_vs_plan": run.record_plan.to_json(run.counts) if run.record_plan is not None else {},
              "completeness": {"frames_in_input": run.frames, "frames_reconstructed": result.num_frames,
                               "complete": result.num_frames == run.frames,
                               **({"accepted_partial": True, "missing_frames": details["completeness"]["missing"]}
@@ -505,7 +539,10 @@ def perceive_offline(input_bag: str | Path, out_bag: str | Path, options: Offlin
             c = recorder.counts()
             return all(c.get(t, 0) >= frames for t in per_frame) and all(c.get(t, 0) >= 1 for t in once)
 
-        run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished)
+        def record_plan_of(run: OfflineRun) -> Any:
+            return perception_plan(plan, counts, frames, RECORDED, options.stage_parameters)
+
+        run = _run_graph(input_bag, tmp_bag, plan, frames, options, False, finished, record_plan_of)
         tmp_bag = _with_import_record(input_bag, tmp_bag)
         os.replace(tmp_bag, out_bag)
         return run

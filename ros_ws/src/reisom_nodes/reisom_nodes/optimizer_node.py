@@ -384,7 +384,7 @@ class OptimizerNode(ReisomNode):
                 details["warnings"] = list(details.get("warnings", [])) + [
                     f"partial reconstruction (accepted): {self._partial['description']}"]
                 self._partial = None
-            self._publish_result(result)
+            details["published"] = self._publish_result(result)  # per topic: checked against the recording
             if not self.offline:
                 self._publish_states_latency(result)
                 details["live"] = self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
@@ -535,7 +535,9 @@ class OptimizerNode(ReisomNode):
                                                       dtype=getattr(torch, self.config.dtype))
         return self._hand_models[side]
 
-    def _publish_result(self, result) -> None:
+    def _publish_result(self, result) -> dict[str, int]:
+        """Publish the result's messages; how many went out on each topic (the run report carries it, so the
+        offline run checks its recording against it: reisom_nodes.record_plan)."""
         from reisom_core.io.result_bag import result_messages
 
         seq = self.sequence
@@ -555,8 +557,11 @@ class OptimizerNode(ReisomNode):
             kwargs.update(hand_vertices_world=out.vertices.double().numpy(),
                           hand_faces=model.faces.cpu().numpy(), object_vertices_obj=seq.obj.vertices_obj,
                           object_faces=seq.obj.faces, object_colors=seq.obj.vertex_colors)
+        published: dict[str, int] = {}
         for topic, msg, _ in result_messages(result, **kwargs):
             self.pubs[topic.name].publish_msg(msg)
+            published[topic.name] = published.get(topic.name, 0) + 1
+        return published
 
     def _report(self, status: str, message: str, num_frames: int, stamp_ns: int, details: dict) -> None:
         msg = new_msg("reisom_msgs/msg/RunReport", header=convert.header(stamp_ns, ""),

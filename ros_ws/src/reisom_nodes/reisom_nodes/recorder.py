@@ -124,6 +124,7 @@ class RecorderNode(ReisomNode):
         self._types: dict[str, str] = {}
         self._kinds: dict[str, str] = {}  # topic -> QoS kind subscribed with (the channel's QoS metadata)
         self.written: Path | None = None
+        self.written_counts: dict[str, int] = {}  # per topic, the messages the finished file holds
         self._bag: BagWriter | None = None
         self._bag_lock = threading.Lock()
         if self.topic_specs:
@@ -229,6 +230,7 @@ class RecorderNode(ReisomNode):
             with self._bag_lock:
                 bag, self.written = self._bag, Path(self.output)
                 bag.__exit__(None, None, None)
+                self.written_counts = self.counts()
             self.get_logger().info(f"recorded {self.recording.total} messages on {len(self.recording.counts)} "
                                    f"topics into {self.written}")
             return self.written
@@ -241,6 +243,9 @@ class RecorderNode(ReisomNode):
             for topic, typename, stamp, _, raw in messages:
                 bag.add(topic, typename, raw, stamp)
         self.written = out
+        self.written_counts = {}
+        for topic, *_ in messages:
+            self.written_counts[topic] = self.written_counts.get(topic, 0) + 1
         self.get_logger().info(f"recorded {len(messages)} messages on {len(self.recording.counts)} topics "
                                f"into {out}")
         return out
