@@ -110,3 +110,61 @@ def test_another_runs_partition_cannot_enter(tmp_path):
             p.wait()
     assert sub.returncode == 0, sub.stderr[-2000:]
     assert sub.stdout.strip() == "mine"  # only the publisher with this run's token reached it
+
+
+_PRIVATE_RUN = textwrap.dedent("""
+    import sys, time, rclpy
+    from rclpy.context import Context
+    from std_msgs.msg import String
+    from reisom_core.io.cdr import deserialize
+    from reisom_nodes import run_scope
+    from reisom_nodes.graph import Graph, NodeSpec
+    pre = Context(); rclpy.init(context=pre)  # a participant exists before the run (as in pytest or a bench)
+    pre_node = rclpy.create_node("already_here", context=pre)
+    pre_pub = pre_node.create_publisher(String, "/scope_test", 10)  # a node of this process outside the run
+    assert run_scope.process_token() is None  # no partition can be applied here any more
+    for private in (False, True):
+        with run_scope.RunScope.acquire(int(sys.argv[1])) as scope:  # the foreign publisher's domain
+            spec = NodeSpec("recorder", parameters={"offline": True, "output": "/dev/null", "stream": False,
+                                                    "topics": ["/scope_test:std_msgs/msg/String"]})
+            graph = Graph([spec], "in_process", scope=scope, private=private)
+            graph.start()
+            node = rclpy.create_node("mine", context=graph.context)
+            pub = node.create_publisher(String, "/scope_test", 10)
+            graph.executor.add_node(node)
+            recorder = graph.nodes[spec.name]
+            t0, first = time.time(), None
+            while time.time() - t0 < 60 and (first is None or time.time() - first < 3.0):
+                pub.publish(String(data="mine")); pre_pub.publish(String(data="same process"))
+                time.sleep(0.05)
+                if first is None and recorder.counts():
+                    first = time.time()  # then 3 s more: a publisher that could reach it would have by then
+            with recorder.recording.lock:
+                got = {deserialize(m[4], "std_msgs/msg/String").data for m in recorder.recording.messages}
+            graph.executor.remove_node(node)
+            node.destroy_node()
+            graph.stop()
+        print(("private" if private else "shared") + ":" + ",".join(sorted(got)), flush=True)
+""")
+
+
+@pytest.mark.slow
+def test_an_in_process_run_is_private_per_run_even_after_a_participant_exists():
+    """In a process whose DDS profile is already fixed (no partition token possible), an in-process run's
+    Context does no discovery: a foreign publisher on the run's domain and another node of the same process
+    cannot enter, while the run's own nodes talk. The same run without it (the control) does receive both, so
+    the publishers could have reached it."""
+    domain = 150 + (os.getpid() + 7) % 40
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    foreign = subprocess.Popen([sys.executable, "-c", _PUB, "foreign", "300"], env=env, stdin=subprocess.DEVNULL)
+    try:
+        time.sleep(0.5)
+        run = subprocess.run([sys.executable, "-c", _PRIVATE_RUN, str(domain)], env=env, capture_output=True,
+                             text=True, timeout=240, stdin=subprocess.DEVNULL)
+    finally:
+        foreign.kill()
+        foreign.wait()
+    assert run.returncode == 0, run.stderr[-3000:]
+    lines = dict(line.split(":", 1) for line in run.stdout.split() if ":" in line)
+    assert set(lines["shared"].split(",")) >= {"mine", "foreign"}, lines  # the control: both could reach it
+    assert lines["private"] == "mine", lines  # only the run's own node

@@ -128,6 +128,37 @@ def camera_remaps(layout: str, where: str = "camera") -> dict[str, str]:
     return {k: v for k, v in T.CAMERA_LAYOUTS[layout].items() if k != v}
 
 
+_INIT_LOCK = threading.Lock()
+DISCOVERY_OFF = "OFF"
+
+
+def _init_context(context: Any, domain_id: int | None, private: bool) -> None:
+    """``rclpy.init`` of one Context; ``private``: with automatic discovery OFF for this Context only.
+
+    rcl reads ROS_AUTOMATIC_DISCOVERY_RANGE when a Context is initialized and its participant keeps it: with OFF
+    the participant announces itself to nobody and listens to nobody, while the endpoints inside it (every node
+    of an in-process run) still match each other. That isolates one run from every other participant, of this
+    process (a stale graph of an earlier run, a test's node) or of any other (a ROS tool or a stale node on the
+    same domain), per run. (Fast DDS partitions, the token of process-mode runs, are fixed per process.) The
+    variable is changed only around the call, under a lock, so no other Context or child process sees OFF."""
+    import rclpy
+
+    kwargs = {} if domain_id is None else {"domain_id": domain_id}
+    if not private:
+        rclpy.init(context=context, **kwargs)
+        return
+    with _INIT_LOCK:
+        saved = os.environ.get(LOOPBACK_ENV)
+        os.environ[LOOPBACK_ENV] = DISCOVERY_OFF
+        try:
+            rclpy.init(context=context, **kwargs)
+        finally:
+            if saved is None:
+                os.environ.pop(LOOPBACK_ENV, None)
+            else:
+                os.environ[LOOPBACK_ENV] = saved
+
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -186,9 +217,13 @@ class Graph:
     failed), ``done(name)`` to ask whether a node finished its job, and ``stop()`` (always, in a finally)."""
 
     def __init__(self, specs: list[NodeSpec], mode: GraphMode = "processes", domain_id: int | None = None,
-                 log_dir: str | Path | None = None, scope: Any = None) -> None:
+                 log_dir: str | Path | None = None, scope: Any = None, private: bool = False) -> None:
         self.specs = list(specs)
         self.mode: GraphMode = mode
+        # private (in_process): every node of the run lives in this graph's one Context, whose DDS participant
+        # then does no discovery at all (see _init_context): nothing outside this run can exchange a message
+        # with it, whatever DDS profile this process loaded before
+        self.private = bool(private) and mode == "in_process"
         self.scope = scope  # a run_scope.RunScope: its domain, partition profile and lock go to every process
         self.domain_id = scope.domain_id if scope is not None else domain_id
         self._tmp = tempfile.TemporaryDirectory(prefix="reisom_graph_")
@@ -203,7 +238,8 @@ class Graph:
 
     # --- environment ----------------------------------------------------------------------------------------
     def child_env(self) -> dict[str, str]:
-        env = dict(os.environ)
+        with _INIT_LOCK:  # not while a private Context is being initialized (see _init_context)
+            env = dict(os.environ)
         if not env.get(LOOPBACK_ENV):
             env[LOOPBACK_ENV] = "LOCALHOST"
         if self.domain_id is not None:
@@ -248,8 +284,7 @@ class Graph:
 
         ensure_loopback()
         self.context = Context()
-        kwargs = {} if self.domain_id is None else {"domain_id": self.domain_id}
-        rclpy.init(context=self.context, **kwargs)
+        _init_context(self.context, self.domain_id, self.private)
         self.executor = SingleThreadedExecutor(context=self.context)
         self._spin_thread = threading.Thread(target=self._spin, name="reisom_graph_executor", daemon=True)
         self._spin_thread.start()

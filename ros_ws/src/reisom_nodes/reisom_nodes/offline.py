@@ -283,7 +283,8 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
         "pace_window": 32})
     run = OfflineRun(plan=plan, frames=frames, mode=options.mode, domain_id=domain)
     t0 = time.monotonic()
-    local = Graph([recorder_spec], "in_process", scope=scope)
+    # in_process: the whole run is one private Context (no discovery: no message from outside the run, per run)
+    local = Graph([recorder_spec], "in_process", scope=scope, private=options.mode == "in_process")
     graph = Graph(specs, options.mode, log_dir=options.log_dir, scope=scope) if options.mode == "processes" else local
     bar = None
     try:

@@ -1,5 +1,6 @@
 """A private, collision-free place on DDS for one offline run (``reisom reconstruct``/``perceive``, benchmarks,
-later the batch runner): a ROS domain held through a lock file, and a per-process DDS partition token.
+the batch runner): a ROS domain held through a lock file, a per-process DDS partition token, and for in-process
+runs a Context that does no discovery at all (per run).
 
 - Domain: ``RunScope.acquire()`` takes a ROS domain whose lock file (``$TMPDIR/reisom-ros-domain-N.lock``) it can
   ``flock`` exclusively, and holds it for the run's lifetime. The lock descriptor is passed to every node process
@@ -13,6 +14,12 @@ later the batch runner): a ROS domain held through a lock file, and a per-proces
   per process (one per ``reisom`` CLI call, shared by the runs one Python process makes in turn); when DDS was
   already loaded in this process without it (a test that created a node first), the run keeps that process's
   profile (children get the same one, so the run still talks to itself) and relies on the domain lock alone.
+- In-process runs (every node in one rclpy Context: ``reisom reconstruct --in-process``, the optimizer-only
+  default) are private per run whatever the profile: their Context is initialized with automatic discovery OFF
+  (``graph._init_context``), so its participant matches no endpoint outside itself, neither another process's
+  (a ROS tool or a stale node on the same domain) nor a node left over in this process by an earlier run.
+  A process-mode run started from a process that already had a DDS participant (not the CLI or the batch
+  runner, which start fresh processes) keeps only the domain lock.
 """
 
 from __future__ import annotations
