@@ -77,6 +77,10 @@ def test_reconstruct_through_graph_computes_what_the_library_does(synth_dir, tmp
         assert bag.topics["/reisom/hand/trajectory"].count == 1
         assert bag.topics["/tf_static"].count == 1 and bag.topics["/reisom/viz/markers"].count >= 12
         assert bag.topics["/tf"].msgtype == "tf2_msgs/msg/TFMessage"
+    table = summary["extra"]["recorded_vs_plan"]  # every recorded topic's count, checked against the plan
+    assert table["/reisom/viz/markers"] == {"expected": 13, "recorded": 13}  # a hand mesh per frame + the object
+    assert table["/reisom/hand/state"] == {"expected": 12, "recorded": 12}
+    assert all(v["expected"] == v["recorded"] for v in table.values()), table
     rows = evaluate_result_dir(out, synth_dir / "gt.npz")
     assert all(np.isfinite(rows["reisom"][k]) for k in ("mpjpe_mm", "iv_mean_cm3", "id_mean_mm")), rows
     assert summary["losses"]["interaction/steps"] > 0  # the interaction stage ran
