@@ -49,3 +49,25 @@ def test_random_mutants_never_crash_hang_or_escape(tmp_path):
     bad = [(p.name, p.outcome, p.detail[:300]) for p in probes if p.outcome not in ("ok", "refused")]
     assert not bad, bad
     assert c["refused"] > 0 and c["ok"] + c["refused"] == len(mutants), c
+
+
+def test_fake_modules_are_installed_only_inside_the_block():
+    """The one sys.modules save/restore both fake-pkl writers use (fake_mano.write_fake_mano_pkl and the
+    mutants' pickling): names absent before are removed, a module that was there is put back, also on error."""
+    import sys
+    import types
+
+    from reisom_core.bench.faults.fake_mano import modules_installed
+
+    before = types.ModuleType("reisom_test_before")
+    sys.modules["reisom_test_before"] = before
+    mods = {"reisom_test_before": types.ModuleType("x"), "reisom_test_new": types.ModuleType("y")}
+    try:
+        with pytest.raises(RuntimeError):
+            with modules_installed(mods) as got:
+                assert got is mods and sys.modules["reisom_test_new"] is mods["reisom_test_new"]
+                assert sys.modules["reisom_test_before"] is mods["reisom_test_before"]
+                raise RuntimeError("inside")
+        assert "reisom_test_new" not in sys.modules and sys.modules["reisom_test_before"] is before
+    finally:
+        sys.modules.pop("reisom_test_before", None)

@@ -6,10 +6,28 @@ from __future__ import annotations
 import pickle
 import sys
 import types
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+
+
+@contextmanager
+def modules_installed(mods: dict[str, types.ModuleType]) -> Iterator[dict[str, types.ModuleType]]:
+    """``mods`` importable under their names (``sys.modules``) inside the block, so pickle names their classes
+    as the real modules' (chumpy); afterwards every name is as before (removed, or the module it had)."""
+    saved = {k: sys.modules.get(k) for k in mods}
+    sys.modules.update(mods)
+    try:
+        yield mods
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                sys.modules.pop(k, None)
+            else:
+                sys.modules[k] = v
 
 
 def _fake_chumpy_modules() -> dict[str, types.ModuleType]:
@@ -112,10 +130,7 @@ def make_fake_mano(seed: int = 0) -> dict:
 def write_fake_mano_pkl(path: Path, arrays: dict, protocol: int = 2) -> Path:
     """Pickle ``arrays`` the way the official file is structured: shapedirs a chumpy Ch, weights a chumpy
     Select over a Ch, J_regressor a scipy csc matrix, the rest numpy arrays and strings."""
-    mods = _fake_chumpy_modules()
-    saved = {k: sys.modules.get(k) for k in mods}
-    sys.modules.update(mods)
-    try:
+    with modules_installed(_fake_chumpy_modules()) as mods:
         Ch = mods["chumpy.ch"].Ch
         Select = mods["chumpy.reordering"].Select
         d = dict(arrays)
@@ -128,10 +143,4 @@ def write_fake_mano_pkl(path: Path, arrays: dict, protocol: int = 2) -> Path:
         d["J_regressor"] = sp.csc_matrix(arrays["J_regressor"])
         with open(path, "wb") as fh:
             pickle.dump(d, fh, protocol=protocol)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
     return path

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from reisom_core.bench.faults.fake_mano import _fake_chumpy_modules, make_fake_mano, write_fake_mano_pkl
+from reisom_core.bench.faults.fake_mano import (_fake_chumpy_modules, make_fake_mano, modules_installed,
+                                                write_fake_mano_pkl)
 
 try:
     from numpy._core.multiarray import _reconstruct as _np_reconstruct
@@ -84,19 +85,8 @@ def _sparse_state(m: np.ndarray) -> dict:
 
 def _dump(obj: Any, protocol: int = 2) -> bytes:
     """Pickle with the fake chumpy modules importable (they name the classes as the real files do)."""
-    import sys
-
-    mods = _chumpy_modules()
-    saved = {k: sys.modules.get(k) for k in mods}
-    sys.modules.update(mods)
-    try:
+    with modules_installed(_chumpy_modules()):
         return pickle.dumps(obj, protocol=protocol)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                sys.modules.pop(k, None)
-            else:
-                sys.modules[k] = v
 
 
 _MODS: dict = {}
