@@ -1,7 +1,10 @@
 """``reisom bench faults``: a seeded fault campaign, bounded in count and time: hostile MANO pickles (crafted +
-random mutations of an official-structure pkl, each loaded in a worker process) and bag mutants (stamp flips,
-deleted/duplicated messages, absurd values, damaged files) each reconstructed by ``reisom reconstruct``.
-Prints the count per outcome; target: 0 crashes, 0 tracebacks, 0 hangs, 0 silent wrong successes."""
+random mutations of an official-structure pkl, each loaded in a worker process), bag mutants of a bag with every
+perception topic (stamp flips, deleted/duplicated messages, absurd values, damaged files) each reconstructed by
+``reisom reconstruct`` (the optimizer meets the fault), and mutants of a short raw RGB-D bag (absurd, infinite,
+negative or NaN depth, an uncalibrated camera, a wrong image size, broken stamps, damaged files) each run through
+every perception stage by ``reisom perceive``. Prints the count per outcome; target: 0 crashes, 0 tracebacks,
+0 hangs, 0 silent wrong successes."""
 
 from __future__ import annotations
 
@@ -25,6 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bags", type=int, default=8, help="bag mutants, each one reconstruct run")
     parser.add_argument("--bag", default=None, help="bag to mutate (default: a 12-frame synthetic sequence with "
                                                     "every perception topic, generated now)")
+    parser.add_argument("--raw-bags", type=int, default=8,
+                        help="raw RGB-D bag mutants, each one perceive run through every perception stage")
+    parser.add_argument("--raw-bag", default=None, help="raw bag to mutate (default: a 12-frame synthetic raw-only "
+                                                        "RGB-D sequence, generated now)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--run-timeout", type=float, default=300.0,
                         help="a reconstruct run taking longer counts as a hang, s")
@@ -56,17 +63,20 @@ def _pickle_campaign(tmp: Path, count: int, seed: int) -> list[dict]:
     return rows
 
 
-def _synth_bag(tmp: Path) -> Path:
+def _synth_bag(tmp: Path, raw_only: bool = False) -> Path:
     from reisom_core import synth
 
     seq = synth.generate_sequence(synth.SynthConfig(object="box", frames=12, width=96, height=72, task="lift",
-                                                    seed=2, hand_model="open"))
-    bag, _ = synth.write_synth_dir(tmp / "synth", seq)
+                                                    seed=2, hand_model="open", raw_only=raw_only))
+    bag, _ = synth.write_synth_dir(tmp / ("synth_raw" if raw_only else "synth"), seq)
     return bag
 
 
-def _classify_run(mutant, proc: subprocess.CompletedProcess | None, out: Path, frames: int) -> tuple[str, str]:
-    from reisom_core.bench.faults.bag_mutants import result_in_bounds
+def _classify_run(mutant, proc: subprocess.CompletedProcess | None, out: Path, frames: int,
+                  perceived: bool = False) -> tuple[str, str]:
+    """The outcome of one run; ``perceived``: a ``reisom perceive`` run (its output is a perception bag, checked
+    for every frame and in-bounds values) instead of ``reisom reconstruct``."""
+    from reisom_core.bench.faults.bag_mutants import perception_in_bounds, result_in_bounds
 
     if proc is None:
         return "hang", "no end within the run timeout"
@@ -79,6 +89,13 @@ def _classify_run(mutant, proc: subprocess.CompletedProcess | None, out: Path, f
         if mutant.expect == "mask":
             return "refused (masking expected)", err.strip().splitlines()[-1][:300] if err.strip() else ""
         return "refused", err.strip().splitlines()[-1][:300] if err.strip() else ""
+    if perceived:
+        wrong = perception_in_bounds(out, frames)
+        if wrong:
+            return "silent wrong success", wrong
+        if mutant.expect == "refuse":
+            return "silent wrong success", "exit 0 on input that must be refused"
+        return "ok (masked, in bounds)" if mutant.expect == "mask" else "ok", ""
     summary = json.loads((out / "summary.json").read_text())
     wrong = result_in_bounds(out)
     done = summary.get("num_frames")
@@ -91,32 +108,40 @@ def _classify_run(mutant, proc: subprocess.CompletedProcess | None, out: Path, f
     return "ok (masked with warning)" if mutant.expect == "mask" else "ok", ""
 
 
-def _bag_campaign(tmp: Path, args: argparse.Namespace, t_start: float) -> list[dict]:
-    from reisom_core.bench.faults.bag_mutants import mutate_bag
+def _bag_campaign(tmp: Path, args: argparse.Namespace, t_start: float, raw: bool = False) -> list[dict]:
+    """``raw``: mutants of a raw RGB-D bag through ``reisom perceive`` (every perception stage computed);
+    otherwise mutants of a bag with every perception topic through ``reisom reconstruct``."""
+    from reisom_core.bench.faults.bag_mutants import mutate_bag, mutate_raw_bag
     from reisom_core.io.frame_plan import frame_plan
 
-    src = Path(args.bag) if args.bag else _synth_bag(tmp)
+    given = args.raw_bag if raw else args.bag
+    src = Path(given) if given else _synth_bag(tmp, raw_only=raw)
     frames = frame_plan(src).frames
+    kind = "raw bag" if raw else "bag"
+    mutants = mutate_raw_bag(src, tmp / "raw_bags", args.raw_bags, args.seed) if raw else \
+        mutate_bag(src, tmp / "bags", args.bags, args.seed)
     rows = []
-    for mutant in mutate_bag(src, tmp / "bags", args.bags, args.seed):
+    for mutant in mutants:
         if time.monotonic() - t_start > args.time_limit:
-            rows.append({"kind": "bag", "name": mutant.name, "outcome": "skipped (time limit)", "detail": ""})
+            rows.append({"kind": kind, "name": mutant.name, "outcome": "skipped (time limit)", "detail": ""})
             continue
-        out = tmp / "runs" / mutant.path.stem
+        out = tmp / "runs" / (mutant.path.stem + (".mcap" if raw else ""))
+        out.parent.mkdir(parents=True, exist_ok=True)
+        cmd = ["perceive", str(mutant.path), "--out", str(out)] if raw else \
+            ["reconstruct", str(mutant.path), "--out", str(out), *FAST]
         t0 = time.monotonic()
         try:
-            proc = subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", "reconstruct", str(mutant.path),
-                                   "--out", str(out), *FAST],
+            proc = subprocess.run([sys.executable, "-m", "reisom_nodes.cli.main", *cmd],
                                   capture_output=True, text=True, timeout=args.run_timeout, stdin=subprocess.DEVNULL)
         except subprocess.TimeoutExpired:
             proc = None  # subprocess.run killed it (and its nodes die with it: PR_SET_PDEATHSIG)
-        outcome, detail = _classify_run(mutant, proc, out, frames)
+        outcome, detail = _classify_run(mutant, proc, out, frames, perceived=raw)
         if mutant.expect == "refuse-or-same" and outcome in ("refused", "silent wrong success") \
                 and proc is not None and proc.returncode == 0 and "exit 0 on input" in detail:
             outcome, detail = "ok", "the flipped bit changed nothing the run checks"
-        rows.append({"kind": "bag", "name": mutant.name, "outcome": outcome, "detail": detail,
+        rows.append({"kind": kind, "name": mutant.name, "outcome": outcome, "detail": detail,
                      "seconds": round(time.monotonic() - t0, 1)})
-        print(f"  bag  {outcome:28s} {mutant.name}  ({time.monotonic() - t0:.0f} s) {detail[:120]}", flush=True)
+        print(f"  {kind:7s}  {outcome:28s} {mutant.name}  ({time.monotonic() - t0:.0f} s) {detail[:120]}", flush=True)
     return rows
 
 
@@ -133,11 +158,13 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  pkl  {r['outcome']:28s} {r['name']}: {r['detail'][:200]}")
         if args.bags > 0:
             rows += _bag_campaign(tmp, args, t_start)
+        if args.raw_bags > 0:
+            rows += _bag_campaign(tmp, args, t_start, raw=True)
     bad = ("crash", "traceback", "hang", "silent wrong success")
     total = Counter(r["outcome"] for r in rows)
-    by_kind = {k: Counter(r["outcome"] for r in rows if r["kind"] == k) for k in ("pickle", "bag")}
+    by_kind = {k: Counter(r["outcome"] for r in rows if r["kind"] == k) for k in ("pickle", "bag", "raw bag")}
     for kind, counter in by_kind.items():
-        print(f"{kind:7s} " + ", ".join(f"{k} {v}" for k, v in sorted(counter.items())))
+        print(f"{kind:8s} " + ", ".join(f"{k} {v}" for k, v in sorted(counter.items())))
     print("targets (0 each): " + ", ".join(f"{b} {total.get(b, 0)}" for b in bad)
           + f"; {time.monotonic() - t_start:.0f} s")
     if args.json:
