@@ -154,8 +154,12 @@ def test_an_in_process_run_is_private_per_run_even_after_a_participant_exists():
     Context does no discovery: a foreign publisher on the run's domain and another node of the same process
     cannot enter, while the run's own nodes talk. The same run without it (the control) does receive both, so
     the publishers could have reached it."""
+    from reisom_nodes import run_scope
+
     domain = 150 + (os.getpid() + 7) % 40
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for name in ("FASTDDS_DEFAULT_PROFILES_FILE", run_scope.PROFILE_ENV):  # no run profile inherited from this
+        env.pop(name, None)  # process (an earlier test's scope): the worker must be a plain process
     foreign = subprocess.Popen([sys.executable, "-c", _PUB, "foreign", "300"], env=env, stdin=subprocess.DEVNULL)
     try:
         time.sleep(0.5)
