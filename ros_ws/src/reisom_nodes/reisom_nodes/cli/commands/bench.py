@@ -7,7 +7,7 @@ import argparse
 from reisom_nodes.cli.discovery import attach
 
 NAME = "bench"
-HELP = "run a benchmark (optimizer, accuracy, perception, graph) and print its figures"
+HELP = "run a benchmark (its own command, never part of the tests) and print its figures"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
