@@ -65,3 +65,36 @@ def test_waiting_on_a_busy_stage_is_not_a_stall_and_finished_stages_rest(monkeyp
     clock.t += 2.0
     with pytest.raises(GraphError, match="stalled at frame 0 of 3"):
         watchdog.check({})
+
+
+@pytest.fixture(scope="module")
+def raw_mutants(tmp_path_factory):
+    synth = pytest.importorskip("reisom_core.synth")
+    from reisom_core.bench.faults.bag_mutants import mutate_raw_bag
+
+    tmp = tmp_path_factory.mktemp("raw")
+    raw, _ = synth.write_synth_dir(tmp / "raw", synth.generate_sequence(synth.SynthConfig(
+        object="box", frames=12, width=96, height=72, task="lift", seed=2, hand_model="open", raw_only=True)))
+    return mutate_raw_bag(raw, tmp / "mutants", 6, seed=0)  # the six faults that reach the stages
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fault", ["1e30 m", "NaN"])
+def test_depth_that_used_to_hang_a_stage_ends_the_run(raw_mutants, tmp_path, capsys, fault):
+    """Depth 1e30 on 5 % of a frame's pixels, or NaN on 30 % of every frame's (each once left a pose stage
+    silent until a 300 s timeout), through every perception stage (``reisom perceive``): 1e30 pixels are
+    invalid depth, so the run publishes every frame, in bounds; the NaN case ends too, either so or refused by
+    the stage that cannot work with it, named (today: the object model, whose eroded mask keeps no depth)."""
+    from reisom_core.bench.faults.bag_mutants import perception_in_bounds
+    from reisom_nodes.cli.main import main
+
+    mutant = next(m for m in raw_mutants if f"depth {fault}" in m.name)
+    out = tmp_path / "perceived.mcap"
+    code = main(["perceive", str(mutant.path), "--out", str(out), "--in-process", "--timeout", "600"])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err[-2000:]
+    if fault == "NaN" and code == 2:
+        assert "error: node reisom_" in err and not out.exists(), err[-2000:]
+        return
+    assert code == 0, err[-2000:]
+    assert perception_in_bounds(out, 12) == ""
