@@ -50,6 +50,7 @@ class GrabCutMaskConfig:
     search_margin: float = 0.35  # the search window: the last mask's box grown by this fraction of its size per side
     box_shrink: float = 0.0  # prompt box: shrink by this fraction per side before the cut (a loose box)
     sure_erode_frac: float = 0.15  # the moved mask eroded by this fraction of its size = certain foreground
+    band_frac: float = 0.06  # beyond the moved mask dilated by this fraction of its size = certain background
     min_cut_fraction: float = 0.6  # a cut smaller than this fraction of the moved mask's visible part: use that
     max_area_ratio: float = 2.5  # the mask's area changing more than this factor between frames = lost
     min_area_px: int = 80  # fewer pixels than this = lost
@@ -208,8 +209,8 @@ class SilhouettePoseConfig:
     register_keep: int = 3  # best starts (after the short refinement) refined fully; the best rendered IoU wins
     refine_iterations: int = 15  # least-squares iterations per round of the full refinement and of tracking
     robust_px: float = 3.0  # soft-L1 scale of the residuals: occlusions (a hand over the object) count less
-    prior_rotation_px_per_rad: float = 4.0  # tracking: pull towards the previous rotation (px of residual per rad)
-    prior_translation_px_per_m: float = 20.0  # ... and translation
+    prior_rotation_px_per_rad: float = 20.0  # tracking: pull towards the previous rotation (px of residual per rad)
+    prior_translation_px_per_m: float = 200.0  # ... and translation (1 cm: 2 px)
     lost_mask_coverage: float = 0.75  # fraction of the mask inside the rendered silhouette below this = lost
     lost_iou: float = 0.35  # rendered silhouette vs mask IoU below this = lost (a hand may hide half the object)
     min_mask_px: int = 80  # fewer mask pixels than this = lost

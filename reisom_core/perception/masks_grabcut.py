@@ -142,9 +142,13 @@ class GrabCutMaskTracker:
         window = _window(box, cfg.search_margin, W, H)
         init = np.full((H, W), cv2.GC_BGD, np.uint8)
         x0, y0, x1, y1 = window
-        init[y0:y1, x0:x1] = cv2.GC_PR_BGD
-        init[moved] = cv2.GC_PR_FGD
         size = max(box[2] - box[0], box[3] - box[1])
+        # the flow moved the mask: the object is at most a band beyond it (a wider band lets the cut leak into
+        # background of the object's colours, frame after frame)
+        band = int(max(3, cfg.band_frac * size))
+        near = cv2.dilate(moved.astype(np.uint8), np.ones((2 * band + 1, 2 * band + 1), np.uint8)) > 0
+        init[y0:y1, x0:x1][near[y0:y1, x0:x1]] = cv2.GC_PR_BGD
+        init[moved] = cv2.GC_PR_FGD
         k = int(cfg.sure_erode_frac * size)
         if k >= 1:
             sure = cv2.erode(moved.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8)) > 0
