@@ -53,6 +53,7 @@ class GrabCutMaskConfig:
     band_frac: float = 0.06  # beyond the moved mask dilated by this fraction of its size = certain background
     min_cut_fraction: float = 0.6  # a cut smaller than this fraction of the moved mask's visible part: use that
     max_area_ratio: float = 2.5  # the mask's area changing more than this factor between frames = lost
+    min_overlap: float = 0.5  # IoU with the flow-moved last mask (its hidden part included) below this = lost
     min_area_px: int = 80  # fewer pixels than this = lost
     flow_corners: int = 60  # corners inside the last mask tracked by Lucas-Kanade to move it
     morph_kernel_px: int = 3  # opening of the cut

@@ -167,7 +167,9 @@ class GrabCutMaskTracker:
         full = mask | hidden
         area, last = int(full.sum()), int(self._mask.sum())
         self._grey = grey
-        if int(mask.sum()) < cfg.min_area_px or area > cfg.max_area_ratio * last or area < last / cfg.max_area_ratio:
+        overlap = float((full & moved).sum()) / max(1.0, float((full | moved).sum()))
+        if int(mask.sum()) < cfg.min_area_px or area > cfg.max_area_ratio * last or area < last / cfg.max_area_ratio \
+                or overlap < cfg.min_overlap:  # vanished, exploded, or drifted off the object's moved mask
             return MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0,
                                 box_xyxy=np.array(window, np.float64))
         self._mask = full
