@@ -109,12 +109,14 @@ def test_corrupt_bag_fails_cleanly(synth_dir, tmp_path, capsys):
 
 
 def test_missing_topic_names_it(synth_dir, tmp_path, capsys):
-    bag = tmp_path / "no_pose_no_depth.mcap"
-    _copy_bag(synth_dir / "input.mcap", bag, drop_topics=("/reisom/object/pose", "/camera/depth/image_raw"))
+    """Without poses and images nothing can compute the poses: the missing raw input and its stage are named.
+    (Without poses and depth the CPU RGB-only default computes them from silhouettes: tests/ros/test_ros_rgb_only.)"""
+    bag = tmp_path / "no_pose_no_rgb.mcap"
+    _copy_bag(synth_dir / "input.mcap", bag, drop_topics=("/reisom/object/pose", "/camera/color/image_raw"))
     out = tmp_path / "out"
     code, err = reisom_here(capsys, "reconstruct", str(bag), "--out", str(out), *FAST_OPTIMIZER)
     assert code != 0
-    assert "/camera/depth/image_raw" in err and "object_pose" in err, err
+    assert "/camera/color/image_raw" in err and "object_pose" in err, err
     assert not out.exists()
 
 
