@@ -331,11 +331,12 @@ def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
     return entries, lines
 
 
-def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> dict:
+def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print,
+                 on_progress: Callable[[dict], None] | None = None) -> dict:
     """Run the benchmark; returns the results.json document (see the module docstring). With ``jobs`` > 1 the
-    sequences run in that many worker processes (results in the same order)."""
-    from .oracles import ORACLES
-
+    sequences run in that many worker processes (results in suite order). ``on_progress(results)`` is called
+    after every finished scene with the document of the scenes done so far (``partial`` true; what the CLI
+    writes as it goes, so an interrupted run still leaves its per-sequence rows and tables)."""
     if config.suite not in SUITES:
         raise ConfigError(f"accuracy suite must be one of {sorted(SUITES)}, got {config.suite!r}")
     for p in config.profiles:
@@ -358,22 +359,37 @@ def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> 
     log(f"hand model: {hand_name}")
     t_all = time.perf_counter()
     tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for p in config.presets for i in range(n_seq)]
-    sequences: list[dict] = []
+    finished: dict[int, list[dict]] = {}
+
+    def collect(k: int, entries: list[dict], lines: list[str]) -> None:
+        for line in lines:
+            log(line)
+        finished[k] = entries
+        if on_progress is not None:
+            on_progress(assemble_results(config, spec, seed_base, hand_name, [e for j in sorted(finished)
+                                                                              for e in finished[j]],
+                                         time.perf_counter() - t_all, partial=len(finished) < len(tasks)))
+
     if config.jobs == 1:
-        for t in tasks:
-            entries, lines = _sequence_entries(t)
-            for line in lines:
-                log(line)
-            sequences.extend(entries)
+        for k, t in enumerate(tasks):
+            collect(k, *_sequence_entries(t))
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(config.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for entries, lines in pool.map(_sequence_entries, tasks):
-                for line in lines:
-                    log(line)
-                sequences.extend(entries)
+            futures = {pool.submit(_sequence_entries, t): k for k, t in enumerate(tasks)}
+            for fut in as_completed(futures):
+                collect(futures[fut], *fut.result())
+    sequences = [e for k in sorted(finished) for e in finished[k]]
+    return assemble_results(config, spec, seed_base, hand_name, sequences, time.perf_counter() - t_all)
+
+
+def assemble_results(config: AccuracyConfig, spec: SuiteSpec, seed_base: int, hand_name: str,
+                     sequences: list[dict], total_s: float, partial: bool = False) -> dict:
+    """The results.json document from the per-sequence entries (all of the suite, or those done so far)."""
+    from .oracles import ORACLES
+
     done = [s for s in sequences if "rows" in s]
     variants = [variant_name(p, q) for p in config.presets for q in config.profiles]
     comparison = {v: {r: _mean_rows([s["rows"][r] for s in done if s["variant"] == v])
@@ -395,8 +411,8 @@ def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> 
     cfg = asdict(config)
     cfg["seed_base"] = seed_base
     cfg["width"], cfg["height"] = config.width or spec.width, config.height or spec.height
-    return {"suite": config.suite, "config": cfg, "hand_model": hand_name, "counts": counts,
-            "seed_base": seed_base, "ablation_sequences": len(abl_entries), "total_s": time.perf_counter() - t_all,
+    return {"suite": config.suite, "config": cfg, "hand_model": hand_name, "counts": counts, "partial": partial,
+            "seed_base": seed_base, "ablation_sequences": len(abl_entries), "total_s": total_s,
             "comparison": comparison, "summary": summary, "targets": targets(summary), "budget": budget,
             "ablation": ablation, "paper": {"comparison": PAPER_COMPARISON, "ablation": list(PAPER_ABLATION)},
             "sequences": sequences}
@@ -425,7 +441,8 @@ def tables_markdown(results: dict) -> str:
     lines = [f"# Accuracy benchmark ({suite}, synthetic ground truth, hand model {results['hand_model']})", "",
              f"Seed base {results['seed_base']} (dexycb seeds base + i, hoi4d base + {HOI4D_SEED_OFFSET} + i; objects "
              f"drawn from the whole YCB set by the seed), images {cfg['width']}x{cfg['height']}, {frames}, "
-             f"{results['total_s'] / 60:.1f} min. Sequences per variant: "
+             f"{results['total_s'] / 60:.1f} min" + (" (PARTIAL: the scenes finished so far)"
+                                                      if results.get("partial") else "") + ". Sequences per variant: "
              + ", ".join(f"{p} {n}" for p, n in results["counts"].items()) + ". Variants: dexycb / hoi4d = the "
              "paper-calibrated hand errors, -mild = the same scenes with milder hand errors.", "",
              "Units: MPJPE mm, MRPE mm, IV cm³, ID mm, JM in 10 m/s³ (reisom_core.metrics).", "",

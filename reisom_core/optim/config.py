@@ -185,11 +185,6 @@ class GraspingConfig:
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
     reg_translation_weight: float = 10.0
-    # after both stages, the junction t*/t*+1 is smoothed (grasping.smooth_junction: Gaussian of this sigma in
-    # frames, fully within junction_half_window_frames of it, tapering over as many again; 0 = off; not in the
-    # paper): the two stages are optimized apart and their velocities meet abruptly there
-    junction_sigma_frames: float = 2.0
-    junction_half_window_frames: int = 4
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -296,6 +291,27 @@ class EvidenceGateConfig:
 
 
 @dataclass
+class AcceptanceConfig:
+    """Per-stage acceptance of the optimized result against its input (not in the paper; optim.acceptance).
+
+    After each stage the terms that can be checked without ground truth are computed on the input and on the
+    optimized result: penetration (deepest hand vertex inside the object, mean over frames), the contact gap (the
+    interaction stage: nearest hand vertex to the object surface, mean over frames) and the joints' jerk. The
+    result is kept when none is worse than the input's by more than its tolerance; otherwise the stage falls
+    back along the line to the input, to the largest ``fallback_steps`` fraction that passes (0: the input).
+    Tolerances: ``penetration_tol_m`` / ``contact_gap_tol_m`` the contact model's resolution (the SDF grid and
+    a fingertip pad's give), ``jerk_rel_tol`` relative. ``enabled: false`` keeps every optimized result (the
+    decisions are still recorded).
+    """
+
+    enabled: bool = True
+    penetration_tol_m: float = 0.001
+    contact_gap_tol_m: float = 0.001
+    jerk_rel_tol: float = 0.0
+    fallback_steps: tuple[float, ...] = (0.75, 0.5, 0.25)
+
+
+@dataclass
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
@@ -308,6 +324,7 @@ class ReconstructConfig:
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
     evidence: EvidenceGateConfig = field(default_factory=EvidenceGateConfig)
+    acceptance: AcceptanceConfig = field(default_factory=AcceptanceConfig)
     # express the observed hand relative to the raw object pose of its frame (hand and object come from the same
     # image, so the camera-pose estimate's jitter cancels) and carry it by the processed object trajectory (the
     # stationary mean before t*, the One-Euro-smoothed one after), with a light Gaussian smoothing of its global
@@ -331,10 +348,6 @@ class ReconstructConfig:
     # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
     # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
     num_threads: int = 1
-    # a light Gaussian smoothing (sigma in frames) of the whole output trajectory's pose and translation: the
-    # per-frame corrections of both stages add frame-to-frame jitter the estimator's smooth output did not have
-    # (not in the paper; 0 = off)
-    output_smoothing_sigma_frames: float = 1.0
     # quality gates applied by `reisom reconstruct` to the finished result (reisom_core.quality; not used by
     # reconstruct() itself): below them the run exits with code 3 unless --accept-poor
     quality: QualityConfig = field(default_factory=QualityConfig)

@@ -4,7 +4,11 @@ Frames 0..t* in the scene frame. (1) Grasp-frame alignment: the approach transla
 meets the optimized interaction frame t*+1, tau^[0:t*] <- tau^[0:t*] - tau^[t*] + tau*[t*+1]. (2) Frames
 without a hand observation are completed by the motion prior, with the optimized frame t*+1 as the last
 keyframe. (3) lambda5 L_sdf + lambda6 L_sm + lambda7 L_reg is minimised (Adam, lr 1e-2, up to 2000 steps);
-L_sm runs over 0..t*+1 with frame t*+1 held fixed, so the grasp pose joins the interaction stage.
+L_sm runs on into the optimized interaction frames, held fixed, so the approach joins the interaction stage inside
+the objective: the paper joins frame t*+1 (first differences); with second differences (``LossShapeConfig.sm_order``
+2) frames t*+1 and t*+2, so that every difference touching a free frame, the ones across the junction included, is
+penalised. (An earlier post-hoc Gaussian smoothing of the junction moved the optimized interaction frames back into
+the object, outside the objective: issue 13's regression.)
 """
 
 from __future__ import annotations
@@ -17,7 +21,6 @@ from .config import GraspingConfig, LossShapeConfig
 from .fast_hand import FastHand
 from .interaction import StageResult
 from .motion_prior import MotionPrior
-from .object_frame_init import gaussian_weights
 from .objectives import GraspAnchor, SdfFn, grasping_objective, grasping_weights, weighted_total
 from .solver import ProgressFn, run_adam
 
@@ -73,8 +76,8 @@ def optimize_grasping(
     T_obj_scene: Float[np.ndarray, "4 4"],
     sdf: SdfFn | None,
     config: GraspingConfig,
-    anchor_pose: Float[np.ndarray, "48"] | None = None,
-    anchor_transl: Float[np.ndarray, "3"] | None = None,
+    anchor_pose: Float[np.ndarray, "K 48"] | Float[np.ndarray, "48"] | None = None,
+    anchor_transl: Float[np.ndarray, "K 3"] | Float[np.ndarray, "3"] | None = None,
     shape: LossShapeConfig | None = None,
     progress: ProgressFn | None = None,
     dtype: torch.dtype = torch.float32,
@@ -82,8 +85,10 @@ def optimize_grasping(
 ) -> StageResult:
     """Step (3): optimize the aligned, completed approach (G frames, scene frame, the object at rest).
 
-    L_reg is taken against this initialization (the estimator where it saw the hand, the prior elsewhere), on
-    the pose and, with ``reg_translation``, on the translation (see GraspingConfig).
+    ``anchor_pose`` / ``anchor_transl``: the first K optimized interaction frames t*+1..t*+K (held fixed; one
+    frame may be given as (48,) / (3,)); L_sm runs over 0..t*+K. L_reg is taken against this initialization (the
+    estimator where it saw the hand, the prior elsewhere), on the pose and, with ``reg_translation``, on the
+    translation (see GraspingConfig).
     """
     shape = shape or LossShapeConfig()
     terms = config.losses
@@ -94,8 +99,8 @@ def optimize_grasping(
     T_os = torch.as_tensor(np.asarray(T_obj_scene), dtype=dtype, device=device)
     anchor = None
     if anchor_pose is not None and anchor_transl is not None:
-        a_pose = torch.as_tensor(np.asarray(anchor_pose), dtype=dtype, device=device)[None]
-        a_tr = torch.as_tensor(np.asarray(anchor_transl), dtype=dtype, device=device)[None]
+        a_pose = torch.as_tensor(np.atleast_2d(np.asarray(anchor_pose)), dtype=dtype, device=device)
+        a_tr = torch.as_tensor(np.atleast_2d(np.asarray(anchor_transl)), dtype=dtype, device=device)
         with torch.no_grad():
             anchor = GraspAnchor(a_pose, hand(a_pose, a_tr).joints)
     pose.requires_grad_(True)
@@ -123,26 +128,3 @@ def optimize_grasping(
     return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
                        summary(), report, None, initial)
 
-
-def smooth_junction(
-    hand_pose: Float[np.ndarray, "T 48"],
-    transl: Float[np.ndarray, "T 3"],
-    grasp_frame: int,
-    sigma_frames: float,
-    half_window_frames: int,
-) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]:
-    """Smooth the junction of the two stages (not in the paper): the approach and the interaction stage are
-    optimized separately, so the velocity changes abruptly between frames t* and t*+1 (the usual source of the
-    reconstruction's jerk). The Gaussian-smoothed trajectory (sigma in frames) is blended in with weight 1 within
-    ``half_window_frames`` of the junction, falling linearly to 0 over as many frames again; elsewhere the
-    trajectory is unchanged. Poses are smoothed as (unwrapped) axis-angle vectors, fine for the small changes
-    between neighbouring frames."""
-    pose = np.asarray(hand_pose, np.float64)
-    tr = np.asarray(transl, np.float64)
-    T = tr.shape[0]
-    if sigma_frames <= 0 or half_window_frames <= 0 or T < 3:
-        return pose.copy(), tr.copy()
-    Wg = gaussian_weights(T, sigma_frames, np.ones(T, bool))
-    dist = np.abs(np.arange(T) + 0.5 - (grasp_frame + 1))
-    blend = np.clip(2.0 - dist / half_window_frames, 0.0, 1.0)[:, None]
-    return (1 - blend) * pose + blend * (Wg @ pose), (1 - blend) * tr + blend * (Wg @ tr)

@@ -28,10 +28,10 @@ SdfFn = Callable[[Tensor], Tensor]
 
 @dataclass(frozen=True)
 class GraspAnchor:
-    """The optimized first interaction frame t*+1 that the grasping stage's smoothness joins (held fixed)."""
+    """The optimized first interaction frames t*+1..t*+K that the grasping stage's smoothness joins (held fixed)."""
 
-    hand_pose: Float[Tensor, "1 48"]
-    joints: Float[Tensor, "1 21 3"]
+    hand_pose: Float[Tensor, "K 48"]
+    joints: Float[Tensor, "K 21 3"]
 
 
 def interaction_weights(config: InteractionConfig) -> dict[str, float]:
@@ -103,7 +103,7 @@ def grasping_objective(
 ) -> dict[str, Tensor]:
     """The grasping stage's terms on frames 0..t* (G frames, scene frame, the object at rest at T_obj_scene).
 
-    With ``anchor`` L_sm runs over 0..t*+1 with frame t*+1 held fixed. L_reg is against the aligned/completed
+    With ``anchor`` L_sm runs over 0..t*+K with frames t*+1..t*+K held fixed. L_reg is against the aligned/completed
     initialization (``ref_pose``, ``ref_transl``), the translation weighted ``reg_translation_weight`` per metre.
     """
     out = hand(hand_pose, transl)

@@ -39,15 +39,16 @@ from reisom_core.types import (
     ReconstructionResult,
 )
 
+from .acceptance import AcceptanceDecision, accept_stage
 from .config import MotionPriorConfig, ReconstructConfig
 from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
-from .grasping import align_and_complete, optimize_grasping, smooth_junction
+from .grasping import align_and_complete, optimize_grasping
 from .evidence import EvidenceDecision, gate_contact_offset
 from .interaction import StageResult, contact_offsets_scene, geometric_median, optimize_interaction
 from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
-from .object_frame_init import gaussian_weights, smooth_hand_in_object_frame
+from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
 from .world_frame import world_from_scene
@@ -169,6 +170,7 @@ class InteractionOutcome:
     timings_s: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     evidence: EvidenceDecision | None = None  # the evidence gate's decision on the contact offset
+    acceptance: AcceptanceDecision | None = None  # the optimized stage against its input (optim.acceptance)
 
 
 ContactOracle = Callable[[np.ndarray], ContactPairs]
@@ -253,6 +255,19 @@ class ContactMatcher:
                                self.intrinsics, cc.side_rule, cc.max_pair_distance_m if max_dist is None else max_dist,
                                self.caster, cc.consensus_m)
         return ContactPairs(use[pairs.frame], pairs.vertex, pairs.point_obj, pairs.front)
+
+
+def held_input(hand: HandInScene, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The estimator's hand on ``frames`` as it came in (scene frame), held through unobserved frames (from the
+    nearest observed frame when none of them is observed): the reference the acceptance check compares with."""
+    hold = KinematicCompletion(MotionPriorConfig(approach_distance_m=0.0, relax_fingers=0.0))
+    obs = hand.observed[frames]
+    if obs.any():
+        p, t = hold.complete(obs, hand.hand_pose[frames], hand.transl[frames])
+        return unwrap_hand_pose(p), t
+    near = np.flatnonzero(hand.observed)
+    k = int(near[np.argmin(np.abs(near - frames[0]))])
+    return np.repeat(hand.hand_pose[k][None], frames.size, 0), np.repeat(hand.transl[k][None], frames.size, 0)
 
 
 def interaction_init(hand: HandInScene, track: ObjectTrack, frames: np.ndarray, config: ReconstructConfig
@@ -388,6 +403,14 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         rematch=match if cc.rematch_contacts else None,
         rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev,
         contact_offset_weight=gate.weight if gate is not None else 1.0)
+    # kept only as far as the checkable terms are not worse than the estimator's own hand (held through the
+    # unobserved frames) on these frames
+    p_in, t_in = held_input(hand, I)
+    res.hand_pose, res.transl, accepted = accept_stage(
+        "interaction", fast, p_in, t_in, res.hand_pose, res.transl, track.T_obj_scene[I],
+        sdf if ic.losses.sdf else None, True, config.acceptance)
+    if accepted.decision != "optimized":
+        warnings.append(f"acceptance: {accepted.reason}")
     anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
     for k, val in res.losses.items():
         losses[f"interaction/{k}"] = val
@@ -398,16 +421,19 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     if gate is not None and gate.decision in ("input", "partial", "no contacts"):
         warnings.append(f"evidence gate: {gate.reason}")
     return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings,
-                              gate)
+                              gate, accepted)
 
 
 def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, sequence: PerceptionSequence, sdf,
                         interaction: InteractionOutcome | None, config: ReconstructConfig,
                         progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32
-                        ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float]]:
+                        ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float],
+                                   AcceptanceDecision | None]:
     """Step 3.3.3 on frames 0..t* (all frames without a grasp): the approach aligned to the interaction stage's
-    first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``).
-    Returns (frames, result or None when there is nothing to optimize, warnings, losses)."""
+    first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``),
+    kept as far as the acceptance check allows against the aligned, completed approach (with the interaction
+    frames its smoothness joins, so the junction's jerk counts). Returns (frames, result or None when there is
+    nothing to optimize, warnings, losses, the acceptance decision or None)."""
     T = hand.observed.shape[0]
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
     side, scene_points = sequence.hand.side, sequence.scene_points
@@ -422,7 +448,7 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     warnings: list[str] = []
     losses: dict[str, float] = {}
     if not (obs_G.any() or anchor_transl is not None):
-        return G, None, warnings, losses
+        return G, None, warnings, losses, None
     first = int(np.flatnonzero(observed)[0])
     approach_dir = hand.transl[first] - T_scene_cam[first, :3, 3]
     gp, gt, w = align_and_complete(hand.hand_pose[G], hand.transl[G], obs_G, prior, anchor_pose, anchor_transl,
@@ -431,15 +457,32 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     # continuity towards the fixed anchor: unwrap backwards from frame t*+1
     gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
         if anchor_pose is not None else unwrap_hand_pose(gp)
+    # L_sm runs on into the first sm_order optimized interaction frames (held fixed): every difference that
+    # touches a free frame, across the junction too, is in the objective
+    join = max(1, min(int(config.loss_shape.sm_order), len(interaction.frames))) if interaction is not None else 0
     res = optimize_grasping(
-        fast, gp, gt, track.T_obj_scene[0], sdf if config.grasping.losses.sdf else None,
-        config.grasping, anchor_pose, anchor_transl, config.loss_shape, progress, dtype, config.device)
+        fast, gp, gt, track.T_obj_scene[0], sdf if config.grasping.losses.sdf else None, config.grasping,
+        interaction.result.hand_pose[:join] if interaction is not None else None,
+        interaction.result.transl[:join] if interaction is not None else None,
+        config.loss_shape, progress, dtype, config.device)
+    # the acceptance check on 0..t*+join: the approach as aligned and completed (its input) against the optimized
+    # one, both joined to the same fixed interaction frames
+    F = np.arange(0, G.size + join)
+    a_pose = interaction.result.hand_pose[:join] if interaction is not None else np.zeros((0, 48))
+    a_tr = interaction.result.transl[:join] if interaction is not None else np.zeros((0, 3))
+    p_ok, t_ok, accepted = accept_stage(
+        "grasping", fast, np.concatenate([gp, a_pose]), np.concatenate([gt, a_tr]),
+        np.concatenate([res.hand_pose, a_pose]), np.concatenate([res.transl, a_tr]), track.T_obj_scene[F],
+        sdf if config.grasping.losses.sdf else None, False, config.acceptance)
+    res.hand_pose, res.transl = p_ok[:G.size], t_ok[:G.size]
+    if accepted.decision != "optimized":
+        warnings.append(f"acceptance: {accepted.reason}")
     for k, val in res.losses.items():
         losses[f"grasping/{k}"] = val
     for k, val in res.initial_losses.items():
         losses[f"grasping/initial_{k}"] = val
     losses["grasping/steps"] = float(res.report.steps)
-    return G, res, warnings, losses
+    return G, res, warnings, losses, accepted
 
 
 def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, hand: HandInScene,
@@ -455,6 +498,20 @@ def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, 
     transl_w = np.asarray(transl_w, dtype=np.float64)
     _, _, joints_w = _forward_np(hand_model, pose_w, hand.betas, transl_w)
     return T_world_scene, pose_w, transl_w, joints_w, list(w)
+
+
+def evidence_record(inter: InteractionOutcome | None, grasping: AcceptanceDecision | None) -> dict:
+    """summary.json's ``evidence_gate`` block: the contact-offset gate's decision (when there is a grasp) and,
+    under ``stages``, each stage's acceptance decision against its input."""
+    out = inter.evidence.as_dict() if inter is not None and inter.evidence is not None else {}
+    stages = {}
+    if inter is not None and inter.acceptance is not None:
+        stages["interaction"] = inter.acceptance.as_dict()
+    if grasping is not None:
+        stages["grasping"] = grasping.as_dict()
+    if stages:
+        out["stages"] = stages
+    return out
 
 
 def reconstruct(
@@ -474,7 +531,8 @@ def reconstruct(
     contact ``pairs`` and ``frames_with_contacts``. ``timings_s``: split_s, sdf_s, contacts_s, interaction_s,
     grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
     frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision
-    (reisom_core.optim.evidence; empty without a grasp). ``contact_oracle``: see ``interaction_stage_step``.
+    (reisom_core.optim.evidence; empty without a grasp) and, under ``stages``, each stage's acceptance against
+    its input (reisom_core.optim.acceptance). ``contact_oracle``: see ``interaction_stage_step``.
     """
     config = config or ReconstructConfig()
     t_start = time.perf_counter()
@@ -534,23 +592,14 @@ def reconstruct(
             warnings.extend(inter.warnings)
         # 4. grasping stage (3.3.3)
         t0 = time.perf_counter()
-        G, res_g, w, gl = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress, dtype)
+        G, res_g, w, gl, accepted_g = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress,
+                                                          dtype)
         warnings.extend(w)
         if res_g is not None:
             final_pose[G] = res_g.hand_pose
             final_transl[G] = res_g.transl
             losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
-    # the smoothing leaves the pose alone where only translations are optimized (Table 1 row 2)
-    keep_pose = final_pose.copy() if config.interaction.translation_only else None
-    if t_star is not None and res_g is not None:
-        final_pose, final_transl = smooth_junction(final_pose, final_transl, t_star, config.grasping.junction_sigma_frames,
-                                                   config.grasping.junction_half_window_frames)
-    if config.output_smoothing_sigma_frames > 0 and T >= 3:
-        Wg = gaussian_weights(T, config.output_smoothing_sigma_frames, np.ones(T, bool))
-        final_pose, final_transl = Wg @ final_pose, Wg @ final_transl
-    if keep_pose is not None:
-        final_pose = keep_pose
 
     # 5. world frame
     T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,
@@ -573,5 +622,5 @@ def reconstruct(
         losses=losses,
         timings_s=timings,
         warnings=warnings,
-        evidence_gate=inter.evidence.as_dict() if inter is not None and inter.evidence is not None else {},
+        evidence_gate=evidence_record(inter, accepted_g),
     )

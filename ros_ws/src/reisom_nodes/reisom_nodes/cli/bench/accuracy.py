@@ -44,7 +44,10 @@ def run(args: argparse.Namespace) -> int:
                             ablation_sequences=args.ablation_sequences, budget_sequences=args.budget_sequences,
                             seed_base=args.seed_base, frames=args.frames, width=width, height=height,
                             jobs=args.jobs)
-    results = run_accuracy(config, log=lambda s: print(s, flush=True))
+    # results.json and tables.md are rewritten after every finished scene (marked partial until the end), so an
+    # interrupted run leaves its per-sequence rows
+    results = run_accuracy(config, log=lambda s: print(s, flush=True),
+                           on_progress=lambda partial: write_outputs(args.out, partial))
     json_path, md_path = write_outputs(args.out, results)
     print(tables_markdown(results))
     print(f"wrote {json_path} and {md_path} ({results['total_s']:.0f} s)")

@@ -1,0 +1,92 @@
+"""Per-stage acceptance: an optimized stage is kept only where its checkable terms (penetration, contact gap, jerk)
+are not worse than the input's; otherwise it falls back toward the input as far as needed."""
+
+import numpy as np
+import pytest
+import torch
+
+from reisom_core.optim.acceptance import accept_stage, stage_terms
+from reisom_core.optim.config import AcceptanceConfig
+from reisom_core.optim.fast_hand import FastHand
+
+B = 6
+
+
+@pytest.fixture
+def fast(hand_model):
+    return FastHand(hand_model, torch.zeros(10, dtype=hand_model.v_template.dtype))
+
+
+def _ball(radius: float):
+    return lambda p: p.norm(dim=-1) - radius  # a ball at the object origin
+
+
+def _nearest_vertex_distance(fast, transl):
+    with torch.no_grad():
+        v = fast(torch.zeros(1, 48, dtype=fast.dtype), torch.as_tensor(transl[None], dtype=fast.dtype)).vertices
+    return float(v[0].norm(dim=-1).min())
+
+
+def test_terms_measure_penetration_gap_and_jerk(fast):
+    pose = np.zeros((B, 48))
+    far = np.tile([0.0, 0.0, 0.5], (B, 1))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    t = stage_terms(fast, pose, far, T, _ball(0.05), contact=True)
+    assert t.penetration_m == 0.0
+    assert t.contact_gap_m == pytest.approx(_nearest_vertex_distance(fast, far[0]) - 0.05, abs=1e-6)
+    assert t.jerk == pytest.approx(0.0, abs=1e-9)  # standing still
+    inside = np.zeros((B, 3))  # the hand around the ball's centre: deep inside
+    t_in = stage_terms(fast, pose, inside, T, _ball(0.05), contact=True)
+    assert t_in.penetration_m > 0.01 and t_in.contact_gap_m == 0.0
+    jitter = far.copy()
+    jitter[::2, 0] += 0.01
+    assert stage_terms(fast, pose, jitter, T, None, contact=False).jerk > 0.01
+    assert np.isnan(stage_terms(fast, pose, jitter, T, None, contact=False).penetration_m)
+
+
+def test_result_that_closes_the_gap_without_penetrating_is_accepted(fast):
+    pose = np.zeros((B, 48))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    far = np.tile([0.0, 0.0, 0.5], (B, 1))
+    d = _nearest_vertex_distance(fast, far[0])
+    # moved straight toward the ball until its nearest vertex is 1 mm off the surface
+    near = far.copy()
+    near[:, 2] -= d - 0.05 - 0.001
+    p, t, dec = accept_stage("interaction", fast, pose, far, pose, near, T, _ball(0.05), True, AcceptanceConfig())
+    assert dec.decision == "optimized" and dec.alpha == 1.0 and not dec.worse
+    np.testing.assert_allclose(t, near)
+    rec = dec.as_dict()
+    assert rec["optimized"]["contact_gap_mm"] < rec["input"]["contact_gap_mm"]
+
+
+def test_result_pushed_into_the_object_falls_back_toward_the_input(fast):
+    pose = np.zeros((B, 48))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    start = np.tile([0.0, 0.0, 0.5], (B, 1))
+    d = _nearest_vertex_distance(fast, start[0])
+    touching = start.copy()
+    touching[:, 2] -= d - 0.05  # nearest vertex on the surface
+    deep = touching.copy()
+    deep[:, 2] -= 0.04  # 4 cm further: well inside
+    p, t, dec = accept_stage("interaction", fast, pose, touching, pose, deep, T, _ball(0.05), True,
+                             AcceptanceConfig())
+    assert "penetration" in dec.worse and dec.decision in ("blended", "input") and dec.alpha < 1.0
+    # what comes out passes against the input, and lies on the line to it
+    assert dec.chosen.penetration_m <= dec.input.penetration_m + AcceptanceConfig().penetration_tol_m
+    np.testing.assert_allclose(t, touching + dec.alpha * (deep - touching))
+    assert "interaction stage" in dec.reason and "penetration" in dec.reason
+    off = accept_stage("interaction", fast, pose, touching, pose, deep, T, _ball(0.05), True,
+                       AcceptanceConfig(enabled=False))
+    assert off[2].decision == "optimized" and off[2].worse == dec.worse
+    np.testing.assert_allclose(off[1], deep)
+
+
+def test_jerkier_result_falls_back(fast):
+    pose = np.zeros((B, 48))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    smooth = np.tile([0.0, 0.0, 0.5], (B, 1)) + np.linspace(0, 0.05, B)[:, None] * np.array([1.0, 0, 0])
+    jerky = smooth.copy()
+    jerky[::2, 1] += 0.01
+    p, t, dec = accept_stage("grasping", fast, pose, smooth, pose, jerky, T, None, False, AcceptanceConfig())
+    assert dec.worse == ("jerk",) and dec.decision == "input" and dec.alpha == 0.0
+    np.testing.assert_allclose(t, smooth)
