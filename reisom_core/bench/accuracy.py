@@ -195,7 +195,22 @@ def summarize(entries: list[dict]) -> dict:
         k = e.get("evidence_gate", {}).get("decision", "no grasp")
         decisions[k] = decisions.get(k, 0) + 1
     out["gate_decisions"] = decisions
+    accept: dict[str, int] = {}
+    for e in done:
+        for stage, d in e.get("evidence_gate", {}).get("stages", {}).items():
+            k = f"{stage} {d.get('decision', '?')}"
+            accept[k] = accept.get(k, 0) + 1
+    out["acceptance_decisions"] = accept
     return out
+
+
+def _stage_cell(gate: dict) -> str:
+    """'i opt / g 0.50' style: each stage's acceptance (opt = optimized kept, a number = the fraction kept)."""
+    parts = []
+    for stage, d in gate.get("stages", {}).items():
+        a = d.get("alpha", 1.0)
+        parts.append(f"{stage[0]} {'opt' if a >= 1.0 else format(a, '.2f')}")
+    return " / ".join(parts) or "-"
 
 
 def targets(summary: dict) -> list[dict]:
@@ -475,15 +490,18 @@ def tables_markdown(results: dict) -> str:
                          f"{_f(d['reisom']['jm']['mean'])} |")
         lines += ["", "## Sequences worse than their input", "",
                   f"MRPE > {WORSE_MRPE_RATIO}x input (and > {MILD_MRPE_WORSE_RATIO}x); IV > the GT-wrist input's; "
-                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions per variant.", "",
-                  "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions |", "|---|" + "---|" * 7]
+                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions and per-stage acceptance "
+                  "(optimized kept / blended toward the input / the input) per variant.", "",
+                  "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions | acceptance |",
+                  "|---|" + "---|" * 8]
         for variant, s in summary.items():
             if not s.get("sequences"):
                 continue
             c, n = s["worse_count"], s["sequences"]
             gd = ", ".join(f"{k} {v}" for k, v in sorted(s["gate_decisions"].items()))
+            ad = ", ".join(f"{k} {v}" for k, v in sorted(s.get("acceptance_decisions", {}).items())) or "-"
             lines.append(f"| {variant} | {n} | {c['mrpe']} | {c['mrpe_1.1']} | {c['iv']} | {c['mpjpe']} | {c['jm']} | "
-                         f"{gd} |")
+                         f"{gd} | {ad} |")
     if results.get("targets"):
         lines += ["", "## Issue-13 targets", "", "| Target | Value | Threshold | Met |", "|---|---|---|---|"]
         for t in results["targets"]:
@@ -510,7 +528,7 @@ def tables_markdown(results: dict) -> str:
     if seqs:
         lines += ["", "## Per sequence", "",
                   "| Variant | Seed | Object | Task | MRPE in → out (ratio) | IV GT-wrist in → out | "
-                  "MPJPE in → out | JM in → out | Gate (w) |", "|---|" + "---|" * 8]
+                  "MPJPE in → out | JM in → out | Gate (w) | Accepted (i/g) |", "|---|" + "---|" * 9]
         for s in seqs:
             r = s["rows"]
             g = s.get("evidence_gate", {})
@@ -520,7 +538,7 @@ def tables_markdown(results: dict) -> str:
                          f"{_f(r['dagger']['iv_mean_cm3'])} → {_f(r['reisom']['iv_mean_cm3'])} | "
                          f"{_f(r['input']['mpjpe_mm'], '.1f')} → {_f(r['reisom']['mpjpe_mm'], '.1f')} | "
                          f"{_f(r['input']['jm'])} → {_f(r['reisom']['jm'])} | "
-                         f"{g.get('decision', '-')} ({_f(g.get('weight'))}) |")
+                         f"{g.get('decision', '-')} ({_f(g.get('weight'))}) | {_stage_cell(g)} |")
     return "\n".join(lines) + "\n"
 
 

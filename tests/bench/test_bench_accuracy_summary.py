@@ -2,8 +2,8 @@
 
 import math
 
-from reisom_core.bench.accuracy import (SEED_RANGE, SUITES, distribution, summarize, tables_markdown, targets,
-                                        variant_name, worse_than_input)
+from reisom_core.bench.accuracy import (SEED_RANGE, SUITES, AccuracyConfig, assemble_results, distribution,
+                                        summarize, tables_markdown, targets, variant_name, worse_than_input)
 from reisom_core.metrics import METRIC_KEYS
 
 
@@ -15,9 +15,11 @@ def _rows(mrpe_in, mrpe_out, iv_dagger, iv_out, mpjpe_in=8.0, mpjpe_out=8.0, jm_
                        "jm": jm_out}}
 
 
-def _entry(variant, seed, rows, decision="contacts"):
+def _entry(variant, seed, rows, decision="contacts", grasping_alpha=1.0):
+    stages = {"interaction": {"decision": "optimized", "alpha": 1.0},
+              "grasping": {"decision": "optimized" if grasping_alpha >= 1 else "blended", "alpha": grasping_alpha}}
     return {"variant": variant, "preset": variant.split("-")[0], "seed": seed, "object": "ycb:025_mug",
-            "task": "lift", "rows": rows, "evidence_gate": {"decision": decision, "weight": 1.0}}
+            "task": "lift", "rows": rows, "evidence_gate": {"decision": decision, "weight": 1.0, "stages": stages}}
 
 
 def test_distribution_and_worse_flags():
@@ -32,13 +34,15 @@ def test_distribution_and_worse_flags():
 
 def test_summary_targets_and_tables():
     entries = [_entry("dexycb", 1_000_000 + i, _rows(150.0, 30.0 + i, 1.0, 0.1)) for i in range(4)]
-    entries += [_entry("dexycb-mild", 1_000_000 + i, _rows(40.0, 30.0 if i else 50.0, 0.3, 0.05), "partial")
-                for i in range(4)]
+    entries += [_entry("dexycb-mild", 1_000_000 + i, _rows(40.0, 30.0 if i else 50.0, 0.3, 0.05), "partial",
+                       0.5 if i == 0 else 1.0) for i in range(4)]
     summary = {v: summarize([e for e in entries if e["variant"] == v]) for v in ("dexycb", "dexycb-mild")}
     s = summary["dexycb"]
     assert s["sequences"] == 4 and abs(s["mrpe_ratio_of_means"] - 31.5 / 150.0) < 1e-9
     assert s["worse_count"]["mrpe"] == 0 and s["gate_decisions"] == {"contacts": 4}
     assert summary["dexycb-mild"]["worse_count"]["mrpe_1.1"] == 1
+    assert summary["dexycb-mild"]["acceptance_decisions"] == {"interaction optimized": 4, "grasping blended": 1,
+                                                              "grasping optimized": 3}
     t = {r["name"]: r for r in targets(summary)}
     assert t["dexycb: MRPE reisom / input (means)"]["met"]
     assert t["dexycb: IV-mean cm3"]["met"] and t["dexycb: JM reisom vs input (means)"]["met"]
@@ -52,3 +56,14 @@ def test_summary_targets_and_tables():
     md = tables_markdown(results)
     assert "Seed base 1000000" in md and "## Issue-13 targets" in md and "| NO |" in md
     assert md.count("| dexycb-mild | 100000") == 4  # per-sequence rows
+    assert "| i opt / g 0.50 |" in md and "grasping blended 1" in md and "PARTIAL" not in md
+
+
+def test_partial_results_are_marked_and_tabled():
+    """What the CLI writes after each finished scene: the document of the scenes done so far, marked partial."""
+    entries = [_entry("dexycb", 1_000_000 + i, _rows(150.0, 30.0 + i, 1.0, 0.1)) for i in range(2)]
+    config = AccuracyConfig(suite="standard", presets=("dexycb",), profiles=("paper",))
+    res = assemble_results(config, SUITES["standard"], 1_000_000, "open", entries, 12.0, partial=True)
+    assert res["partial"] and res["counts"] == {"dexycb": 2} and len(res["sequences"]) == 2
+    md = tables_markdown(res)
+    assert "PARTIAL" in md and md.count("| dexycb | 100000") == 2
