@@ -373,7 +373,8 @@ def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print,
     hand_name = _hand_model().name
     log(f"hand model: {hand_name}")
     t_all = time.perf_counter()
-    tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for p in config.presets for i in range(n_seq)]
+    # presets interleaved (scene i of every preset before scene i + 1), so a run stopped early covers them all
+    tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for i in range(n_seq) for p in config.presets]
     finished: dict[int, list[dict]] = {}
 
     def collect(k: int, entries: list[dict], lines: list[str]) -> None:

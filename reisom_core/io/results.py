@@ -40,7 +40,8 @@ frame_flags                 (T,) int64      why a frame is not valid, bits: 1 ha
 
 summary.json: ``schema_version``, ``sequence``, ``num_frames``, ``side``, ``hand_model``, ``grasp_frame`` (null =
 none), ``grasp_stamp_s``, ``losses``, ``timings_s``, ``warnings``, ``evidence_gate`` (the optimizer's per-sequence
-decision on how far the contact evidence may move the hand, see reisom_core.optim.evidence), ``config``,
+decision on how far the contact evidence may move the hand, see reisom_core.optim.evidence; under ``stages`` each
+stage's acceptance against its input, reisom_core.optim.acceptance), ``config``,
 ``quality`` (the quality gates' block, reisom_core.quality.QualityReport.as_dict; absent when not assessed) and
 ``extra`` (caller's dict).
 Both files are written atomically.

@@ -50,12 +50,20 @@ class OneEuroConfig:
     frame: with Delta t = 15 s literally, alpha(f_min=1.5) = 0.993 and the filter would do nothing. By default the
     per-frame interval is this fixed value (``dt_source: fixed``) as in the paper; ``stamps`` uses the sequence's
     time stamps instead.
+
+    The paper's "beta = 0.01" has no unit; the cutoff is f_c = f_min + beta |speed|. It is read per mm/s and per
+    degree/s (positions in millimetres, angles in degrees), i.e. ``beta`` = 10 s/m and ``beta_rotation`` = 0.573
+    s/rad here (SI inside). Read per m/s, the speed term stays below 0.01 Hz at any hand speed against f_min = 1.5
+    Hz: the filter has no speed adaptation left, a fixed low-pass that on a fast lift moved the processed object 2
+    cm from the tracked one (issue 13: 12-frame box lifts, 30-40 mm/frame; the hand, placed against that
+    trajectory, then penetrated the real object).
     """
 
     enabled: bool = True
     f_min: float = 1.5  # minimum cutoff frequency (Hz)
     f_d: float = 1.0  # derivative cutoff frequency (Hz)
-    beta: float = 0.01  # speed coefficient (s/m for translation, s/rad for rotation)
+    beta: float = 10.0  # speed coefficient of the translation (s/m): the paper's 0.01 per mm/s
+    beta_rotation: float = 0.01 * 180.0 / math.pi  # of the rotation (s/rad): the paper's 0.01 per degree/s
     rate_hz: float = 15.0  # the paper's "Delta t = 15": 15 samples per second
     dt_source: Literal["fixed", "stamps"] = "fixed"
     # filter forward, then the result backward in time (offline, cancels the causal filter's lag; not in the

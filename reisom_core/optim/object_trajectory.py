@@ -67,7 +67,7 @@ def one_euro_filter(
     """One-Euro filter (Casiez et al. 2012, the supplementary's recursion) of a pose sequence; frame 0 is kept.
 
     Translation o_k: g_k = (o_k - o^_{k-1}) / dt, g^_k = a(f_d) g_k + (1 - a(f_d)) g^_{k-1},
-    f_c = f_min + beta |g^_k|, o^_k = a(f_c) o_k + (1 - a(f_c)) o^_{k-1}.
+    f_c = f_min + beta |g^_k|, o^_k = a(f_c) o_k + (1 - a(f_c)) o^_{k-1} (rotation: ``beta_rotation``).
     Rotation, on the manifold: the same recursion in the tangent space at the previous filtered rotation,
     w_k = log(R^_{k-1}^T R_k) (so g_k = w_k / dt is an angular velocity in the body frame),
     R^_k = R^_{k-1} exp(a(f_c) w_k); the result is always a rotation and no quaternion sign flips can occur.
@@ -100,7 +100,7 @@ def one_euro_filter(
         w = so3.matrix_to_axis_angle(R_hat.T @ T_scene_obj[k, :3, :3])
         gr = w / dt
         gr_hat = a_d * gr + (1 - a_d) * gr_hat
-        a_cr = _alpha(config.f_min + config.beta * float(np.linalg.norm(gr_hat)), dt)
+        a_cr = _alpha(config.f_min + config.beta_rotation * float(np.linalg.norm(gr_hat)), dt)
         R_hat = R_hat @ so3.axis_angle_to_matrix(a_cr * w)
         out[k, :3, :3] = R_hat
         out[k, :3, 3] = o_hat

@@ -54,7 +54,8 @@ def test_config_paper_defaults_and_yaml(tmp_path):
     i, g = cfg.interaction, cfg.grasping
     assert (i.lambda_con, i.lambda_sdf, i.lambda_sm, i.lambda_reg, i.steps, i.lr) == (2, 5, 1, 5, 8000, 5e-3)
     assert (g.lambda_sdf, g.lambda_sm, g.lambda_reg, g.steps, g.lr) == (2, 1, 5, 2000, 1e-2)
-    assert (cfg.one_euro.f_min, cfg.one_euro.f_d, cfg.one_euro.beta) == (1.5, 1.0, 0.01)
+    assert (cfg.one_euro.f_min, cfg.one_euro.f_d, cfg.one_euro.beta) == (1.5, 1.0, 10.0)  # 0.01 per mm/s
+    assert cfg.one_euro.beta_rotation == pytest.approx(0.01 * 180 / np.pi)  # 0.01 per degree/s
     path = tmp_path / "c.yaml"
     path.write_text(dump_yaml(cfg))
     back = load_yaml(ReconstructConfig, path, ["interaction.losses.sdf=false", "interaction.translation_only=true"])

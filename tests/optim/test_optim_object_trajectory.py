@@ -92,6 +92,22 @@ def test_smooth_trajectory_is_stationary_before_and_continuous_at_grasp():
     assert np.allclose(none, none[0])
 
 
+def test_one_euro_follows_a_fast_lift():
+    """The speed term is what lets the filter follow a fast motion: the paper's beta = 0.01 read per mm/s (the
+    default 10 s/m) keeps the zero-phase output within a few mm of a 0.5 m/s lift; read per m/s the speed term is
+    nil and the filter, a fixed 1.5 Hz low-pass, cuts the lift's corners by more than a centimetre."""
+    n = 24
+    z = np.zeros(n)
+    v = 0.5 / 30.0  # m per frame
+    z[8:16] = v * np.arange(1, 9) ** 2 / 8.0  # accelerating ...
+    z[16:] = z[15] + v * np.arange(1, n - 15)  # ... then steady
+    T = _T(np.broadcast_to(np.eye(3), (n, 3, 3)), np.stack([0 * z, 0 * z, 0.5 + z], 1))
+    fast = smooth_object_trajectory(T, 7, OneEuroConfig())
+    flat = smooth_object_trajectory(T, 7, OneEuroConfig(beta=0.01))
+    err = lambda out: np.abs(out[8:-2, 2, 3] - T[8:-2, 2, 3]).max()  # noqa: E731
+    assert err(fast) < 0.006 < 0.01 < err(flat)
+
+
 def test_fill_invalid_poses_interpolates():
     T = _T(so3.axis_angle_to_matrix(np.array([[0, 0, 0], [0, 0, 0], [0, 0, 1.0]])),
            np.array([[0, 0, 0], [5, 5, 5], [1.0, 0, 0]]))

@@ -2,10 +2,14 @@
 sequence whose outcome can flip: against the same hand with the ground-truth wrist ("dagger"), reisom lowers the
 hand-object intersection volume (IV) and penetration depth (ID) on average, and on most seeds.
 
-Measured (12-frame box lift, 96x72, open hand, interaction/grasping 150 steps, SDF 32^3; seeds 0-5):
-IV sum 4.00 vs 10.46 cm^3 (ratio 0.38), ID sum 18.4 vs 42.1 mm (ratio 0.44), IV lower on 4 of 6 seeds (seed 3
-equal, seed 5 higher). At 30 steps (the graph tests' setting) the ratio was 1.24 over 8 seeds: too few steps to
-claim anything, so the graph tests check equality with the library instead."""
+Measured (12-frame box lift, 96x72, open hand, interaction/grasping 150 steps, SDF 32^3; seeds 0-5, profile
+dexycb-mild; issue 13): IV sum ratio 0.41, ID 0.58 against the GT-wrist input, IV lower on 4 of 6 seeds (first
+measured at 0.38 / 0.44 on the hand-error draws of before the hand estimator got its own random stream). It had
+regressed to 1.36 / 1.05: a post-hoc Gaussian smoothing of the stage junction and of the whole output moved the
+optimized interaction frames back into the object (and frame 0, which MRPE aligns on), outside the objective, and
+the One-Euro filter, its paper beta read per m/s, cut the corners of these fast lifts by 2 cm so that the hand,
+placed against the filtered object, penetrated the real one. At 30 steps (the graph tests' setting) the ratio was
+1.24 over 8 seeds: too few steps to claim anything, so the graph tests check equality with the library instead."""
 
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ from reisom_core.optim import ReconstructConfig, reconstruct
 pytestmark = pytest.mark.slow
 
 SEEDS = range(6)
-# Thresholds with room over the measured ratios (0.38, 0.44) for other CPUs / library versions.
+# Thresholds with room over the measured ratios (0.41, 0.58) for other CPUs / library versions.
 MAX_IV_RATIO = 0.6
 MAX_ID_RATIO = 0.7
 MIN_IMPROVED = 3  # of 6
@@ -30,12 +34,6 @@ MIN_IMPROVED = 3  # of 6
 PROFILE = "dexycb-mild"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known regression, issue 13 (open): after the paper-calibrated profiles, the separate hand-error random stream "
-    "and the optimizer changes of this wave, these 6 seeds (dexycb-mild) give IV ratio 1.36 and ID ratio 1.05 "
-    "against the GT-wrist input (measured; was 0.38 / 0.44 before); output smoothing off: 1.30, evidence gate "
-    "off: 1.36, so neither is the cause. strict: this test fails as soon as the claim holds again, so the marker "
-    "must then be removed."))
 def test_interaction_stage_lowers_penetration_over_seeds():
     torch.set_num_threads(1)
     hand = load_hand_model("right", kind="open")
