@@ -3,7 +3,7 @@ sequence whose outcome can flip: against the same hand with the ground-truth wri
 hand-object intersection volume (IV) and penetration depth (ID) on average, and on most seeds.
 
 Measured (12-frame box lift, 96x72, open hand, interaction/grasping 150 steps, SDF 32^3; seeds 0-5, profile
-dexycb-mild; issue 13): IV sum ratio 0.41, ID 0.58 against the GT-wrist input, IV lower on 4 of 6 seeds (first
+dexycb-mild; issue 13): IV sum ratio 0.37, ID 0.46 against the GT-wrist input, IV lower on 6 of 6 seeds (first
 measured at 0.38 / 0.44 on the hand-error draws of before the hand estimator got its own random stream). It had
 regressed to 1.36 / 1.05: a post-hoc Gaussian smoothing of the stage junction and of the whole output moved the
 optimized interaction frames back into the object (and frame 0, which MRPE aligns on), outside the objective, and
@@ -25,7 +25,7 @@ from reisom_core.optim import ReconstructConfig, reconstruct
 pytestmark = pytest.mark.slow
 
 SEEDS = range(6)
-# Thresholds with room over the measured ratios (0.41, 0.58) for other CPUs / library versions.
+# Thresholds with room over the measured ratios (0.37, 0.46) for other CPUs / library versions.
 MAX_IV_RATIO = 0.6
 MAX_ID_RATIO = 0.7
 MIN_IMPROVED = 3  # of 6
