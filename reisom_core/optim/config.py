@@ -50,12 +50,20 @@ class OneEuroConfig:
     frame: with Delta t = 15 s literally, alpha(f_min=1.5) = 0.993 and the filter would do nothing. By default the
     per-frame interval is this fixed value (``dt_source: fixed``) as in the paper; ``stamps`` uses the sequence's
     time stamps instead.
+
+    The paper's "beta = 0.01" has no unit; the cutoff is f_c = f_min + beta |speed|. It is read per mm/s and per
+    degree/s (positions in millimetres, angles in degrees), i.e. ``beta`` = 10 s/m and ``beta_rotation`` = 0.573
+    s/rad here (SI inside). Read per m/s, the speed term stays below 0.01 Hz at any hand speed against f_min = 1.5
+    Hz: the filter has no speed adaptation left, a fixed low-pass that on a fast lift moved the processed object 2
+    cm from the tracked one (issue 13: 12-frame box lifts, 30-40 mm/frame; the hand, placed against that
+    trajectory, then penetrated the real object).
     """
 
     enabled: bool = True
     f_min: float = 1.5  # minimum cutoff frequency (Hz)
     f_d: float = 1.0  # derivative cutoff frequency (Hz)
-    beta: float = 0.01  # speed coefficient (s/m for translation, s/rad for rotation)
+    beta: float = 10.0  # speed coefficient of the translation (s/m): the paper's 0.01 per mm/s
+    beta_rotation: float = 0.01 * 180.0 / math.pi  # of the rotation (s/rad): the paper's 0.01 per degree/s
     rate_hz: float = 15.0  # the paper's "Delta t = 15": 15 samples per second
     dt_source: Literal["fixed", "stamps"] = "fixed"
     # filter forward, then the result backward in time (offline, cancels the causal filter's lag; not in the
@@ -185,11 +193,6 @@ class GraspingConfig:
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
     reg_translation_weight: float = 10.0
-    # after both stages, the junction t*/t*+1 is smoothed (grasping.smooth_junction: Gaussian of this sigma in
-    # frames, fully within junction_half_window_frames of it, tapering over as many again; 0 = off; not in the
-    # paper): the two stages are optimized apart and their velocities meet abruptly there
-    junction_sigma_frames: float = 2.0
-    junction_half_window_frames: int = 4
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -297,6 +300,27 @@ class EvidenceGateConfig:
 
 
 @dataclass
+class AcceptanceConfig:
+    """Per-stage acceptance of the optimized result against its input (not in the paper; optim.acceptance).
+
+    After each stage the terms that can be checked without ground truth are computed on the input and on the
+    optimized result: penetration (deepest hand vertex inside the object, mean over frames), the contact gap (the
+    interaction stage: nearest hand vertex to the object surface, mean over frames) and the joints' jerk. The
+    result is kept when none is worse than the input's by more than its tolerance; otherwise the stage falls
+    back along the line to the input, to the largest ``fallback_steps`` fraction that passes (0: the input).
+    Tolerances: ``penetration_tol_m`` / ``contact_gap_tol_m`` the contact model's resolution (the SDF grid and
+    a fingertip pad's give), ``jerk_rel_tol`` relative. ``enabled: false`` keeps every optimized result (the
+    decisions are still recorded).
+    """
+
+    enabled: bool = True
+    penetration_tol_m: float = 0.001
+    contact_gap_tol_m: float = 0.001
+    jerk_rel_tol: float = 0.0
+    fallback_steps: tuple[float, ...] = (0.75, 0.5, 0.25)
+
+
+@dataclass
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
@@ -309,6 +333,7 @@ class ReconstructConfig:
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
     evidence: EvidenceGateConfig = field(default_factory=EvidenceGateConfig)
+    acceptance: AcceptanceConfig = field(default_factory=AcceptanceConfig)
     # express the observed hand relative to the raw object pose of its frame (hand and object come from the same
     # image, so the camera-pose estimate's jitter cancels) and carry it by the processed object trajectory (the
     # stationary mean before t*, the One-Euro-smoothed one after), with a light Gaussian smoothing of its global
@@ -332,10 +357,6 @@ class ReconstructConfig:
     # anything else busy (the ROS executor, perception nodes) made one reconstruction 8x slower (bags/sample.mcap
     # through `reisom reconstruct`: interaction stage 96 s with torch's 2 threads, 5.6 s with 1).
     num_threads: int = 1
-    # a light Gaussian smoothing (sigma in frames) of the whole output trajectory's pose and translation: the
-    # per-frame corrections of both stages add frame-to-frame jitter the estimator's smooth output did not have
-    # (not in the paper; 0 = off)
-    output_smoothing_sigma_frames: float = 1.0
     # quality gates applied by `reisom reconstruct` to the finished result (reisom_core.quality; not used by
     # reconstruct() itself): below them the run exits with code 3 unless --accept-poor
     quality: QualityConfig = field(default_factory=QualityConfig)
