@@ -210,8 +210,8 @@ class SilhouettePoseConfig:
     register_keep: int = 3  # best starts (after the short refinement) refined fully; the best rendered IoU wins
     refine_iterations: int = 15  # least-squares iterations per round of the full refinement and of tracking
     robust_px: float = 3.0  # soft-L1 scale of the residuals: occlusions (a hand over the object) count less
-    prior_rotation_px_per_rad: float = 20.0  # tracking: pull towards the previous rotation (px of residual per rad)
-    prior_translation_px_per_m: float = 200.0  # ... and translation (1 cm: 2 px)
+    prior_rotation_px_per_rad: float = 10.0  # tracking: pull towards the previous rotation (px of residual per rad)
+    prior_translation_px_per_m: float = 50.0  # ... and translation (1 cm: 0.5 px; depth is seen weakly: more lags)
     lost_mask_coverage: float = 0.75  # fraction of the mask inside the rendered silhouette below this = lost
     lost_iou: float = 0.35  # rendered silhouette vs mask IoU below this = lost (a hand may hide half the object)
     min_mask_px: int = 80  # fewer mask pixels than this = lost
