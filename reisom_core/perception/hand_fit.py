@@ -204,6 +204,22 @@ def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarr
     return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)
 
 
+def rodrigues(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle -> (..., 3, 3) rotations in plain numpy (so3.axis_angle_to_matrix's formula, Taylor
+    terms below so3.SMALL_ANGLE), without the torch round trip: the fit calls it ~50 times per frame."""
+    th2 = (aa * aa).sum(-1)
+    small = th2 < so3.SMALL_ANGLE ** 2
+    th2s = np.where(small, 1.0, th2)
+    th = np.sqrt(th2s)
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / th2s)
+    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
+    o = np.zeros_like(x)
+    K = np.stack([o, -z, y, z, o, -x, -y, x, o], -1).reshape(aa.shape[:-1] + (3, 3))
+    K2 = K @ K
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * K2
+
+
 class PointSkeleton:
     """The hand model's 21 MANO21 joints and a subset of its surface vertices as a numpy function of (pose,
     transl) for a fixed shape: the same LBS as ``HandModel.forward`` (checked by a test), without torch's
@@ -243,7 +259,7 @@ class PointSkeleton:
         rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
         pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
         Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
-        R = so3.axis_angle_to_matrix(X[:, :48].reshape(B, J, 3))
+        R = rodrigues(X[:, :48].reshape(B, J, 3))
         pts = np.broadcast_to(pts_rest, (B, *pts_rest.shape))
         if self.posedirs is not None:
             pd = self.posedirs if rows is None else \
@@ -277,6 +293,12 @@ class HandFitter:
         self.side = getattr(hand_model, "side", "right")
         V = hand_model.v_template.shape[0]
         self.skeleton = PointSkeleton(hand_model, np.arange(V))  # evaluated on the matched vertices only
+        from scipy.sparse import csr_matrix
+
+        self._faces = hand_model.faces.detach().cpu().numpy().astype(np.int64)
+        F = len(self._faces)
+        self._vertex_faces = csr_matrix((np.ones(3 * F), (self._faces.T.reshape(-1), np.tile(np.arange(F), 3))),
+                                        shape=(V, F))  # vertex-face incidence: sums adjacent face normals
         self._none = np.zeros(0, np.int64)
         self.lim_lo, self.lim_hi = joint_limits(self.side)
         self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
@@ -301,14 +323,13 @@ class HandFitter:
         return x
 
     def _surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All mesh vertices and their unit outward normals at parameters x."""
-        m = self.model
-        dt = m.v_template.dtype
-        with torch.no_grad():
-            xt = torch.as_tensor(x[None], dtype=dt)
-            v = m(xt[:, :48], torch.as_tensor(self.betas, dtype=dt), xt[:, 48:]).vertices
-            n = m.vertex_normals(v)[0]
-        return v[0].double().numpy(), n.double().numpy()
+        """All mesh vertices and their unit outward normals (area-weighted face normals) at parameters x: the
+        numpy skeleton on every vertex and one sparse product, no torch call (a full torch forward cost ~10x)."""
+        v = self.skeleton(x[None])[0, 21:]  # rows: 21 joints (16 + the 5 fingertip vertices), then every vertex
+        f = self._faces
+        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # length = 2 x area
+        n = self._vertex_faces @ fn
+        return v, n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
     def _match(self, x: np.ndarray, pts: np.ndarray, max_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Correspondences: each depth point -> its nearest camera-facing mesh vertex; the farthest trimmed

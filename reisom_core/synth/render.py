@@ -65,10 +65,22 @@ void main() {
         float g = 0.6 * vnoise(p.xy + 3.1 * p.z) + 0.4 * vnoise(p.yz * 2.3 + 1.7 * p.x);
         albedo *= 0.75 + 0.4 * g;
     }
-    float head = max(dot(n, normalize(-v_cam)), 0.0);
+    vec3 view = normalize(-v_cam);
+    float head = max(dot(n, view), 0.0);
     float key = max(dot(n, -u_light_cam), 0.0);
     float shade = u_ambient + (1.0 - u_ambient) * (0.55 * head + 0.45 * key);
-    out_color = vec4(clamp(albedo * shade, 0.0, 1.0), 1.0);
+    vec3 col = albedo * shade;
+    if (u_pattern == 3) {  // skin: wrapped diffuse (light bleeds past the terminator, reddened: subsurface
+        // scattering), fine pore-scale grain, a broad weak sheen
+        float g = vnoise(v_cam.xy / 0.0015 + 7.0 * v_cam.z);
+        float wrap = max((dot(n, -u_light_cam) + 0.5) / 1.5, 0.0);
+        float diff = u_ambient + (1.0 - u_ambient) * (0.5 * head + 0.5 * wrap);
+        vec3 sss = vec3(1.0, 0.55, 0.45) * (1.0 - head) * 0.12;
+        vec3 h = normalize(view - u_light_cam);
+        float spec = 0.07 * pow(max(dot(n, h), 0.0), 12.0);
+        col = albedo * (0.94 + 0.12 * g) * diff + albedo * sss + vec3(spec);
+    }
+    out_color = vec4(clamp(col, 0.0, 1.0), 1.0);
     out_depth = v_cam.z;
     out_id = u_id;
 }

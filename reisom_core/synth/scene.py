@@ -20,6 +20,7 @@ from reisom_core.types import CameraIntrinsics
 PATTERN_NONE = 0
 PATTERN_CHECKER = 1
 PATTERN_BLOTCHES = 2
+PATTERN_SKIN = 3  # wrapped diffuse, subsurface tint, sheen (the hand and forearm; see render.py's shader)
 
 
 @dataclass(frozen=True)
@@ -117,10 +118,11 @@ def build_scene(rng: np.random.Generator, table_z: float, keep_clear_xy: Float[n
     a 5 x 5 x 3 m room (floor 0.75 m below the table top) so that every pixel sees a surface."""
     table = trimesh.creation.box(extents=(1.4, 1.0, 0.03))
     table.apply_translation((rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), table_z - 0.015))
+    # a grey-blue laminate top, not a skin-coloured one (a hand detector must find the hand against it)
     hue = rng.uniform(0.05, 0.15)
-    wood = np.array(_hsv(hue, 0.45, 0.75))
+    top = np.array(_hsv(hue + 0.5, 0.2, 0.6))
     meshes = [SceneMesh("table", np.asarray(table.vertices), np.asarray(table.faces, np.int64),
-                        np.repeat(wood[None], len(table.vertices), 0), PATTERN_CHECKER)]
+                        np.repeat(top[None], len(table.vertices), 0), PATTERN_CHECKER)]
     room = trimesh.creation.box(extents=(5.0, 5.0, 3.0))
     room.apply_translation((rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), table_z - 0.75 + 1.5))
     wall = np.array(_hsv(rng.uniform(0.0, 1.0), rng.uniform(0.05, 0.25), rng.uniform(0.55, 0.8)))

@@ -30,11 +30,12 @@ from scipy.spatial.transform import Rotation, Slerp
 from reisom_core.errors import ConfigError, InputError
 from reisom_core.hand import load_hand_model, transform_hand_params
 from reisom_core.synth import motion, profiles
+from reisom_core.synth.forearm import ForearmConfig, build_forearm, pose_forearm
 from reisom_core.synth.grasp import GraspConfig, plan_grasp
 from reisom_core.synth.hand_estimates import hand_forward, simulate_hand_estimates
 from reisom_core.synth.objects import load_object
 from reisom_core.synth.render import Renderer
-from reisom_core.synth.scene import build_scene, default_intrinsics, moving_camera, static_camera
+from reisom_core.synth.scene import PATTERN_SKIN, build_scene, default_intrinsics, moving_camera, static_camera
 from reisom_core.types import (STAGE_GRASPING, STAGE_INTERACTION, CameraIntrinsics, ObjectObservations,
                                PerceptionSequence)
 from reisom_core.geometry.camera import depth_to_points, in_image, project, voxel_downsample
@@ -42,6 +43,7 @@ from reisom_core.io.atomic import atomic_write_npz
 
 ID_OBJECT = 1
 ID_HAND = 2
+ID_ARM = 3  # the forearm: not the hand (masks, occlusion, scoring), but never static scene either
 ID_SCENE = 10
 GRASP_DIRECTION_TRIES = 4
 
@@ -64,6 +66,7 @@ class SynthConfig:
     side: str = "right"
     fps: float = 30.0
     rgb_noise_sigma: float = 2.0  # sensor noise on RGB, 0..255 levels
+    forearm: bool = True  # render a forearm attached to the hand (synth/forearm.py; a detector expects an arm)
     grasp: GraspConfig = field(default_factory=GraspConfig)
 
 
@@ -185,6 +188,7 @@ def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
 
 
 HAND_RNG_STREAM = 1  # the second entropy word of the hand estimator's Generator (see hand_rng)
+APPEARANCE_RNG_STREAM = 2  # ... of the skin tone and colours' Generator
 
 
 def hand_rng(seed: int) -> np.random.Generator:
@@ -283,19 +287,32 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     depth = np.zeros((T, H, W), np.float32)
     obj_mask = np.zeros((T, H, W), bool)
     hand_mask = np.zeros((T, H, W), bool)
+    arm_mask = np.zeros((T, H, W), bool)
     hand_occ = np.zeros(T)
     obj_occ = np.zeros(T)
     with torch.no_grad():
         all_closed, closed_f = hand_model.closed_mesh(torch.as_tensor(verts_w, dtype=torch.float32))
     all_closed, closed_f = all_closed.numpy(), closed_f.numpy()
-    skin = np.array([0.86, 0.64, 0.52]) * (0.9 + 0.2 * rng.random((all_closed.shape[1], 1)))
+    # appearance draws from its own stream (the scene's stream is consumed exactly as before the skin had tones)
+    look = np.random.default_rng([int(config.seed), APPEARANCE_RNG_STREAM])
+    tone = skin_tone(look)
+    skin = skin_colors(rng.random((all_closed.shape[1], 1)), look, tone)
+    arm_v = None
+    if config.forearm:
+        arm = build_forearm(hand_model, betas, ForearmConfig())
+        arm_v = pose_forearm(arm, hand_pose_w, transl_w)
     with Renderer(intr) as renderer:
         for i, m in enumerate(scene.meshes):
             renderer.set_mesh(m.name, m.vertices, m.faces, m.colors, ID_SCENE + i, m.pattern)
         renderer.set_mesh("object", obj.vertices, obj.faces, obj.vertex_colors, ID_OBJECT)
-        renderer.set_mesh("hand", all_closed[0], closed_f, np.clip(skin, 0, 1), ID_HAND)
+        renderer.set_mesh("hand", all_closed[0], closed_f, skin, ID_HAND, PATTERN_SKIN)
+        if arm_v is not None:
+            renderer.set_mesh("forearm", arm_v[0], arm.faces, skin_colors(look.random((arm_v.shape[1], 1)), look, tone), ID_ARM,
+                              PATTERN_SKIN)
         for t in range(T):
             renderer.update_vertices("hand", all_closed[t])
+            if arm_v is not None:
+                renderer.update_vertices("forearm", arm_v[t])
             poses = {"object": T_world_obj[t]}
             out = renderer.render(T_world_cam[t], poses)
             noise = rng.normal(0.0, config.rgb_noise_sigma, out.rgb.shape) if config.rgb_noise_sigma > 0 else 0.0
@@ -303,6 +320,7 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
             depth[t] = out.depth_m
             obj_mask[t] = out.ids == ID_OBJECT
             hand_mask[t] = out.ids == ID_HAND
+            arm_mask[t] = out.ids == ID_ARM
             hand_alone = int((renderer.render(T_world_cam[t], poses, only=["hand"]).ids == ID_HAND).sum())
             obj_alone = int((renderer.render(T_world_cam[t], poses, only=["object"]).ids == ID_OBJECT).sum())
             hand_occ[t] = 1.0 - hand_mask[t].sum() / hand_alone if hand_alone else 1.0
@@ -326,7 +344,7 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     mesh_v, mesh_f, mesh_c, _ = profiles.simulate_object_mesh(rng, obj.vertices, obj.faces, obj.vertex_colors, k,
                                                               prof.object_mesh)
     masks_est = profiles.simulate_masks(rng, obj_mask, prof.mask)
-    cloud, cloud_c = _scene_cloud(rng, depth, rgb, hand_mask, T_scene_cam, intr, k, prof.depth)
+    cloud, cloud_c = _scene_cloud(rng, depth, rgb, hand_mask | arm_mask, T_scene_cam, intr, k, prof.depth)
     perception = PerceptionSequence(
         stamps_s=timeline.stamps_s, intrinsics=intr, T_scene_cam=T_scene_cam, hand=hand_obs,
         obj=ObjectObservations(vertices_obj=mesh_v, faces=mesh_f, T_cam_obj=T_cam_obj_est, valid=obj_valid,
@@ -351,6 +369,22 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     box = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], np.float64)
     return SynthSequence(config=config, rgb=rgb, depth_m=depth, object_mask=obj_mask, hand_mask=hand_mask, gt=gt,
                          perception=perception, prompt_frame=prompt_frame, prompt_box_xyxy=box)
+
+
+def skin_tone(rng: np.random.Generator) -> np.ndarray:
+    """One person's skin albedo (linear RGB 0..1): hue, saturation and value drawn over light to medium-dark
+    tones (the range of the people in hand datasets such as DexYCB)."""
+    import colorsys
+
+    return np.array(colorsys.hsv_to_rgb(rng.uniform(0.025, 0.075), rng.uniform(0.28, 0.5), rng.uniform(0.5, 0.92)))
+
+
+def skin_colors(u: np.ndarray, rng: np.random.Generator, tone: np.ndarray) -> np.ndarray:
+    """Per-vertex skin colours (n, 3): ``tone`` with a little per-vertex variation in brightness (from the uniform
+    draws ``u`` (n, 1)) and in redness."""
+    c = tone[None] * (0.93 + 0.14 * u)
+    c[:, 0] *= 1.0 + 0.05 * rng.standard_normal(len(u))
+    return np.clip(c, 0.0, 1.0)
 
 
 def hand_visibility(vertices_world: Float[np.ndarray, "T V 3"], T_world_cam: Float[np.ndarray, "T 4 4"],
