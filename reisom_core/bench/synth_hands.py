@@ -31,6 +31,8 @@ class SynthHandBenchConfig:
     height: int = 480
     fit: bool = True  # False: MediaPipe's depth-lifted keypoints (no hand-model fit; faster)
     forearm: bool = True
+    side: str = "right"  # the rendered hand's side
+    hand_overrides: dict = None  # MediaPipeHandConfig field -> value (e.g. {"handedness_fit_frames": 0})
     max_seed_retries: int = 3  # a seed whose object has no verified grasp is replaced by seed + 100000 k
 
 
@@ -112,7 +114,7 @@ def run_synth_hand_benchmark(config: SynthHandBenchConfig, log=print) -> dict:
                 t0 = time.perf_counter()
                 seq = generate_sequence(SynthConfig(object=obj, seed=s, profile=config.profile, frames=config.frames,
                                                     width=config.width, height=config.height, raw_only=True,
-                                                    forearm=config.forearm))
+                                                    forearm=config.forearm, side=config.side))
                 gen_s = time.perf_counter() - t0
                 break
             except InputError as exc:
@@ -121,7 +123,8 @@ def run_synth_hand_benchmark(config: SynthHandBenchConfig, log=print) -> dict:
         if seq is None:
             continue
         t0 = time.perf_counter()
-        hands, redetected = run_hand_stage(seq, MediaPipeHandConfig(fit_mano=config.fit))
+        hands, redetected = run_hand_stage(seq, MediaPipeHandConfig(fit_mano=config.fit,
+                                                                    **(config.hand_overrides or {})))
         stage_s = time.perf_counter() - t0
         r = score_hand_stage(seq, hands)
         r.update(seed=s, object=obj, task=seq.gt.task, redetected=int(redetected), generate_s=round(gen_s, 1),

@@ -453,7 +453,7 @@ class HandFitter:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
             # as well: fingers stay as the keypoints put them; correspondences refound each round
             e["abs"] = None
-            rigid = np.r_[0:3, 48:51]
+            rigid = np.r_[0:3, 48:51] if cfg.fit_depth_rotation else np.r_[48:51]
             pts = np.asarray(ev.depth_points, np.float64)
             rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
             for k in range(rounds):

@@ -21,8 +21,8 @@ from jaxtyping import Float
 from ..errors import ModelUnavailableError
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
-from .hand_fit import (MANO21_PALM, MP_PALM, HandEvidence, HandFitter, JointSkeleton, hand_depth_points,  # noqa: F401
-                       lift_keypoints, patch_median_depth)
+from .hand_fit import (MANO21_PALM, MP_PALM, FitResult, HandEvidence, HandFitter, JointSkeleton,  # noqa: F401
+                       hand_depth_points, lift_keypoints, patch_median_depth)
 from ..types import CameraEstimate, Frame, HandEstimate
 
 log = logging.getLogger(__name__)
@@ -35,7 +35,8 @@ class _Track:
     centre: np.ndarray
     size: float
     last_index: int
-    votes: dict = None  # side -> summed detector score
+    votes: dict = None  # side -> summed votes (detector scores, fit-residual votes)
+    fit_checks: int = 0  # detections of this hand whose side was also checked by fitting both hand models
 
     def __post_init__(self) -> None:
         self.votes = {} if self.votes is None else self.votes
@@ -61,6 +62,13 @@ def true_side(raw_label: str, mirror_handedness: bool) -> str:
     if mirror_handedness:
         side = "left" if side == "right" else "right"
     return side
+
+
+def residual_vote(fits: dict) -> tuple[str, float]:
+    """(the side whose model fits better, its margin in [0, 1]: the relative cost difference of the two fits)."""
+    a, b = sorted(fits, key=lambda s: fits[s].cost)
+    ca, cb = fits[a].cost, fits[b].cost
+    return a, float(np.clip((cb - ca) / max(cb, 1e-12), 0.0, 1.0))
 
 
 class MediaPipeHandEstimator:
@@ -156,12 +164,12 @@ class MediaPipeHandEstimator:
             self._fitters[side] = HandFitter(model, self.config)
         return self._fitters[side]
 
-    def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
-        """Lift one detection to 3D and (``fit_mano``) fit the hand model to it; joints_cam = the fitted joints."""
+    def _evidence(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None,
+                  fitter: HandFitter | None) -> tuple[HandEvidence, np.ndarray, bool]:
+        """(the fit's evidence, the depth-lifted joints (MANO21, camera frame), whether depth was used)."""
         depth = frame.depth_m if frame.depth_m is not None else (camera.depth_m if camera is not None else None)
         K = frame.intrinsics.K
         cfg = self.config
-        fitter = self._fitter(det.side) if cfg.fit_mano else None
         size_m = None
         if fitter is not None:  # depth-free lifting uses the hand model's own size, not MediaPipe's
             rest = fitter.rest_joints
@@ -170,15 +178,37 @@ class MediaPipeHandEstimator:
                                             joint_depth_offset_m=cfg.joint_depth_offset_m, size_m=size_m)
         joints = pts_mp[MEDIAPIPE_TO_MANO21]
         kp = det.keypoints_px[MEDIAPIPE_TO_MANO21]
+        pts = None
+        if used_depth and fitter is not None:
+            z_palm = float(np.median(joints[MANO21_PALM, 2]))
+            pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
+        return HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints), joints, used_depth
+
+    def fit_costs(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None = None
+                  ) -> dict[str, FitResult]:
+        """Both hand models fitted (cold, no temporal term) to one detection: side -> FitResult. The fitters' warm
+        state is left as it was; the side whose model explains the evidence better has the lower ``cost``."""
+        out = {}
+        for side in ("right", "left"):
+            fitter = self._fitter(side)
+            ev, _, _ = self._evidence(det, frame, camera, fitter)
+            prev = fitter.prev
+            try:
+                out[side] = fitter.fit(ev, warm=False)
+            finally:
+                fitter.prev = prev
+        return out
+
+    def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
+        """Lift one detection to 3D and (``fit_mano``) fit the hand model to it; joints_cam = the fitted joints."""
+        cfg = self.config
+        fitter = self._fitter(det.side) if cfg.fit_mano else None
+        ev, joints, used_depth = self._evidence(det, frame, camera, fitter)
+        kp = ev.keypoints_px
         conf = det.score * (1.0 if used_depth else 0.5)
         hand_pose, transl, hand_model, betas = np.zeros(48), np.zeros(3), "none", np.zeros(10)
         if fitter is not None:
-            pts = None
-            if used_depth:
-                z_palm = float(np.median(joints[MANO21_PALM, 2]))
-                pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
             self._shape_from_bones(det, fitter)
-            ev = HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints)
             warm = cfg.fit_warm_start and self._seen.get(det.side) == frame.index - 1
             res = fitter.fit(ev, warm=warm)
             self._seen[det.side] = frame.index
@@ -204,10 +234,13 @@ class MediaPipeHandEstimator:
             boxes.append(np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half]))
         return boxes
 
-    def _associate(self, dets: list[HandDetection2D], index: int) -> None:
-        """Match detections to hand tracks (nearest palm centre); each track's side is the score-weighted vote of
-        its detections' labels over time, and replaces the per-frame label (a flickering label does not switch
-        the hand)."""
+    def _associate(self, dets: list[HandDetection2D], index: int, frame: Frame | None = None,
+                   camera: CameraEstimate | None = None) -> None:
+        """Match detections to hand tracks (nearest palm centre); each track's side is its vote over time, and
+        replaces the per-frame label (a flickering label does not switch the hand). Votes: the detector's label
+        with its score; for a track's first ``handedness_fit_frames`` detections also the fit residual of both
+        hand models (the better-fitting side gets ``handedness_fit_weight`` x the relative cost difference)."""
+        cfg = self.config
         used: set[int] = set()
         for d in sorted(dets, key=lambda d: -d.score):
             c = d.keypoints_px[MP_PALM].mean(0)
@@ -224,6 +257,11 @@ class MediaPipeHandEstimator:
             tr = self._tracks[best]
             tr.centre, tr.size, tr.last_index = c, size, index
             tr.votes[d.side] = tr.votes.get(d.side, 0.0) + d.score
+            if (frame is not None and cfg.fit_mano and tr.fit_checks < cfg.handedness_fit_frames
+                    and cfg.handedness_fit_weight > 0):
+                side, margin = residual_vote(self.fit_costs(d, frame, camera))
+                tr.votes[side] = tr.votes.get(side, 0.0) + cfg.handedness_fit_weight * margin
+                tr.fit_checks += 1
             d.side = max(tr.votes, key=lambda s: tr.votes[s])
         self._tracks = [t for t in self._tracks if index - t.last_index <= 30]
 
@@ -250,7 +288,7 @@ class MediaPipeHandEstimator:
                 if dets:
                     self.frames_redetected += 1
                     break
-        self._associate(dets, frame.index)
+        self._associate(dets, frame.index, frame, camera)
         # one hand per side (the most confident), as MediaPipe may label two hands alike
         best: dict[str, HandDetection2D] = {}
         for d in dets:

@@ -93,6 +93,24 @@ def test_fit_converges_from_keypoints_and_from_depth_points(side):
     assert np.linalg.norm(r2.joints - gt2, axis=1).mean() < 0.006
 
 
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fit_residual_votes_for_the_true_side(side):
+    """Handedness from the fit residual: both hand models fitted to one hand's evidence (2D keypoints, relative 3D,
+    its depth points); the model of the true side explains it better, with a clear margin."""
+    from reisom_core.perception.hands_mediapipe import residual_vote
+
+    gt, V, n = _posed(load_hand_model(side, kind="open"), seed=1)
+    K = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    pts = V[(n * V).sum(-1) < 0][::3]
+    for depth in (None, pts):
+        ev = HandEvidence(px, gt - gt.mean(0), K, depth, gt + [0, 0, 0.02])
+        fits = {s: HandFitter(load_hand_model(s, kind="open"), MediaPipeHandConfig()).fit(ev, warm=False)
+                for s in ("right", "left")}
+        won, margin = residual_vote(fits)
+        assert won == side and margin > 0.5, (side, depth is None, {s: f.cost for s, f in fits.items()})
+
+
 def test_joint_limits_mirror_for_the_left_hand_and_bound_the_fit():
     lo_r, hi_r = joint_limits("right")
     lo_l, hi_l = joint_limits("left")
