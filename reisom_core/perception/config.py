@@ -193,6 +193,10 @@ class MediaPipeHandConfig:
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
     w_reproj: float = 0.01  # per px^2 of 2D reprojection error
     w_relative3d: float = 0.3  # per cm^2 of MediaPipe's hand-centred 3D landmarks vs the model's (about the palm)
+    relative3d_axes: str = "xyz"  # which components of the relative 3D the fit matches: "xyz", or "z" (its depth
+    #   order only; the image plane from the 2D keypoints)
+    relative3d_ray_correction: bool = False  # rotate MediaPipe's hand-centred 3D from the crop's axes (a camera
+    #   looking straight at the hand) into the camera's (hand_fit.ray_rotation)
     w_depth: float = 1.0  # per cm^2 of point-to-plane distance of the hand's depth points (x 21 / points)
     w_pose_prior: float = 1e-3  # per rad^2 of finger pose (towards the flat hand)
     w_joint_limits: float = 10.0  # per rad^2 beyond a joint limit (hand_fit.JOINT_LIMITS_RIGHT)

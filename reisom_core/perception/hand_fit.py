@@ -48,6 +48,18 @@ def joint_limits(side: str) -> tuple[np.ndarray, np.ndarray]:
     return lim[..., 0].reshape(-1), lim[..., 1].reshape(-1)
 
 
+def ray_rotation(uv: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) taking the optical axis onto the viewing ray through pixel ``uv``: a hand-centred 3D
+    estimate made from a crop (axes of a camera looking straight at the hand) maps into the camera frame by it."""
+    d = np.linalg.solve(K, np.array([uv[0], uv[1], 1.0]))
+    d /= np.linalg.norm(d)
+    axis = np.cross([0.0, 0.0, 1.0], d)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return np.eye(3)
+    return so3.axis_angle_to_matrix(axis / s * np.arctan2(s, d[2]))
+
+
 def patch_median_depth(depth_m: np.ndarray, uv: np.ndarray, half: int) -> np.ndarray:
     """Median valid depth in a (2 half + 1)^2 patch around each pixel (NaN when none): (N,)."""
     H, W = depth_m.shape
@@ -357,7 +369,8 @@ class HandFitter:
         parts.append(np.sqrt(cfg.w_reproj) * ((uv - ev["px"]) * ev["px_ok"]).reshape(B, -1))
         if ev.get("rel") is not None:
             jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
-            parts.append(np.sqrt(cfg.w_relative3d) * ((jc - ev["rel"]) / 0.01).reshape(B, -1))
+            d = (jc - ev["rel"]) / 0.01
+            parts.append(np.sqrt(cfg.w_relative3d) * (d[..., 2] if cfg.relative3d_axes == "z" else d.reshape(B, -1)))
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
@@ -419,7 +432,10 @@ class HandFitter:
         e: dict = {"K": np.asarray(ev.K, np.float64), "px": np.nan_to_num(ev.keypoints_px),
                    "px_ok": px_ok[:, None].astype(np.float64)}
         if ev.relative_m is not None and cfg.w_relative3d > 0:
-            e["rel"] = ev.relative_m - ev.relative_m[MANO21_PALM].mean(0)
+            rel = ev.relative_m - ev.relative_m[MANO21_PALM].mean(0)
+            if cfg.relative3d_ray_correction and px_ok[MANO21_PALM].all():
+                rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
+            e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
         if warm and self.prev is not None:
             x = self.prev.copy()

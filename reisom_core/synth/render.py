@@ -22,12 +22,15 @@ uniform mat4 u_cam_local;
 uniform mat4 u_proj;
 in vec3 in_pos;
 in vec3 in_color;
+in vec3 in_normal;
 out vec3 v_cam;
 out vec3 v_local;
 out vec3 v_color;
+out vec3 v_normal;
 void main() {
     vec4 p = u_cam_local * vec4(in_pos, 1.0);
     v_cam = p.xyz;
+    v_normal = mat3(u_cam_local) * in_normal;
     v_local = in_pos;
     v_color = in_color;
     gl_Position = u_proj * vec4(p.xyz, 1.0);
@@ -43,6 +46,7 @@ uniform float u_ambient;
 in vec3 v_cam;
 in vec3 v_local;
 in vec3 v_color;
+in vec3 v_normal;
 layout(location = 0) out vec4 out_color;
 layout(location = 1) out float out_depth;
 layout(location = 2) out int out_id;
@@ -52,7 +56,8 @@ float vnoise(vec2 p) {
     return mix(mix(hash(i), hash(i + vec2(1, 0)), f.x), mix(hash(i + vec2(0, 1)), hash(i + vec2(1, 1)), f.x), f.y);
 }
 void main() {
-    vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));
+    vec3 n = normalize(cross(dFdx(v_cam), dFdy(v_cam)));  // flat (per-face) normal
+    if (dot(v_normal, v_normal) > 0.25) n = normalize(v_normal);  // a mesh with vertex normals: smooth shading
     if (dot(n, v_cam) > 0.0) n = -n;  // face the camera
     vec3 albedo = v_color;
     if (u_pattern == 1) {  // checker + grain (table)
@@ -147,27 +152,35 @@ class Renderer:
         self._meshes: dict[str, dict] = {}
 
     def set_mesh(self, name: str, vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"],
-                 colors: Float[np.ndarray, "V 3"], mesh_id: int, pattern: int = 0) -> None:
-        """Upload (or replace) a mesh; ``vertices`` are in its local frame, ``mesh_id`` > 0 marks its pixels."""
+                 colors: Float[np.ndarray, "V 3"], mesh_id: int, pattern: int = 0,
+                 normals: Float[np.ndarray, "V 3"] | None = None) -> None:
+        """Upload (or replace) a mesh; ``vertices`` are in its local frame, ``mesh_id`` > 0 marks its pixels;
+        with unit vertex ``normals`` it is shaded smoothly, else flat per face."""
         self.remove_mesh(name)
         ctx = self._ctx
         vbo = ctx.buffer(np.ascontiguousarray(vertices, dtype="f4").tobytes())
         cbo = ctx.buffer(np.ascontiguousarray(colors, dtype="f4").tobytes())
+        nrm = np.zeros((len(vertices), 3)) if normals is None else normals
+        nbo = ctx.buffer(np.ascontiguousarray(nrm, dtype="f4").tobytes())
         ibo = ctx.buffer(np.ascontiguousarray(faces, dtype="i4").tobytes())
-        vao = ctx.vertex_array(self._prog, [(vbo, "3f", "in_pos"), (cbo, "3f", "in_color")], index_buffer=ibo)
-        self._meshes[name] = dict(vbo=vbo, cbo=cbo, ibo=ibo, vao=vao, id=int(mesh_id), pattern=int(pattern),
+        vao = ctx.vertex_array(self._prog, [(vbo, "3f", "in_pos"), (cbo, "3f", "in_color"), (nbo, "3f", "in_normal")],
+                               index_buffer=ibo)
+        self._meshes[name] = dict(vbo=vbo, cbo=cbo, nbo=nbo, ibo=ibo, vao=vao, id=int(mesh_id), pattern=int(pattern),
                                   nverts=len(vertices))
 
-    def update_vertices(self, name: str, vertices: Float[np.ndarray, "V 3"]) -> None:
+    def update_vertices(self, name: str, vertices: Float[np.ndarray, "V 3"],
+                        normals: Float[np.ndarray, "V 3"] | None = None) -> None:
         mesh = self._meshes[name]
         if len(vertices) != mesh["nverts"]:
             raise ValueError(f"mesh {name!r}: {len(vertices)} vertices, uploaded {mesh['nverts']}")
         mesh["vbo"].write(np.ascontiguousarray(vertices, dtype="f4").tobytes())
+        if normals is not None:
+            mesh["nbo"].write(np.ascontiguousarray(normals, dtype="f4").tobytes())
 
     def remove_mesh(self, name: str) -> None:
         mesh = self._meshes.pop(name, None)
         if mesh is not None:
-            for key in ("vao", "vbo", "cbo", "ibo"):
+            for key in ("vao", "vbo", "cbo", "nbo", "ibo"):
                 mesh[key].release()
 
     def render(self, T_world_cam: Float[np.ndarray, "4 4"], poses: dict[str, np.ndarray] | None = None,

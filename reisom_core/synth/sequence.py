@@ -305,14 +305,15 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
         for i, m in enumerate(scene.meshes):
             renderer.set_mesh(m.name, m.vertices, m.faces, m.colors, ID_SCENE + i, m.pattern)
         renderer.set_mesh("object", obj.vertices, obj.faces, obj.vertex_colors, ID_OBJECT)
-        renderer.set_mesh("hand", all_closed[0], closed_f, skin, ID_HAND, PATTERN_SKIN)
+        renderer.set_mesh("hand", all_closed[0], closed_f, skin, ID_HAND, PATTERN_SKIN,
+                          _vertex_normals(all_closed[0], closed_f))
         if arm_v is not None:
-            renderer.set_mesh("forearm", arm_v[0], arm.faces, skin_colors(look.random((arm_v.shape[1], 1)), look, tone), ID_ARM,
-                              PATTERN_SKIN)
+            renderer.set_mesh("forearm", arm_v[0], arm.faces, skin_colors(look.random((arm_v.shape[1], 1)), look,
+                                                                          tone), ID_ARM, PATTERN_SKIN)
         for t in range(T):
-            renderer.update_vertices("hand", all_closed[t])
+            renderer.update_vertices("hand", all_closed[t], _vertex_normals(all_closed[t], closed_f))
             if arm_v is not None:
-                renderer.update_vertices("forearm", arm_v[t])
+                renderer.update_vertices("forearm", arm_v[t], _vertex_normals(arm_v[t], arm.faces))
             poses = {"object": T_world_obj[t]}
             out = renderer.render(T_world_cam[t], poses)
             noise = rng.normal(0.0, config.rgb_noise_sigma, out.rgb.shape) if config.rgb_noise_sigma > 0 else 0.0
@@ -369,6 +370,13 @@ def _generate(config: SynthConfig, hand_model) -> SynthSequence:
     box = np.array([uu.min(), vv.min(), uu.max() + 1, vv.max() + 1], np.float64)
     return SynthSequence(config=config, rgb=rgb, depth_m=depth, object_mask=obj_mask, hand_mask=hand_mask, gt=gt,
                          perception=perception, prompt_frame=prompt_frame, prompt_box_xyxy=box)
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit area-weighted vertex normals (smooth shading of the skin)."""
+    import trimesh
+
+    return np.asarray(trimesh.Trimesh(vertices, faces, process=False).vertex_normals)
 
 
 def skin_tone(rng: np.random.Generator) -> np.ndarray:
