@@ -486,6 +486,7 @@ class HandFitter:
                 depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
                 e.update(abs=self.skeleton(x[None], self._none)[0, :21], abs_w=palm_w, pts=None)
+                e.pop("sel")  # the joints alone: no surface vertices to evaluate
                 x, n, cost = self._lm(x, e, prev, iters)
                 n_total += n
         j = self.skeleton(x[None], self._none)[0, :21]
