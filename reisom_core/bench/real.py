@@ -330,22 +330,28 @@ def bench_hand_fps(frames: int = 60, log=print) -> dict:
         fr.append(Frame(sf.index, sf.index / 30.0, sf.rgb, np.asarray(sf.depth_raw, np.float32) / 1000.0,
                         source.color.intrinsics))
     est = MediaPipeHandEstimator(MediaPipeHandConfig())
-    lat, found = [], 0
+    est.warm_up(fr[0].width, fr[0].height)
+    lat, cpu, found = [], [], 0
     for f in fr:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         hands = est.update_all(f)
         lat.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         found += bool(hands)
     est.close()
+    # wall time depends on what else runs; the process's CPU time per frame (all its threads) much less so:
+    # 1 / CPU time is the frame rate one free core would give (MediaPipe's threads may spread over more)
     out = {"frames": len(fr), "resolution": f"{fr[0].width}x{fr[0].height}",
            "frames_with_hand": found, "ms_median": float(np.median(lat) * 1000),
-           "fps": float(1.0 / np.median(lat)), "fps_mean": float(len(lat) / np.sum(lat))}
+           "fps": float(1.0 / np.median(lat)), "fps_mean": float(len(lat) / np.sum(lat)),
+           "cpu_ms_median": float(np.median(cpu) * 1000), "fps_per_cpu": float(1.0 / np.median(cpu))}
     try:
         out["load_average_1min"] = float(__import__("os").getloadavg()[0])
     except OSError:
         pass
     log(f"  hand stage on {out['resolution']}: {out['fps']:.1f} frames/s (median {out['ms_median']:.0f} ms, "
-        f"{found}/{len(fr)} frames with a hand; load average {out.get('load_average_1min', float('nan')):.1f})")
+        f"{found}/{len(fr)} frames with a hand; load average {out.get('load_average_1min', float('nan')):.1f}); "
+        f"CPU time {out['cpu_ms_median']:.0f} ms/frame ({out['fps_per_cpu']:.1f} frames/s per CPU second)")
     return out
 
 
@@ -412,5 +418,6 @@ def format_report(rep: dict) -> str:
     fps = rep.get("hand_fps") or {}
     if fps:
         lines.append(f"hand stage {fps['resolution']}: {_f(fps['fps'])} frames/s (median), "
-                     f"{_f(fps['fps_mean'])} mean")
+                     f"{_f(fps['fps_mean'])} mean; CPU {_f(fps.get('cpu_ms_median'))} ms/frame "
+                     f"(load average {_f(fps.get('load_average_1min'))})")
     return "\n".join(lines)
