@@ -44,6 +44,7 @@ class RealBenchConfig:
     max_frames: int | None = None  # first n frames of each view (None: all 72)
     hand_images: bool = True
     dexycb: bool = True
+    hand_stage_only: bool = False  # DexYCB: the CPU hand stage alone per view (no object stages, no reconstruct)
     perception_overrides: list[str] = field(default_factory=list)  # PerceptionConfig dotted overrides
     reconstruct_overrides: list[str] = field(default_factory=list)  # ReconstructConfig dotted overrides
     num_threads: int = 1
@@ -211,6 +212,83 @@ def bench_dexycb(config: RealBenchConfig, log=print) -> dict:
     return out
 
 
+def palm_axes(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(wrist -> middle knuckle unit axis, palm normal) of MANO21 joints: the hand's global orientation."""
+    a = joints[4] - joints[0]
+    a = a / np.linalg.norm(a)
+    n = np.cross(a, joints[1] - joints[7])
+    return a, n / np.linalg.norm(n)
+
+
+def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
+    """The CPU hand stage alone on one view, frame by frame (what ``input`` gets, without the offline driver's
+    backward search and manipulating-hand choice): on visible frames with a hand (the most confident one),
+    root-aligned MPJPE, PA-MPJPE, palm-aligned MPJPE (about the wrist + knuckles centroid: insensitive to the
+    wrist keypoint alone), wrist error and its depth part (mm), and the global orientation error (deg) of the
+    wrist -> middle-knuckle axis and of the palm normal; the per-joint root-relative error."""
+    from reisom_core.configio import load_yaml
+    from reisom_core.perception import PerceptionConfig
+    from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
+
+    pcfg = load_yaml(PerceptionConfig, None, list(config.perception_overrides))
+    est = MediaPipeHandEstimator(pcfg.hand.mediapipe, side=pcfg.hand.side)
+    vis = np.asarray(gt.visible, bool)
+    rows, per_joint = [], []
+    t0 = time.perf_counter()
+    try:
+        for f in frames:
+            hands = est.update_all(f)
+            if not hands or not vis[f.index]:
+                continue
+            j = np.asarray(max(hands, key=lambda h: h.confidence).joints_cam, np.float64)
+            g = gt.joints_world[f.index]
+            rr = np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1) * 1000
+            pj, pg = j[[0, 1, 4, 7, 10]].mean(0), g[[0, 1, 4, 7, 10]].mean(0)
+            (a1, n1), (a2, n2) = palm_axes(j), palm_axes(g)
+            rows.append([rr.mean(), np.linalg.norm(_procrustes(j, g) - g, axis=1).mean() * 1000,
+                         np.linalg.norm((j - pj) - (g - pg), axis=1).mean() * 1000,
+                         np.linalg.norm(j[0] - g[0]) * 1000, (j[0, 2] - g[0, 2]) * 1000,
+                         np.degrees(np.arccos(np.clip(a1 @ a2, -1, 1))), np.degrees(np.arccos(np.clip(n1 @ n2, -1, 1)))])
+            per_joint.append(rr)
+    finally:
+        est.close()
+    a = np.array(rows).reshape(-1, 7)
+    keys = ("mpjpe_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm", "wrist_err_mm", "wrist_dz_mm", "axis_err_deg",
+            "normal_err_deg")
+    out = {k: float(a[:, i].mean()) if len(a) else float("nan") for i, k in enumerate(keys)}
+    out["mpjpe_median_mm"] = float(np.median(a[:, 0])) if len(a) else float("nan")
+    out["detection_rate"] = float(len(a) / max(vis.sum(), 1))
+    out["per_joint_rootrel_mm"] = [round(float(x), 1) for x in np.mean(per_joint, 0)] if per_joint else []
+    out["seconds"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+HAND_STAGE_KEYS = ("detection_rate", "mpjpe_mm", "mpjpe_median_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm",
+                   "wrist_err_mm", "wrist_dz_mm", "axis_err_deg", "normal_err_deg")
+
+
+def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
+    """``bench_hand_stage_view`` on every view of the shared DexYCB sequence, and the mean over views."""
+    from reisom_core.io.importers.dexycb import camera_serials
+
+    seq_dir = dexycb_root() / "20200709_141754"
+    if not seq_dir.is_dir():
+        log(f"  DexYCB: {seq_dir} absent, skipped")
+        return {}
+    # the hand stage needs no registered object scan (a placeholder skips the ICP registration)
+    placeholder = (np.zeros((4, 3)), np.zeros((1, 3), np.int64), float("nan"), float("nan"))
+    out: dict = {"sequence": str(seq_dir), "overrides": list(config.perception_overrides), "views": []}
+    for serial in list(config.views) or camera_serials(seq_dir):
+        _, frames, gt = open_view(seq_dir, serial, config.max_frames, placeholder)
+        r = bench_hand_stage_view(frames, gt, config)
+        r["serial"] = serial
+        out["views"].append(r)
+        log(f"  view {serial}: " + ", ".join(f"{k}={r[k]:.3g}" for k in HAND_STAGE_KEYS) + f" ({r['seconds']} s)")
+    out["mean"] = {k: float(np.nanmean([v[k] for v in out["views"]])) for k in HAND_STAGE_KEYS}
+    log("  mean: " + ", ".join(f"{k}={out['mean'][k]:.3g}" for k in HAND_STAGE_KEYS))
+    return out
+
+
 # ------------------------------------------------------------------------------------------------ hand images
 def bench_hand_images(log=print) -> dict:
     """Fitted vs raw MediaPipe on the real hand images (InterHand 3D, FreiHAND 2D) and the stage's frames/s."""
@@ -365,7 +443,10 @@ def run_real_benchmark(config: RealBenchConfig, log=print) -> dict:
         log("real hand images (fitted hand vs raw MediaPipe):")
         out["hand_images"] = bench_hand_images(log=log)
         out["hand_fps"] = bench_hand_fps(log=log)
-    if config.dexycb:
+    if config.dexycb and config.hand_stage_only:
+        log("DexYCB, the CPU hand stage alone:")
+        out["dexycb_hand_stage"] = bench_dexycb_hand_stage(config, log=log)
+    elif config.dexycb:
         log("DexYCB (CPU defaults, object mesh given):")
         out["dexycb"] = bench_dexycb(config, log=log)
     return out
@@ -390,6 +471,15 @@ def _f(v) -> str:
 
 def format_report(rep: dict) -> str:
     lines = []
+    hs = rep.get("dexycb_hand_stage") or {}
+    if hs.get("views"):
+        lines += ["DexYCB, the CPU hand stage alone (mm, deg)", "",
+                  "| view | det % | MPJPE | MPJPE med | PA | palm-aligned | wrist | wrist dz | axis deg | normal deg |",
+                  "|" + "---|" * 10]
+        for v in hs["views"] + [{"serial": "mean", **hs["mean"]}]:
+            lines.append(f"| {v['serial']} | {_f(100 * v['detection_rate'])} | " +
+                         " | ".join(_f(v[k]) for k in HAND_STAGE_KEYS[1:]) + " |")
+        lines.append("")
     d = rep.get("dexycb") or {}
     if d.get("views"):
         head = ("| view | row | det % | MPJPE | PA-MPJPE | MRPE | MRPE med | wrist | wrist med | IV-mean | "

@@ -14,6 +14,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--views", default="", help="comma-separated DexYCB camera serials (default: every view)")
     parser.add_argument("--frames", type=int, default=None, help="first N frames of each view (default: all)")
     parser.add_argument("--no-dexycb", action="store_true", help="skip the DexYCB sequence")
+    parser.add_argument("--hand-stage-only", action="store_true",
+                        help="DexYCB: the CPU hand stage alone per view (orientation and per-joint errors; no "
+                             "object stages, no reconstruct)")
     parser.add_argument("--no-hand-images", action="store_true", help="skip the hand images and the fps figure")
     parser.add_argument("--perception-set", action="append", default=[], metavar="KEY=VALUE",
                         help="PerceptionConfig override (repeatable), e.g. hand.side=right")
@@ -28,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = RealBenchConfig(views=tuple(v for v in args.views.split(",") if v), max_frames=args.frames,
                           hand_images=not args.no_hand_images, dexycb=not args.no_dexycb,
+                          hand_stage_only=args.hand_stage_only,
                           perception_overrides=list(args.perception_set), reconstruct_overrides=list(args.overrides),
                           num_threads=args.threads)
     report = run_real_benchmark(cfg, log=lambda s: print(s, flush=True))
