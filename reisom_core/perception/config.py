@@ -193,8 +193,6 @@ class MediaPipeHandConfig:
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
     w_reproj: float = 0.01  # per px^2 of 2D reprojection error
     w_relative3d: float = 0.3  # per cm^2 of MediaPipe's hand-centred 3D landmarks vs the model's (about the palm)
-    relative3d_axes: str = "xyz"  # which components of the relative 3D the fit matches: "xyz", or "z" (its depth
-    #   order only; the image plane from the 2D keypoints)
     relative3d_ray_correction: bool = False  # rotate MediaPipe's hand-centred 3D from the crop's axes (a camera
     #   looking straight at the hand) into the camera's (hand_fit.ray_rotation)
     w_depth: float = 1.0  # per cm^2 of point-to-plane distance of the hand's depth points (x 21 / points)
@@ -203,16 +201,10 @@ class MediaPipeHandConfig:
     w_temporal: float = 0.1  # per rad^2 of change from the previous frame
     fit_depth_rounds: int = 3  # correspondence rounds of the depth-point fit
     fit_depth_rounds_warm: int = 2  # ... when warm-started (last frame's correspondences are close already)
-    fit_finger_anchor: float = 0.0  # RGB-D, last stage: weight (relative to w_joint3d) of the finger joints'
-    #   pull toward the depth-lifted keypoints moved with the fitted palm (0: the palm alone is held)
-    fit_depth_rotation: bool = True  # the depth-point stage moves the hand's global orientation too (False: its
-    #   translation only; the orientation stays as the keypoints + relative 3D put it)
     fit_depth_keep: float = 0.8  # keep this fraction of depth points (nearest to the model) per round
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
-    betas_bones: str = "all"  # "all" bone lengths, or "fingers" (not the wrist -> knuckle bones: the wrist
-    #   keypoint is MediaPipe's least stable landmark; on one DexYCB view its palm was 2 cm short)
     betas_frames: int = 5  # fit the hand's shape (betas) to the bone lengths of this many detections (0: betas 0)
     handedness_fit_frames: int = 3  # a hand track's first N detections also fit both hand models: the better
     #   fitting side gets a vote (detector + fit residual + the track's vote over time; 0: the detector alone)

@@ -369,8 +369,7 @@ class HandFitter:
         parts.append(np.sqrt(cfg.w_reproj) * ((uv - ev["px"]) * ev["px_ok"]).reshape(B, -1))
         if ev.get("rel") is not None:
             jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
-            d = (jc - ev["rel"]) / 0.01
-            parts.append(np.sqrt(cfg.w_relative3d) * (d[..., 2] if cfg.relative3d_axes == "z" else d.reshape(B, -1)))
+            parts.append(np.sqrt(cfg.w_relative3d) * ((jc - ev["rel"]) / 0.01).reshape(B, -1))
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
@@ -469,7 +468,7 @@ class HandFitter:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
             # as well: fingers stay as the keypoints put them; correspondences refound each round
             e["abs"] = None
-            rigid = np.r_[0:3, 48:51] if cfg.fit_depth_rotation else np.r_[48:51]
+            rigid = np.r_[0:3, 48:51]
             pts = np.asarray(ev.depth_points, np.float64)
             rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
             for k in range(rounds):
@@ -484,16 +483,8 @@ class HandFitter:
             if "vid" in e:
                 v = self.skeleton(x[None], e["sel"])[0, 21:][e["vpos"]]
                 depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
-                # stage 3, the fingers again on the joints alone, the palm held where the surface put it (and with
-                # fit_finger_anchor > 0 the fingers drawn toward the lifted keypoints moved with the palm: rays
-                # through the 2D keypoints at MediaPipe's relative depths)
-                held = self.skeleton(x[None], self._none)[0, :21]
-                w = palm_w
-                if cfg.fit_finger_anchor > 0 and np.isfinite(ev.init_joints).all():
-                    lifted = ev.init_joints + (held[MANO21_PALM].mean(0) - ev.init_joints[MANO21_PALM].mean(0))
-                    held = np.where(palm_w > 0, held, lifted)
-                    w = np.where(palm_w > 0, 1.0, np.sqrt(cfg.fit_finger_anchor))
-                e.update(abs=held, abs_w=w, pts=None)
+                # stage 3, the fingers again on the joints alone, the palm held where the surface put it
+                e.update(abs=self.skeleton(x[None], self._none)[0, :21], abs_w=palm_w, pts=None)
                 e.pop("sel")  # the joints alone: no surface vertices to evaluate
                 x, n, cost = self._lm(x, e, prev, iters)
                 n_total += n
@@ -514,26 +505,17 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
     return np.linalg.norm(joints[..., child, :] - joints[..., parent, :], axis=-1)
 
 
-def finger_bone_mask() -> np.ndarray:
-    """(20,) bool over ``bone_lengths``: the bones within the fingers (not the wrist -> knuckle ones, whose length
-    hangs on the wrist keypoint, the detector's least stable landmark)."""
-    from ..hand.joints import MANO21_PARENTS
-
-    return np.array([p != 0 for p in MANO21_PARENTS if p >= 0])
-
-
 def fit_betas_to_bones(skeleton: PointSkeleton, target_bones: np.ndarray, prior: float = 0.05,
-                       iterations: int = 8, mask: np.ndarray | None = None) -> np.ndarray:
+                       iterations: int = 8) -> np.ndarray:
     """Betas whose rest skeleton has the bone lengths ``target_bones`` (20,) (Gauss-Newton, relative errors,
-    ``prior`` per unit beta^2 toward the template; only the bones in ``mask`` when given)."""
-    keep = np.ones(20, bool) if mask is None else np.asarray(mask, bool)
+    ``prior`` per unit beta^2 toward the template)."""
     S = skeleton.shapedirs.shape[-1]
     b = np.zeros(S)
 
     def res(betas):
         skeleton.set_betas(betas)
         L = bone_lengths(skeleton(np.zeros((1, 51)), np.zeros(0, np.int64))[0, :21])
-        return np.concatenate([((L - target_bones) / np.maximum(target_bones, 1e-3))[keep], np.sqrt(prior) * betas])
+        return np.concatenate([(L - target_bones) / np.maximum(target_bones, 1e-3), np.sqrt(prior) * betas])
 
     for _ in range(iterations):
         r = res(b)

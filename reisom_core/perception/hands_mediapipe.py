@@ -268,7 +268,7 @@ class MediaPipeHandEstimator:
     def _shape_from_bones(self, det: HandDetection2D, fitter: HandFitter) -> None:
         """Per-sequence hand shape: after ``betas_frames`` detections of a side, its betas are fitted to the median
         bone lengths of MediaPipe's metric landmarks (proportions of this person's hand), once."""
-        from .hand_fit import bone_lengths, finger_bone_mask, fit_betas_to_bones
+        from .hand_fit import bone_lengths, fit_betas_to_bones
 
         n = self.config.betas_frames
         if n <= 0 or det.side in self._betas_done:
@@ -276,8 +276,7 @@ class MediaPipeHandEstimator:
         acc = self._bones.setdefault(det.side, [])
         acc.append(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]))
         if len(acc) >= n:
-            mask = finger_bone_mask() if self.config.betas_bones == "fingers" else None
-            fitter.set_betas(fit_betas_to_bones(fitter.skeleton, np.median(acc, 0), mask=mask))
+            fitter.set_betas(fit_betas_to_bones(fitter.skeleton, np.median(acc, 0)))
             self._betas_done.add(det.side)
 
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
