@@ -195,7 +195,22 @@ def summarize(entries: list[dict]) -> dict:
         k = e.get("evidence_gate", {}).get("decision", "no grasp")
         decisions[k] = decisions.get(k, 0) + 1
     out["gate_decisions"] = decisions
+    accept: dict[str, int] = {}
+    for e in done:
+        for stage, d in e.get("evidence_gate", {}).get("stages", {}).items():
+            k = f"{stage} {d.get('decision', '?')}"
+            accept[k] = accept.get(k, 0) + 1
+    out["acceptance_decisions"] = accept
     return out
+
+
+def _stage_cell(gate: dict) -> str:
+    """'i opt / g 0.50' style: each stage's acceptance (opt = optimized kept, a number = the fraction kept)."""
+    parts = []
+    for stage, d in gate.get("stages", {}).items():
+        a = d.get("alpha", 1.0)
+        parts.append(f"{stage[0]} {'opt' if a >= 1.0 else format(a, '.2f')}")
+    return " / ".join(parts) or "-"
 
 
 def targets(summary: dict) -> list[dict]:
@@ -331,11 +346,12 @@ def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
     return entries, lines
 
 
-def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> dict:
+def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print,
+                 on_progress: Callable[[dict], None] | None = None) -> dict:
     """Run the benchmark; returns the results.json document (see the module docstring). With ``jobs`` > 1 the
-    sequences run in that many worker processes (results in the same order)."""
-    from .oracles import ORACLES
-
+    sequences run in that many worker processes (results in suite order). ``on_progress(results)`` is called
+    after every finished scene with the document of the scenes done so far (``partial`` true; what the CLI
+    writes as it goes, so an interrupted run still leaves its per-sequence rows and tables)."""
     if config.suite not in SUITES:
         raise ConfigError(f"accuracy suite must be one of {sorted(SUITES)}, got {config.suite!r}")
     for p in config.profiles:
@@ -357,23 +373,39 @@ def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> 
     hand_name = _hand_model().name
     log(f"hand model: {hand_name}")
     t_all = time.perf_counter()
-    tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for p in config.presets for i in range(n_seq)]
-    sequences: list[dict] = []
+    # presets interleaved (scene i of every preset before scene i + 1), so a run stopped early covers them all
+    tasks = [(p, i, config, spec, seed_base, n_bud, n_abl) for i in range(n_seq) for p in config.presets]
+    finished: dict[int, list[dict]] = {}
+
+    def collect(k: int, entries: list[dict], lines: list[str]) -> None:
+        for line in lines:
+            log(line)
+        finished[k] = entries
+        if on_progress is not None:
+            on_progress(assemble_results(config, spec, seed_base, hand_name, [e for j in sorted(finished)
+                                                                              for e in finished[j]],
+                                         time.perf_counter() - t_all, partial=len(finished) < len(tasks)))
+
     if config.jobs == 1:
-        for t in tasks:
-            entries, lines = _sequence_entries(t)
-            for line in lines:
-                log(line)
-            sequences.extend(entries)
+        for k, t in enumerate(tasks):
+            collect(k, *_sequence_entries(t))
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(config.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for entries, lines in pool.map(_sequence_entries, tasks):
-                for line in lines:
-                    log(line)
-                sequences.extend(entries)
+            futures = {pool.submit(_sequence_entries, t): k for k, t in enumerate(tasks)}
+            for fut in as_completed(futures):
+                collect(futures[fut], *fut.result())
+    sequences = [e for k in sorted(finished) for e in finished[k]]
+    return assemble_results(config, spec, seed_base, hand_name, sequences, time.perf_counter() - t_all)
+
+
+def assemble_results(config: AccuracyConfig, spec: SuiteSpec, seed_base: int, hand_name: str,
+                     sequences: list[dict], total_s: float, partial: bool = False) -> dict:
+    """The results.json document from the per-sequence entries (all of the suite, or those done so far)."""
+    from .oracles import ORACLES
+
     done = [s for s in sequences if "rows" in s]
     variants = [variant_name(p, q) for p in config.presets for q in config.profiles]
     comparison = {v: {r: _mean_rows([s["rows"][r] for s in done if s["variant"] == v])
@@ -395,8 +427,8 @@ def run_accuracy(config: AccuracyConfig, log: Callable[[str], None] = print) -> 
     cfg = asdict(config)
     cfg["seed_base"] = seed_base
     cfg["width"], cfg["height"] = config.width or spec.width, config.height or spec.height
-    return {"suite": config.suite, "config": cfg, "hand_model": hand_name, "counts": counts,
-            "seed_base": seed_base, "ablation_sequences": len(abl_entries), "total_s": time.perf_counter() - t_all,
+    return {"suite": config.suite, "config": cfg, "hand_model": hand_name, "counts": counts, "partial": partial,
+            "seed_base": seed_base, "ablation_sequences": len(abl_entries), "total_s": total_s,
             "comparison": comparison, "summary": summary, "targets": targets(summary), "budget": budget,
             "ablation": ablation, "paper": {"comparison": PAPER_COMPARISON, "ablation": list(PAPER_ABLATION)},
             "sequences": sequences}
@@ -425,7 +457,8 @@ def tables_markdown(results: dict) -> str:
     lines = [f"# Accuracy benchmark ({suite}, synthetic ground truth, hand model {results['hand_model']})", "",
              f"Seed base {results['seed_base']} (dexycb seeds base + i, hoi4d base + {HOI4D_SEED_OFFSET} + i; objects "
              f"drawn from the whole YCB set by the seed), images {cfg['width']}x{cfg['height']}, {frames}, "
-             f"{results['total_s'] / 60:.1f} min. Sequences per variant: "
+             f"{results['total_s'] / 60:.1f} min" + (" (PARTIAL: the scenes finished so far)"
+                                                      if results.get("partial") else "") + ". Sequences per variant: "
              + ", ".join(f"{p} {n}" for p, n in results["counts"].items()) + ". Variants: dexycb / hoi4d = the "
              "paper-calibrated hand errors, -mild = the same scenes with milder hand errors.", "",
              "Units: MPJPE mm, MRPE mm, IV cm³, ID mm, JM in 10 m/s³ (reisom_core.metrics).", "",
@@ -458,15 +491,18 @@ def tables_markdown(results: dict) -> str:
                          f"{_f(d['reisom']['jm']['mean'])} |")
         lines += ["", "## Sequences worse than their input", "",
                   f"MRPE > {WORSE_MRPE_RATIO}x input (and > {MILD_MRPE_WORSE_RATIO}x); IV > the GT-wrist input's; "
-                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions per variant.", "",
-                  "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions |", "|---|" + "---|" * 7]
+                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions and per-stage acceptance "
+                  "(optimized kept / blended toward the input / the input) per variant.", "",
+                  "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions | acceptance |",
+                  "|---|" + "---|" * 8]
         for variant, s in summary.items():
             if not s.get("sequences"):
                 continue
             c, n = s["worse_count"], s["sequences"]
             gd = ", ".join(f"{k} {v}" for k, v in sorted(s["gate_decisions"].items()))
+            ad = ", ".join(f"{k} {v}" for k, v in sorted(s.get("acceptance_decisions", {}).items())) or "-"
             lines.append(f"| {variant} | {n} | {c['mrpe']} | {c['mrpe_1.1']} | {c['iv']} | {c['mpjpe']} | {c['jm']} | "
-                         f"{gd} |")
+                         f"{gd} | {ad} |")
     if results.get("targets"):
         lines += ["", "## Issue-13 targets", "", "| Target | Value | Threshold | Met |", "|---|---|---|---|"]
         for t in results["targets"]:
@@ -493,7 +529,7 @@ def tables_markdown(results: dict) -> str:
     if seqs:
         lines += ["", "## Per sequence", "",
                   "| Variant | Seed | Object | Task | MRPE in → out (ratio) | IV GT-wrist in → out | "
-                  "MPJPE in → out | JM in → out | Gate (w) |", "|---|" + "---|" * 8]
+                  "MPJPE in → out | JM in → out | Gate (w) | Accepted (i/g) |", "|---|" + "---|" * 9]
         for s in seqs:
             r = s["rows"]
             g = s.get("evidence_gate", {})
@@ -503,7 +539,7 @@ def tables_markdown(results: dict) -> str:
                          f"{_f(r['dagger']['iv_mean_cm3'])} → {_f(r['reisom']['iv_mean_cm3'])} | "
                          f"{_f(r['input']['mpjpe_mm'], '.1f')} → {_f(r['reisom']['mpjpe_mm'], '.1f')} | "
                          f"{_f(r['input']['jm'])} → {_f(r['reisom']['jm'])} | "
-                         f"{g.get('decision', '-')} ({_f(g.get('weight'))}) |")
+                         f"{g.get('decision', '-')} ({_f(g.get('weight'))}) | {_stage_cell(g)} |")
     return "\n".join(lines) + "\n"
 
 
