@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from jaxtyping import Bool, Float, Int, UInt8
@@ -155,6 +155,9 @@ class ReconstructionResult:
     # the evidence gate's per-sequence decision (reisom_core.optim.evidence.EvidenceDecision.as_dict): how far the
     # contacts were allowed to move the hand and why; summary.json "evidence_gate"
     evidence_gate: dict = field(default_factory=dict)
+    # live windows only (reconstruct(..., carry=...)): the reisom_core.optim.window_carry.WindowCarry for the next
+    # window (grasp frame, world frame, scene-frame hand of these frames); None otherwise
+    carry: Any = None
 
     @property
     def num_frames(self) -> int:

@@ -50,6 +50,7 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import gaussian_weights, smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
+from .window_carry import WindowCarry, next_carry
 from .world_frame import world_from_scene
 
 ProgressFn = Callable[[str, int, int], None]
@@ -106,6 +107,18 @@ def _rows_ok(a: np.ndarray, valid: np.ndarray) -> np.ndarray:
     a[~valid] = 0.0
     a[~np.isfinite(a)] = 0.0
     return a
+
+
+def _warm_rows(frames: np.ndarray, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The part of ``warm`` (sequence frame indices, pose, translation) on ``frames`` (sorted sequence indices):
+    (positions in ``frames``, pose, translation), or None when they share no frame."""
+    if warm is None or frames.size == 0:
+        return None
+    idx, pose, transl = warm
+    k = np.minimum(np.searchsorted(frames, idx), frames.size - 1)
+    hit = frames[k] == idx
+    return (k[hit], pose[hit], transl[hit]) if hit.any() else None
 
 
 def _forward_np(hand_model, pose, betas, transl, normals: bool = False):
@@ -334,13 +347,15 @@ def contact_confirmed_grasp_frame(sequence: PerceptionSequence, hand_model: torc
 
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
-                           progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None
-                           ) -> InteractionOutcome:
+                           progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None,
+                           warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> InteractionOutcome:
     """Step 3 (3.3.2) on frames t*+1..T-1: the initialisation (held through unobserved frames, smoothed relative
     to the object), the global contact offset from a wide first matching applied as far as the evidence gate
     allows (``evidence``), the contacts, then the interaction objective minimised (``optimize_interaction``).
     ``contact_oracle(frames) -> ContactPairs`` replaces both matchings (pair frames index ``frames``; the
-    accuracy bench's ground-truth contacts)."""
+    accuracy bench's ground-truth contacts). ``warm`` (live windows, ``WindowCarry.warm``): (sequence frame
+    indices, scene-frame pose, translation) an earlier window optimized; those frames start there, the others from
+    their initialisation moved by the median correction on those frames, and no wide matching runs."""
     t0 = time.perf_counter()
     dtype = hand_model.v_template.dtype
     dev = config.device
@@ -361,7 +376,17 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     tr_est = tr0
     ic, cc = config.interaction, config.contacts
     gate = None
-    if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
+    carried = _warm_rows(I, warm)
+    if carried is not None:
+        at, wpose, wtransl = carried
+        fresh = np.ones(I.size, bool)
+        fresh[at] = False
+        p0, tr0 = p0.copy(), tr0.copy()
+        tr0[fresh] += np.median(wtransl - tr0[at], axis=0)  # what the earlier optimization corrected
+        p0[at], tr0[at] = wpose, wtransl
+        p0 = unwrap_hand_pose(p0)
+        losses["interaction/carried_frames"] = float(at.size)
+    if carried is None and ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
             and cc.init_pair_distance_m > cc.max_pair_distance_m:
         # wide first matching -> one sequence-level offset, applied as far as the evidence supports -> the real
         # matching around the shifted hand
@@ -403,10 +428,12 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
 
 def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, sequence: PerceptionSequence, sdf,
                         interaction: InteractionOutcome | None, config: ReconstructConfig,
-                        progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32
+                        progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32,
+                        warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                         ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float]]:
     """Step 3.3.3 on frames 0..t* (all frames without a grasp): the approach aligned to the interaction stage's
     first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``).
+    ``warm`` (live windows): frames an earlier window optimized start there (see ``interaction_stage_step``).
     Returns (frames, result or None when there is nothing to optimize, warnings, losses)."""
     T = hand.observed.shape[0]
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
@@ -431,6 +458,17 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     # continuity towards the fixed anchor: unwrap backwards from frame t*+1
     gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
         if anchor_pose is not None else unwrap_hand_pose(gp)
+    carried = _warm_rows(G, warm)
+    if carried is not None:
+        at, wpose, wtransl = carried
+        fresh = np.ones(G.size, bool)
+        fresh[at] = False
+        gt = gt.copy()
+        gt[fresh] += np.median(wtransl - gt[at], axis=0)
+        gp[at], gt[at] = wpose, wtransl
+        gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
+            if anchor_pose is not None else unwrap_hand_pose(gp)
+        losses["grasping/carried_frames"] = float(at.size)
     res = optimize_grasping(
         fast, gp, gt, track.T_obj_scene[0], sdf if config.grasping.losses.sdf else None,
         config.grasping, anchor_pose, anchor_transl, config.loss_shape, progress, dtype, config.device)
@@ -444,12 +482,15 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
 
 def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, hand: HandInScene,
                      track: ObjectTrack, hand_pose_scene: np.ndarray, transl_scene: np.ndarray,
-                     config: ReconstructConfig):
+                     config: ReconstructConfig, T_world_scene: np.ndarray | None = None):
     """Step 5 (supplementary, "Application of Egoallo"): the object-centred, z-up world frame from the support
-    plane; returns (T_world_scene, hand pose, translation and joints in the world frame, warnings)."""
+    plane (or the given ``T_world_scene``: an earlier live window's); returns (T_world_scene, hand pose,
+    translation and joints in the world frame, warnings)."""
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
-    T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], sequence.scene_points,
-                                        config.world)
+    w: list[str] = []
+    if T_world_scene is None:
+        T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], sequence.scene_points,
+                                            config.world)
     pose_w, transl_w = transform_hand_params(hand_pose_scene, transl_scene, hand.root, T_world_scene)
     pose_w = np.asarray(pose_w, dtype=np.float64)
     transl_w = np.asarray(transl_w, dtype=np.float64)
@@ -463,6 +504,7 @@ def reconstruct(
     hand_model: torch.nn.Module | None = None,
     progress: ProgressFn | None = None,
     contact_oracle: ContactOracle | None = None,
+    carry: WindowCarry | None = None,
 ) -> ReconstructionResult:
     """Run the two-stage optimization on one sequence; see the module docstring. Raises InputError on bad input.
 
@@ -475,6 +517,8 @@ def reconstruct(
     grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
     frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision
     (reisom_core.optim.evidence; empty without a grasp). ``contact_oracle``: see ``interaction_stage_step``.
+    ``carry`` (live windows, reisom_core.optim.window_carry): what earlier windows found (grasp frame, world
+    frame, optimized hand) is reused instead of recomputed; the result's ``carry`` is then the next window's.
     """
     config = config or ReconstructConfig()
     t_start = time.perf_counter()
@@ -492,7 +536,13 @@ def reconstruct(
 
     # 1. object trajectory and stage split (3.3.1)
     t0 = time.perf_counter()
-    track = object_trajectory_step(sequence, config)
+    stamps = np.asarray(sequence.stamps_s, dtype=np.float64)
+    carried_t = carry.grasp_index(stamps) if carry is not None else None
+    track = object_trajectory_step(sequence, config, grasp_frame=-1 if carried_t is None else carried_t)
+    if carried_t is not None:
+        warnings.append(f"grasp frame carried from an earlier window (at {carry.grasp_stamp_s:.3f} s): frame "
+                        f"{carried_t}" + (" (the grasp came before this window)" if stamps[carried_t] <
+                                          carry.grasp_stamp_s - 1e-6 else ""))
     warnings[:0] = list(getattr(sequence, "warnings", []))  # values masked at the edge
     warnings.extend(track.warnings)
     t_star = track.grasp_frame
@@ -512,21 +562,24 @@ def reconstruct(
     ids = farthest_point_subset(hand_model.v_template, config.sdf_hand_vertices,
                                 torch.cat([hand_model.contact_vertex_ids, hand_model.fingertip_vertex_ids]))
     fast = FastHand(hand_model, torch.as_tensor(hand.betas, dtype=dtype), vertex_ids=ids)
-    with _threads(config.num_threads):
-        later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
+    later, why = None, None
+    if carried_t is None:  # a carried grasp was confirmed when it was found
+        with _threads(config.num_threads):
+            later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
     if later is not None:
         track = object_trajectory_step(sequence, config, grasp_frame=later)
         t_star = track.grasp_frame
         warnings.append(why)
     final_pose = hand.hand_pose.copy()
     final_transl = hand.transl.copy()
+    warm = carry.warm(stamps) if carry is not None else None
 
     with _threads(config.num_threads):
         # 3. interaction stage (3.3.2)
         inter = None
         if t_star is not None:
             inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress,
-                                           contact_oracle)
+                                           contact_oracle, warm=warm)
             final_pose[inter.frames] = inter.result.hand_pose
             final_transl[inter.frames] = inter.result.transl
             losses.update(inter.losses)
@@ -534,7 +587,8 @@ def reconstruct(
             warnings.extend(inter.warnings)
         # 4. grasping stage (3.3.3)
         t0 = time.perf_counter()
-        G, res_g, w, gl = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress, dtype)
+        G, res_g, w, gl = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress, dtype,
+                                              warm=warm)
         warnings.extend(w)
         if res_g is not None:
             final_pose[G] = res_g.hand_pose
@@ -553,8 +607,9 @@ def reconstruct(
         final_pose = keep_pose
 
     # 5. world frame
-    T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,
-                                                                    final_transl, config)
+    T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(
+        sequence, hand_model, hand, track, final_pose, final_transl, config,
+        T_world_scene=carry.T_world_scene if carry is not None else None)
     warnings.extend(w)
     stage = np.full(T, STAGE_GRASPING, dtype=np.int64)
     if t_star is not None:
@@ -574,4 +629,6 @@ def reconstruct(
         timings_s=timings,
         warnings=warnings,
         evidence_gate=inter.evidence.as_dict() if inter is not None and inter.evidence is not None else {},
+        carry=None if carry is None else next_carry(carry, stamps, t_star, carried_t is not None, T_world_scene,
+                                                    final_pose, final_transl),
     )

@@ -1,8 +1,10 @@
 """A live run at the camera's rate: a short synthetic sequence's perception topics played at rate 1.0 into the
 optimizer in live mode, the pose and scene stages having skipped two frames in three and the hand stage one in
-two (as live stages that cannot keep up do). The optimizer interpolates what they skipped, publishes hand states
-from its sliding windows while the stream runs, reconstructs the whole stream at its end and reports coverage
-and latency."""
+two (as live stages that cannot keep up do). The optimizer reconstructs every camera frame (interpolating the
+poses the stages skipped, completing the hand where the hand stage skipped), publishes hand states from its
+sliding windows (and the perceived hand at once, once a window fixed the world frame) while the stream runs,
+carries the grasp from window to window, reconstructs the whole stream at its end and reports coverage and
+latency."""
 
 from __future__ import annotations
 
@@ -43,6 +45,7 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
 
     bag, frames = _thinned_bag(tmp_path)
     hand_frames = len(range(0, frames, SKIPPED["/reisom/hand/estimates"]))
+    timeline = max(range(0, frames, SKIPPED["/reisom/hand/estimates"])) + 1  # camera frames, first..last hand frame
     probe = _Probe(ros_domain_id)
     graph = Graph([NodeSpec("optimizer", parameters={"window_s": 0.3, "eos_idle_timeout_s": 3.0,
                                                      "publish_markers": False, "overrides": list(FAST),
@@ -66,7 +69,7 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
         graph.stop()
         probe.close()
     assert report["status"] == "ok", report["message"] + graph.log_tail("reisom_optimizer")
-    assert report["num_frames"] == hand_frames  # the hand stage's frames are the timeline
+    assert report["num_frames"] == timeline  # every camera frame from the hand stage's first to its last
     live = report["details"]["live"]
     cov = live["coverage"]
     assert cov["hand"]["processed"] == hand_frames and cov["pose"]["processed"] == len(range(0, frames, 3))
@@ -75,6 +78,8 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
     assert live["reconstruction_coverage"]["duration_fraction"] > 0.9
     warnings = " ".join(report["details"]["warnings"])
     assert "object pose interpolated" in warnings and "camera pose interpolated" in warnings
-    assert live["latency_s"]["count"] == hand_frames and live["latency_s"]["median"] > 0
-    assert len(probe.state_at) == hand_frames  # a hand state for every frame of the timeline
+    assert f"hand stage skipped {timeline - hand_frames} of {timeline} frames" in warnings
+    assert live["latency_s"]["count"] == timeline and live["latency_s"]["median"] > 0
+    assert len(probe.state_at) == timeline  # a hand state for every frame of the timeline
+    assert live["windows"] >= 1 and live["frames_stated_before_final"] > 0  # states while the stream ran
     assert report["details"]["losses"]["interaction/steps"] > 0

@@ -94,15 +94,23 @@ class HandStateFrame:
 def hand_state_to_msg(result: ReconstructionResult, t: int, frame_id: str = FRAME_WORLD) -> Any:
     """HandState of frame ``t`` of a result (joints NaN when the result has none)."""
     hand = result.hand
-    joints = np.full(63, np.nan, dtype=np.float32) if hand.joints is None else \
-        np.asarray(hand.joints[t], dtype=np.float32).reshape(63)
-    x, y, z = (float(v) for v in hand.transl[t])
-    return new_msg("reisom_msgs/msg/HandState", header=header(seconds_to_ns(result.stamps_s[t]), frame_id),
-                   side=hand.side, hand_model=result.hand_model,
-                   hand_pose=np.asarray(hand.hand_pose[t], dtype=np.float32).reshape(48),
-                   betas=np.asarray(hand.betas, dtype=np.float32).reshape(10),
+    return hand_state_msg(seconds_to_ns(result.stamps_s[t]), hand.side, result.hand_model, hand.hand_pose[t],
+                          hand.betas, hand.transl[t], None if hand.joints is None else hand.joints[t],
+                          int(result.stage[t]), bool(result.observed[t]), frame_id)
+
+
+def hand_state_msg(stamp_ns: int, side: str, hand_model: str, hand_pose: np.ndarray, betas: np.ndarray,
+                   transl: np.ndarray, joints: np.ndarray | None, stage: int, observed: bool,
+                   frame_id: str = FRAME_WORLD) -> Any:
+    """A HandState from its values (joints NaN when None)."""
+    joints = np.full(63, np.nan, dtype=np.float32) if joints is None else \
+        np.asarray(joints, dtype=np.float32).reshape(63)
+    x, y, z = (float(v) for v in transl)
+    return new_msg("reisom_msgs/msg/HandState", header=header(int(stamp_ns), frame_id), side=side,
+                   hand_model=hand_model, hand_pose=np.asarray(hand_pose, dtype=np.float32).reshape(48),
+                   betas=np.asarray(betas, dtype=np.float32).reshape(10),
                    transl=new_msg("geometry_msgs/msg/Vector3", x=x, y=y, z=z), joints=joints,
-                   stage=int(result.stage[t]), observed=bool(result.observed[t]))
+                   stage=int(stage), observed=bool(observed))
 
 
 def msg_to_hand_state(msg: Any) -> HandStateFrame:

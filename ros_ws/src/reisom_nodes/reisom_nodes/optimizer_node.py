@@ -37,8 +37,11 @@ ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
 # Live: history of the per-frame result publishers (a run sends one state per frame in a burst).
 LIVE_RESULT_DEPTH = 1000
-# Window runs (live): a lighter step budget than the final run, so a window's hand states come out quickly.
-WINDOW_OVERRIDES = ("interaction.steps=100", "grasping.steps=50", "sdf_resolution=32")
+# Window runs (live): a much lighter step budget than the final run (each window starts from the previous one's
+# optimized hand, reisom_core.optim.window_carry), so a window's hand states come out quickly and the perception
+# stages keep the cores.
+WINDOW_OVERRIDES = ("interaction.steps=40", "grasping.steps=20", "sdf_resolution=32", "sdf_hand_vertices=778")
+TIMELINES = ("camera", "hand")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
 
 
@@ -68,12 +71,22 @@ class OptimizerNode(ReisomNode):
         self.window_s = float(self.declare("window_s", 0.0,
                                            "live: reconstruct a sliding window every this many seconds of stream "
                                            "and publish its new frames' hand states at once (0: off)"))
-        self.window_context_s = float(self.declare("window_context_s", 1.0,
+        self.window_context_s = float(self.declare("window_context_s", 0.5,
                                                    "live: earlier frames included in each window's reconstruction "
                                                    "(the grasp search sees the approach), s"))
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
+        self.timeline = self.declare("timeline", "camera",
+                                     "live: the reconstruction's frames: camera (every camera frame from the hand "
+                                     "stage's first to its newest; frames it skipped are completed like frames "
+                                     "without a hand) or hand (only the frames the hand stage processed)")
+        if self.timeline not in TIMELINES:
+            raise InputError(f"{node_name}: timeline must be one of {', '.join(TIMELINES)}, got {self.timeline!r}")
+        self.perceived_states = bool(self.declare(
+            "perceived_states", True, f"live: publish each hand-stage frame's perceived hand on {T.HAND_STATE.name} "
+            "at once (in the world frame of the first window; observed, unrefined), then the window's refined "
+            "state of the same stamp"))
         self.exit_after_run = bool(self.declare("exit_after_run", False,
                                                 "end the node after one run (set by reisom reconstruct); its "
                                                 "exit code then says whether the run failed"))
@@ -86,12 +99,22 @@ class OptimizerNode(ReisomNode):
         from reisom_core.perception.stage_alignment import AlignmentConfig
 
         self.alignment = AlignmentConfig()
+        # the perceived hand's camera pose: interpolated, or held from the scene stage's newest frame up to max_gap
+        self.perceived_alignment = AlignmentConfig(max_gap_s=self.alignment.max_gap_s,
+                                                   hold_s=self.alignment.max_gap_s)
+        from reisom_core.optim.window_carry import WindowCarry
+
+        self._carry = WindowCarry()  # what each live window hands to the next (grasp, world frame, hand)
+        self._stated: set[int] = set()  # frames whose first hand state went out (perceived or refined)
+        self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
+        self._perceived = 0  # perceived hand states published
+        self._refined: list[tuple[int, float, float]] = []  # window-refined: (stamp, s after its window, s from arrival)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its camera_info arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
         self._window_end_ns: int | None = None
         self._last_window_wall = time.monotonic()
-        self._latencies: list[tuple[int, float, float]] = []  # (stamp, s from arrival, s after its window closed)
+        self._latencies: list[tuple[int, float]] = []  # (stamp, s from its arrival to its first hand state)
         self._lock = threading.Lock()
         self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
         self._once: dict[str, tuple[int, bytes]] = {}
@@ -141,10 +164,61 @@ class OptimizerNode(ReisomNode):
             else:
                 self._once[topic] = (stamp, raw)
                 n = 0
+        if topic == T.HAND_ESTIMATES.name and self.perceived_states and not self.offline:
+            self._publish_perceived(stamp, raw)
         if self.window_frames and n >= self.window_frames and not self._running:
             self._start_run("window")
         if self.window_s > 0 and not self.offline and topic == T.CAMERA_INFO.name:
             self._maybe_close_window(stamp)
+
+    def _publish_perceived(self, stamp: int, raw: bytes) -> None:
+        """The hand stage's hand of one frame on /reisom/hand/state at once: the perceived hand moved into the world
+        frame of the first window by the camera pose at that stamp (interpolated, or held from the scene stage's
+        newest frame within max_gap_s). Nothing before the first window (no world frame yet), for a frame without
+        a camera pose in reach, or without a hand of the reconstructed side; a window refines it later."""
+        import numpy as np
+
+        from reisom_core.optim.window_carry import perceived_in_world
+        from reisom_core.perception.stage_alignment import interpolate_poses
+
+        carry, side = self._carry, self._hand_side
+        if carry.T_world_scene is None or side is None:
+            return
+        hands = [h for h in convert.msg_to_hand_estimates(deserialize(raw, T.HAND_ESTIMATES.msgtype),
+                                                          T.HAND_ESTIMATES.name) if h.valid and h.side == side]
+        if not hands:
+            return
+        hand = max(hands, key=lambda h: h.confidence)
+        with self._lock:
+            if stamp in self._stated:
+                return
+            tfs = self._per_frame[T.TF.name]
+            near = sorted(s for s in tfs if abs(s - stamp) <= self.alignment.max_gap_s * 1e9)
+            raws = [tfs[s] for s in near]
+        if not near:
+            return
+        T_sc, ok, _ = interpolate_poses(np.array(near, np.int64), np.stack([self._scene_cam(r) for r in raws]),
+                                        np.array([stamp], np.int64), self.perceived_alignment)
+        if not ok[0]:
+            return
+        import torch
+
+        model = self._hand_model(side)
+        root = model.root_joint(torch.as_tensor(np.asarray(hand.betas), dtype=model.v_template.dtype))
+        pose, transl, joints = perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam,
+                                                  root.detach().double().numpy(), carry.T_world_scene @ T_sc[0])
+        grasped = carry.grasp_stamp_s is not None and stamp / 1e9 > carry.grasp_stamp_s
+        from reisom_core.types import STAGE_GRASPING, STAGE_INTERACTION
+
+        self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
+            stamp, side, str(getattr(model, "name", hand.hand_model)), pose, hand.betas, transl, joints,
+            STAGE_INTERACTION if grasped else STAGE_GRASPING, True))
+        now = time.monotonic()
+        with self._lock:
+            self._stated.add(stamp)
+            self._perceived += 1
+            if stamp in self._arrival:
+                self._latencies.append((stamp, now - self._arrival[stamp]))
 
     def _on_mask(self, raw: bytes) -> None:
         stamp = header_stamp_ns(bytes(raw), T.OBJECT_MASK.msgtype)
@@ -314,7 +388,9 @@ class OptimizerNode(ReisomNode):
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
-            result, _ = self._reconstruct(per_frame, once, self.window_config)
+            result, _ = self._reconstruct(per_frame, once, self.window_config, carry=self._carry)
+            self._carry = result.carry
+            self._hand_side = result.hand.side
             self._publish_states(result, closed)
             self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames in "
                                    f"{time.monotonic() - closed:.2f} s")
@@ -340,7 +416,10 @@ class OptimizerNode(ReisomNode):
             for stamp in stamps:
                 if stamp > self._published_ns and stamp in self._arrival:
                     after = now - closed if closed is not None else float("nan")
-                    self._latencies.append((stamp, now - self._arrival[stamp], after))
+                    self._refined.append((stamp, after, now - self._arrival[stamp]))
+                    if stamp not in self._stated:
+                        self._latencies.append((stamp, now - self._arrival[stamp]))
+                self._stated.add(stamp)
             self._published_ns = max([self._published_ns, *stamps])
 
     def _live_details(self, per_frame: dict[str, dict[int, bytes]], sequence_ns: list[int]) -> dict[str, Any]:
@@ -355,18 +434,25 @@ class OptimizerNode(ReisomNode):
             stages = {"hand": list(per_frame[T.HAND_ESTIMATES.name]), "scene": list(per_frame[T.TF.name]),
                       "pose": list(per_frame[T.OBJECT_POSE.name]),
                       "mask": sorted(s for s in self._mask_stamps if first <= s <= last)}
-            lat = [x for x in self._latencies if first <= x[0] <= last]
+            lat = [a for s, a in self._latencies if first <= s <= last]
+            refined = [(b, c) for s, b, c in self._refined if first <= s <= last]
+            perceived = len(self._stated & set(stages["hand"]))
         gap = self.alignment.max_gap_s
         out: dict[str, Any] = {"coverage": {k: coverage(frames, v, gap) for k, v in stages.items()},
-                               "reconstruction_coverage": coverage(frames, sequence_ns, gap)}
+                               "reconstruction_coverage": coverage(frames, sequence_ns, gap),
+                               "windows": self._carry.windows, "frames_stated_before_final": perceived,
+                               "perceived_states": self._perceived}
+
+        def stats(values) -> dict[str, float]:
+            arr = np.asarray(values, dtype=np.float64)
+            return {"count": int(arr.size), "median": float(np.median(arr)), "p95": float(np.percentile(arr, 95)),
+                    "max": float(arr.max())}
+
         if lat:
-            arr = np.array([a for _, a, _ in lat])
-            after = np.array([b for _, _, b in lat if np.isfinite(b)])
-            out["latency_s"] = {"count": len(arr), "median": float(np.median(arr)),
-                                "p95": float(np.percentile(arr, 95)), "max": float(arr.max())}
-            if after.size:
-                out["latency_after_window_s"] = {"median": float(np.median(after)),
-                                                 "p95": float(np.percentile(after, 95)), "max": float(after.max())}
+            out["latency_s"] = stats(lat)  # a frame's arrival -> its first hand state (perceived or refined)
+        if refined:
+            out["latency_after_window_s"] = stats([b for b, _ in refined])  # window closed -> its refined states
+            out["refined_latency_s"] = stats([c for _, c in refined])  # a frame's arrival -> its refined state
         return out
 
     def _run(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
@@ -389,6 +475,10 @@ class OptimizerNode(ReisomNode):
                 self._publish_states_latency(result)
                 details["live"] = self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
             self.last_result = result
+            if eos is not None:  # the next stream starts over
+                from reisom_core.optim.window_carry import WindowCarry
+
+                self._carry, self._hand_side = WindowCarry(), None
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
                                    f"(grasp frame {result.grasp_frame})")
@@ -410,19 +500,22 @@ class OptimizerNode(ReisomNode):
             self._running = False
 
     def _publish_states_latency(self, result) -> None:
-        """The final run published every state; count the latency of frames no window had published."""
+        """The final run published every state; count the latency of frames that had no state yet."""
         now = time.monotonic()
         with self._lock:
             for s in result.stamps_s:
                 stamp = convert.seconds_to_ns(s)
-                if stamp > self._published_ns and stamp in self._arrival:
-                    self._latencies.append((stamp, now - self._arrival[stamp], float("nan")))
+                if stamp not in self._stated and stamp in self._arrival:
+                    self._latencies.append((stamp, now - self._arrival[stamp]))
+                self._stated.add(stamp)
             self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
 
     def _align_live(self, per_frame: dict[str, dict[int, bytes]]) -> tuple[dict[str, dict[int, bytes]], list[str]]:
-        """The live buffers on the hand stage's frames: camera info and camera pose of each hand frame (the
-        nearest / interpolated), object pose interpolated in the scene frame (lost where too far from a processed
-        frame); frames with no camera pose in reach are dropped. Returns the per-frame raw messages and notes."""
+        """The live buffers on one timeline (``timeline``: every camera frame from the hand stage's first to its
+        newest, or the hand stage's frames only): camera info and camera pose of each frame (the nearest /
+        interpolated), object pose interpolated in the scene frame (lost where too far from a processed frame),
+        no hand on the frames the hand stage skipped (completed like frames where it saw none); frames with no
+        camera pose in reach are dropped. Returns the per-frame raw messages and notes."""
         import numpy as np
 
         from reisom_core import topics as _T
@@ -430,13 +523,16 @@ class OptimizerNode(ReisomNode):
         from reisom_core.geometry import se3
         from reisom_core.perception.stage_alignment import interpolate_poses
 
-        timeline = np.array(sorted(per_frame[T.HAND_ESTIMATES.name]), dtype=np.int64)
+        hand_frames = per_frame[T.HAND_ESTIMATES.name]
+        timeline = np.array(sorted(hand_frames), dtype=np.int64)
         if timeline.size == 0:
             raise InputError(f"no frame on {T.HAND_ESTIMATES.name} yet: nothing to reconstruct")
         infos = per_frame[T.CAMERA_INFO.name]
         if not infos:
             raise InputError(f"no {T.CAMERA_INFO.name} received: the camera's calibration is needed")
         info_stamps = np.array(sorted(infos), dtype=np.int64)
+        if self.timeline == "camera":
+            timeline = np.union1d(timeline, info_stamps[(info_stamps >= timeline[0]) & (info_stamps <= timeline[-1])])
         tf_stamps = np.array(sorted(per_frame[T.TF.name]), dtype=np.int64)
         T_tf = np.stack([self._scene_cam(per_frame[T.TF.name][s]) for s in tf_stamps]) if tf_stamps.size else \
             np.zeros((0, 4, 4))
@@ -461,14 +557,18 @@ class OptimizerNode(ReisomNode):
             T_co = se3.invert_T(T_sc[i]) @ T_so_q[i] if obj_ok[i] else None
             out[T.OBJECT_POSE.name][stamp] = serialize(convert.T_to_pose_stamped(T_co, stamp, _T.FRAME_CAMERA),
                                                        _T.OBJECT_POSE.msgtype)
-            out[T.HAND_ESTIMATES.name][stamp] = per_frame[T.HAND_ESTIMATES.name][stamp]
+            out[T.HAND_ESTIMATES.name][stamp] = hand_frames[stamp] if stamp in hand_frames else serialize(
+                convert.hand_estimates_to_msg([], stamp, _T.FRAME_CAMERA), _T.HAND_ESTIMATES.msgtype)
         kept = len(out[T.HAND_ESTIMATES.name])
         if kept == 0:
             raise InputError(f"none of the {timeline.size} hand frames has a camera pose within "
                              f"{self.alignment.max_gap_s} s on {T.TF.name}: the scene stage processed no frame near them")
         notes = []
         if kept < timeline.size:
-            notes.append(f"{timeline.size - kept} hand frames without a camera pose in reach: dropped")
+            notes.append(f"{timeline.size - kept} frames without a camera pose in reach: dropped")
+        skipped = sum(1 for s in out[T.HAND_ESTIMATES.name] if s not in hand_frames)
+        if skipped:
+            notes.append(f"hand stage skipped {skipped} of {kept} frames: their hand is completed")
         if (cam_ok & ~cam_exact).any():
             notes.append(f"camera pose interpolated on {int((cam_ok & ~cam_exact).sum())} of {kept} frames")
         if (cam_ok & obj_ok & ~obj_exact).any():
@@ -487,7 +587,7 @@ class OptimizerNode(ReisomNode):
         raise InputError(f"{T.TF.name}: no {T.FRAME_SCENE} -> {T.FRAME_CAMERA} transform")
 
     def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
-                     config=None):
+                     config=None, carry=None):
         from reisom_core.configio import to_dict
         from reisom_core.io.sequence_bag import read_perception_sequence
         from reisom_core.optim.reconstruct import reconstruct
@@ -510,6 +610,12 @@ class OptimizerNode(ReisomNode):
             except InputError as exc:
                 raise InputError(str(exc).replace(str(path), "the optimizer's input topics")) from None
         self.sequence = sequence
+        if carry is not None and carry.stamps_s.size and self._hand_side not in (None, sequence.hand.side):
+            from reisom_core.optim.window_carry import WindowCarry
+
+            self.get_logger().warning(f"the window's hand is a {sequence.hand.side} hand, the earlier windows' a "
+                                      f"{self._hand_side} one: its grasp and hand are not carried over")
+            carry = WindowCarry(T_world_scene=carry.T_world_scene)
         model = self._hand_model(sequence.hand.side)
         last_log = [0.0]
 
@@ -519,7 +625,7 @@ class OptimizerNode(ReisomNode):
                 last_log[0] = now
                 self.get_logger().info(f"{stage}: {i}/{total}")
 
-        result = reconstruct(sequence, config, hand_model=model, progress=progress)
+        result = reconstruct(sequence, config, hand_model=model, progress=progress, carry=carry)
         details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
                    "evidence_gate": result.evidence_gate,
                    "hand_model": result.hand_model, "config": to_dict(config)}
