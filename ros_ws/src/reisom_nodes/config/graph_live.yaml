@@ -8,7 +8,8 @@
 mode: processes
 nodes:
   - kind: mask
-    parameters: {use_hands: false}  # live: the mask does not wait for the hand stage's frames
+    parameters: {use_hands: true}  # the hands left out of the mask: live, those of the hand stage's nearest frame
+    # (the mask does not wait for the hand stage)
   - kind: scene
   - kind: object_model
     parameters: {overrides: ["object_model.fusion.frames=3"]}  # a model after 3 masked views (live: the pose

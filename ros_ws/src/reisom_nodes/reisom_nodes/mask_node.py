@@ -1,10 +1,16 @@
 """The mask node: follows the prompted object through the video with the configured MaskTracker (SAM2 or the CPU
 box tracker + depth band) and publishes one mono8 mask per frame it processes (empty before the prompt and when
 lost). The tracker starts on the first processed frame at or after the prompt's stamp; live, when that is not the
-prompt's own frame (the stage skipped it), the prompt is first moved there with optical flow from its frame."""
+prompt's own frame (the stage skipped it), the prompt is first moved there with optical flow from its frame.
+
+With ``use_hands`` the hands' pixels are left out of the mask (a hand holding the object must not be fused into
+its mesh). Offline the hand stage's estimate of the same frame is synchronized with the image; live the mask does
+not wait for the hand stage: it uses the hands of the hand stage's frame nearest to its own (at most
+``hands_max_age_s`` apart; none when there is no such frame)."""
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 import numpy as np
@@ -24,9 +30,13 @@ class MaskNode(PerceptionNode):
 
     def __init__(self, *, context=None, parameters=None, node_name: str = "reisom_mask") -> None:
         super().__init__(node_name, context=context, parameters=parameters)
+        self._hands_lock = threading.Lock()
         use_depth = bool(self.declare("use_depth", True, "synchronize the depth (depth_source) with the images"))
         self.use_hands = bool(self.declare("use_hands", True, f"synchronize {T.HAND_ESTIMATES.name} with the "
                                                                "images and leave the hands' pixels out of the mask"))
+        self.hands_max_age_s = float(self.declare(
+            "hands_max_age_s", 0.2, f"live, use_hands: the hands of the {T.HAND_ESTIMATES.name} frame nearest to "
+            "the image are left out, at most this far apart in time (s); the mask does not wait for the hand stage"))
         self.tracker = self.build_backend("mask")
         self.prompt = None  # (stamp_ns of its frame, or None: the next frame; perception ObjectPrompt)
         self.started = False
@@ -38,8 +48,37 @@ class MaskNode(PerceptionNode):
 
         self.create_service(SetObjectPrompts, "~/set_prompts", self._on_set_prompts)
         topics = [T.RGB, T.CAMERA_INFO] + ([self.depth_input] if use_depth else []) + \
-            ([T.HAND_ESTIMATES] if self.use_hands else [])
+            ([T.HAND_ESTIMATES] if self.use_hands and self.offline else [])
+        self._recent_hands: dict[int, bytes] = {}  # live: the hand stage's latest frames, stamp -> raw estimates
+        self.hands_used = 0  # live: frames whose mask left out hands from a nearby hand-stage frame
+        if self.use_hands and not self.offline:
+            self.raw_subscription(T.HAND_ESTIMATES, self._on_hands)
         self.sync = self.frame_sync(topics, self._on_frame, "mask tracking", history=(T.RGB.name,))
+
+    def _on_hands(self, raw: bytes) -> None:
+        from reisom_nodes.recorder import header_stamp_ns
+
+        raw = bytes(raw)
+        stamp = header_stamp_ns(raw, T.HAND_ESTIMATES.msgtype)
+        if stamp is None:
+            return
+        with self._hands_lock:
+            self._recent_hands[stamp] = raw
+            while len(self._recent_hands) > 32:
+                del self._recent_hands[min(self._recent_hands)]
+
+    def _nearest_hands(self, stamp_ns: int) -> Any | None:
+        """Live: the hand stage's estimates of the frame nearest to ``stamp_ns`` within hands_max_age_s, or None."""
+        from reisom_core.io.cdr import deserialize
+
+        with self._hands_lock:
+            if not self._recent_hands:
+                return None
+            near = min(self._recent_hands, key=lambda s: abs(s - stamp_ns))
+            raw = self._recent_hands[near]
+        if abs(near - stamp_ns) > self.hands_max_age_s * 1e9:
+            return None
+        return deserialize(raw, T.HAND_ESTIMATES.msgtype, where=f"topic {T.HAND_ESTIMATES.name}")
 
     def _to_prompt(self, data: convert.PromptData):
         from reisom_core.perception import ObjectPrompt
@@ -104,10 +143,14 @@ class MaskNode(PerceptionNode):
 
         frame = self.frame_of(stamp_ns, parts)
         hand_px = None
-        if T.HAND_ESTIMATES.name in parts:
-            hands = [h for h in convert.msg_to_hand_estimates(parts[T.HAND_ESTIMATES.name], T.HAND_ESTIMATES.name)
+        hands_msg = parts.get(T.HAND_ESTIMATES.name)
+        if hands_msg is None and self.use_hands and not self.offline:
+            hands_msg = self._nearest_hands(stamp_ns)
+        if hands_msg is not None:
+            hands = [h for h in convert.msg_to_hand_estimates(hands_msg, T.HAND_ESTIMATES.name)
                      if h.valid and h.keypoints_2d is not None]
             hand_px = hand_exclusion_mask(hands, frame.rgb.shape[:2]) if hands else None
+            self.hands_used += hand_px is not None and T.HAND_ESTIMATES.name not in parts
         if self.prompt is not None and not self.started and (self.prompt[0] is None or stamp_ns >= self.prompt[0]):
             estimate = exclude_hand(self.tracker.reset(frame, self._prompt_on(frame, stamp_ns)), hand_px)
             self.started = True
