@@ -56,12 +56,16 @@ IMPORT_METADATA = "reisom.import"  # mcap metadata record of `reisom import`: so
 RUN_REPORT = Topic("/reisom/report", "reisom_msgs/msg/RunReport", "latched",
                    "a node's outcome of a run (the optimizer: ok + losses/timings, or the error)")
 
+STATUS = Topic("/reisom/status", "reisom_msgs/msg/StageStatus", "reliable",
+               "live: each stage's progress about once a second (processed rate, processed and skipped stamps) and "
+               "the optimizer's coverage and latency after each window and run")
+
 RAW_INPUT_TOPICS = (RGB, DEPTH, CAMERA_INFO, PROMPT)
 PERCEPTION_TOPICS = (OBJECT_MASK, SCENE_CLOUD, TF, TF_STATIC, OBJECT_MODEL, OBJECT_POSE, HAND_ESTIMATES,
                      ESTIMATED_DEPTH)
 RESULT_TOPICS = (HAND_TRAJECTORY, HAND_STATE, GRASP_EVENT, MARKERS)
 ALL_TOPICS = (RAW_INPUT_TOPICS + (PROMPT_MASK,) + PERCEPTION_TOPICS + RESULT_TOPICS
-              + (END_OF_SEQUENCE, SEQUENCE, RUN_REPORT))
+              + (END_OF_SEQUENCE, SEQUENCE, RUN_REPORT, STATUS))
 
 # Camera drivers' topic layouts: reisom's RGB-D topic -> the driver's name for it (``reisom launch --camera NAME``
 # or ``camera: NAME`` in a graph file remaps every node onto it). Depth must be registered (aligned) to the colour

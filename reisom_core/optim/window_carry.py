@@ -12,7 +12,7 @@ window extends the earlier ones instead of recomputing them from scratch:
   correction the earlier optimization made on the shared frames (no new wide contact matching).
 
 ``perceived_in_world`` puts a perceived hand into the carried world frame (the live graph's first, unrefined hand
-state of a frame).
+state of a frame), ``interpolate_hands`` fills the frames the hand stage skipped between two perceived hands.
 """
 
 from __future__ import annotations
@@ -105,4 +105,26 @@ def perceived_in_world(hand_pose_cam: Float[np.ndarray, "48"], transl_cam: Float
     return np.asarray(pose[0]), np.asarray(transl[0]), joints
 
 
-__all__ = ["WindowCarry", "next_carry", "perceived_in_world"]
+def interpolate_hands(t0_s: float, pose0: np.ndarray, transl0: np.ndarray, joints0: np.ndarray | None,
+                      t1_s: float, pose1: np.ndarray, transl1: np.ndarray, joints1: np.ndarray | None,
+                      query_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Hands at ``query_s`` (between t0_s and t1_s) from two perceived hands: each joint's rotation geodesic,
+    translation and joints linear in time -> (pose (Q, 48), transl (Q, 3), joints (Q, 21, 3) or None). The live
+    graph's first state of a frame the hand stage skipped (not observed; a window refines it)."""
+    import torch
+
+    from reisom_core.geometry import so3
+
+    s = np.clip((np.asarray(query_s, np.float64) - t0_s) / max(t1_s - t0_s, 1e-9), 0.0, 1.0)
+    R0 = so3.axis_angle_to_matrix(torch.as_tensor(np.asarray(pose0, np.float64).reshape(16, 3)))
+    R1 = so3.axis_angle_to_matrix(torch.as_tensor(np.asarray(pose1, np.float64).reshape(16, 3)))
+    st = torch.as_tensor(s)[:, None].expand(-1, 16)
+    R = so3.slerp(R0[None].expand(len(s), -1, -1, -1), R1[None].expand(len(s), -1, -1, -1), st)
+    pose = so3.matrix_to_axis_angle(R).reshape(len(s), 48).numpy()
+    transl = (1 - s)[:, None] * np.asarray(transl0)[None] + s[:, None] * np.asarray(transl1)[None]
+    joints = None if joints0 is None or joints1 is None else \
+        (1 - s)[:, None, None] * np.asarray(joints0)[None] + s[:, None, None] * np.asarray(joints1)[None]
+    return pose, transl, joints
+
+
+__all__ = ["WindowCarry", "interpolate_hands", "next_carry", "perceived_in_world"]

@@ -100,3 +100,18 @@ def test_a_grasp_at_the_end_of_a_window_is_not_carried_yet():
     assert found.grasp_stamp_s == pytest.approx(0.3)
     wi, ci = found.rows(np.array([0.25, 0.5, 0.9, 1.5]))
     assert wi.tolist() == [1, 2] and ci.tolist() == [5, 9]
+
+
+def test_hands_between_two_perceived_ones_are_interpolated():
+    from reisom_core.optim.window_carry import interpolate_hands
+
+    pose0, pose1 = np.zeros(48), np.zeros(48)
+    pose1[3:6] = [0.0, 0.0, 0.8]  # one finger joint turns by 0.8 rad about z
+    j0, j1 = np.zeros((21, 3)), np.ones((21, 3))
+    p, t, j = interpolate_hands(1.0, pose0, np.zeros(3), j0, 1.2, pose1, np.array([0.2, 0.0, 0.0]), j1,
+                                np.array([1.0, 1.05, 1.2]))
+    np.testing.assert_allclose(p[0], pose0, atol=1e-9)
+    np.testing.assert_allclose(p[2], pose1, atol=1e-9)
+    np.testing.assert_allclose(p[1, 3:6], [0.0, 0.0, 0.2], atol=1e-9)  # a quarter of the way, geodesic
+    np.testing.assert_allclose(t[1], [0.05, 0.0, 0.0])
+    np.testing.assert_allclose(j[1], 0.25)

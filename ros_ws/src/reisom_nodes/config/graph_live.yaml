@@ -4,17 +4,21 @@
 # service of reisom_mask). A RealSense or another RGB-D driver: docs/live.md (remapping by launch parameters).
 # Live, every perception node works on the newest frame it can take and skips the rest (its rate and skipped
 # stamps on /reisom/report); the optimizer reconstructs a window every window_s of stream and the whole stream at
-# its end (or on `~/reconstruct`), interpolating what a stage skipped.
+# its end (or on `~/reconstruct`), interpolating what a stage skipped. The stages whose outputs are interpolated
+# (mask, scene, object pose) are capped at max_rate_hz so that the hand stage, the one every frame's state comes
+# from, gets the cores (2 cores: five greedy stages would each get 0.4 of one).
 mode: processes
 nodes:
   - kind: mask
-    parameters: {use_hands: true}  # the hands left out of the mask: live, those of the hand stage's nearest frame
-    # (the mask does not wait for the hand stage)
+    parameters: {use_hands: true, max_rate_hz: 5.0}  # the hands left out of the mask: live, those of the hand
+    # stage's nearest frame (the mask does not wait for the hand stage)
   - kind: scene
+    parameters: {max_rate_hz: 5.0}  # camera poses interpolated in between (gaps up to 0.5 s)
   - kind: object_model
     parameters: {overrides: ["object_model.fusion.frames=3"]}  # a model after 3 masked views (live: the pose
     # stage tracks once it has one)
   - kind: object_pose
+    parameters: {max_rate_hz: 5.0}
   - kind: hand
   - kind: optimizer
     parameters: {window_frames: 0, window_s: 0.5, eos_idle_timeout_s: 5.0}

@@ -107,7 +107,8 @@ class OptimizerNode(ReisomNode):
         self._carry = WindowCarry()  # what each live window hands to the next (grasp, world frame, hand)
         self._stated: set[int] = set()  # frames whose first hand state went out (perceived or refined)
         self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
-        self._perceived = 0  # perceived hand states published
+        self._perceived = 0  # perceived (and interpolated) hand states published
+        self._last_perceived: tuple | None = None  # (stamp, pose, transl, joints) of the last perceived hand
         self._refined: list[tuple[int, float, float]] = []  # window-refined: (stamp, s after its window, s from arrival)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its camera_info arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
@@ -129,6 +130,11 @@ class OptimizerNode(ReisomNode):
         self.last_result = None
 
         self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
+        self.stage_status = None
+        if not self.offline:
+            from reisom_nodes.stage_status import StatusPublisher
+
+            self.stage_status = StatusPublisher(self)
         if not self.offline:  # a run publishes a state per frame at once: keep them all for the live subscribers
             from reisom_nodes.node_base import RawPublisher, qos_for
 
@@ -174,8 +180,10 @@ class OptimizerNode(ReisomNode):
     def _publish_perceived(self, stamp: int, raw: bytes) -> None:
         """The hand stage's hand of one frame on /reisom/hand/state at once: the perceived hand moved into the world
         frame of the first window by the camera pose at that stamp (interpolated, or held from the scene stage's
-        newest frame within max_gap_s). Nothing before the first window (no world frame yet), for a frame without
-        a camera pose in reach, or without a hand of the reconstructed side; a window refines it later."""
+        newest frame within max_gap_s), after the camera frames the hand stage skipped since its previous perceived
+        hand (interpolated between the two, not observed; at most max_gap_s apart). Nothing before the first
+        window (no world frame yet), for a frame without a camera pose in reach, or without a hand of the
+        reconstructed side; a window refines each of them later."""
         import numpy as np
 
         from reisom_core.optim.window_carry import perceived_in_world
@@ -207,18 +215,32 @@ class OptimizerNode(ReisomNode):
         root = model.root_joint(torch.as_tensor(np.asarray(hand.betas), dtype=model.v_template.dtype))
         pose, transl, joints = perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam,
                                                   root.detach().double().numpy(), carry.T_world_scene @ T_sc[0])
-        grasped = carry.grasp_stamp_s is not None and stamp / 1e9 > carry.grasp_stamp_s
+        from reisom_core.optim.window_carry import interpolate_hands
         from reisom_core.types import STAGE_GRASPING, STAGE_INTERACTION
 
-        self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
-            stamp, side, str(getattr(model, "name", hand.hand_model)), pose, hand.betas, transl, joints,
-            STAGE_INTERACTION if grasped else STAGE_GRASPING, True))
+        name = str(getattr(model, "name", hand.hand_model))
+        states = []  # (stamp, pose, transl, joints, observed)
+        last = self._last_perceived
+        if last is not None and 0 < stamp - last[0] <= self.alignment.max_gap_s * 1e9:
+            with self._lock:
+                between = sorted(s for s in self._arrival if last[0] < s < stamp and s not in self._stated)
+            if between:
+                p, t, j = interpolate_hands(last[0] / 1e9, last[1], last[2], last[3], stamp / 1e9, pose, transl,
+                                            joints, np.array(between) / 1e9)
+                states += [(s, p[k], t[k], None if j is None else j[k], False) for k, s in enumerate(between)]
+        states.append((stamp, pose, transl, joints, True))
+        self._last_perceived = (stamp, pose, transl, joints)
+        for s, p, t, j, observed in states:
+            grasped = carry.grasp_stamp_s is not None and s / 1e9 > carry.grasp_stamp_s
+            self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
+                s, side, name, p, hand.betas, t, j, STAGE_INTERACTION if grasped else STAGE_GRASPING, observed))
         now = time.monotonic()
         with self._lock:
-            self._stated.add(stamp)
-            self._perceived += 1
-            if stamp in self._arrival:
-                self._latencies.append((stamp, now - self._arrival[stamp]))
+            for s, *_ in states:
+                self._stated.add(s)
+                self._perceived += 1
+                if s in self._arrival:
+                    self._latencies.append((s, now - self._arrival[s]))
 
     def _on_mask(self, raw: bytes) -> None:
         stamp = header_stamp_ns(bytes(raw), T.OBJECT_MASK.msgtype)
@@ -392,6 +414,7 @@ class OptimizerNode(ReisomNode):
             self._carry = result.carry
             self._hand_side = result.hand.side
             self._publish_states(result, closed)
+            self._publish_status(per_frame, result)
             self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames in "
                                    f"{time.monotonic() - closed:.2f} s")
         except ReisomError as exc:
@@ -474,11 +497,12 @@ class OptimizerNode(ReisomNode):
             if not self.offline:
                 self._publish_states_latency(result)
                 details["live"] = self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
+                self._publish_status(per_frame, result, details["live"])
             self.last_result = result
             if eos is not None:  # the next stream starts over
                 from reisom_core.optim.window_carry import WindowCarry
 
-                self._carry, self._hand_side = WindowCarry(), None
+                self._carry, self._hand_side, self._last_perceived = WindowCarry(), None, None
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
                                    f"(grasp frame {result.grasp_frame})")
@@ -498,6 +522,19 @@ class OptimizerNode(ReisomNode):
         finally:
             self.runs += 1
             self._running = False
+
+    def _publish_status(self, per_frame: dict[str, dict[int, bytes]], result, live: dict | None = None) -> None:
+        """The optimizer's StageStatus after a window or run: frames reconstructed, coverage, latency so far."""
+        if self.stage_status is None or not self.stage_status.available:
+            return
+        live = live or self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
+        with self._lock:
+            stated = len(self._stated)
+        self.stage_status.publish(
+            "optimizer", convert.seconds_to_ns(result.stamps_s[-1]), frames_processed=result.num_frames,
+            processed_stamps_ns=[convert.seconds_to_ns(s) for s in result.stamps_s],
+            coverage=live.get("reconstruction_coverage"), stage_coverage=live.get("coverage"),
+            hand_states=stated, latency_s=live.get("latency_s"))
 
     def _publish_states_latency(self, result) -> None:
         """The final run published every state; count the latency of frames that had no state yet."""

@@ -9,7 +9,10 @@ Two ways to take frames, chosen by the node's ``offline`` parameter:
 * live (``LatestFrameSync``): a camera does not wait. Messages are only stored as they arrive; a worker thread
   takes the newest complete frame, processes it, and skips every older one (no backlog, so a slow stage lags by
   at most one frame's processing time instead of falling further behind). The node reports its processed rate
-  and the stamps it skipped on /reisom/report every ``status_period_s``.
+  and the stamps it skipped every ``status_period_s``. ``max_rate_hz`` caps a stage's rate (it waits before taking
+  the next frame), so the stages that need fewer frames (mask, scene, object pose: interpolated in between) leave
+  the shared cores to the hand stage: typed on /reisom/status (reisom_msgs/StageStatus,
+  ``reisom_nodes.stage_status``) and in a RunReport's details_json on /reisom/report.
 """
 
 from __future__ import annotations
@@ -111,8 +114,9 @@ class LatestFrameSync:
     a topic that comes later than the images (a mask after its stage worked on the frame)."""
 
     def __init__(self, node: ReisomNode, topics: list[T.Topic], on_frame: Callable[[int, dict[str, Any]], None],
-                 max_pending: int = MAX_PENDING, history: tuple[str, ...] = ()) -> None:
+                 max_pending: int = MAX_PENDING, history: tuple[str, ...] = (), max_rate_hz: float = 0.0) -> None:
         self.node = node
+        self.min_period_s = 1.0 / max_rate_hz if max_rate_hz > 0 else 0.0
         self.topics = topics
         self.names = {t.name for t in topics}
         self.on_frame = on_frame
@@ -153,7 +157,12 @@ class LatestFrameSync:
         return max(complete) if complete else None
 
     def _work(self) -> None:
+        started = -float("inf")
         while not self._stop.is_set():
+            wait = started + self.min_period_s - time.monotonic()
+            if wait > 0:  # rate cap: the frames arriving meanwhile wait (only the newest is taken)
+                self._stop.wait(wait)
+                continue
             with self._cond:
                 stamp = self._newest_complete()
                 if stamp is None:
@@ -163,7 +172,7 @@ class LatestFrameSync:
                 for older in [s for s in self._parts if s < stamp]:
                     self._skip(older)
                 self.stats.last_processed_ns = stamp
-            t0 = time.monotonic()
+            t0 = started = time.monotonic()
             decoded = {name: deserialize(data, T.by_name(name).msgtype, where=f"topic {name}")
                        for name, data in parts.items()}
             used = self.on_frame(stamp, decoded)  # guarded by the node: a failure ends the node, not this thread
@@ -226,6 +235,9 @@ class PerceptionNode(ReisomNode):
         self.status_period_s = float(self.declare("status_period_s", 1.0,
                                                   "live: how often to report the processed rate and skipped frames "
                                                   f"on {T.RUN_REPORT.name} (0: never)"))
+        self.max_rate_hz = float(self.declare("max_rate_hz", 0.0,
+                                              "live: process at most this many frames per second (0: as many as "
+                                              "the stage can); the others are skipped"))
         self.threads = int(self.declare("threads", 1, "live: OpenCV/torch threads of this stage (several stages "
                                                      "share the cores; 0: the libraries' default)"))
         depth_source = self.declare("depth_source", "sensor",
@@ -247,9 +259,13 @@ class PerceptionNode(ReisomNode):
         guarded = self.guarded(on_frame, where)
         if self.offline:
             return StampSync(self, topics, guarded)
-        sync = LatestFrameSync(self, topics, guarded, history=history)
+        sync = LatestFrameSync(self, topics, guarded, history=history, max_rate_hz=self.max_rate_hz)
         if self.status_period_s > 0:
+            from reisom_nodes.stage_status import StatusPublisher
+
             self._status_pub = self.raw_publisher(T.RUN_REPORT)
+            self._stage_status = StatusPublisher(self)
+            self._status_at = (time.monotonic(), 0.0)  # (when, busy_s) at the previous status
             self.create_timer(self.status_period_s, self.guarded(self._report_status, "status report"))
         return sync
 
@@ -263,6 +279,13 @@ class PerceptionNode(ReisomNode):
         message = (f"{self.stage}: processed {report['frames_processed']} frames "
                    f"({report['processed_hz']:.1f} frames/s), skipped {report['frames_skipped']}")
         stamp = max(report["last_processed_ns"], 0)
+        now, (then, busy_then) = time.monotonic(), self._status_at
+        self._status_at = (now, report["busy_s"])
+        self._stage_status.publish(
+            self.stage, stamp, frames_processed=report["frames_processed"], frames_skipped=report["frames_skipped"],
+            processed_hz=report["processed_hz"], busy_fraction=min(1.0, (report["busy_s"] - busy_then) /
+                                                                   max(now - then, 1e-6)),
+            processed_stamps_ns=report["processed_stamps_ns"], skipped_stamps_ns=report["skipped_stamps_ns"])
         self._status_pub.publish_msg(new_msg(
             "reisom_msgs/msg/RunReport", header=convert.header(stamp, ""), node=self.get_name(), status="ok",
             message=message, num_frames=int(report["frames_processed"]), details_json=json.dumps(report)))

@@ -109,8 +109,8 @@ def hz(topic: str, duration_s: float = 0.0, window: int = 100, wait_s: float = 1
 
     For a topic whose messages have a header stamp close to this machine's clock (a live camera's), also the
     delay from the stamp to arrival (median, p95: the latency up to this topic, e.g. frame -> hand state). For
-    /reisom/report, the live figures each node reported: a stage's processed rate and skipped frames, the
-    optimizer's coverage per stage and latency."""
+    /reisom/status (typed) and /reisom/report, the live figures each node reported: a stage's processed rate and
+    skipped frames, the optimizer's coverage per stage and latency."""
     import numpy as np
 
     from reisom_core import topics as T
@@ -128,7 +128,8 @@ def hz(topic: str, duration_s: float = 0.0, window: int = 100, wait_s: float = 1
         def on_raw(raw: bytes) -> None:
             now_ns = time.time_ns()
             stamp = header_stamp_ns(bytes(raw), typename)
-            line = _report_line(bytes(raw)) if topic == T.RUN_REPORT.name else None
+            line = _report_line(bytes(raw)) if topic == T.RUN_REPORT.name else \
+                _status_line(bytes(raw)) if topic == T.STATUS.name else None
             with lock:
                 stamps.append(time.monotonic())
                 if stamp is not None and abs(now_ns - stamp) < 3600e9:  # a wall-clock stamp (live camera)
@@ -152,6 +153,19 @@ def hz(topic: str, duration_s: float = 0.0, window: int = 100, wait_s: float = 1
                 for node, line in sorted(reports.items()):
                     print(f"  {node}: {line}", file=out, flush=True)
     return rate
+
+
+def _status_line(raw: bytes) -> tuple[str, str] | None:
+    """(node, one line) of a StageStatus (reisom_nodes.stage_status.status_line)."""
+    from reisom_core import topics as T
+    from reisom_core.io.cdr import deserialize
+
+    from reisom_nodes.stage_status import status_line
+
+    try:
+        return status_line(deserialize(raw, T.STATUS.msgtype))
+    except Exception:
+        return None
 
 
 def _report_line(raw: bytes) -> tuple[str, str] | None:

@@ -238,6 +238,9 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     stream_s = (max(frames) - min(frames)) / 1e9 / args.rate + 1 / 30.0
     figures["hand_state_hz"] = round(len(probe.state_at) / stream_s, 2)
     figures["hand_states_during_stream"] = int(sum(1 for t in states if t <= played))
+    figures["hand_state_hz_during_stream"] = round(figures["hand_states_during_stream"] / stream_s, 2)
+    figures["windows"] = live.get("windows")
+    figures["perceived_states"] = live.get("perceived_states")
     if lat.size:
         figures["latency_s"] = {"median": round(float(np.median(lat)), 3),
                                 "p95": round(float(np.percentile(lat, 95)), 3), "max": round(float(lat.max()), 3)}
@@ -300,8 +303,10 @@ def _print(f: dict[str, Any]) -> None:
     if rc:
         print(f"reconstruction: {live['result_frames']} frames, {100 * rc['duration_fraction']:.0f} % of the "
               f"sequence's duration (target >= 90 %)")
-    print(f"hand states: {live['hand_states']} ({live['hand_states_during_stream']} while the stream ran), "
-          f"{live['hand_state_hz']:.1f} Hz over the stream (target >= 10 Hz)")
+    print(f"hand states: {live['hand_states']} ({live['hand_states_during_stream']} while the stream ran: "
+          f"{live['hand_state_hz_during_stream']:.1f} Hz; {live.get('perceived_states')} perceived at once, "
+          f"{live.get('windows')} windows), {live['hand_state_hz']:.1f} Hz over the stream's duration "
+          f"(target >= 10 Hz)")
     lat = live.get("latency_s") or {}
     after = (live.get("optimizer_latency") or {}).get("latency_after_window_s") or {}
     print(f"latency frame -> hand state: median {_fmt(lat.get('median'), '.2f')} s, p95 {_fmt(lat.get('p95'), '.2f')} "
