@@ -74,6 +74,9 @@ class OptimizerNode(ReisomNode):
         self.window_context_s = float(self.declare("window_context_s", 0.5,
                                                    "live: earlier frames included in each window's reconstruction "
                                                    "(the grasp search sees the approach), s"))
+        self.window_context_carried_s = float(self.declare(
+            "window_context_carried_s", 0.2, "live: the earlier frames of a window once a grasp is carried over "
+            "(they only join the window to the earlier optimization), s"))
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
@@ -379,8 +382,10 @@ class OptimizerNode(ReisomNode):
             per_frame = {k: dict(v) for k, v in self._per_frame.items()}
             once = dict(self._once)
             if window_end is not None:  # a live window: its frames and the context before them; keep buffering
+                context_s = self.window_context_s if self._carry.grasp_stamp_s is None else \
+                    min(self.window_context_s, self.window_context_carried_s)
                 start = min(window_end - int(self.window_s * 1e9), self._published_ns + 1) - \
-                    int(self.window_context_s * 1e9)  # every unpublished frame, and the context before them
+                    int(context_s * 1e9)  # every unpublished frame, and the context before them
                 per_frame = {k: {s: r for s, r in v.items() if start <= s <= window_end} for k, v in per_frame.items()}
                 self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, window_end),
                                                 name="reisom_optimizer_window", daemon=True)
