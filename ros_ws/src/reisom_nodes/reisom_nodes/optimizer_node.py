@@ -556,8 +556,9 @@ class OptimizerNode(ReisomNode):
         """The live buffers on one timeline (``timeline``: every camera frame from the hand stage's first to its
         newest, or the hand stage's frames only): camera info and camera pose of each frame (the nearest /
         interpolated), object pose interpolated in the scene frame (lost where too far from a processed frame),
-        no hand on the frames the hand stage skipped (completed like frames where it saw none); frames with no
-        camera pose in reach are dropped. Returns the per-frame raw messages and notes."""
+        no hand on the frames the hand stage skipped (completed like frames where it saw none; only those between
+        hand-stage frames at most max_gap_s apart); frames with no camera pose in reach are dropped. Returns the
+        per-frame raw messages and notes."""
         import numpy as np
 
         from reisom_core import topics as _T
@@ -573,8 +574,10 @@ class OptimizerNode(ReisomNode):
         if not infos:
             raise InputError(f"no {T.CAMERA_INFO.name} received: the camera's calibration is needed")
         info_stamps = np.array(sorted(infos), dtype=np.int64)
-        if self.timeline == "camera":
-            timeline = np.union1d(timeline, info_stamps[(info_stamps >= timeline[0]) & (info_stamps <= timeline[-1])])
+        if self.timeline == "camera":  # the camera frames in reach of a hand-stage frame (as poses are interpolated)
+            cams = info_stamps[(info_stamps >= timeline[0]) & (info_stamps <= timeline[-1])]
+            _, near, _ = interpolate_poses(timeline, np.tile(np.eye(4), (timeline.size, 1, 1)), cams, self.alignment)
+            timeline = np.union1d(timeline, cams[near])
         tf_stamps = np.array(sorted(per_frame[T.TF.name]), dtype=np.int64)
         T_tf = np.stack([self._scene_cam(per_frame[T.TF.name][s]) for s in tf_stamps]) if tf_stamps.size else \
             np.zeros((0, 4, 4))
