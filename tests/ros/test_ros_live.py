@@ -69,7 +69,7 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
         graph.stop()
         probe.close()
     assert report["status"] == "ok", report["message"] + graph.log_tail("reisom_optimizer")
-    assert report["num_frames"] == timeline  # every camera frame from the hand stage's first to its last
+    assert report["num_frames"] == timeline, report["details"]["warnings"]  # camera frames, first..last hand frame
     live = report["details"]["live"]
     cov = live["coverage"]
     assert cov["hand"]["processed"] == hand_frames and cov["pose"]["processed"] == len(range(0, frames, 3))

@@ -109,11 +109,12 @@ class OptimizerNode(ReisomNode):
 
         self._carry = WindowCarry()  # what each live window hands to the next (grasp, world frame, hand)
         self._stated: set[int] = set()  # frames whose first hand state went out (perceived or refined)
+        self._refined_ns: set[int] = set()  # frames whose window-refined state went out
         self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
         self._perceived = 0  # perceived (and interpolated) hand states published
         self._last_perceived: tuple | None = None  # (stamp, pose, transl, joints) of the last perceived hand
-        self._refined: list[tuple[int, float, float]] = []  # window-refined: (stamp, s after its window, s from arrival)
-        self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its camera_info arrived (live)
+        self._refined: list[tuple[int, float, float]] = []  # (stamp, s after its window, s from arrival)
+        self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
         self._window_end_ns: int | None = None
@@ -129,6 +130,8 @@ class OptimizerNode(ReisomNode):
         self._running = False
         self._worker: threading.Thread | None = None
         self._hand_models: dict[str, Any] = {}
+        self._model_lock = threading.Lock()
+        self._sides_seen: dict[str, int] = {}  # live: how often the hand stage saw each side
         self.runs = 0
         self.last_result = None
 
@@ -144,7 +147,15 @@ class OptimizerNode(ReisomNode):
             for t in (T.HAND_STATE, T.TF):
                 self.pubs[t.name] = RawPublisher(self, t.name, t.msgtype, qos_for(t.qos, depth=LIVE_RESULT_DEPTH))
         for topic in PER_FRAME + ONCE:
-            self.raw_subscription(topic, lambda raw, name=topic.name: self._on_input(name, raw))
+            callback = (lambda raw, name=topic.name: self._on_input(name, raw))
+            if self.offline or topic in ONCE:
+                self.raw_subscription(topic, callback)
+            else:  # live: a deep reader queue, so frames wait while a window's thread holds the interpreter
+                from reisom_nodes.node_base import qos_for, rclpy_type
+
+                self.create_subscription(rclpy_type(topic.msgtype), topic.name,
+                                         self.guarded(callback, f"topic {topic.name}"),
+                                         qos_for(topic.qos, depth=LIVE_RESULT_DEPTH), raw=True)
         if not self.offline:
             self.raw_subscription(T.OBJECT_MASK, self._on_mask)
         self.msg_subscription(T.END_OF_SEQUENCE, self._on_end_of_sequence)
@@ -153,6 +164,9 @@ class OptimizerNode(ReisomNode):
 
         self.create_service(Trigger, "~/reconstruct", self._on_trigger)
         self.create_timer(0.1, self.guarded(self._check_ready, "end-of-sequence check"))
+        if not self.offline:  # the hand model ready before the first frame (perceived states at once)
+            threading.Thread(target=self.guarded(lambda: self._hand_model(self.side or "right"), "hand model"),
+                             daemon=True).start()
 
     # --- buffering --------------------------------------------------------------------------------------------
     def _on_input(self, topic: str, raw: bytes) -> None:
@@ -168,8 +182,7 @@ class OptimizerNode(ReisomNode):
             if topic in self._per_frame:
                 self._per_frame[topic][stamp] = raw
                 n = len(self._per_frame[T.HAND_ESTIMATES.name])
-                if topic == T.CAMERA_INFO.name:
-                    self._arrival.setdefault(stamp, self._last_input)
+                self._arrival.setdefault(stamp, self._last_input)  # its first message (camera_info, live)
             else:
                 self._once[topic] = (stamp, raw)
                 n = 0
@@ -192,12 +205,19 @@ class OptimizerNode(ReisomNode):
         from reisom_core.optim.window_carry import perceived_in_world
         from reisom_core.perception.stage_alignment import interpolate_poses
 
-        carry, side = self._carry, self._hand_side
-        if carry.T_world_scene is None or side is None:
-            return
-        hands = [h for h in convert.msg_to_hand_estimates(deserialize(raw, T.HAND_ESTIMATES.msgtype),
-                                                          T.HAND_ESTIMATES.name) if h.valid and h.side == side]
+        seen = [h for h in convert.msg_to_hand_estimates(deserialize(raw, T.HAND_ESTIMATES.msgtype),
+                                                         T.HAND_ESTIMATES.name) if h.valid]
+        for h in seen:
+            self._sides_seen[h.side] = self._sides_seen.get(h.side, 0) + 1
+        side = self.side or self._hand_side or (max(self._sides_seen, key=self._sides_seen.get)
+                                                if self._sides_seen else None)
+        hands = [h for h in seen if h.side == side]
         if not hands:
+            return
+        if self._carry.T_world_scene is None:
+            self._early_world_frame()
+        carry = self._carry
+        if carry.T_world_scene is None:
             return
         hand = max(hands, key=lambda h: h.confidence)
         with self._lock:
@@ -214,7 +234,10 @@ class OptimizerNode(ReisomNode):
             return
         import torch
 
-        model = self._hand_model(side)
+        model = self._hand_models.get(side)
+        if model is None:  # loading it here would hold up this callback (and drop the input meanwhile)
+            threading.Thread(target=self.guarded(lambda: self._hand_model(side), "hand model"), daemon=True).start()
+            return
         root = model.root_joint(torch.as_tensor(np.asarray(hand.betas), dtype=model.v_template.dtype))
         pose, transl, joints = perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam,
                                                   root.detach().double().numpy(), carry.T_world_scene @ T_sc[0])
@@ -244,6 +267,39 @@ class OptimizerNode(ReisomNode):
                 self._perceived += 1
                 if s in self._arrival:
                     self._latencies.append((s, now - self._arrival[s]))
+
+    def _early_world_frame(self) -> None:
+        """The stream's world frame as soon as the object has a pose (reisom_core.optim.world_frame, from the
+        object's first tracked position, the camera pose there and the scene cloud if any), so perceived states
+        need not wait for the first window; every window and the final run then use it."""
+        import numpy as np
+
+        from reisom_core.optim.world_frame import world_from_scene
+        from reisom_core.perception.stage_alignment import interpolate_poses
+
+        with self._lock:
+            poses = dict(self._per_frame[T.OBJECT_POSE.name])
+            tfs = dict(self._per_frame[T.TF.name])
+            cloud = self._once.get(T.SCENE_CLOUD.name)
+        if not poses or not tfs:
+            return
+        tf_stamps = np.array(sorted(tfs), np.int64)
+        T_tf = np.stack([self._scene_cam(tfs[s]) for s in tf_stamps])
+        for stamp in sorted(poses):
+            T_co = convert.pose_stamped_to_T(deserialize(poses[stamp], T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)
+            if not np.all(np.isfinite(T_co)):
+                continue  # lost
+            T_sc, ok, _ = interpolate_poses(tf_stamps, T_tf, np.array([stamp], np.int64), self.alignment)
+            if not ok[0]:
+                continue
+            points = None
+            if cloud is not None:
+                points, _ = convert.cloud_to_points(deserialize(cloud[1], T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
+            T_world_scene, warnings = world_from_scene(T_sc[0], (T_sc[0] @ T_co)[:3, 3], points, self.config.world)
+            self._carry.T_world_scene = T_world_scene
+            self.get_logger().info(f"world frame fixed at the object's first pose ({stamp} ns)"
+                                   + (f": {'; '.join(warnings)}" if warnings else ""))
+            return
 
     def _on_mask(self, raw: bytes) -> None:
         stamp = header_stamp_ns(bytes(raw), T.OBJECT_MASK.msgtype)
@@ -432,22 +488,25 @@ class OptimizerNode(ReisomNode):
             self._running = False
 
     def _publish_states(self, result, closed: float | None) -> None:
-        """Hand states and world -> object /tf of the result's frames newer than those already published."""
+        """Hand states and world -> object /tf of the result's frames no window refined yet."""
         from reisom_core.io.result_bag import result_messages
 
         stamps = [convert.seconds_to_ns(s) for s in result.stamps_s]
+        with self._lock:
+            new = {s for s in stamps if s not in self._refined_ns}
         for topic, msg, stamp in result_messages(result):
-            if topic.name in (T.HAND_STATE.name, T.TF.name) and stamp > self._published_ns:
+            if topic.name in (T.HAND_STATE.name, T.TF.name) and stamp in new:
                 self.pubs[topic.name].publish_msg(msg)
         now = time.monotonic()
         with self._lock:
-            for stamp in stamps:
-                if stamp > self._published_ns and stamp in self._arrival:
+            for stamp in sorted(new):
+                if stamp in self._arrival:
                     after = now - closed if closed is not None else float("nan")
                     self._refined.append((stamp, after, now - self._arrival[stamp]))
                     if stamp not in self._stated:
                         self._latencies.append((stamp, now - self._arrival[stamp]))
                 self._stated.add(stamp)
+            self._refined_ns |= new
             self._published_ns = max([self._published_ns, *stamps])
 
     def _live_details(self, per_frame: dict[str, dict[int, bytes]], sequence_ns: list[int]) -> dict[str, Any]:
@@ -492,7 +551,13 @@ class OptimizerNode(ReisomNode):
                 common = set.intersection(*(set(v) for v in per_frame.values()))
                 per_frame = {k: {s: r for s, r in v.items() if s in common} for k, v in per_frame.items()}
                 n = len(common)
-            result, details = self._reconstruct(per_frame, once)
+            world = None
+            if not self.offline and self._carry.T_world_scene is not None:
+                from reisom_core.optim.window_carry import WindowCarry
+
+                # from scratch (grasp searched again, full budget), in the world frame the stream's states are in
+                world = WindowCarry(T_world_scene=self._carry.T_world_scene)
+            result, details = self._reconstruct(per_frame, once, carry=world)
             if self._partial is not None:  # an accepted partial run says so in its report (-> summary.json)
                 details["completeness"] = dict(self._partial, accepted_partial=True)
                 details["warnings"] = list(details.get("warnings", [])) + [
@@ -677,14 +742,16 @@ class OptimizerNode(ReisomNode):
         return result, details
 
     def _hand_model(self, side: str):
-        if side not in self._hand_models:
-            import torch
+        with self._model_lock:
+            if side not in self._hand_models:
+                import torch
 
-            from reisom_core.hand import load_hand_model
+                from reisom_core.hand import load_hand_model
 
-            self._hand_models[side] = load_hand_model(side, kind=self.hand_model_kind, mano_dir=self.mano_dir or None,
-                                                      dtype=getattr(torch, self.config.dtype))
-        return self._hand_models[side]
+                self._hand_models[side] = load_hand_model(side, kind=self.hand_model_kind,
+                                                          mano_dir=self.mano_dir or None,
+                                                          dtype=getattr(torch, self.config.dtype))
+            return self._hand_models[side]
 
     def _publish_result(self, result) -> None:
         from reisom_core.io.result_bag import result_messages

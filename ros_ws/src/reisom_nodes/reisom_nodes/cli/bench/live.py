@@ -82,9 +82,24 @@ class _Probe:
                 self.reports.append({"node": msg.node, "status": msg.status, "message": msg.message,
                                      "num_frames": int(msg.num_frames), "details": details, "at": time.monotonic()})
 
+        self.statuses: dict[str, Any] = {}  # node -> its last StageStatus (/reisom/status)
+        self.status_count = 0
+
+        def on_status(raw: bytes) -> None:
+            msg = deserialize(bytes(raw), T.STATUS.msgtype)
+            with self.lock:
+                self.statuses[msg.node] = msg
+                self.status_count += 1
+
         self.node.raw_subscription(T.CAMERA_INFO, on_info)
         self.node.raw_subscription(T.HAND_STATE, on_state)
         self.node.raw_subscription(T.RUN_REPORT, on_report)
+        from reisom_core.errors import InputError
+
+        try:
+            self.node.raw_subscription(T.STATUS, on_status)
+        except InputError:  # reisom_msgs built before StageStatus: the RunReports still carry the figures
+            self.status_count = -1
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -244,7 +259,13 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     if lat.size:
         figures["latency_s"] = {"median": round(float(np.median(lat)), 3),
                                 "p95": round(float(np.percentile(lat, 95)), 3), "max": round(float(lat.max()), 3)}
-    figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s")}
+    figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s",
+                                                             "refined_latency_s")}
+    from reisom_nodes.stage_status import status_line
+
+    with probe.lock:
+        figures["status_messages"] = probe.status_count
+        figures["status_lines"] = dict(status_line(m) for m in probe.statuses.values())
     result = read_result_bag(out_bag)
     figures["result_frames"] = result.num_frames
     figures["_result"] = result
@@ -313,6 +334,12 @@ def _print(f: dict[str, Any]) -> None:
           f"s, max {_fmt(lat.get('max'), '.2f')} s; after its window closed: median {_fmt(after.get('median'), '.2f')}"
           f" s, p95 {_fmt(after.get('p95'), '.2f')} s (target p95 <= 1 s); final run "
           f"{live['final_after_stream_s']:.1f} s after the stream")
+    if live.get("status_messages", -1) >= 0:
+        print(f"/reisom/status: {live['status_messages']} StageStatus messages; the last of each node:")
+        for node, line in sorted(live.get("status_lines", {}).items()):
+            print(f"  {node}: {line}")
+    else:
+        print("/reisom/status: not available here (reisom_msgs built before StageStatus: make install)")
     rows = [("live", live["metrics"])]
     if "offline_metrics" in f:
         rows += [("offline, all frames", f["offline_metrics"]),
