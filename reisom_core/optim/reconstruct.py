@@ -354,8 +354,10 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     allows (``evidence``), the contacts, then the interaction objective minimised (``optimize_interaction``).
     ``contact_oracle(frames) -> ContactPairs`` replaces both matchings (pair frames index ``frames``; the
     accuracy bench's ground-truth contacts). ``warm`` (live windows, ``WindowCarry.warm``): (sequence frame
-    indices, scene-frame pose, translation) an earlier window optimized; those frames start there, the others from
-    their initialisation moved by the median correction on those frames, and no wide matching runs."""
+    indices, scene-frame pose, translation) an earlier window optimized; those frames start from
+    its hand pose (the grasp pose), the translation is estimated again from this window's contacts (starting
+    from the earlier translation too made the new frames worse: 30 vs 21 mm wrist error on the optimizer
+    tests' sequence, the estimator's depth error drifting from frame to frame)."""
     t0 = time.perf_counter()
     dtype = hand_model.v_template.dtype
     dev = config.device
@@ -377,16 +379,13 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     ic, cc = config.interaction, config.contacts
     gate = None
     carried = _warm_rows(I, warm)
-    if carried is not None:
-        at, wpose, wtransl = carried
-        fresh = np.ones(I.size, bool)
-        fresh[at] = False
-        p0, tr0 = p0.copy(), tr0.copy()
-        tr0[fresh] += np.median(wtransl - tr0[at], axis=0)  # what the earlier optimization corrected
-        p0[at], tr0[at] = wpose, wtransl
+    if carried is not None:  # the grasp pose an earlier window optimized (the translation is re-estimated below)
+        at, wpose, _ = carried
+        p0 = p0.copy()
+        p0[at] = wpose
         p0 = unwrap_hand_pose(p0)
         losses["interaction/carried_frames"] = float(at.size)
-    if carried is None and ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
+    if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
             and cc.init_pair_distance_m > cc.max_pair_distance_m:
         # wide first matching -> one sequence-level offset, applied as far as the evidence supports -> the real
         # matching around the shifted hand
@@ -459,13 +458,9 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
         if anchor_pose is not None else unwrap_hand_pose(gp)
     carried = _warm_rows(G, warm)
-    if carried is not None:
-        at, wpose, wtransl = carried
-        fresh = np.ones(G.size, bool)
-        fresh[at] = False
-        gt = gt.copy()
-        gt[fresh] += np.median(wtransl - gt[at], axis=0)
-        gp[at], gt[at] = wpose, wtransl
+    if carried is not None:  # the hand pose an earlier window optimized (the approach is aligned again)
+        at, wpose, _ = carried
+        gp[at] = wpose
         gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
             if anchor_pose is not None else unwrap_hand_pose(gp)
         losses["grasping/carried_frames"] = float(at.size)

@@ -7,9 +7,11 @@ window extends the earlier ones instead of recomputing them from scratch:
   first frame, a frame an earlier window already published);
 * the world frame of the first window (``T_world_scene``): every window's hand states in one world frame (each
   window would otherwise derive it from its own first camera pose);
-* the optimized hand of the frames already reconstructed, in the scene frame: a later window starts from it on
-  the frames it shares with the earlier one, and its new frames start from their observations moved by the
-  correction the earlier optimization made on the shared frames (no new wide contact matching).
+* the optimized hand of the frames already reconstructed, in the scene frame: a later window starts from its
+  hand pose (the grasp pose) on the frames it shares with the earlier one; the translation is estimated again
+  from the window's own contacts (the estimator's depth error drifts from frame to frame: starting from the
+  earlier translations as well made the new frames worse, 30 vs 21 mm wrist error on the optimizer tests'
+  sequence, where the pose-only start is on par with a from-scratch run).
 
 ``perceived_in_world`` puts a perceived hand into the carried world frame (the live graph's first, unrefined hand
 state of a frame), ``interpolate_hands`` fills the frames the hand stage skipped between two perceived hands.

@@ -1,6 +1,7 @@
 """Live windows carry the grasp over (reisom_core.optim.window_carry): a later window reuses the grasp frame an
-earlier one found (no new search), keeps the first window's world frame, starts from the optimized hand of the
-frames they share, and ends close to a from-scratch reconstruction of the same frames."""
+earlier one found (no new search), keeps the first window's world frame, starts from the optimized hand pose of
+the frames they share, and ends close to a from-scratch reconstruction of the same frames (and no further from
+the ground truth)."""
 
 from __future__ import annotations
 
@@ -59,7 +60,6 @@ def test_a_later_window_reuses_the_grasp_and_stays_close_to_a_from_scratch_run(h
     assert later.grasp_frame == t_star - a
     assert any("grasp frame carried from an earlier window" in w for w in later.warnings)
     assert later.losses["interaction/carried_frames"] + later.losses["grasping/carried_frames"] == 12
-    assert "interaction/global_offset_m" not in later.losses  # no new wide contact matching
     np.testing.assert_allclose(later.T_world_scene, first.T_world_scene)  # one world frame for every window
     assert (later.stage == STAGE_INTERACTION).sum() == T - t_star - 1
     assert later.carry.grasp_stamp_s == carry.grasp_stamp_s and later.carry.windows == 2
@@ -76,7 +76,7 @@ def test_a_later_window_reuses_the_grasp_and_stays_close_to_a_from_scratch_run(h
            for name, r in (("carried", later), ("scratch", scratch))}
     print(f"\nwrist: carried vs from scratch {gap:.1f} mm; vs ground truth: carried {err['carried']:.1f} mm, "
           f"from scratch {err['scratch']:.1f} mm")
-    assert gap < 15.0
+    assert gap < 5.0  # the input is 52 mm off
     assert err["carried"] < 1.2 * err["scratch"] + 2.0  # not worse than starting over
 
 
