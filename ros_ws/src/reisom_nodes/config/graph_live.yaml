@@ -5,7 +5,7 @@
 # Live, every perception node works on the newest frame it can take and skips the rest (its rate and skipped
 # stamps on /reisom/report); the optimizer reconstructs a window every window_s of stream and the whole stream at
 # its end (or on `~/reconstruct`), interpolating what a stage skipped. The stages whose outputs are interpolated
-# (mask, scene, object pose) are capped at max_rate_hz so that the hand stage, the one every frame's state comes
+# (mask, scene, object pose; the object model needs a few views) are capped at max_rate_hz so that the hand stage, the one every frame's state comes
 # from, gets the cores (2 cores: five greedy stages would each get 0.4 of one).
 mode: processes
 nodes:
@@ -15,8 +15,8 @@ nodes:
   - kind: scene
     parameters: {max_rate_hz: 5.0}  # camera poses interpolated in between (gaps up to 0.5 s)
   - kind: object_model
-    parameters: {overrides: ["object_model.fusion.frames=3"]}  # a model after 3 masked views (live: the pose
-    # stage tracks once it has one)
+    parameters: {overrides: ["object_model.fusion.frames=3"], max_rate_hz: 2.0}  # a model after 3 masked views
+    # (live: the pose stage tracks once it has one; fusing a view took a whole core-second under load)
   - kind: object_pose
     parameters: {max_rate_hz: 5.0}
   - kind: hand
