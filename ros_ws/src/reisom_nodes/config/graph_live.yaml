@@ -3,10 +3,11 @@
 # /camera/depth/image_raw and /camera/color/camera_info; a prompt comes on /reisom/prompt or the ~/set_prompts
 # service of reisom_mask). A RealSense or another RGB-D driver: docs/live.md (remapping by launch parameters).
 # Live, every perception node works on the newest frame it can take and skips the rest (its rate and skipped
-# stamps on /reisom/report); the optimizer reconstructs a window every window_s of stream and the whole stream at
-# its end (or on `~/reconstruct`), interpolating what a stage skipped. The stages whose outputs are interpolated
-# (mask, scene, object pose; the object model needs a few views) are capped at max_rate_hz so that the hand stage, the one every frame's state comes
-# from, gets the cores (2 cores: five greedy stages would each get 0.4 of one).
+# stamps on /reisom/status and /reisom/report); the optimizer publishes each perceived hand at once, reconstructs
+# a window every window_s of stream and the whole stream at its end (or on `~/reconstruct`), interpolating what a
+# stage skipped. The stages whose outputs are interpolated (mask, scene, object pose; the object model needs a
+# few views) are capped at max_rate_hz so that the hand stage, the one every frame's state comes from, gets the
+# cores (2 cores: five greedy stages would each get 0.4 of one).
 mode: processes
 nodes:
   - kind: mask
