@@ -274,14 +274,17 @@ class OptimizerNode(ReisomNode):
         need not wait for the first window; every window and the final run then use it."""
         import numpy as np
 
-        from reisom_core.optim.world_frame import world_from_scene
+        from types import SimpleNamespace
+
+        from reisom_core.optim.world_frame import support_points, world_from_scene
         from reisom_core.perception.stage_alignment import interpolate_poses
 
         with self._lock:
             poses = dict(self._per_frame[T.OBJECT_POSE.name])
             tfs = dict(self._per_frame[T.TF.name])
             cloud = self._once.get(T.SCENE_CLOUD.name)
-        if not poses or not tfs:
+            model = self._once.get(T.OBJECT_MODEL.name)
+        if not poses or not tfs or model is None:
             return
         tf_stamps = np.array(sorted(tfs), np.int64)
         T_tf = np.stack([self._scene_cam(tfs[s]) for s in tf_stamps])
@@ -295,7 +298,13 @@ class OptimizerNode(ReisomNode):
             points = None
             if cloud is not None:
                 points, _ = convert.cloud_to_points(deserialize(cloud[1], T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
-            T_world_scene, warnings = world_from_scene(T_sc[0], (T_sc[0] @ T_co)[:3, 3], points, self.config.world)
+            mesh = convert.msg_to_object_model(deserialize(model[1], T.OBJECT_MODEL.msgtype), T.OBJECT_MODEL.name)
+            T_so = T_sc[0] @ T_co  # what the reconstruction's world frame step uses, at this frame
+            seen = SimpleNamespace(scene_points=points, T_scene_cam=T_sc, obj=SimpleNamespace(
+                vertices_obj=np.asarray(mesh.vertices_obj, np.float64)))
+            support, w0 = support_points(seen, T_so, self.config.world)
+            T_world_scene, warnings = world_from_scene(T_sc[0], T_so[:3, 3], support, self.config.world)
+            warnings = list(w0) + list(warnings)
             self._carry.T_world_scene = T_world_scene
             self.get_logger().info(f"world frame fixed at the object's first pose ({stamp} ns)"
                                    + (f": {'; '.join(warnings)}" if warnings else ""))
