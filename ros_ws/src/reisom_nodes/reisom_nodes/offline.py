@@ -247,6 +247,10 @@ def _run_graph(input_bag: Path, out_bag: Path, plan: Plan, frames: int, options:
     ``done_when(recorder, run)`` is true, then until the recording holds what ``record_plan_of(run)`` (a
     record_plan.RecordPlan) expects; write ``out_bag`` and check its counts against that plan (GraphError)."""
     scope = RunScope.acquire(options.domain_id)  # a domain no other run holds, this process's DDS partition
+    if scope.token is None and options.mode == "processes":
+        log.info("this process's DDS profile was fixed before the run (a participant existed): the run's node "
+                 "processes are isolated by the ROS domain lock (%d) only, not by a partition token",
+                 scope.domain_id)
     try:
         return _run_graph_in(scope, input_bag, out_bag, plan, frames, options, with_optimizer, done_when,
                              record_plan_of)
