@@ -51,6 +51,7 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
+from .window_carry import WindowCarry, next_carry
 from .world_frame import support_points, world_from_scene
 
 ProgressFn = Callable[[str, int, int], None]
@@ -107,6 +108,18 @@ def _rows_ok(a: np.ndarray, valid: np.ndarray) -> np.ndarray:
     a[~valid] = 0.0
     a[~np.isfinite(a)] = 0.0
     return a
+
+
+def _warm_rows(frames: np.ndarray, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The part of ``warm`` (sequence frame indices, pose, translation) on ``frames`` (sorted sequence indices):
+    (positions in ``frames``, pose, translation), or None when they share no frame."""
+    if warm is None or frames.size == 0:
+        return None
+    idx, pose, transl = warm
+    k = np.minimum(np.searchsorted(frames, idx), frames.size - 1)
+    hit = frames[k] == idx
+    return (k[hit], pose[hit], transl[hit]) if hit.any() else None
 
 
 def _forward_np(hand_model, pose, betas, transl, normals: bool = False):
@@ -349,13 +362,17 @@ def contact_confirmed_grasp_frame(sequence: PerceptionSequence, hand_model: torc
 
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
-                           progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None
-                           ) -> InteractionOutcome:
+                           progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None,
+                           warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> InteractionOutcome:
     """Step 3 (3.3.2) on frames t*+1..T-1: the initialisation (held through unobserved frames, smoothed relative
     to the object), the global contact offset from a wide first matching applied as far as the evidence gate
     allows (``evidence``), the contacts, then the interaction objective minimised (``optimize_interaction``).
     ``contact_oracle(frames) -> ContactPairs`` replaces both matchings (pair frames index ``frames``; the
-    accuracy bench's ground-truth contacts)."""
+    accuracy bench's ground-truth contacts). ``warm`` (live windows, ``WindowCarry.warm``): (sequence frame
+    indices, scene-frame pose, translation) an earlier window optimized; those frames start from
+    its hand pose (the grasp pose), the translation is estimated again from this window's contacts (starting
+    from the earlier translation too made the new frames worse: 30 vs 21 mm wrist error on the optimizer
+    tests' sequence, the estimator's depth error drifting from frame to frame)."""
     t0 = time.perf_counter()
     dtype = hand_model.v_template.dtype
     dev = config.device
@@ -376,6 +393,13 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     tr_est = tr0
     ic, cc = config.interaction, config.contacts
     gate = None
+    carried = _warm_rows(I, warm)
+    if carried is not None:  # the grasp pose an earlier window optimized (the translation is re-estimated below)
+        at, wpose, _ = carried
+        p0 = p0.copy()
+        p0[at] = wpose
+        p0 = unwrap_hand_pose(p0)
+        losses["interaction/carried_frames"] = float(at.size)
     if ic.losses.con and ic.contact_init and ic.contact_init_mode == "global" \
             and cc.init_pair_distance_m > cc.max_pair_distance_m:
         # wide first matching -> one sequence-level offset, applied as far as the evidence supports -> the real
@@ -426,14 +450,16 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
 
 def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, sequence: PerceptionSequence, sdf,
                         interaction: InteractionOutcome | None, config: ReconstructConfig,
-                        progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32
+                        progress: ProgressFn | None = None, dtype: torch.dtype = torch.float32,
+                        warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                         ) -> tuple[np.ndarray, StageResult | None, list[str], dict[str, float],
                                    AcceptanceDecision | None]:
     """Step 3.3.3 on frames 0..t* (all frames without a grasp): the approach aligned to the interaction stage's
     first frame, completed by the motion prior, then the grasping objective minimised (``optimize_grasping``),
     kept as far as the acceptance check allows against the aligned, completed approach (with the interaction
-    frames its smoothness joins, so the junction's jerk counts). Returns (frames, result or None when there is
-    nothing to optimize, warnings, losses, the acceptance decision or None)."""
+    frames its smoothness joins, so the junction's jerk counts). ``warm`` (live windows): frames an earlier
+    window optimized start from its hand pose (see ``interaction_stage_step``). Returns (frames, result or None
+    when there is nothing to optimize, warnings, losses, the acceptance decision or None)."""
     T = hand.observed.shape[0]
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
     side, scene_points = sequence.hand.side, sequence.scene_points
@@ -457,6 +483,13 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     # continuity towards the fixed anchor: unwrap backwards from frame t*+1
     gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
         if anchor_pose is not None else unwrap_hand_pose(gp)
+    carried = _warm_rows(G, warm)
+    if carried is not None:  # the hand pose an earlier window optimized (the approach is aligned again)
+        at, wpose, _ = carried
+        gp[at] = wpose
+        gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \
+            if anchor_pose is not None else unwrap_hand_pose(gp)
+        losses["grasping/carried_frames"] = float(at.size)
     # L_sm runs on into the first sm_order optimized interaction frames (held fixed): every difference that
     # touches a free frame, across the junction too, is in the objective
     join = max(1, min(int(config.loss_shape.sm_order), len(interaction.frames))) if interaction is not None else 0
@@ -487,13 +520,16 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
 
 def world_frame_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, hand: HandInScene,
                      track: ObjectTrack, hand_pose_scene: np.ndarray, transl_scene: np.ndarray,
-                     config: ReconstructConfig):
+                     config: ReconstructConfig, T_world_scene: np.ndarray | None = None):
     """Step 5 (supplementary, "Application of Egoallo"): the object-centred, z-up world frame from the support
-    plane; returns (T_world_scene, hand pose, translation and joints in the world frame, warnings)."""
+    plane (or the given ``T_world_scene``: an earlier live window's); returns (T_world_scene, hand pose,
+    translation and joints in the world frame, warnings)."""
     T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
-    scene_points, w0 = support_points(sequence, track.T_scene_obj[0], config.world)
-    T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], scene_points, config.world)
-    w = list(w0) + list(w)
+    w: list[str] = []
+    if T_world_scene is None:
+        scene_points, w0 = support_points(sequence, track.T_scene_obj[0], config.world)
+        T_world_scene, w = world_from_scene(T_scene_cam[0], track.T_scene_obj[0, :3, 3], scene_points, config.world)
+        w = list(w0) + list(w)
     pose_w, transl_w = transform_hand_params(hand_pose_scene, transl_scene, hand.root, T_world_scene)
     pose_w = np.asarray(pose_w, dtype=np.float64)
     transl_w = np.asarray(transl_w, dtype=np.float64)
@@ -521,6 +557,7 @@ def reconstruct(
     hand_model: torch.nn.Module | None = None,
     progress: ProgressFn | None = None,
     contact_oracle: ContactOracle | None = None,
+    carry: WindowCarry | None = None,
 ) -> ReconstructionResult:
     """Run the two-stage optimization on one sequence; see the module docstring. Raises InputError on bad input.
 
@@ -534,6 +571,8 @@ def reconstruct(
     frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision
     (reisom_core.optim.evidence; empty without a grasp) and, under ``stages``, each stage's acceptance against
     its input (reisom_core.optim.acceptance). ``contact_oracle``: see ``interaction_stage_step``.
+    ``carry`` (live windows, reisom_core.optim.window_carry): what earlier windows found (grasp frame, world
+    frame, optimized hand) is reused instead of recomputed; the result's ``carry`` is then the next window's.
     """
     config = config or ReconstructConfig()
     t_start = time.perf_counter()
@@ -551,7 +590,13 @@ def reconstruct(
 
     # 1. object trajectory and stage split (3.3.1)
     t0 = time.perf_counter()
-    track = object_trajectory_step(sequence, config)
+    stamps = np.asarray(sequence.stamps_s, dtype=np.float64)
+    carried_t = carry.grasp_index(stamps) if carry is not None else None
+    track = object_trajectory_step(sequence, config, grasp_frame=-1 if carried_t is None else carried_t)
+    if carried_t is not None:
+        warnings.append(f"grasp frame carried from an earlier window (at {carry.grasp_stamp_s:.3f} s): frame "
+                        f"{carried_t}" + (" (the grasp came before this window)" if stamps[carried_t] <
+                                          carry.grasp_stamp_s - 1e-6 else ""))
     warnings[:0] = list(getattr(sequence, "warnings", []))  # values masked at the edge
     warnings.extend(track.warnings)
     t_star = track.grasp_frame
@@ -571,21 +616,24 @@ def reconstruct(
     ids = farthest_point_subset(hand_model.v_template, config.sdf_hand_vertices,
                                 torch.cat([hand_model.contact_vertex_ids, hand_model.fingertip_vertex_ids]))
     fast = FastHand(hand_model, torch.as_tensor(hand.betas, dtype=dtype), vertex_ids=ids)
-    with _threads(config.num_threads):
-        later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
+    later, why = None, None
+    if carried_t is None:  # a carried grasp was confirmed when it was found
+        with _threads(config.num_threads):
+            later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
     if later is not None:
         track = object_trajectory_step(sequence, config, grasp_frame=later)
         t_star = track.grasp_frame
         warnings.append(why)
     final_pose = hand.hand_pose.copy()
     final_transl = hand.transl.copy()
+    warm = carry.warm(stamps) if carry is not None else None
 
     with _threads(config.num_threads):
         # 3. interaction stage (3.3.2)
         inter = None
         if t_star is not None:
             inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress,
-                                           contact_oracle)
+                                           contact_oracle, warm=warm)
             final_pose[inter.frames] = inter.result.hand_pose
             final_transl[inter.frames] = inter.result.transl
             losses.update(inter.losses)
@@ -594,7 +642,7 @@ def reconstruct(
         # 4. grasping stage (3.3.3)
         t0 = time.perf_counter()
         G, res_g, w, gl, accepted_g = grasping_stage_step(fast, hand, track, sequence, sdf, inter, config, progress,
-                                                          dtype)
+                                                          dtype, warm=warm)
         warnings.extend(w)
         if res_g is not None:
             final_pose[G] = res_g.hand_pose
@@ -603,8 +651,9 @@ def reconstruct(
         timings["grasping_s"] = time.perf_counter() - t0
 
     # 5. world frame
-    T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(sequence, hand_model, hand, track, final_pose,
-                                                                    final_transl, config)
+    T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(
+        sequence, hand_model, hand, track, final_pose, final_transl, config,
+        T_world_scene=carry.T_world_scene if carry is not None else None)
     warnings.extend(w)
     stage = np.full(T, STAGE_GRASPING, dtype=np.int64)
     if t_star is not None:
@@ -624,4 +673,6 @@ def reconstruct(
         timings_s=timings,
         warnings=warnings,
         evidence_gate=evidence_record(inter, accepted_g),
+        carry=None if carry is None else next_carry(carry, stamps, t_star, carried_t is not None, T_world_scene,
+                                                    final_pose, final_transl),
     )

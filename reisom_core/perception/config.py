@@ -250,6 +250,8 @@ class MediaPipeHandConfig:
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
     w_reproj: float = 0.01  # per px^2 of 2D reprojection error
     w_relative3d: float = 0.3  # per cm^2 of MediaPipe's hand-centred 3D landmarks vs the model's (about the palm)
+    relative3d_ray_correction: bool = False  # rotate MediaPipe's hand-centred 3D from the crop's axes (a camera
+    #   looking straight at the hand) into the camera's (hand_fit.ray_rotation)
     w_depth: float = 1.0  # per cm^2 of point-to-plane distance of the hand's depth points (x 21 / points)
     w_pose_prior: float = 1e-3  # per rad^2 of finger pose (towards the flat hand)
     w_joint_limits: float = 10.0  # per rad^2 beyond a joint limit (hand_fit.JOINT_LIMITS_RIGHT)
@@ -261,6 +263,10 @@ class MediaPipeHandConfig:
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
     betas_frames: int = 5  # fit the hand's shape (betas) to the bone lengths of this many detections (0: betas 0)
+    handedness_fit_frames: int = 3  # a hand track's first N detections also fit both hand models: the better
+    #   fitting side gets a vote (detector + fit residual + the track's vote over time; 0: the detector alone)
+    handedness_fit_weight: float = 0.5  # that vote's weight per unit relative cost difference (a detector vote
+    #   is its score, 0.5-1)
     redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
     redetect_size_px: int = 320  # the crop's longer side is upscaled to this
     redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size
