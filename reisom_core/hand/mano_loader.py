@@ -109,6 +109,10 @@ class _ScalarStandIn(_StandIn):
     """numpy.core.multiarray.scalar(dtype, bytes)."""
 
 
+# What an array value of a restricted pickle is before ``rebuild_array`` (for readers of other pkl formats).
+ARRAY_STANDINS = (_ArrayStandIn, _ScalarStandIn)
+
+
 def _reconstruct_standin(cls: Any, shape: Any = None, typecode: Any = None) -> _ArrayStandIn:
     if cls is not _NdarrayClass:
         raise pickle.UnpicklingError(f"_reconstruct of {cls!r} is not allowed (only numpy.ndarray)")
@@ -170,20 +174,21 @@ _ALLOWED_DTYPES = frozenset({"b1", "i1", "u1", "i2", "u2", "i4", "u4", "i8", "u8
 class _RestrictedUnpickler(pickle.Unpickler):
     """An unpickler that resolves only ``_ALLOWED`` names (anything else: InputError naming class and file)."""
 
-    def __init__(self, file: Any, path: Path) -> None:
+    def __init__(self, file: Any, path: Path, what: str = "MANO") -> None:
         super().__init__(file, encoding="latin1")
         self._path = path
+        self._what = what
 
     def find_class(self, module: str, name: str) -> Any:
         try:
             return _ALLOWED[(module, name)]
         except (KeyError, TypeError):
-            raise InputError(f"{self._path}: refusing to unpickle {module}.{name} (not on the MANO allow-list: "
-                             "numpy arrays, scipy.sparse csc/csr, chumpy Ch/Select); is this a genuine MANO "
-                             "file?") from None
+            raise InputError(f"{self._path}: refusing to unpickle {module}.{name} (not on the {self._what} "
+                             "allow-list: numpy arrays, scipy.sparse csc/csr, chumpy Ch/Select); is this a genuine "
+                             f"{self._what} file?") from None
 
     def persistent_load(self, pid: Any) -> Any:
-        raise InputError(f"{self._path}: persistent ids are not allowed in a MANO file")
+        raise InputError(f"{self._path}: persistent ids are not allowed in a {self._what} file")
 
 
 class _Builder:
@@ -324,6 +329,41 @@ class _Builder:
         return dense
 
 
+def read_restricted_pickle(path: Path, max_bytes: int = MAX_FILE_BYTES, what: str = "MANO") -> dict[Any, Any]:
+    """The top-level dict of an untrusted pkl, unpickled from memory (size-capped) by the restricted unpickler:
+    its values are inert stand-ins, builtins (str, int, float, None, containers) or nested dicts; turn the
+    stand-ins into arrays with ``rebuild_array``. Shared by the MANO loader and dataset importers (HO-3D metas).
+    Every failure is an InputError naming the file."""
+    try:
+        size = path.stat().st_size
+        if size > max_bytes:
+            raise InputError(f"{path}: {size} bytes, more than a {what} file's {max_bytes} limit")
+        with open(path, "rb") as fh:
+            blob = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc})") from None
+    try:
+        raw = _RestrictedUnpickler(io.BytesIO(blob), path, what).load()
+    except InputError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - an untrusted file: whatever broke, report the file, not a traceback
+        raise InputError(f"{path}: not a readable {what} pkl ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if not isinstance(raw, dict):
+        raise InputError(f"{path}: a {what} pkl holds a dict, found {type(raw).__name__}")
+    return raw
+
+
+def rebuild_array(path: Path, key: str, obj: Any) -> np.ndarray:
+    """The numpy array of one value of ``read_restricted_pickle``, rebuilt from validated primitives (allow-listed
+    dtype, bounded shape, matching byte count); InputError naming the file and key."""
+    try:
+        return _Builder(path, key).array(obj)
+    except InputError:
+        raise
+    except (RecursionError, MemoryError, ValueError, TypeError, IndexError, OverflowError) as exc:
+        raise InputError(f"{path}: {key}: malformed ({type(exc).__name__}: {str(exc)[:200]})") from None
+
+
 def read_mano_pkl(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """The validated MANO arrays of a pkl (keys of ``MANO_SHAPES``), read with the restricted unpickler.
 
@@ -333,32 +373,12 @@ def read_mano_pkl(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     dense matrix is filled, and values must be finite. Every failure is an InputError naming the file and key.
     """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputError(f"{path}: {size} bytes, more than a MANO file's {MAX_FILE_BYTES} limit")
-        with open(path, "rb") as fh:
-            blob = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc})") from None
-    try:
-        raw = _RestrictedUnpickler(io.BytesIO(blob), path).load()
-    except InputError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - an untrusted file: whatever broke, report the file, not a traceback
-        raise InputError(f"{path}: not a readable MANO pkl ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if not isinstance(raw, dict):
-        raise InputError(f"{path}: a MANO pkl holds a dict, found {type(raw).__name__}")
+    raw = read_restricted_pickle(path)
     out: dict[str, np.ndarray] = {}
     for key, shape in MANO_SHAPES.items():
         if key not in raw:
             raise InputError(f"{path}: key {key!r} is missing (keys: {sorted(map(str, raw))[:20]})")
-        try:
-            arr = _Builder(path, key).array(raw[key])
-        except InputError:
-            raise
-        except (RecursionError, MemoryError, ValueError, TypeError, IndexError, OverflowError) as exc:
-            raise InputError(f"{path}: {key}: malformed ({type(exc).__name__}: {str(exc)[:200]})") from None
+        arr = rebuild_array(path, key, raw[key])
         if tuple(arr.shape) != shape:
             raise InputError(f"{path}: key {key!r} has shape {arr.shape} ({arr.dtype}), expected {shape}")
         if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):

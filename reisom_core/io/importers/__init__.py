@@ -1,5 +1,5 @@
-"""``reisom import``: a user's recording (video file, image folder, ROS 1/2 bag, DexYCB sequence) into a reisom
-input bag, one module per source kind (video, folder, rosbag, dexycb), the shared calibration / depth / prompt
+"""``reisom import``: a user's recording (video file, image folder, ROS 1/2 bag, DexYCB or HO-3D sequence) into a reisom
+input bag, one module per source kind (video, folder, rosbag, dexycb, ho3d), the shared calibration / depth / prompt
 handling, and the writer that records how every piece was obtained."""
 
 from reisom_core.io.importers.calibration import Calibration, load_calibration_file, parse_extrinsics, parse_intrinsics

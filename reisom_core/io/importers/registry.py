@@ -13,7 +13,7 @@ from reisom_core.io.importers.source import ImportOptions, Source
 from reisom_core.io.importers.video import VIDEO_SUFFIXES
 from reisom_core.io.importers.writer import ImportReport, write_import
 
-KINDS = ("bag", "rosbag1", "rosbag2", "video", "folder", "dexycb")
+KINDS = ("bag", "rosbag1", "rosbag2", "video", "folder", "dexycb", "ho3d")
 
 
 def _is_dexycb(path: Path) -> bool:
@@ -71,9 +71,13 @@ def detect_kind(src: str | Path) -> str:
         if suffix in VIDEO_SUFFIXES:
             return "video"
         raise InputError(f"input {path}: not a recording reisom can read (a video {', '.join(VIDEO_SUFFIXES)}, "
-                         "a ROS 1 .bag, a ROS 2 .mcap/.db3 or rosbag2 folder, an image folder, a DexYCB sequence)")
+                         "a ROS 1 .bag, a ROS 2 .mcap/.db3 or rosbag2 folder, an image folder, a DexYCB or HO-3D sequence)")
     if _is_dexycb(path):
         return "dexycb"
+    from reisom_core.io.importers.ho3d import is_ho3d
+
+    if is_ho3d(path):
+        return "ho3d"
     if _rosbag2_dir(path):
         return "bag" if bag_ready(path) else "rosbag2"
     return "folder"
@@ -82,11 +86,12 @@ def detect_kind(src: str | Path) -> str:
 def _openers() -> dict[str, Callable[[Path, ImportOptions], Source]]:
     from reisom_core.io.importers.dexycb import open_dexycb
     from reisom_core.io.importers.folder import open_folder
+    from reisom_core.io.importers.ho3d import open_ho3d
     from reisom_core.io.importers.rosbag import open_rosbag
     from reisom_core.io.importers.video import open_video
 
     return {"video": open_video, "folder": open_folder, "rosbag1": open_rosbag, "rosbag2": open_rosbag,
-            "dexycb": open_dexycb, "bag": open_rosbag}
+            "dexycb": open_dexycb, "ho3d": open_ho3d, "bag": open_rosbag}
 
 
 def open_source(src: str | Path, options: ImportOptions | None = None, kind: str | None = None) -> Source:

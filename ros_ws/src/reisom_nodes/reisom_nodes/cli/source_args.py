@@ -137,6 +137,23 @@ def prepare_input(args: argparse.Namespace, staging: Path) -> PreparedInput:
 
 def write_dataset_extras(src: Path, kind: str, bag: Path, options: Any) -> dict[str, str]:
     """Ground truth of a dataset source, beside the bag as ``<bag stem>.gt.npz`` (for ``reisom evaluate``)."""
+    if kind == "ho3d":
+        from reisom_core.io.importers.ho3d import open_ho3d
+        from reisom_core.synth.real_gt import ho3d_ground_truth, save_gt
+
+        from reisom_core.errors import InputError
+
+        source = open_ho3d(src, options)
+        try:
+            gt = ho3d_ground_truth(source, fps=options.fps or 30.0, max_frames=options.max_frames)
+        except InputError as exc:  # e.g. an evaluation-split sequence: the bag is fine, there is nothing to score
+            print(f"no ground truth written for {src}: {exc}")
+            return {}
+        path = bag.with_name(bag.stem + ".gt.npz")
+        save_gt(path, gt)
+        print(f"wrote {path} (HO-3D ground truth of {source.path.name}: {gt.object_name}, "
+              f"{int(gt.visible.sum())} annotated-hand frames; evaluate with --align camera)")
+        return {"gt": str(path)}
     if kind != "dexycb":
         return {}
     from reisom_core.io.importers.dexycb import open_dexycb

@@ -17,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                  ".db3) or DexYCB sequence folder")
     parser.add_argument("--out", required=True, help="the bag to write (.mcap, atomically)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    parser.add_argument("--kind", default=None, help="force the source kind (video, folder, rosbag1, rosbag2, dexycb)")
+    parser.add_argument("--kind", default=None, help="force the source kind (video, folder, rosbag1, rosbag2, dexycb, ho3d)")
 
 
 def run(args: argparse.Namespace) -> int:
