@@ -195,3 +195,16 @@ def test_ho3d_object_scan_registered_into_the_annotated_object_frame(tmp_path):
     assert fitness > 0.9 and rmse < 0.003, (fitness, rmse)
     assert float(np.median(err)) < 0.002 and float(err.max()) < 0.005, \
         f"scan vertices off by median {np.median(err) * 1000:.1f} mm, max {err.max() * 1000:.1f} mm"
+    # reisom import writes it beside the bag, in the gt.npz form `reisom evaluate --align camera` reads
+    from reisom_core.synth.sequence import load_gt
+    from reisom_nodes.cli.source_args import write_dataset_extras
+
+    bag = tmp_path / "out" / "input.mcap"
+    import_source(seq, bag, ImportOptions(progress=False, fps=30.0))
+    extras = write_dataset_extras(seq, "ho3d", bag, ImportOptions(progress=False, fps=30.0))
+    assert extras == {"gt": str(tmp_path / "out" / "input.gt.npz")}
+    gt = load_gt(extras["gt"])
+    np.testing.assert_allclose(gt.T_world_obj[0], T_cam_obj, atol=1e-5)
+    np.testing.assert_allclose(gt.T_world_cam[0], np.eye(4))
+    assert gt.side == "right" and not gt.visible.any() and gt.object_name == "006_mustard_bottle"
+    np.testing.assert_allclose(gt.obj_vertices, v_gt, atol=1e-6)
