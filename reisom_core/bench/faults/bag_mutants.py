@@ -60,6 +60,43 @@ def _edit_msg(raw: bytes, typename: str, change: Callable[[object], None]) -> by
     return serialize(msg, typename)
 
 
+def _damage_mutants(src: Path, rng: random.Random, per_frame: list[str], frames: int, label: str
+                    ) -> tuple[Callable[[Path], BagMutant], ...]:
+    """The mutants every campaign has, each drawing from ``rng`` when it is made: a header stamp +8 s, a deleted
+    and a duplicated message on one of the ``per_frame`` topics, a truncated file, one flipped bit. ``label``
+    prefixes their descriptions."""
+
+    def stamp_flip(path: Path) -> BagMutant:
+        topic, k = rng.choice(per_frame), rng.randrange(1, frames - 1)
+        _copy(src, path, lambda t, ty, i, raw, ns: [(_stamp_plus_8s(raw) if (t, i) == (topic, k) else raw, ns)])
+        return BagMutant(f"{label}stamp +8 s on {topic} frame {k}", path, "refuse")
+
+    def delete(path: Path) -> BagMutant:
+        topic, k = rng.choice(per_frame), rng.randrange(frames)
+        _copy(src, path, lambda t, ty, i, raw, ns: [] if (t, i) == (topic, k) else [(raw, ns)])
+        return BagMutant(f"{label}deleted {topic} frame {k}", path, "refuse")
+
+    def duplicate(path: Path) -> BagMutant:
+        topic, k = rng.choice(per_frame), rng.randrange(frames)
+        _copy(src, path, lambda t, ty, i, raw, ns: [(raw, ns)] * (2 if (t, i) == (topic, k) else 1))
+        return BagMutant(f"{label}duplicated {topic} frame {k}", path, "refuse")
+
+    def truncate(path: Path) -> BagMutant:
+        data = src.read_bytes()
+        n = rng.randrange(len(data) // 4, len(data) - 16)
+        path.write_bytes(data[:n])
+        return BagMutant(f"{label}file truncated at byte {n}", path, "refuse")
+
+    def flip_file(path: Path) -> BagMutant:
+        data = bytearray(src.read_bytes())
+        i = rng.randrange(64, len(data) - 64)
+        data[i] ^= 1 << rng.randrange(8)
+        path.write_bytes(bytes(data))
+        return BagMutant(f"{label}bit flipped at byte {i}", path, "refuse-or-same")
+
+    return stamp_flip, delete, duplicate, truncate, flip_file
+
+
 def mutate_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagMutant]:
     """``count`` seeded mutants of ``src`` (a bag with per-frame topics), cycling through the fault kinds."""
     rng = random.Random(seed)
@@ -68,20 +105,7 @@ def mutate_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagMutan
     frames = counts.get(T.CAMERA_INFO.name) or counts[per_frame[0]]
     out_dir.mkdir(parents=True, exist_ok=True)
 
-    def stamp_flip(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(1, frames - 1)
-        _copy(src, path, lambda t, ty, i, raw, ns: [(_stamp_plus_8s(raw) if (t, i) == (topic, k) else raw, ns)])
-        return BagMutant(f"stamp +8 s on {topic} frame {k}", path, "refuse")
-
-    def delete(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(frames)
-        _copy(src, path, lambda t, ty, i, raw, ns: [] if (t, i) == (topic, k) else [(raw, ns)])
-        return BagMutant(f"deleted {topic} frame {k}", path, "refuse")
-
-    def duplicate(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(frames)
-        _copy(src, path, lambda t, ty, i, raw, ns: [(raw, ns)] * (2 if (t, i) == (topic, k) else 1))
-        return BagMutant(f"duplicated {topic} frame {k}", path, "refuse")
+    stamp_flip, delete, duplicate, truncate, flip_file = _damage_mutants(src, rng, per_frame, frames, "")
 
     def far_pose(path: Path) -> BagMutant:
         with BagReader(src) as reader:  # a frame whose pose is tracked (a lost one would hide the fault)
@@ -118,19 +142,6 @@ def mutate_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagMutan
                                                     else raw, ns)])
         return BagMutant(f"scene->camera x = 1e30 at frame {k}", path, "refuse")
 
-    def truncate(path: Path) -> BagMutant:
-        data = src.read_bytes()
-        n = rng.randrange(len(data) // 4, len(data) - 16)
-        path.write_bytes(data[:n])
-        return BagMutant(f"file truncated at byte {n}", path, "refuse")
-
-    def flip_file(path: Path) -> BagMutant:
-        data = bytearray(src.read_bytes())
-        i = rng.randrange(64, len(data) - 64)
-        data[i] ^= 1 << rng.randrange(8)
-        path.write_bytes(bytes(data))
-        return BagMutant(f"bit flipped at byte {i}", path, "refuse-or-same")
-
     kinds = [stamp_flip, delete, duplicate, far_pose, far_hand, far_camera, truncate, flip_file]
     if T.TF.name not in counts:
         kinds.remove(far_camera)
@@ -166,20 +177,7 @@ def mutate_raw_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagM
     def one(topic: str, k: int, edit: Callable[[bytes, str], bytes]) -> Callable:
         return lambda t, ty, i, raw, ns: [(edit(raw, ty) if (t, i) == (topic, k) else raw, ns)]
 
-    def stamp_flip(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(1, frames - 1)
-        _copy(src, path, one(topic, k, lambda raw, ty: _stamp_plus_8s(raw)))
-        return BagMutant(f"raw: stamp +8 s on {topic} frame {k}", path, "refuse")
-
-    def delete(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(frames)
-        _copy(src, path, lambda t, ty, i, raw, ns: [] if (t, i) == (topic, k) else [(raw, ns)])
-        return BagMutant(f"raw: deleted {topic} frame {k}", path, "refuse")
-
-    def duplicate(path: Path) -> BagMutant:
-        topic, k = rng.choice(per_frame), rng.randrange(frames)
-        _copy(src, path, lambda t, ty, i, raw, ns: [(raw, ns)] * (2 if (t, i) == (topic, k) else 1))
-        return BagMutant(f"raw: duplicated {topic} frame {k}", path, "refuse")
+    stamp_flip, delete, duplicate, truncate, flip_file = _damage_mutants(src, rng, per_frame, frames, "raw: ")
 
     def rgb_stamp_zero(path: Path) -> BagMutant:
         k = rng.randrange(1, frames)
@@ -231,19 +229,6 @@ def mutate_raw_bag(src: Path, out_dir: Path, count: int, seed: int) -> list[BagM
 
         _copy(src, path, one(T.RGB.name, k, lambda raw, ty: _edit_msg(raw, ty, change)))
         return BagMutant(f"raw: RGB frame {k} width header off by one", path, "refuse")
-
-    def truncate(path: Path) -> BagMutant:
-        data = src.read_bytes()
-        n = rng.randrange(len(data) // 4, len(data) - 16)
-        path.write_bytes(data[:n])
-        return BagMutant(f"raw: file truncated at byte {n}", path, "refuse")
-
-    def flip_file(path: Path) -> BagMutant:
-        data = bytearray(src.read_bytes())
-        i = rng.randrange(64, len(data) - 64)
-        data[i] ^= 1 << rng.randrange(8)
-        path.write_bytes(bytes(data))
-        return BagMutant(f"raw: bit flipped at byte {i}", path, "refuse-or-same")
 
     # the faults that reach the stages first (the others are refused up front, before any node starts)
     in_stages = [depth_value(1e30, 0.05, "1e30 m"), depth_value(float("nan"), 0.3, "NaN"),
