@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -299,15 +299,8 @@ def check_scene_bounds(seq: PerceptionSequence, where: str, bound_m: float = SCE
 def read_hand_detections(path: str | Path, stamps_s: Sequence[float]) -> list[list[convert.HandFrame]]:
     """Every hand on /reisom/hand/estimates (both sides, valid or not) at each of ``stamps_s`` ([] where none)."""
     wanted = {convert.seconds_to_ns(s): i for i, s in enumerate(stamps_s)}
-    out: list[list[convert.HandFrame]] = [[] for _ in wanted]
-    with BagReader(path) as reader:
-        if not reader.has_topic(T.HAND_ESTIMATES.name):
-            return out
-        for _, _, msg in reader.messages(T.HAND_ESTIMATES.name):
-            i = wanted.get(convert.header_stamp_ns(msg))
-            if i is not None:
-                out[i] = convert.msg_to_hand_estimates(msg, T.HAND_ESTIMATES.name)
-    return out
+    found = _decoded_at(path, T.HAND_ESTIMATES.name, wanted, convert.msg_to_hand_estimates)
+    return [[] for _ in wanted] if found is None else [hands or [] for hands in found]
 
 
 def read_depth_at(path: str | Path, stamps_s: Sequence[float], frames: Iterable[int]
@@ -315,15 +308,22 @@ def read_depth_at(path: str | Path, stamps_s: Sequence[float], frames: Iterable[
     """The sensor depth (m) of the frames ``frames`` (indices into ``stamps_s``) from the bag's depth topic; None
     when the bag has no depth (RGB-only input); None entries for frames without a depth image."""
     stamps = [convert.seconds_to_ns(s) for s in stamps_s]
-    want = {stamps[i]: i for i in frames}
-    out: list[np.ndarray | None] = [None] * len(stamps)
+    return _decoded_at(path, T.DEPTH.name, {stamps[i]: i for i in frames}, convert.msg_to_depth, len(stamps))
+
+
+def _decoded_at(path: str | Path, topic: str, wanted: dict[int, int], decode: Callable[[Any, str], Any],
+                size: int | None = None) -> list[Any] | None:
+    """``decode(msg, topic)`` of the messages on ``topic`` whose header stamp (ns) is a key of ``wanted``, placed
+    at its value in a list of ``size`` (default: len(wanted)) entries, None where none came; None when the bag has
+    no such topic."""
+    out: list[Any] = [None] * (len(wanted) if size is None else size)
     with BagReader(path) as reader:
-        if not reader.has_topic(T.DEPTH.name):
+        if not reader.has_topic(topic):
             return None
-        for _, _, msg in reader.messages(T.DEPTH.name):
-            i = want.get(convert.header_stamp_ns(msg))
+        for _, _, msg in reader.messages(topic):
+            i = wanted.get(convert.header_stamp_ns(msg))
             if i is not None:
-                out[i] = convert.msg_to_depth(msg, T.DEPTH.name)
+                out[i] = decode(msg, topic)
     return out
 
 

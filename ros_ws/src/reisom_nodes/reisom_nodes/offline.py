@@ -112,7 +112,7 @@ class _Staging:
 
 
 def remove_abandoned_staging(parent: Path, name_pattern: str = "*", wait_s: float = 0.0) -> list[Path]:
-    """Remove the staging directories (``.NAME.PID-XXXX.tmp``) under ``parent`` whose owning process has ended
+    """Remove the staging directories (``.NAME.<pid>-<random>.tmp``) under ``parent`` whose owning process ended
     (a run killed before it could clean up), waiting up to ``wait_s`` for owners still alive (a run stopping).
     Directories of live processes, this one included, are kept. Returns what was removed."""
     deadline = time.monotonic() + wait_s
