@@ -161,12 +161,9 @@ def test_ho3d_object_scan_registered_into_the_annotated_object_frame(tmp_path):
     T_cam_obj[:3, :3] = Rotation.from_euler("xyz", [30, -40, 15], degrees=True).as_matrix()
     T_cam_obj[:3, 3] = [0.02, -0.01, 0.55]
     Kc = CameraIntrinsics(500.0, 500.0, 159.5, 119.5, 320, 240)
-    try:
-        with Renderer(Kc) as r:
-            r.set_mesh("o", v_h, np.asarray(mesh.faces), np.full((len(v_h), 3), 0.5), 1)
-            depth = r.render(np.eye(4), {"o": T_cam_obj}).depth_m
-    except Exception as exc:  # noqa: BLE001 - no offscreen GL here
-        pytest.skip(f"no offscreen renderer: {exc}")
+    with Renderer(Kc) as r:  # the synthetic sequences' renderer: installed with the project, as every synth test needs
+        r.set_mesh("o", v_h, np.asarray(mesh.faces), np.full((len(v_h), 3), 0.5), 1)
+        depth = r.render(np.eye(4), {"o": T_cam_obj}).depth_m
     seq = tmp_path / "train" / "MC1"
     for d in ("rgb", "depth", "meta"):
         (seq / d).mkdir(parents=True)
