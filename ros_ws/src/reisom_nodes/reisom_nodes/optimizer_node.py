@@ -288,10 +288,6 @@ class OptimizerNode(ReisomNode):
             return
         tf_stamps = np.array(sorted(tfs), np.int64)
         T_tf = np.stack([self._scene_cam(tfs[s]) for s in tf_stamps])
-        points = None
-        if cloud is not None:
-            points, _ = convert.cloud_to_points(deserialize(cloud[1], T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
-        mesh = convert.msg_to_object_model(deserialize(model[1], T.OBJECT_MODEL.msgtype), T.OBJECT_MODEL.name)
         for stamp in sorted(poses):
             T_co = convert.pose_stamped_to_T(deserialize(poses[stamp], T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)
             if not np.all(np.isfinite(T_co)):
@@ -299,6 +295,10 @@ class OptimizerNode(ReisomNode):
             T_sc, ok, _ = interpolate_poses(tf_stamps, T_tf, np.array([stamp], np.int64), self.alignment)
             if not ok[0]:
                 continue
+            points = None
+            if cloud is not None:
+                points, _ = convert.cloud_to_points(deserialize(cloud[1], T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
+            mesh = convert.msg_to_object_model(deserialize(model[1], T.OBJECT_MODEL.msgtype), T.OBJECT_MODEL.name)
             T_so = T_sc[0] @ T_co  # what the reconstruction's world frame step uses, at this frame
             seen = SimpleNamespace(scene_points=points, T_scene_cam=T_sc, obj=SimpleNamespace(
                 vertices_obj=np.asarray(mesh.vertices_obj, np.float64)))
