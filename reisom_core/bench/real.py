@@ -250,6 +250,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
                          np.linalg.norm(j[0] - g[0]) * 1000, (j[0, 2] - g[0, 2]) * 1000,
                          np.degrees(np.arccos(np.clip(a1 @ a2, -1, 1))), np.degrees(np.arccos(np.clip(n1 @ n2, -1, 1)))])
             per_joint.append(rr)
+        shapes = {side: shape.summary() for side, shape in est.shapes.items()}
     finally:
         est.close()
     a = np.array(rows).reshape(-1, 7)
@@ -260,6 +261,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     out["detection_rate"] = float(len(a) / max(vis.sum(), 1))
     out["per_joint_rootrel_mm"] = [round(float(x), 1) for x in np.mean(per_joint, 0)] if per_joint else []
     out["seconds"] = round(time.perf_counter() - t0, 1)
+    out["hand_shape"] = shapes  # per side: the betas used and each candidate's evidence check
     return out
 
 
@@ -284,6 +286,9 @@ def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
         r["serial"] = serial
         out["views"].append(r)
         log(f"  view {serial}: " + ", ".join(f"{k}={r[k]:.3g}" for k in HAND_STAGE_KEYS) + f" ({r['seconds']} s)")
+        for side, sh in r["hand_shape"].items():
+            log(f"    {side} hand shape: betas {sh['betas']}; checks " +
+                "; ".join(f"{a['evidence_cost']} -> x{a['chosen_scale']}" for a in sh["attempts"]))
     out["mean"] = {k: float(np.nanmean([v[k] for v in out["views"]])) for k in HAND_STAGE_KEYS}
     log("  mean: " + ", ".join(f"{k}={out['mean'][k]:.3g}" for k in HAND_STAGE_KEYS))
     return out

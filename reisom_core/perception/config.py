@@ -262,7 +262,14 @@ class MediaPipeHandConfig:
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
-    betas_frames: int = 5  # fit the hand's shape (betas) to the bone lengths of this many detections (0: betas 0)
+    betas_frames: int = 5  # fit a candidate hand shape (betas) to the bone lengths of this many detections of a
+    #   side (0: betas 0); it is used only if it passes the check below (perception/hand_shape.py)
+    betas_check_frames: int = 5  # the candidate checked on this many later detections: cold fits with betas 0,
+    #   half and all of the candidate, scored by the 2D keypoint + depth point residual; the lowest wins (0: no check)
+    betas_attempts: int = 3  # candidates tried (each from the previous check's frames) before keeping betas 0
+    betas_max: float = 3.0  # each beta within +- this (the betas are unit-variance: standard deviations)
+    betas_prior: float = 0.05  # per unit beta^2 against the relative bone-length error^2 (a bone-length noise of
+    #   sqrt(0.05) = 22 % relative)
     handedness_fit_frames: int = 3  # a hand track's first N detections also fit both hand models: the better
     #   fitting side gets a vote (detector + fit residual + the track's vote over time; 0: the detector alone)
     handedness_fit_weight: float = 0.5  # that vote's weight per unit relative cost difference (a detector vote

@@ -172,6 +172,9 @@ class FitResult:
     cost: float  # final weighted cost
     reproj_px: float  # mean 2D keypoint error
     depth_rmse_m: float  # RMS point-to-plane distance of the kept depth points (NaN without depth)
+    evidence_cost: float  # the observations' residual alone, at the fit's weights: w_reproj x mean px^2 of the
+    #   keypoints + w_depth x mean cm^2 of the kept depth points (no MediaPipe relative 3D, no priors); comparable
+    #   between fits of one evidence with different shapes (hand_shape.py)
 
 
 def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, z_guess: float,
@@ -259,7 +262,8 @@ class PointSkeleton:
         self.set_betas(np.zeros(self.shapedirs.shape[-1]))
 
     def set_betas(self, betas: np.ndarray) -> None:
-        v = self.v_template + np.einsum("vcs,s->vc", self.shapedirs, np.asarray(betas, np.float64))
+        self.betas = np.asarray(betas, np.float64).copy()
+        v = self.v_template + np.einsum("vcs,s->vc", self.shapedirs, self.betas)
         self.J_rest = self.Jr @ v  # (16, 3)
         self.pts_rest = v[self.ids]  # (P, 3)
 
@@ -481,19 +485,24 @@ class HandFitter:
                 x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                 n_total += n
             if "vid" in e:
-                v = self.skeleton(x[None], e["sel"])[0, 21:][e["vpos"]]
-                depth_rmse = float(np.sqrt(((((v - e["pts"]) * e["nrm"]).sum(-1)) ** 2).mean()))
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
+                matched = {k: e[k] for k in ("sel", "vpos", "pts", "nrm")}
                 e.update(abs=self.skeleton(x[None], self._none)[0, :21], abs_w=palm_w, pts=None)
                 e.pop("sel")  # the joints alone: no surface vertices to evaluate
                 x, n, cost = self._lm(x, e, prev, iters)
                 n_total += n
+                v = self.skeleton(x[None], matched["sel"])[0, 21:][matched["vpos"]]
+                depth_rmse = float(np.sqrt(((((v - matched["pts"]) * matched["nrm"]).sum(-1)) ** 2).mean()))
         j = self.skeleton(x[None], self._none)[0, :21]
         uvz = j @ e["K"].T
         uv = uvz[:, :2] / uvz[:, 2:3]
-        reproj = float(np.linalg.norm(uv - e["px"], axis=-1)[px_ok].mean()) if px_ok.any() else float("nan")
+        err_px = np.linalg.norm(uv - e["px"], axis=-1)[px_ok]
+        reproj = float(err_px.mean()) if px_ok.any() else float("nan")
+        evidence = cfg.w_reproj * float((err_px ** 2).mean()) if px_ok.any() else 0.0
+        if np.isfinite(depth_rmse):
+            evidence += cfg.w_depth * (depth_rmse / 0.01) ** 2
         self.prev = x.copy()
-        return FitResult(x[:48].copy(), x[48:].copy(), j.copy(), n_total, cost, reproj, depth_rmse)
+        return FitResult(x[:48].copy(), x[48:].copy(), j.copy(), n_total, cost, reproj, depth_rmse, evidence)
 
 
 def bone_lengths(joints: np.ndarray) -> np.ndarray:
@@ -506,11 +515,13 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
 
 
 def fit_betas_to_bones(skeleton: PointSkeleton, target_bones: np.ndarray, prior: float = 0.05,
-                       iterations: int = 8) -> np.ndarray:
-    """Betas whose rest skeleton has the bone lengths ``target_bones`` (20,) (Gauss-Newton, relative errors,
-    ``prior`` per unit beta^2 toward the template)."""
+                       iterations: int = 8, bound: float = np.inf) -> np.ndarray:
+    """Betas whose rest skeleton has the bone lengths ``target_bones`` (20,) (Gauss-Newton on relative errors,
+    ``prior`` per unit beta^2 toward the template, each beta kept within +-``bound``: projected steps). The
+    skeleton's own betas are left as they were."""
     S = skeleton.shapedirs.shape[-1]
     b = np.zeros(S)
+    before = skeleton.betas.copy()
 
     def res(betas):
         skeleton.set_betas(betas)
@@ -521,8 +532,10 @@ def fit_betas_to_bones(skeleton: PointSkeleton, target_bones: np.ndarray, prior:
         r = res(b)
         Jm = np.stack([(res(b + 1e-4 * e) - r) / 1e-4 for e in np.eye(S)], 1)
         step = np.linalg.lstsq(Jm, -r, rcond=None)[0]
-        b = b + step
-        if np.abs(step).max() < 1e-3:
+        b_new = np.clip(b + step, -bound, bound)
+        moved = np.abs(b_new - b).max()
+        b = b_new
+        if moved < 1e-3:
             break
-    skeleton.set_betas(np.zeros(S))
+    skeleton.set_betas(before)
     return b

@@ -98,8 +98,7 @@ class MediaPipeHandEstimator:
         self.search_box: np.ndarray | None = None  # optional (x0, y0, x1, y1) to search when no hand is found
         self.frames_redetected = 0
         self._seen: dict[str, int] = {}  # side -> last frame index it was fitted (warm start)
-        self._bones: dict[str, list[np.ndarray]] = {}
-        self._betas_done: set[str] = set()
+        self.shapes: dict = {}  # side -> hand_shape.SequenceShape (the evidence-checked per-sequence betas)
 
     def close(self) -> None:
         self._hands.close()
@@ -208,10 +207,10 @@ class MediaPipeHandEstimator:
         conf = det.score * (1.0 if used_depth else 0.5)
         hand_pose, transl, hand_model, betas = np.zeros(48), np.zeros(3), "none", np.zeros(10)
         if fitter is not None:
-            self._shape_from_bones(det, fitter)
             warm = cfg.fit_warm_start and self._seen.get(det.side) == frame.index - 1
             res = fitter.fit(ev, warm=warm)
             self._seen[det.side] = frame.index
+            self._observe_shape(det, fitter, ev, None if warm else res)
             hand_pose, transl, joints = res.hand_pose, res.transl, res.joints
             hand_model = fitter.model.name
             betas = fitter.betas.copy()
@@ -265,19 +264,34 @@ class MediaPipeHandEstimator:
             d.side = max(tr.votes, key=lambda s: tr.votes[s])
         self._tracks = [t for t in self._tracks if index - t.last_index <= 30]
 
-    def _shape_from_bones(self, det: HandDetection2D, fitter: HandFitter) -> None:
-        """Per-sequence hand shape: after ``betas_frames`` detections of a side, its betas are fitted to the median
-        bone lengths of MediaPipe's metric landmarks (proportions of this person's hand), once."""
-        from .hand_fit import bone_lengths, fit_betas_to_bones
+    def _observe_shape(self, det: HandDetection2D, fitter: HandFitter, ev: HandEvidence,
+                       cold: FitResult | None) -> None:
+        """Feed one detection to the side's evidence-checked shape (hand_shape.SequenceShape); an accepted shape
+        is set on the fitter for the frames after it. ``cold``: this detection's fit, if it was a cold one with the
+        fitter's current betas (then it is not fitted again for the check)."""
+        from .hand_fit import bone_lengths
+        from .hand_shape import SequenceShape
 
-        n = self.config.betas_frames
-        if n <= 0 or det.side in self._betas_done:
+        shape = self.shapes.get(det.side)
+        if shape is None:
+            shape = self.shapes[det.side] = SequenceShape(fitter.skeleton, self.config)
+        if shape.done:
             return
-        acc = self._bones.setdefault(det.side, [])
-        acc.append(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]))
-        if len(acc) >= n:
-            fitter.set_betas(fit_betas_to_bones(fitter.skeleton, np.median(acc, 0)))
-            self._betas_done.add(det.side)
+
+        def evidence_of(betas: np.ndarray) -> float:
+            if cold is not None and np.array_equal(betas, fitter.betas):
+                return cold.evidence_cost
+            keep_betas, keep_prev = fitter.betas.copy(), fitter.prev
+            fitter.set_betas(betas)
+            try:
+                return fitter.fit(ev, warm=False).evidence_cost
+            finally:
+                fitter.set_betas(keep_betas)
+                fitter.prev = keep_prev
+
+        new = shape.observe(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]), evidence_of)
+        if new is not None:
+            fitter.set_betas(new)
 
     def update_all(self, frame: Frame, camera: CameraEstimate | None = None) -> list[HandEstimate]:
         """Every hand in the frame (one per side), or only ``side``'s when a side is configured."""
