@@ -28,6 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("io",),
     ("quality",),  # quality gates over a sequence and its result (optim's config holds their thresholds)
     ("perception", "optim"),
+    ("live",),  # the live graph's hand stream and timeline (on top of perception's alignment and optim's frame)
     ("synth",),  # ground truth: synthetic worlds, and real recordings' (registered with perception's ICP)
     ("evaluation",),
     ("viz",),

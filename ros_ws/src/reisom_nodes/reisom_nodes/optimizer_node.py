@@ -102,17 +102,18 @@ class OptimizerNode(ReisomNode):
         from reisom_core.perception.stage_alignment import AlignmentConfig
 
         self.alignment = AlignmentConfig()
-        # the perceived hand's camera pose: interpolated, or held from the scene stage's newest frame up to max_gap
-        self.perceived_alignment = AlignmentConfig(max_gap_s=self.alignment.max_gap_s,
-                                                   hold_s=self.alignment.max_gap_s)
+        from reisom_core.live import HandStreamConfig, LiveHandStream
+
+        # the perceived hands: camera poses interpolated, or held from the scene stage's newest frame up to max_gap
+        self.stream = LiveHandStream(HandStreamConfig(max_gap_s=self.alignment.max_gap_s,
+                                                      hold_s=self.alignment.max_gap_s),
+                                     self.config.world, side=self.side or None)
         from reisom_core.optim.window_carry import WindowCarry
 
         self._carry = WindowCarry()  # what each live window hands to the next (grasp, world frame, hand)
-        self._stated: set[int] = set()  # frames whose first hand state went out (perceived or refined)
         self._refined_ns: set[int] = set()  # frames whose window-refined state went out
         self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
         self._perceived = 0  # perceived (and interpolated) hand states published
-        self._last_perceived: tuple | None = None  # (stamp, pose, transl, joints) of the last perceived hand
         self._refined: list[tuple[int, float, float]] = []  # (stamp, s after its window, s from arrival)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
@@ -131,7 +132,6 @@ class OptimizerNode(ReisomNode):
         self._worker: threading.Thread | None = None
         self._hand_models: dict[str, Any] = {}
         self._model_lock = threading.Lock()
-        self._sides_seen: dict[str, int] = {}  # live: how often the hand stage saw each side
         self.runs = 0
         self.last_result = None
 
@@ -186,129 +186,77 @@ class OptimizerNode(ReisomNode):
             else:
                 self._once[topic] = (stamp, raw)
                 n = 0
-        if topic == T.HAND_ESTIMATES.name and self.perceived_states and not self.offline:
-            self._publish_perceived(stamp, raw)
+        if self.perceived_states and not self.offline:
+            self._decode_for_stream(topic, stamp, raw)
+            if topic == T.HAND_ESTIMATES.name:
+                self._publish_perceived(stamp, raw)
         if self.window_frames and n >= self.window_frames and not self._running:
             self._start_run("window")
         if self.window_s > 0 and not self.offline and topic == T.CAMERA_INFO.name:
             self._maybe_close_window(stamp)
 
+    def _decode_for_stream(self, topic: str, stamp: int, raw: bytes) -> None:
+        """Live: what the hand stream needs of an input, decoded once as it arrives."""
+        if topic in self._per_frame:
+            self.stream.add_frame(stamp)
+        if topic == T.TF.name:
+            self.stream.add_camera_pose(stamp, self._scene_cam(raw))
+        elif topic == T.OBJECT_POSE.name:
+            self.stream.add_object_pose(stamp, convert.pose_stamped_to_T(
+                deserialize(raw, T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name))
+        elif topic == T.SCENE_CLOUD.name:
+            points, _ = convert.cloud_to_points(deserialize(raw, T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
+            self.stream.set_scene_points(points)
+        elif topic == T.OBJECT_MODEL.name:
+            mesh = convert.msg_to_object_model(deserialize(raw, T.OBJECT_MODEL.msgtype), T.OBJECT_MODEL.name)
+            self.stream.set_object_vertices(mesh.vertices_obj)
+
     def _publish_perceived(self, stamp: int, raw: bytes) -> None:
-        """The hand stage's hand of one frame on /reisom/hand/state at once: the perceived hand moved into the world
-        frame of the first window by the camera pose at that stamp (interpolated, or held from the scene stage's
-        newest frame within max_gap_s), after the camera frames the hand stage skipped since its previous perceived
-        hand (interpolated between the two, not observed; at most max_gap_s apart). Nothing before the first
-        window (no world frame yet), for a frame without a camera pose in reach, or without a hand of the
-        reconstructed side; a window refines each of them later."""
-        import numpy as np
-
-        from reisom_core.optim.window_carry import perceived_in_world
-        from reisom_core.perception.stage_alignment import interpolate_poses
-
-        seen = [h for h in convert.msg_to_hand_estimates(deserialize(raw, T.HAND_ESTIMATES.msgtype),
-                                                         T.HAND_ESTIMATES.name) if h.valid]
-        for h in seen:
-            self._sides_seen[h.side] = self._sides_seen.get(h.side, 0) + 1
-        side = self.side or self._hand_side or (max(self._sides_seen, key=self._sides_seen.get)
-                                                if self._sides_seen else None)
-        hands = [h for h in seen if h.side == side]
-        if not hands:
+        """The hand stage's hand of one frame on /reisom/hand/state at once (reisom_core.live.LiveHandStream: the
+        side, the world frame, the interpolated states of the frames the hand stage skipped, the stage labels); a
+        window refines each of them later."""
+        hands = self.stream.add_hands(stamp, convert.msg_to_hand_estimates(
+            deserialize(raw, T.HAND_ESTIMATES.msgtype), T.HAND_ESTIMATES.name))
+        side = self.stream.choose_side(self._hand_side).side
+        if side is None or not any(h.side == side for h in hands):
             return
         if self._carry.T_world_scene is None:
             self._early_world_frame()
         carry = self._carry
         if carry.T_world_scene is None:
             return
-        hand = max(hands, key=lambda h: h.confidence)
-        with self._lock:
-            if stamp in self._stated:
-                return
-            tfs = self._per_frame[T.TF.name]
-            near = sorted(s for s in tfs if abs(s - stamp) <= self.alignment.max_gap_s * 1e9)
-            raws = [tfs[s] for s in near]
-        if not near:
-            return
-        T_sc, ok, _ = interpolate_poses(np.array(near, np.int64), np.stack([self._scene_cam(r) for r in raws]),
-                                        np.array([stamp], np.int64), self.perceived_alignment)
-        if not ok[0]:
-            return
-        import torch
-
         model = self._hand_models.get(side)
         if model is None:  # loading it here would hold up this callback (and drop the input meanwhile)
             threading.Thread(target=self.guarded(lambda: self._hand_model(side), "hand model"), daemon=True).start()
             return
-        root = model.root_joint(torch.as_tensor(np.asarray(hand.betas), dtype=model.v_template.dtype))
-        pose, transl, joints = perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam,
-                                                  root.detach().double().numpy(), carry.T_world_scene @ T_sc[0])
-        from reisom_core.optim.window_carry import interpolate_hands
-        from reisom_core.types import STAGE_GRASPING, STAGE_INTERACTION
+        import numpy as np
+        import torch
 
-        name = str(getattr(model, "name", hand.hand_model))
-        states = []  # (stamp, pose, transl, joints, observed)
-        last = self._last_perceived
-        if last is not None and 0 < stamp - last[0] <= self.alignment.max_gap_s * 1e9:
-            with self._lock:
-                between = sorted(s for s in self._arrival if last[0] < s < stamp and s not in self._stated)
-            if between:
-                p, t, j = interpolate_hands(last[0] / 1e9, last[1], last[2], last[3], stamp / 1e9, pose, transl,
-                                            joints, np.array(between) / 1e9)
-                states += [(s, p[k], t[k], None if j is None else j[k], False) for k, s in enumerate(between)]
-        states.append((stamp, pose, transl, joints, True))
-        self._last_perceived = (stamp, pose, transl, joints)
-        for s, p, t, j, observed in states:
-            grasped = carry.grasp_stamp_s is not None and s / 1e9 > carry.grasp_stamp_s
+        def root_joint(betas: np.ndarray) -> np.ndarray:
+            return model.root_joint(torch.as_tensor(betas, dtype=model.v_template.dtype)).detach().double().numpy()
+
+        states = self.stream.perceive(stamp, hands, side, carry.T_world_scene, carry.grasp_stamp_s, root_joint,
+                                      getattr(model, "name", None))
+        for st in states:
             self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
-                s, side, name, p, hand.betas, t, j, STAGE_INTERACTION if grasped else STAGE_GRASPING, observed))
+                st.stamp_ns, st.side, st.hand_model, st.hand_pose, st.betas, st.transl, st.joints, st.stage,
+                st.observed, st.frame_id))
         now = time.monotonic()
         with self._lock:
-            for s, *_ in states:
-                self._stated.add(s)
+            for st in states:
                 self._perceived += 1
-                if s in self._arrival:
-                    self._latencies.append((s, now - self._arrival[s]))
+                if st.stamp_ns in self._arrival:
+                    self._latencies.append((st.stamp_ns, now - self._arrival[st.stamp_ns]))
 
     def _early_world_frame(self) -> None:
-        """The stream's world frame as soon as the object has a pose (reisom_core.optim.world_frame, from the
-        object's first tracked position, the camera pose there and the scene cloud if any), so perceived states
-        need not wait for the first window; every window and the final run then use it."""
-        import numpy as np
-
-        from types import SimpleNamespace
-
-        from reisom_core.optim.world_frame import support_points, world_from_scene
-        from reisom_core.perception.stage_alignment import interpolate_poses
-
-        with self._lock:
-            poses = dict(self._per_frame[T.OBJECT_POSE.name])
-            tfs = dict(self._per_frame[T.TF.name])
-            cloud = self._once.get(T.SCENE_CLOUD.name)
-            model = self._once.get(T.OBJECT_MODEL.name)
-        if not poses or not tfs or model is None:
+        """The stream's world frame as soon as the object has a pose (LiveHandStream.world_frame), so perceived
+        states need not wait for the first window; every window and the final run then use it."""
+        fix = self.stream.world_frame()
+        if fix is None:
             return
-        tf_stamps = np.array(sorted(tfs), np.int64)
-        T_tf = np.stack([self._scene_cam(tfs[s]) for s in tf_stamps])
-        for stamp in sorted(poses):
-            T_co = convert.pose_stamped_to_T(deserialize(poses[stamp], T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)
-            if not np.all(np.isfinite(T_co)):
-                continue  # lost
-            T_sc, ok, _ = interpolate_poses(tf_stamps, T_tf, np.array([stamp], np.int64), self.alignment)
-            if not ok[0]:
-                continue
-            points = None
-            if cloud is not None:
-                points, _ = convert.cloud_to_points(deserialize(cloud[1], T.SCENE_CLOUD.msgtype), T.SCENE_CLOUD.name)
-            mesh = convert.msg_to_object_model(deserialize(model[1], T.OBJECT_MODEL.msgtype), T.OBJECT_MODEL.name)
-            T_so = T_sc[0] @ T_co  # what the reconstruction's world frame step uses, at this frame
-            seen = SimpleNamespace(scene_points=points, T_scene_cam=T_sc, obj=SimpleNamespace(
-                vertices_obj=np.asarray(mesh.vertices_obj, np.float64)))
-            support, w0 = support_points(seen, T_so, self.config.world)
-            T_world_scene, warnings = world_from_scene(T_sc[0], T_so[:3, 3], support, self.config.world)
-            warnings = list(w0) + list(warnings)
-            self._carry.T_world_scene = T_world_scene
-            self.get_logger().info(f"world frame fixed at the object's first pose ({stamp} ns)"
-                                   + (f": {'; '.join(warnings)}" if warnings else ""))
-            return
+        self._carry.T_world_scene = fix.T_world_scene
+        self.get_logger().info(f"world frame fixed at the object's first pose ({fix.stamp_ns} ns)"
+                               + (f": {'; '.join(fix.warnings)}" if fix.warnings else ""))
 
     def _on_mask(self, raw: bytes) -> None:
         stamp = header_stamp_ns(bytes(raw), T.OBJECT_MASK.msgtype)
@@ -461,12 +409,14 @@ class OptimizerNode(ReisomNode):
             if self.window_frames and why == "window":
                 for by_stamp in self._per_frame.values():
                     by_stamp.clear()
+                self.stream.drop_inputs()
         if eos is not None:  # frames after the marker belong to the next sequence
             per_frame = {k: {s: r for s, r in v.items() if s <= eos} for k, v in per_frame.items()}
             with self._lock:
                 for k, by_stamp in self._per_frame.items():
                     for s in [s for s in by_stamp if s <= eos]:
                         del by_stamp[s]
+                self.stream.drop_inputs(eos)
         self.get_logger().info(f"reconstructing ({why}): {len(per_frame[T.HAND_ESTIMATES.name])} frames")
         self._worker = threading.Thread(target=self._run, args=(per_frame, once, eos), name="reisom_optimizer_run",
                                         daemon=True)
@@ -512,9 +462,9 @@ class OptimizerNode(ReisomNode):
                 if stamp in self._arrival:
                     after = now - closed if closed is not None else float("nan")
                     self._refined.append((stamp, after, now - self._arrival[stamp]))
-                    if stamp not in self._stated:
+                    if not self.stream.is_stated(stamp):
                         self._latencies.append((stamp, now - self._arrival[stamp]))
-                self._stated.add(stamp)
+                self.stream.mark_stated([stamp])
             self._refined_ns |= new
             self._published_ns = max([self._published_ns, *stamps])
 
@@ -532,7 +482,7 @@ class OptimizerNode(ReisomNode):
                       "mask": sorted(s for s in self._mask_stamps if first <= s <= last)}
             lat = [a for s, a in self._latencies if first <= s <= last]
             refined = [(b, c) for s, b, c in self._refined if first <= s <= last]
-            perceived = len(self._stated & set(stages["hand"]))
+            perceived = len(self.stream.stated() & set(stages["hand"]))
         gap = self.alignment.max_gap_s
         out: dict[str, Any] = {"coverage": {k: coverage(frames, v, gap) for k, v in stages.items()},
                                "reconstruction_coverage": coverage(frames, sequence_ns, gap),
@@ -581,7 +531,8 @@ class OptimizerNode(ReisomNode):
             if eos is not None:  # the next stream starts over
                 from reisom_core.optim.window_carry import WindowCarry
 
-                self._carry, self._hand_side, self._last_perceived = WindowCarry(), None, None
+                self._carry, self._hand_side = WindowCarry(), None
+                self.stream.end_of_stream()
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
                                    f"(grasp frame {result.grasp_frame})")
@@ -608,7 +559,7 @@ class OptimizerNode(ReisomNode):
             return
         live = live or self._live_details(per_frame, [convert.seconds_to_ns(s) for s in result.stamps_s])
         with self._lock:
-            stated = len(self._stated)
+            stated = len(self.stream.stated())
         self.stage_status.publish(
             "optimizer", convert.seconds_to_ns(result.stamps_s[-1]), frames_processed=result.num_frames,
             processed_stamps_ns=[convert.seconds_to_ns(s) for s in result.stamps_s],
@@ -621,81 +572,42 @@ class OptimizerNode(ReisomNode):
         with self._lock:
             for s in result.stamps_s:
                 stamp = convert.seconds_to_ns(s)
-                if stamp not in self._stated and stamp in self._arrival:
+                if not self.stream.is_stated(stamp) and stamp in self._arrival:
                     self._latencies.append((stamp, now - self._arrival[stamp]))
-                self._stated.add(stamp)
+                self.stream.mark_stated([stamp])
             self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
 
     def _align_live(self, per_frame: dict[str, dict[int, bytes]]) -> tuple[dict[str, dict[int, bytes]], list[str]]:
-        """The live buffers on one timeline (``timeline``: every camera frame from the hand stage's first to its
-        newest, or the hand stage's frames only): camera info and camera pose of each frame (the nearest /
-        interpolated), object pose interpolated in the scene frame (lost where too far from a processed frame),
-        no hand on the frames the hand stage skipped (completed like frames where it saw none; only those between
-        hand-stage frames at most max_gap_s apart); frames with no camera pose in reach are dropped. Returns the
-        per-frame raw messages and notes."""
+        """The live buffers on one timeline (reisom_core.live.align_live_timeline, ``timeline``): decoded, aligned,
+        and serialized again as the per-frame messages of the reconstruction's input. Returns them and notes."""
         import numpy as np
 
-        from reisom_core import topics as _T
         from reisom_core.io.cdr import serialize
-        from reisom_core.geometry import se3
-        from reisom_core.perception.stage_alignment import interpolate_poses
+        from reisom_core.live import align_live_timeline
 
         hand_frames = per_frame[T.HAND_ESTIMATES.name]
-        timeline = np.array(sorted(hand_frames), dtype=np.int64)
-        if timeline.size == 0:
-            raise InputError(f"no frame on {T.HAND_ESTIMATES.name} yet: nothing to reconstruct")
         infos = per_frame[T.CAMERA_INFO.name]
-        if not infos:
-            raise InputError(f"no {T.CAMERA_INFO.name} received: the camera's calibration is needed")
-        info_stamps = np.array(sorted(infos), dtype=np.int64)
-        if self.timeline == "camera":  # the camera frames in reach of a hand-stage frame (as poses are interpolated)
-            cams = info_stamps[(info_stamps >= timeline[0]) & (info_stamps <= timeline[-1])]
-            _, near, _ = interpolate_poses(timeline, np.tile(np.eye(4), (timeline.size, 1, 1)), cams, self.alignment)
-            timeline = np.union1d(timeline, cams[near])
-        tf_stamps = np.array(sorted(per_frame[T.TF.name]), dtype=np.int64)
-        T_tf = np.stack([self._scene_cam(per_frame[T.TF.name][s]) for s in tf_stamps]) if tf_stamps.size else \
-            np.zeros((0, 4, 4))
-        T_sc, cam_ok, cam_exact = interpolate_poses(tf_stamps, T_tf, timeline, self.alignment)
-        pose_by = {s: convert.pose_stamped_to_T(deserialize(r, _T.OBJECT_POSE.msgtype), _T.OBJECT_POSE.name)
-                   for s, r in per_frame[T.OBJECT_POSE.name].items()}
-        pose_stamps = np.array(sorted(s for s, P in pose_by.items() if np.all(np.isfinite(P))), dtype=np.int64)
-        T_sc_at_pose, ok_at_pose, _ = interpolate_poses(tf_stamps, T_tf, pose_stamps, self.alignment)
-        pose_stamps, T_sc_at_pose = pose_stamps[ok_at_pose], T_sc_at_pose[ok_at_pose]
-        T_so = np.stack([T_sc_at_pose[i] @ pose_by[s] for i, s in enumerate(pose_stamps)]) if pose_stamps.size else \
-            np.zeros((0, 4, 4))
-        T_so_q, obj_ok, obj_exact = interpolate_poses(pose_stamps, T_so, timeline, self.alignment)
+        tfs, poses = per_frame[T.TF.name], per_frame[T.OBJECT_POSE.name]
+        tf_stamps, pose_stamps = sorted(tfs), sorted(poses)
+        line = align_live_timeline(
+            np.array(sorted(hand_frames), np.int64), np.array(sorted(infos), np.int64),
+            np.array(tf_stamps, np.int64), np.array([self._scene_cam(tfs[s]) for s in tf_stamps]).reshape(-1, 4, 4),
+            np.array(pose_stamps, np.int64),
+            np.array([convert.pose_stamped_to_T(deserialize(poses[s], T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)
+                      for s in pose_stamps]).reshape(-1, 4, 4), self.timeline, self.alignment)
         out: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
-        for i, stamp in enumerate(timeline.tolist()):
-            if not cam_ok[i]:
-                continue
-            near = int(info_stamps[np.argmin(np.abs(info_stamps - stamp))])
-            intr = convert.msg_to_intrinsics(deserialize(infos[near], _T.CAMERA_INFO.msgtype), _T.CAMERA_INFO.name)
-            out[T.CAMERA_INFO.name][stamp] = serialize(convert.intrinsics_to_msg(intr, stamp), _T.CAMERA_INFO.msgtype)
-            out[T.TF.name][stamp] = serialize(convert.T_to_tf_message(T_sc[i], stamp, _T.FRAME_SCENE, _T.FRAME_CAMERA),
-                                              _T.TF.msgtype)
-            T_co = se3.invert_T(T_sc[i]) @ T_so_q[i] if obj_ok[i] else None
-            out[T.OBJECT_POSE.name][stamp] = serialize(convert.T_to_pose_stamped(T_co, stamp, _T.FRAME_CAMERA),
-                                                       _T.OBJECT_POSE.msgtype)
-            out[T.HAND_ESTIMATES.name][stamp] = hand_frames[stamp] if stamp in hand_frames else serialize(
-                convert.hand_estimates_to_msg([], stamp, _T.FRAME_CAMERA), _T.HAND_ESTIMATES.msgtype)
-        kept = len(out[T.HAND_ESTIMATES.name])
-        if kept == 0:
-            raise InputError(f"none of the {timeline.size} hand frames has a camera pose within "
-                             f"{self.alignment.max_gap_s} s on {T.TF.name}: the scene stage processed no frame near them")
-        notes = []
-        if kept < timeline.size:
-            notes.append(f"{timeline.size - kept} frames without a camera pose in reach: dropped")
-        skipped = sum(1 for s in out[T.HAND_ESTIMATES.name] if s not in hand_frames)
-        if skipped:
-            notes.append(f"hand stage skipped {skipped} of {kept} frames: their hand is completed")
-        if (cam_ok & ~cam_exact).any():
-            notes.append(f"camera pose interpolated on {int((cam_ok & ~cam_exact).sum())} of {kept} frames")
-        if (cam_ok & obj_ok & ~obj_exact).any():
-            notes.append(f"object pose interpolated on {int((cam_ok & obj_ok & ~obj_exact).sum())} of {kept} frames")
-        if (cam_ok & ~obj_ok).any():
-            notes.append(f"no object pose within {self.alignment.max_gap_s} s on {int((cam_ok & ~obj_ok).sum())} "
-                         f"of {kept} frames: lost")
-        return out, notes
+        for k, stamp in enumerate(line.stamps_ns.tolist()):
+            info = int(line.info_stamps_ns[k])
+            intr = convert.msg_to_intrinsics(deserialize(infos[info], T.CAMERA_INFO.msgtype), T.CAMERA_INFO.name)
+            out[T.CAMERA_INFO.name][stamp] = serialize(convert.intrinsics_to_msg(intr, stamp), T.CAMERA_INFO.msgtype)
+            out[T.TF.name][stamp] = serialize(convert.T_to_tf_message(line.T_scene_cam[k], stamp, T.FRAME_SCENE,
+                                                                      T.FRAME_CAMERA), T.TF.msgtype)
+            T_co = line.T_cam_obj[k] if line.object_valid[k] else None
+            out[T.OBJECT_POSE.name][stamp] = serialize(convert.T_to_pose_stamped(T_co, stamp, T.FRAME_CAMERA),
+                                                       T.OBJECT_POSE.msgtype)
+            out[T.HAND_ESTIMATES.name][stamp] = hand_frames[stamp] if line.hand_processed[k] else serialize(
+                convert.hand_estimates_to_msg([], stamp, T.FRAME_CAMERA), T.HAND_ESTIMATES.msgtype)
+        return out, line.notes
 
     @staticmethod
     def _scene_cam(raw: bytes):
