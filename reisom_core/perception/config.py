@@ -242,9 +242,13 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
-    fit_warm_start: bool = False  # start from the previous frame's fit (off: every frame from its own lifted
-    #   joints + the depth surface; on one held-out DexYCB view the warm start drifted in depth: wrist 75 vs 23 mm)
+    fit_warm_start: bool = False  # start the articulation and orientation from the previous frame's fit (its
+    #   position always from this frame's lifted palm; off: every frame cold from its own lifted joints)
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
+    fit_warm_restart_ratio: float = 1.5  # a warm fit whose evidence residual exceeds this x the previous frame's
+    #   is redone cold, the better kept (0: never)
+    fit_analytic_jacobian: bool = True  # the fit's Jacobian in closed form (hand_fit.PointSkeleton.jacobian; a
+    #   model with pose correctives, MANO, always uses forward differences)
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     ik_damping: float = 1e-3
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)

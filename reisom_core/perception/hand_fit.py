@@ -235,6 +235,27 @@ def rodrigues(aa: np.ndarray) -> np.ndarray:
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * K2
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross over the last axis, broadcast, without its axis bookkeeping (it is called every iteration)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+
+
+def left_jacobian(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle -> (..., 3, 3) the left Jacobian of SO(3): R(aa + d) ~ exp([J_l(aa) d]x) R(aa)."""
+    th2 = (aa * aa).sum(-1)
+    small = th2 < so3.SMALL_ANGLE ** 2
+    th2s = np.where(small, 1.0, th2)
+    th = np.sqrt(th2s)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / th2s)
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (th2s * th))
+    x, y, z = aa[..., 0], aa[..., 1], aa[..., 2]
+    o = np.zeros_like(x)
+    K = np.stack([o, -z, y, z, o, -x, -y, x, o], -1).reshape(aa.shape[:-1] + (3, 3))
+    return np.eye(3) + b[..., None, None] * K + c[..., None, None] * (K @ K)
+
+
 class PointSkeleton:
     """The hand model's 21 MANO21 joints and a subset of its surface vertices as a numpy function of (pose,
     transl) for a fixed shape: the same LBS as ``HandModel.forward`` (checked by a test), without torch's
@@ -254,11 +275,21 @@ class PointSkeleton:
             self.posedirs = f(m.posedirs).reshape(P, V, 3)[:, self.ids].reshape(P, -1)
         self.parents = [int(p) for p in m._parents]
         self.levels = [np.asarray(l) for l in m._levels]
+        self.level_parents = [np.array([self.parents[j] for j in l]) for l in self.levels]
         W = self.weights[self.ids]  # (P, 16)
         k = int(max(1, (W > 0).sum(1).max()))
         self.Jk = np.argsort(-W, axis=1)[:, :k]  # each point's k most weighted joints (all its nonzero ones)
         self.Wk = np.take_along_axis(W, self.Jk, 1)
         self.W = W
+        J = len(self.parents)
+        anc = np.zeros((J, J), bool)  # anc[b, a]: joint a is b itself or one of its ancestors
+        for b in range(J):
+            a = b
+            while a >= 0:
+                anc[b, a] = True
+                a = self.parents[a]
+        self.ancestors = anc.astype(np.float64)
+        self.strict_ancestors = (anc & ~np.eye(J, dtype=bool)).astype(np.float64)
         self.set_betas(np.zeros(self.shapedirs.shape[-1]))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -283,8 +314,7 @@ class PointSkeleton:
             pts = pts + ((R[:, 1:] - np.eye(3)).reshape(B, -1) @ pd).reshape(B, -1, 3)
         Rg = np.empty_like(R)
         Pg = np.empty((B, J, 3))
-        for lvl in self.levels:
-            par = np.array([self.parents[j] for j in lvl])
+        for lvl, par in zip(self.levels, self.level_parents):
             if par[0] < 0:
                 Rg[:, lvl], Pg[:, lvl] = R[:, lvl], self.J_rest[lvl]
             else:
@@ -298,6 +328,61 @@ class PointSkeleton:
         tb = (Wk[None, :, :, None] * t_all[:, Jk]).sum(2)
         v = (Rb * pts[:, :, None, :]).sum(-1) + tb  # (B, n, 3)
         return np.concatenate([Pg, v], 1) + X[:, None, 48:]
+
+
+    @property
+    def has_analytic_jacobian(self) -> bool:
+        """``jacobian`` is exact without pose correctives (the open hand); MANO's are left to finite differences."""
+        return self.posedirs is None
+
+    def jacobian(self, x: np.ndarray, sel: np.ndarray | None = None,
+                 rigid_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The points of ``__call__`` at one parameter vector x (51,) and their derivatives: ((21 + n, 3),
+        (21 + n, 3, 51)). A point skinned to bone b moves, for a change of joint a's axis-angle (a = b or an
+        ancestor), about joint a's position: d q / d theta_a,k = w_a,k x (q - P_a), where w_a,k = R_parent(a)
+        J_l(theta_a) e_k is that change's rotation axis in the camera frame; skinned points blend this over their
+        bones; joints move with their strict ancestors only; translation moves everything. ``rigid_only``: only
+        the columns of the global rotation (0-2) and translation (48-50) are filled (the rest are left 0)."""
+        if self.posedirs is not None:
+            raise NotImplementedError("the analytic Jacobian ignores pose correctives: use finite differences")
+        J = len(self.parents)
+        rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
+        pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
+        W = self.W if rows is None else self.W[rows]
+        aa = x[:48].reshape(J, 3)
+        R = rodrigues(aa)
+        Rg = np.empty_like(R)
+        Pg = np.empty((J, 3))
+        for lvl, par in zip(self.levels, self.level_parents):
+            if par[0] < 0:
+                Rg[lvl], Pg[lvl] = R[lvl], self.J_rest[lvl]
+            else:
+                Rp = Rg[par]
+                Rg[lvl] = Rp @ R[lvl]
+                Pg[lvl] = Pg[par] + (Rp @ (self.J_rest[lvl] - self.J_rest[par])[..., None])[..., 0]
+        t_all = Pg - (Rg @ self.J_rest[..., None])[..., 0]
+        D = np.zeros((J + len(pts_rest), 3, 51))
+        D[:, :, 48:] = np.eye(3)
+        if rigid_only:  # every point turns about the root joint
+            Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
+            Rb = (Wk[:, :, None] * Rg.reshape(J, 9)[Jk]).sum(1).reshape(-1, 3, 3)
+            v = (Rb * pts_rest[:, None, :]).sum(-1) + (Wk[:, :, None] * t_all[Jk]).sum(1)
+            pts = np.concatenate([Pg, v], 0) + x[48:]
+            axes = left_jacobian(aa[0]).T  # row k = the axis of theta_0,k
+            cr = _cross(axes[None], (pts - pts[0])[:, None, :])  # (n, k, 3)
+            D[:, :, :3] = cr.transpose(0, 2, 1)
+            return pts, D
+        q = np.einsum("bij,pj->pbi", Rg, pts_rest) + t_all[None]  # (n, J, 3): each point moved by each bone
+        v = np.einsum("pb,pbi->pi", W, q)
+        pts = np.concatenate([Pg, v], 0) + x[48:]
+        Rpar = np.concatenate([np.eye(3)[None], Rg[[max(p, 0) for p in self.parents[1:]]]], 0)
+        axes = np.swapaxes(Rpar @ left_jacobian(aa), 1, 2)  # (J, k, 3): row k = the axis of theta_a,k
+        arm_j = (Pg[:, None, :] - Pg[None, :, :]) * self.strict_ancestors[..., None]  # (joint, a, 3)
+        arm_v = np.einsum("pb,ba,pbc->pac", W, self.ancestors, q) - (W @ self.ancestors)[..., None] * Pg[None]
+        for lo, arm in ((0, arm_j), (J, arm_v)):
+            cr = _cross(axes[None], arm[:, :, None, :])  # (n, a, k, 3)
+            D[lo:lo + len(arm), :, :48] = cr.transpose(0, 3, 1, 2).reshape(len(arm), 3, 48)
+        return pts, D
 
 
 class HandFitter:
@@ -318,6 +403,8 @@ class HandFitter:
         self._none = np.zeros(0, np.int64)
         self.lim_lo, self.lim_hi = joint_limits(self.side)
         self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
+        self.prev_evidence = 0.0  # its evidence residual (FitResult.evidence_cost)
+        self.restarts = 0  # warm fits redone cold (their residual rose)
         self.set_betas(np.zeros(hand_model.num_betas))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -389,11 +476,67 @@ class HandFitter:
             parts.append(np.sqrt(cfg.w_temporal) * (X[:, :48] - prev[:48]))
         return np.concatenate(parts, 1)
 
+    def _residuals_jacobian(self, x: np.ndarray, ev: dict, prev: np.ndarray | None,
+                            rigid_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``_residuals`` of one parameter vector (R,) and its Jacobian, transposed (51, R), analytically (the
+        skeleton's point Jacobian through each residual block; the same blocks in the same order)."""
+        cfg = self.config
+        out, D = self.skeleton.jacobian(x, ev.get("sel", self._none), rigid_only)
+        j, Dj = out[:21], D[:21]
+        r, jac = [], []
+        K = ev["K"]
+        uvz = j @ K.T
+        z = np.maximum(uvz[:, 2:3], 1e-3)
+        uv = uvz[:, :2] / z
+        dz = np.einsum("ic,jcn->jin", K, Dj)
+        duv = (dz[:, :2] - uv[..., None] * dz[:, 2:3]) / z[..., None]
+        s = np.sqrt(cfg.w_reproj)
+        r.append(s * ((uv - ev["px"]) * ev["px_ok"]).reshape(-1))
+        jac.append(s * (duv * ev["px_ok"][..., None]).reshape(-1, 51))
+        if ev.get("rel") is not None:
+            s = np.sqrt(cfg.w_relative3d) / 0.01
+            r.append(s * (j - j[MANO21_PALM].mean(0) - ev["rel"]).reshape(-1))
+            jac.append(s * (Dj - Dj[MANO21_PALM].mean(0)).reshape(-1, 51))
+        if ev.get("abs") is not None:
+            w = np.broadcast_to(np.asarray(ev.get("abs_w", 1.0), np.float64), (21, 1))
+            s = np.sqrt(cfg.w_joint3d) / 0.01
+            r.append(s * ((j - ev["abs"]) * w).reshape(-1))
+            jac.append(s * (Dj * w[..., None]).reshape(-1, 51))
+        if ev.get("pts") is not None:
+            v, dv = out[21:][ev["vpos"]], D[21:][ev["vpos"]]
+            s = np.sqrt(cfg.w_depth / max(len(ev["vid"]), 1) * 21) / 0.01
+            r.append(s * ((v - ev["pts"]) * ev["nrm"]).sum(-1))
+            jac.append(s * np.einsum("pc,pcn->pn", ev["nrm"], dv))
+        eye = np.eye(51)
+        fingers = x[3:48]
+        s = np.sqrt(cfg.w_pose_prior)
+        r.append(s * fingers)
+        jac.append(s * eye[3:48])
+        s = np.sqrt(cfg.w_joint_limits)
+        r.append(s * (np.maximum(fingers - self.lim_hi, 0) + np.maximum(self.lim_lo - fingers, 0)))
+        jac.append(s * ((fingers > self.lim_hi).astype(np.float64) - (fingers < self.lim_lo))[:, None] * eye[3:48])
+        if prev is not None:
+            s = np.sqrt(cfg.w_temporal)
+            r.append(s * (x[:48] - prev[:48]))
+            jac.append(s * eye[:48])
+        return np.concatenate(r), np.concatenate(jac, 0).T
+
+    def _linearize(self, x: np.ndarray, ev: dict, prev: np.ndarray | None, free: np.ndarray,
+                   E: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals (R,), Jacobian transposed over the free parameters (n_free, R)): analytic where the skeleton
+        allows (``fit_analytic_jacobian``), else forward differences as one batch of 1 + n_free evaluations."""
+        if self.config.fit_analytic_jacobian and self.skeleton.has_analytic_jacobian:
+            rigid = len(free) == 6 and set(free.tolist()) == {0, 1, 2, 48, 49, 50}
+            r, Jt = self._residuals_jacobian(x, ev, prev, rigid)
+            return r, Jt[free]
+        R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
+        return R[0], (R[1:] - R[0]) / eps
+
     def _lm(self, x: np.ndarray, ev: dict, prev: np.ndarray | None, iters: int,
             free: np.ndarray | None = None) -> tuple[np.ndarray, int, float]:
-        """Levenberg-Marquardt from x over the parameters ``free`` (default all 51): forward-difference Jacobian as
-        one batch of 1 + len(free) evaluations; a trial step costs one evaluation. Stops at ``fit_tolerance``
-        relative decrease or after ``iters`` accepted steps."""
+        """Levenberg-Marquardt from x over the parameters ``free`` (default all 51), the Jacobian from
+        ``_linearize``; a trial step costs one evaluation. Stops at ``fit_tolerance`` relative decrease or after
+        ``iters`` accepted steps."""
         cfg = self.config
         eps = 1e-6
         free = np.arange(51) if free is None else np.asarray(free)
@@ -401,35 +544,63 @@ class HandFitter:
         I = np.eye(len(free))
         lam = cfg.ik_damping
         it = 0
-        R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
-        cost = float((R[0] ** 2).sum())
+        r, Jt = self._linearize(x, ev, prev, free, E, eps)  # Jt (n_free, R): the Jacobian, transposed
+        cost = float((r ** 2).sum())
         while it < iters:
-            r = R[0]
-            Jt = (R[1:] - r) / eps  # (n_free, R): the Jacobian, transposed
             # normal equations by einsum, not BLAS: OpenBLAS threads contend badly on a busy 2-core machine
             A = np.einsum("ir,jr->ij", Jt, Jt)
             g = np.einsum("ir,r->i", Jt, r)
-            c_new = float("inf")
+            c_new, nu = float("inf"), 2.0
             for _ in range(8):
                 step = np.linalg.solve(A + lam * (np.diag(np.diagonal(A)) + I), g)
+                # the linear model's decrease ||r||^2 - ||r - J step||^2: below the tolerance, no step is worth
+                # trying (converged; this skips the rejected trials that would otherwise end every run)
+                pred = 2.0 * (g @ step) - step @ (A @ step)
+                if pred < cfg.fit_tolerance * cost:
+                    break
                 x_new = x.copy()
                 x_new[free] -= step
                 c_new = float((self._residuals(x_new[None], ev, prev)[0] ** 2).sum())
                 if c_new < cost:
                     break
-                lam *= 4.0
+                lam, nu = lam * nu, 2.0 * nu  # Nielsen's damping update (fewer rejected trials than x4 / 3)
             if not c_new < cost:
                 break
             it += 1
             rel = (cost - c_new) / max(cost, 1e-12)
-            x, cost, lam = x_new, c_new, max(lam / 3.0, 1e-7)
+            rho = (cost - c_new) / max(pred, 1e-300)  # actual over predicted decrease
+            x, cost = x_new, c_new
+            lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 1e-7)
             if rel < cfg.fit_tolerance:
                 break
-            R = self._residuals(np.concatenate([x[None], x[None] + E]), ev, prev)
+            r, Jt = self._linearize(x, ev, prev, free, E, eps)
         return x, it, cost
 
     def fit(self, ev: HandEvidence, warm: bool = True) -> FitResult:
-        """Fit to ``ev``; ``warm`` starts from (and regularises toward) the previous frame's solution."""
+        """Fit to ``ev``; ``warm`` starts from (and regularises toward) the previous frame's solution, with the
+        hand's position re-anchored on this frame's own lifted palm (nothing but the articulation and orientation
+        carries over, so depth cannot drift from frame to frame). A warm fit whose evidence residual rises above
+        ``fit_warm_restart_ratio`` x the previous frame's (at least 1 px^2 of keypoint error's worth) is redone cold
+        and the better of the two (lower evidence residual) kept."""
+        cfg = self.config
+        warm = warm and self.prev is not None
+        res = self._fit(ev, warm)
+        if warm and cfg.fit_warm_restart_ratio > 0 and res.evidence_cost > cfg.fit_warm_restart_ratio * max(
+                self.prev_evidence, cfg.w_reproj):
+            cold = self._fit(ev, False)
+            self.restarts += 1
+            if cold.evidence_cost < res.evidence_cost:
+                res = cold
+        self.prev = np.concatenate([res.hand_pose, res.transl])
+        self.prev_evidence = res.evidence_cost
+        return res
+
+    def fit_detached(self, ev: HandEvidence) -> FitResult:
+        """A cold fit that leaves the warm-start state (the previous frame's solution) as it was: for side and
+        shape checks beside the sequence's own fits."""
+        return self._fit(ev, False)
+
+    def _fit(self, ev: HandEvidence, warm: bool) -> FitResult:
         cfg = self.config
         px_ok = np.isfinite(ev.keypoints_px).all(-1)
         e: dict = {"K": np.asarray(ev.K, np.float64), "px": np.nan_to_num(ev.keypoints_px),
@@ -440,33 +611,24 @@ class HandFitter:
                 rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
             e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
-        if warm and self.prev is not None:
+        if warm:
             x = self.prev.copy()
             j = self.skeleton(x[None], self._none)[0, :21]
-            # re-anchor on the palm in the image, at the same depth (the lifted joints' depth is biased: the surface
-            # term, not the lift, says how far the hand is)
-            ok = px_ok[MANO21_PALM]
+            # re-anchored on this frame's lifted palm (its 2D keypoints + depth): the last frame's position, depth
+            # included, is not carried over (it drifted when it was)
+            ok = np.isfinite(ev.init_joints[MANO21_PALM]).all(-1)
             if ok.any():
-                P = j[MANO21_PALM][ok].mean(0)
-                c = e["px"][MANO21_PALM][ok].mean(0)
-                Kc = e["K"]
-                target = np.array([(c[0] - Kc[0, 2]) / Kc[0, 0] * P[2], (c[1] - Kc[1, 2]) / Kc[1, 1] * P[2], P[2]])
-                x[48:] += target - P
+                x[48:] += ev.init_joints[MANO21_PALM][ok].mean(0) - j[MANO21_PALM][ok].mean(0)
             prev, iters = self.prev.copy(), cfg.fit_max_iterations_warm
         else:
             x = self.init_from_joints(ev.init_joints)
             prev, iters = None, cfg.fit_max_iterations
-        # stage 1, every parameter on the joints alone (cheap): keypoints + relative 3D (+ on a cold start with
-        # depth, the depth-lifted joints as an anchor; warm, last frame's depth holds until the surface term)
+        # stage 1, every parameter on the joints alone (cheap): keypoints + relative 3D (+ with depth, this frame's
+        # depth-lifted joints as an anchor, warm or cold)
         palm_w = np.zeros((21, 1))
         palm_w[MANO21_PALM] = 1.0
-        e["abs"] = None
-        if ev.depth_points is not None and prev is None:
-            e["abs"] = np.nan_to_num(ev.init_joints)
-        elif use_depth:  # warm: the palm stays where last frame's surface fit put it (moved in the image)
-            e["abs"], e["abs_w"] = self.skeleton(x[None], self._none)[0, :21], palm_w
+        e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
         x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
-        e.pop("abs_w", None)
         depth_rmse = float("nan")
         if use_depth:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
@@ -501,7 +663,6 @@ class HandFitter:
         evidence = cfg.w_reproj * float((err_px ** 2).mean()) if px_ok.any() else 0.0
         if np.isfinite(depth_rmse):
             evidence += cfg.w_depth * (depth_rmse / 0.01) ** 2
-        self.prev = x.copy()
         return FitResult(x[:48].copy(), x[48:].copy(), j.copy(), n_total, cost, reproj, depth_rmse, evidence)
 
 

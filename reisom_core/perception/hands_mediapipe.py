@@ -191,11 +191,7 @@ class MediaPipeHandEstimator:
         for side in ("right", "left"):
             fitter = self._fitter(side)
             ev, _, _ = self._evidence(det, frame, camera, fitter)
-            prev = fitter.prev
-            try:
-                out[side] = fitter.fit(ev, warm=False)
-            finally:
-                fitter.prev = prev
+            out[side] = fitter.fit_detached(ev)
         return out
 
     def estimate(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None) -> HandEstimate:
@@ -281,13 +277,12 @@ class MediaPipeHandEstimator:
         def evidence_of(betas: np.ndarray) -> float:
             if cold is not None and np.array_equal(betas, fitter.betas):
                 return cold.evidence_cost
-            keep_betas, keep_prev = fitter.betas.copy(), fitter.prev
+            keep_betas = fitter.betas.copy()
             fitter.set_betas(betas)
             try:
-                return fitter.fit(ev, warm=False).evidence_cost
+                return fitter.fit_detached(ev).evidence_cost
             finally:
                 fitter.set_betas(keep_betas)
-                fitter.prev = keep_prev
 
         new = shape.observe(bone_lengths(det.world_m[MEDIAPIPE_TO_MANO21]), evidence_of)
         if new is not None:

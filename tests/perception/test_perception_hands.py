@@ -15,6 +15,8 @@ from reisom_core.perception.hand_fit import (HandEvidence, HandFitter, JointSkel
 from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator, true_side
 from reisom_core.types import CameraIntrinsics, Frame
 
+K_TEST = np.array([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]])
+
 
 def test_handedness_mirror_convention():
     assert true_side("Left", True) == "right" and true_side("Right", True) == "left"
@@ -233,3 +235,80 @@ def test_configured_side_is_honoured_and_joints_are_the_fitted_hand(real_dir):
     # joints_cam is the fitted model's joints: they project onto the detected keypoints (RGB-only fit)
     uv = h.joints_cam[:, :2] / h.joints_cam[:, 2:] * 500 + 111.5
     assert np.linalg.norm(uv - h.keypoints_2d, axis=1).mean() < 8.0
+
+
+def test_the_analytic_jacobian_matches_finite_differences_on_every_residual_block():
+    """The fit's closed-form Jacobian (skeleton points through reprojection, relative 3D, the palm anchor, the depth
+    points, the priors, the joint limits and the temporal term) against forward differences of ``_residuals``."""
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=2)
+    f = HandFitter(model, MediaPipeHandConfig())
+    f.set_betas(np.random.default_rng(3).normal(0, 1, 10))
+    rng = np.random.default_rng(4)
+    x = np.r_[rng.normal(0, 0.6, 48), [0.04, -0.03, 0.55]]  # far from the rest pose: some joint limits active
+    x[5] = 2.5  # an index MCP flexion beyond its limit
+    sel = np.arange(0, model.num_vertices, 9)
+    vpos = np.repeat(np.arange(len(sel)), 2)
+    pts = V[sel][vpos] + rng.normal(0, 0.005, (len(vpos), 3))
+    palm_w = np.zeros((21, 1))
+    palm_w[[0, 1, 4, 10, 7]] = 1.0
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = {"K": K_TEST, "px": px, "px_ok": np.r_[np.ones(20), 0.0][:, None], "rel": gt - gt.mean(0),
+          "abs": gt + 0.01, "abs_w": palm_w, "pts": pts, "vid": sel[vpos], "nrm": n[sel][vpos], "sel": sel,
+          "vpos": vpos}
+    prev = x + rng.normal(0, 0.1, 51)
+    r, Jt = f._residuals_jacobian(x, ev, prev)
+    R0 = f._residuals(x[None], ev, prev)[0]
+    np.testing.assert_allclose(r, R0, atol=1e-12)
+    eps = 1e-6
+    fd = (f._residuals(x[None] + eps * np.eye(51), ev, prev) - R0) / eps
+    assert np.abs(fd - Jt).max() < 1e-3 * max(1.0, np.abs(fd).max()), np.abs(fd - Jt).max()
+    assert (np.abs(Jt) > 0).sum() > 1000  # not trivially zero
+
+
+def test_fits_with_analytic_and_finite_difference_jacobians_agree():
+    model = load_hand_model("left", kind="open")
+    gt, V, n = _posed(model, seed=5)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = HandEvidence(px, gt - gt.mean(0), K_TEST, V[(n * V).sum(-1) < 0][::3], gt + [0, 0, 0.02])
+    a = HandFitter(model, MediaPipeHandConfig()).fit(ev, warm=False)
+    b = HandFitter(model, MediaPipeHandConfig(fit_analytic_jacobian=False)).fit(ev, warm=False)
+    assert np.linalg.norm(a.joints - gt, axis=1).mean() < 0.006
+    assert np.linalg.norm(a.joints - b.joints, axis=1).max() < 0.002
+
+
+def test_a_warm_start_takes_its_position_from_the_frame_so_a_wrong_depth_does_not_carry_over():
+    """The warm start keeps only the articulation and orientation of the previous frame: a previous solution 5 cm
+    too deep (what drifted before) is re-anchored on this frame's lifted palm and depth points."""
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=6)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = HandEvidence(px, gt - gt.mean(0), K_TEST, V[(n * V).sum(-1) < 0][::3], gt + [0, 0, 0.01])
+    f = HandFitter(model, MediaPipeHandConfig(fit_warm_start=True))
+    cold = f.fit(ev, warm=False)
+    f.prev = np.concatenate([cold.hand_pose, cold.transl + [0.0, 0.0, 0.05]])
+    warm = f.fit(ev, warm=True)
+    assert abs(warm.joints[0, 2] - gt[0, 2]) < 0.006, (warm.joints[0], gt[0])
+    assert np.linalg.norm(warm.joints - gt, axis=1).mean() < 0.006
+
+
+def test_a_warm_fit_whose_residual_rises_is_redone_cold():
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=7)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = HandEvidence(px, gt - gt.mean(0), K_TEST, V[(n * V).sum(-1) < 0][::3], gt + [0, 0, 0.01])
+    cfg = MediaPipeHandConfig(fit_warm_start=True, fit_max_iterations_warm=1, fit_depth_rounds_warm=1)
+    f = HandFitter(model, cfg)
+    good = f.fit(ev, warm=False)
+    bad = good.hand_pose.copy()
+    bad[:3] += [2.5, 0.0, 0.0]  # last frame's hand turned over: one warm iteration cannot undo it
+    f.prev = np.concatenate([bad, good.transl])
+    r = f.fit(ev, warm=True)
+    assert f.restarts == 1
+    assert r.evidence_cost <= 1.05 * good.evidence_cost and np.linalg.norm(r.joints - gt, axis=1).mean() < 0.006
+    # with restarts off the same warm fit stays wrong: the check above is what recovered it
+    f0 = HandFitter(model, MediaPipeHandConfig(fit_warm_start=True, fit_max_iterations_warm=1,
+                                               fit_depth_rounds_warm=1, fit_warm_restart_ratio=0.0))
+    f0.prev, f0.prev_evidence = np.concatenate([bad, good.transl]), good.evidence_cost
+    r0 = f0.fit(ev, warm=True)
+    assert f0.restarts == 0 and r0.evidence_cost > 1.5 * good.evidence_cost
