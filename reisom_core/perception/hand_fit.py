@@ -13,7 +13,11 @@ Evidence, each an optional residual block (units in the names of the weights, Me
 - priors: finger pose toward the flat hand, joint limits (hinge on each joint's axis-angle components in MANO's
   rest frame: flexion about z, spread about y, twist about x, mirrored for a left hand), a temporal term to the
   previous frame's solution (warm start).
-Iterations stop when the cost falls by less than ``fit_tolerance`` (relative) or after ``fit_max_iterations``.
+Iterations stop when the cost falls (or the linear model predicts it to fall) by less than ``fit_tolerance``
+(relative) or after ``fit_max_iterations``. The Jacobian is in closed form for a hand model without pose
+correctives (the open hand; ``PointSkeleton.jacobian``), else forward differences. A warm start carries only the
+articulation and orientation over from the previous frame; the position comes from the frame's own evidence, and a
+warm fit whose evidence residual rises is redone cold.
 """
 
 from __future__ import annotations
@@ -420,8 +424,10 @@ class HandFitter:
         """x (51) whose flat hand's palm joints align (Kabsch) to ``joints_cam``'s."""
         ok = np.isfinite(joints_cam[MANO21_PALM]).all(-1)
         R, t = fit_rigid(self.rest_joints[MANO21_PALM][ok], joints_cam[MANO21_PALM][ok])
+        from scipy.spatial.transform import Rotation
+
         x = np.zeros(51)
-        x[:3] = so3.matrix_to_axis_angle(R)
+        x[:3] = Rotation.from_matrix(R).as_rotvec()  # the SO(3) log in numpy (so3's goes through torch: 2 ms)
         x[48:] = t - self.root + R @ self.root  # MANO rotates about the root joint
         return x
 
