@@ -221,8 +221,9 @@ def palm_axes(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
-    """The CPU hand stage alone on one view, frame by frame (what ``input`` gets, without the offline driver's
-    backward search and manipulating-hand choice): on visible frames with a hand (the most confident one),
+    """The CPU hand stage alone on one view, frame by frame, then its tracks relabelled by their settled side (what
+    ``input`` gets, without the offline driver's backward search and manipulating-hand choice): on visible frames
+    with a hand (the most confident one),
     root-aligned MPJPE, PA-MPJPE, palm-aligned MPJPE (about the wrist + knuckles centroid: insensitive to the
     wrist keypoint alone), wrist error and its depth part (mm), and the global orientation error (deg) of the
     wrist -> middle-knuckle axis and of the palm normal; the per-joint root-relative error."""
@@ -235,12 +236,15 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     vis = np.asarray(gt.visible, bool)
     rows, per_joint = [], []
     t0 = time.perf_counter()
+    est.keep_history = True
     try:
-        for f in frames:
-            hands = est.update_all(f)
+        per_frame = [est.update_all(f) for f in frames]
+        est.relabel_tracks(frames, per_frame)  # as the offline driver does once every frame is seen
+        for f, hands in zip(frames, per_frame):
             if not hands or not vis[f.index]:
                 continue
-            j = np.asarray(max(hands, key=lambda h: h.confidence).joints_cam, np.float64)
+            h = max(hands, key=lambda h: h.confidence)
+            j = np.asarray(h.joints_cam, np.float64)
             g = gt.joints_world[f.index]
             rr = np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1) * 1000
             pj, pg = j[[0, 1, 4, 7, 10]].mean(0), g[[0, 1, 4, 7, 10]].mean(0)
@@ -248,14 +252,15 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
             rows.append([rr.mean(), np.linalg.norm(_procrustes(j, g) - g, axis=1).mean() * 1000,
                          np.linalg.norm((j - pj) - (g - pg), axis=1).mean() * 1000,
                          np.linalg.norm(j[0] - g[0]) * 1000, (j[0, 2] - g[0, 2]) * 1000,
-                         np.degrees(np.arccos(np.clip(a1 @ a2, -1, 1))), np.degrees(np.arccos(np.clip(n1 @ n2, -1, 1)))])
+                         np.degrees(np.arccos(np.clip(a1 @ a2, -1, 1))), np.degrees(np.arccos(np.clip(n1 @ n2, -1, 1))),
+                         float(h.side == gt.side)])
             per_joint.append(rr)
         shapes = {side: shape.summary() for side, shape in est.shapes.items()}
     finally:
         est.close()
-    a = np.array(rows).reshape(-1, 7)
+    a = np.array(rows).reshape(-1, 8)
     keys = ("mpjpe_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm", "wrist_err_mm", "wrist_dz_mm", "axis_err_deg",
-            "normal_err_deg")
+            "normal_err_deg", "side_correct")
     out = {k: float(a[:, i].mean()) if len(a) else float("nan") for i, k in enumerate(keys)}
     out["mpjpe_median_mm"] = float(np.median(a[:, 0])) if len(a) else float("nan")
     out["detection_rate"] = float(len(a) / max(vis.sum(), 1))
@@ -266,7 +271,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
 
 
 HAND_STAGE_KEYS = ("detection_rate", "mpjpe_mm", "mpjpe_median_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm",
-                   "wrist_err_mm", "wrist_dz_mm", "axis_err_deg", "normal_err_deg")
+                   "wrist_err_mm", "wrist_dz_mm", "axis_err_deg", "normal_err_deg", "side_correct")
 
 
 def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
@@ -479,8 +484,8 @@ def format_report(rep: dict) -> str:
     hs = rep.get("dexycb_hand_stage") or {}
     if hs.get("views"):
         lines += ["DexYCB, the CPU hand stage alone (mm, deg)", "",
-                  "| view | det % | MPJPE | MPJPE med | PA | palm-aligned | wrist | wrist dz | axis deg | normal deg |",
-                  "|" + "---|" * 10]
+                  "| view | det % | MPJPE | MPJPE med | PA | palm-aligned | wrist | wrist dz | axis deg | normal deg | "
+                  "side ok |", "|" + "---|" * 11]
         for v in hs["views"] + [{"serial": "mean", **hs["mean"]}]:
             lines.append(f"| {v['serial']} | {_f(100 * v['detection_rate'])} | " +
                          " | ".join(_f(v[k]) for k in HAND_STAGE_KEYS[1:]) + " |")

@@ -43,18 +43,22 @@ def camera_joints(gt) -> np.ndarray:
 
 
 def run_hand_stage(seq, config=None) -> tuple[list, int]:
-    """The CPU hand stage frame by frame over a synthetic sequence: (per frame the list of HandEstimates, the
-    number of frames found only by re-detection)."""
+    """The CPU hand stage frame by frame over a synthetic sequence, then (offline) each track's early estimates
+    refitted with its settled side: (per frame the list of HandEstimates, the number of frames found only by
+    re-detection)."""
     from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
     from reisom_core.types import Frame
 
     gt = seq.gt
     est = MediaPipeHandEstimator(config or MediaPipeHandConfig())
-    out = []
+    est.keep_history = True
+    out, frames = [], []
     try:
         for i in range(gt.num_frames):
-            out.append(est.update_all(Frame(i, float(gt.stamps_s[i]), seq.rgb[i], seq.depth_m[i], gt.intrinsics)))
+            frames.append(Frame(i, float(gt.stamps_s[i]), seq.rgb[i], seq.depth_m[i], gt.intrinsics))
+            out.append(est.update_all(frames[-1]))
+        est.relabel_tracks(frames, out)  # as the offline driver does once every frame is seen
         return out, est.frames_redetected
     finally:
         est.close()

@@ -278,6 +278,8 @@ class MediaPipeHandConfig:
     #   fitting side gets a vote (detector + fit residual + the track's vote over time; 0: the detector alone)
     handedness_fit_weight: float = 0.5  # that vote's weight per unit relative cost difference (a detector vote
     #   is its score, 0.5-1)
+    handedness_settle_ratio: float = 2.0  # offline, a track's side is settled when its votes are this x the other
+    #   side's over the whole track; its earlier estimates of the other side are then refitted (relabel_tracks)
     redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
     redetect_size_px: int = 320  # the crop's longer side is upscaled to this
     redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size

@@ -182,6 +182,8 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
     cameras: list[CameraEstimate] = []
     hands: list[list[HandEstimate]] = []
     model: ObjectModel | None = None
+    if with_hands and hasattr(backends.hand, "keep_history"):
+        backends.hand.keep_history = True  # offline: relabel_tracks revisits a track's early frames at the end
     for i, frame in enumerate(frames):
         t0 = time.perf_counter()
         per_hands: list[HandEstimate] = []
@@ -217,7 +219,9 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         hands.append(per_hands)
         if progress:
             progress("frames", i + 1, T)
-    backward = 0
+    backward = relabelled = 0
+    if with_hands and hasattr(backends.hand, "relabel_tracks"):
+        relabelled = backends.hand.relabel_tracks(frames, hands)
     if with_hands and hasattr(backends.hand, "detect_in_box"):
         backward = search_hands_backwards(backends.hand, frames, hands)
     if model is None:
@@ -234,6 +238,8 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
             progress("pose", i + 1, T)
 
     warnings = list(model.warnings)
+    if relabelled:
+        warnings.append(f"hand: {relabelled} estimate(s) refitted with their track's settled side")
     if backward:
         warnings.append(f"hand: {backward} earlier frame(s) found by searching backwards from the first detection")
     if any(c.static for c in cameras[-1:]):

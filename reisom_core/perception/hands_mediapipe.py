@@ -41,6 +41,14 @@ class _Track:
     def __post_init__(self) -> None:
         self.votes = {} if self.votes is None else self.votes
 
+    def settled_side(self, ratio: float) -> str | None:
+        """The side whose votes are at least ``ratio`` x the other's over the track's life (None: not settled)."""
+        if not self.votes:
+            return None
+        side = max(self.votes, key=lambda s: self.votes[s])
+        other = sum(v for s, v in self.votes.items() if s != side)
+        return side if self.votes[side] >= ratio * other else None
+
 
 
 @dataclass
@@ -52,6 +60,7 @@ class HandDetection2D:
     side: str  # after the mirror correction
     raw_label: str  # MediaPipe's label
     score: float
+    track: "_Track | None" = None  # the hand track it was associated with (_associate)
 
 
 def true_side(raw_label: str, mirror_handedness: bool) -> str:
@@ -99,6 +108,8 @@ class MediaPipeHandEstimator:
         self.frames_redetected = 0
         self._seen: dict[str, int] = {}  # side -> last frame index it was fitted (warm start)
         self.shapes: dict = {}  # side -> hand_shape.SequenceShape (the evidence-checked per-sequence betas)
+        self.keep_history = False  # offline: remember each tracked estimate so ``relabel_tracks`` can revisit it
+        self._history: list[tuple[int, HandDetection2D, HandEstimate]] = []  # (frame index, detection, estimate)
 
     def close(self) -> None:
         self._hands.close()
@@ -210,8 +221,46 @@ class MediaPipeHandEstimator:
             hand_pose, transl, joints = res.hand_pose, res.transl, res.joints
             hand_model = fitter.model.name
             betas = fitter.betas.copy()
-        return HandEstimate(frame.index, det.side, True, conf, hand_pose, betas, transl, joints, kp,
-                            hand_model=hand_model, source=self.name)
+        out = HandEstimate(frame.index, det.side, True, conf, hand_pose, betas, transl, joints, kp,
+                           hand_model=hand_model, source=self.name)
+        if self.keep_history and det.track is not None:
+            self._history.append((frame.index, det, out))
+        return out
+
+    def relabel_tracks(self, frames: list[Frame], hands: list[list[HandEstimate]]) -> int:
+        """Offline, once every frame is seen: each hand track's side is its vote over its whole life, so the
+        estimates made while the vote was still open (a track's first frames, labelled by the side leading then)
+        are refitted with the settled side's hand model (cold; ``handedness_settle_ratio``) and replace the
+        originals in ``hands`` (per frame, as ``frames``). Needs ``keep_history``. Returns how many changed."""
+        cfg = self.config
+        pos = {f.index: i for i, f in enumerate(frames)}
+        changed = 0
+        for index, det, old in self._history:
+            side = det.track.settled_side(cfg.handedness_settle_ratio)
+            i = pos.get(index)
+            if side is None or side == old.side or i is None or not any(h is old for h in hands[i]):
+                continue
+            others = [h for h in hands[i] if h is not old]
+            if any(h.valid and h.side == side for h in others):
+                continue  # the frame already has a hand of that side (another track): keep both as they are
+            det.side = side
+            new = self._refit(det, frames[i])
+            hands[i] = others + [new]
+            changed += 1
+        return changed
+
+    def _refit(self, det: HandDetection2D, frame: Frame) -> HandEstimate:
+        """One detection fitted cold with its side's hand model and current shape, the warm state left alone."""
+        cfg = self.config
+        fitter = self._fitter(det.side) if cfg.fit_mano else None
+        ev, joints, used_depth = self._evidence(det, frame, None, fitter)
+        conf = det.score * (1.0 if used_depth else 0.5)
+        if fitter is None:
+            return HandEstimate(frame.index, det.side, True, conf, np.zeros(48), np.zeros(10), np.zeros(3), joints,
+                                ev.keypoints_px, hand_model="none", source=self.name)
+        res = fitter.fit_detached(ev)
+        return HandEstimate(frame.index, det.side, True, conf, res.hand_pose, fitter.betas.copy(), res.transl,
+                            res.joints, ev.keypoints_px, hand_model=fitter.model.name, source=self.name)
 
     def _search_boxes(self, frame: Frame) -> list[np.ndarray]:
         """Where to look again when the tracker found no hand: around the hands seen in recent frames, then the
@@ -252,6 +301,7 @@ class MediaPipeHandEstimator:
             tr = self._tracks[best]
             tr.centre, tr.size, tr.last_index = c, size, index
             tr.votes[d.side] = tr.votes.get(d.side, 0.0) + d.score
+            d.track = tr
             if (frame is not None and cfg.fit_mano and tr.fit_checks < cfg.handedness_fit_frames
                     and cfg.handedness_fit_weight > 0):
                 side, margin = residual_vote(self.fit_costs(d, frame, camera))

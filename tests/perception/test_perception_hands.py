@@ -312,3 +312,35 @@ def test_a_warm_fit_whose_residual_rises_is_redone_cold():
     f0.prev, f0.prev_evidence = np.concatenate([bad, good.transl]), good.evidence_cost
     r0 = f0.fit(ev, warm=True)
     assert f0.restarts == 0 and r0.evidence_cost > 1.5 * good.evidence_cost
+
+
+def test_offline_relabel_refits_a_tracks_early_frames_with_its_settled_side():
+    """A right hand whose detector label reads "left" on the track's first 2 frames and "right" on the next 6: the
+    track's running vote stays "left" for 4 frames (2 x 0.9 against up to 2 x 0.9); offline, once the track's side
+    is settled (right 5.4 against left 1.8), those 4 estimates are refitted with the right hand model."""
+    from reisom_core.hand.joints import MEDIAPIPE_TO_MANO21
+    from reisom_core.perception.hands_mediapipe import HandDetection2D
+
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model, seed=8)
+    intr = CameraIntrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    mp_px, mp_world = np.zeros((21, 2)), np.zeros((21, 3))
+    mp_px[MEDIAPIPE_TO_MANO21], mp_world[MEDIAPIPE_TO_MANO21] = px, gt - gt.mean(0)
+    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", handedness_fit_frames=0, betas_frames=0))
+    est.keep_history = True
+    frames, hands = [], []
+    for t in range(8):
+        frames.append(Frame(t, t / 30, np.zeros((480, 640, 3), np.uint8), None, intr))
+        label = "left" if t < 2 else "right"
+        det = HandDetection2D(mp_px.copy(), mp_world.copy(), label, label.capitalize(), 0.9)
+        est._associate([det], t)
+        hands.append([est.estimate(det, frames[-1], None)])
+    est.close()
+    assert [h[0].side for h in hands] == ["left"] * 4 + ["right"] * 4
+    before = [np.linalg.norm(h[0].joints_cam - gt, axis=1).mean() for h in hands[:4]]
+    assert est.relabel_tracks(frames, hands) == 4
+    assert [h[0].side for h in hands] == ["right"] * 8 and all(len(h) == 1 for h in hands)
+    after = [np.linalg.norm(h[0].joints_cam - gt, axis=1).mean() for h in hands[:4]]
+    assert max(after) < 0.5 * min(before), (before, after)
+    assert est.relabel_tracks(frames, hands) == 0  # settled: nothing left to change
