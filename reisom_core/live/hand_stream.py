@@ -4,9 +4,9 @@
 poses from the pose stage, the scene cloud and object model once, the hand stage's hands per frame), and gives:
 
 * the side to publish (``choose_side``): the one the node was told (``--side``), else the side the windows
-  reconstruct, else, once an object pose is known, the hand that manipulates the object (the offline choice,
-  ``hand.manipulating``: contact frames, then median distance), and before that the side the detector labelled
-  most often; the reason says which and why;
+  reconstruct, else, once the object has a pose on a hand-stage frame, the hand that manipulates the object (the
+  offline choice, ``hand.manipulating``: contact frames, then median distance, over the frames so far), and
+  before that the side the detector labelled most often; the reason says which and why;
 * the stream's world frame as soon as the object has a pose (``world_frame``: ``optim.world_frame`` from the
   object's first tracked position, the camera pose there and the scene cloud, or the plane the object rests on);
 * the perceived states of a hand-stage frame (``perceive``): the perceived hand moved into the world frame by the
@@ -14,7 +14,14 @@ poses from the pose stage, the scene cloud and object model once, the hand stage
   the camera frames the hand stage skipped since its previous perceived hand (interpolated between the two, not
   observed; at most ``max_gap_s`` apart), each labelled with its stage (interaction after a carried grasp).
 
-Frames (``StreamState.frame_id``): ``world`` (reisom_core.topics.FRAME_WORLD) once the world frame is fixed.
+Frames (``StreamState.frame_id``, so consumers know; ``frame_for``): ``world`` (topics.FRAME_WORLD, object-centred,
+z up) once the world frame is fixed; before that (the object model and its first pose take seconds) ``scene``
+(topics.FRAME_SCENE, the scene stage's frame: its first camera's, which for a static camera is the camera
+itself), so a state goes out with the first hand-stage frame instead of waiting for the object; and, where no
+camera pose of the scene stage is in reach yet, the camera optical frame (topics.FRAME_CAMERA) of the state's own
+stamp, without interpolation (an observed hand only). ``world -> scene`` goes out on /tf_static when the world
+frame is fixed and ``scene -> camera`` on /tf from the scene stage, so a viewer can put every state in one frame;
+a window then publishes each frame's refined state in ``world``. ``immediate_frames`` off: world only.
 Units: m, rad, ns stamps.
 """
 
@@ -31,6 +38,7 @@ from jaxtyping import Float
 
 from reisom_core import topics as T
 from reisom_core.optim.config import WorldFrameConfig
+from reisom_core.optim.window_carry import interpolate_hands, perceived_in_world
 from reisom_core.perception.stage_alignment import AlignmentConfig, interpolate_poses
 
 
@@ -41,12 +49,15 @@ class HandStreamConfig:
     max_gap_s: float = 0.5  # interpolate between perceived hands / camera poses at most this far apart
     hold_s: float = 0.5  # a perceived hand's camera pose: held from the scene stage's nearest frame this long
     contact_m: float = 0.03  # the side choice: a hand within this of the object surface is in contact
+    immediate_frames: bool = True  # states before the world frame: in the scene frame, or the camera's where no
+    # camera pose is in reach (False: wait for the world frame and a camera pose, nothing earlier)
 
 
 @dataclass
 class SideChoice:
     side: str | None  # None: no hand seen yet
     reason: str
+    basis: str = "none"  # configured, windows, manipulating (proximity and contact), labels (detector majority)
 
 
 @dataclass
@@ -76,11 +87,12 @@ class StreamState:
 
 @dataclass
 class _Perceived:
+    """The previous perceived hand: its estimate (camera frame), rest wrist and camera pose (None: none in reach)."""
+
     stamp_ns: int
-    pose: np.ndarray
-    transl: np.ndarray
-    joints: np.ndarray | None
-    frame_id: str
+    hand: Any
+    root: np.ndarray
+    T_scene_cam: np.ndarray | None
 
 
 class LiveHandStream:
@@ -150,16 +162,49 @@ class LiveHandStream:
     def choose_side(self, window_side: str | None = None) -> SideChoice:
         """The side to publish, and why (see the module docstring)."""
         if self.side:
-            return SideChoice(self.side, f"the {self.side} hand, as configured")
+            return SideChoice(self.side, f"the {self.side} hand, as configured", "configured")
         if window_side:
-            return SideChoice(window_side, f"the {window_side} hand, the side the windows reconstruct")
+            return SideChoice(window_side, f"the {window_side} hand, the side the windows reconstruct", "windows")
         with self._lock:
             seen = dict(self._sides_seen)
+            hands = {s: list(h) for s, h in self._hands.items() if h}
+            camera, objects = dict(self._camera), dict(self._objects)
+            vertices = self._object_vertices
         if not seen:
             return SideChoice(None, "no hand seen yet")
+        manipulating = self._manipulating(hands, camera, objects, vertices)
+        if manipulating is not None:
+            return manipulating
         side = max(seen, key=seen.get)
         return SideChoice(side, f"the {side} hand, labelled most often by the hand stage ({seen[side]} of "
-                                f"{sum(seen.values())} detections)")
+                                f"{sum(seen.values())} detections), until the object has a pose to measure "
+                                "which hand manipulates it", "labels")
+
+    def _manipulating(self, hands: dict[int, list[Any]], camera: dict[int, np.ndarray],
+                      objects: dict[int, np.ndarray], vertices: np.ndarray | None) -> SideChoice | None:
+        """The offline choice (hand.manipulating) over the hand-stage frames so far, the object pose interpolated
+        onto them as a window's timeline has it; None while no such frame has an object pose."""
+        from reisom_core.errors import InputError
+        from reisom_core.hand.manipulating import choose_manipulating_side
+
+        from .timeline import align_live_timeline
+
+        if vertices is None or not camera or not any(np.all(np.isfinite(P)) for P in objects.values()):
+            return None
+        stamps = np.array(sorted(hands), np.int64)
+        cam_stamps, pose_stamps = sorted(camera), sorted(objects)
+        try:
+            line = align_live_timeline(stamps, stamps, np.array(cam_stamps, np.int64),
+                                       np.stack([camera[s] for s in cam_stamps]), np.array(pose_stamps, np.int64),
+                                       np.stack([objects[s] for s in pose_stamps]), "hand", self._alignment())
+        except InputError:  # no camera pose near any hand frame yet
+            return None
+        if not line.object_valid.any():
+            return None
+        choice = choose_manipulating_side([hands[int(s)] for s in line.stamps_ns], line.T_cam_obj,
+                                          line.object_valid, vertices, self.config.contact_m)
+        return SideChoice(choice.side, f"{choice.reason}, over the {len(line.stamps_ns)} hand-stage frames so far "
+                                       "(the hand that manipulates the object, as offline)", "manipulating")
 
     def world_frame(self) -> WorldFrameFix | None:
         """The world frame at the object's first tracked pose with a camera pose in reach, or None while there is
@@ -192,40 +237,40 @@ class LiveHandStream:
                  grasp_stamp_s: float | None, root_joint: Callable[[np.ndarray], np.ndarray],
                  hand_model: str | None = None) -> list[StreamState]:
         """The states of hand-stage frame ``stamp_ns`` whose valid hands are ``hands``: the interpolated ones of the
-        frames skipped since the previous perceived hand, then its own; [] when there is no hand of ``side``, no
-        world frame, the frame has a state already, or no camera pose is in reach. ``root_joint(betas)``: the hand
-        model's rest wrist (``HandModel.root_joint``); ``hand_model``: its name (default: the estimate's). The states
-        count as stated."""
-        from reisom_core.optim.window_carry import interpolate_hands, perceived_in_world
+        frames skipped since the previous perceived hand, then its own, in the frame ``frame_for`` names; [] when
+        there is no hand of ``side``, the frame has a state already, or (``immediate_frames`` off) there is no
+        world frame or camera pose yet. ``root_joint(betas)``: the hand model's rest wrist
+        (``HandModel.root_joint``); ``hand_model``: its name (default: the estimate's). The states count as
+        stated."""
         from reisom_core.types import STAGE_GRASPING, STAGE_INTERACTION
 
         stamp = int(stamp_ns)
         mine = [h for h in hands if h.side == side]
-        if not mine or T_world_scene is None:
+        if not mine:
             return []
         hand = max(mine, key=lambda h: h.confidence)
         T_sc = self._camera_pose(stamp)
-        if T_sc is None:
+        frame_id = self.frame_for(T_world_scene is not None, T_sc is not None)
+        if frame_id is None:
             return []
         with self._lock:
             if stamp in self._stated:
                 return []
-        pose, transl, joints = perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam,
-                                                  np.asarray(root_joint(np.asarray(hand.betas)), np.float64),
-                                                  np.asarray(T_world_scene) @ T_sc)
-        frame_id = T.FRAME_WORLD
+        root = np.asarray(root_joint(np.asarray(hand.betas)), np.float64)
+        pose, transl, joints = self._in_frame(hand, root, T_sc, T_world_scene)
         out: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None, bool]] = []
         with self._lock:
             last = self._last
-            if last is not None and last.frame_id == frame_id and \
-                    0 < stamp - last.stamp_ns <= self.config.max_gap_s * 1e9:
+            if last is not None and last.hand.side == side and last.T_scene_cam is not None and \
+                    T_sc is not None and 0 < stamp - last.stamp_ns <= self.config.max_gap_s * 1e9:
                 between = sorted(s for s in self._frames if last.stamp_ns < s < stamp and s not in self._stated)
-                if between:
-                    p, t, j = interpolate_hands(last.stamp_ns / 1e9, last.pose, last.transl, last.joints,
-                                                stamp / 1e9, pose, transl, joints, np.array(between) / 1e9)
+                if between:  # both ends in this state's frame (the previous one may have been in the scene's)
+                    p0, t0, j0 = self._in_frame(last.hand, last.root, last.T_scene_cam, T_world_scene)
+                    p, t, j = interpolate_hands(last.stamp_ns / 1e9, p0, t0, j0, stamp / 1e9, pose, transl, joints,
+                                                np.array(between) / 1e9)
                     out += [(s, p[k], t[k], None if j is None else j[k], False) for k, s in enumerate(between)]
             out.append((stamp, pose, transl, joints, True))
-            self._last = _Perceived(stamp, pose, transl, joints, frame_id)
+            self._last = _Perceived(stamp, hand, root, T_sc)
             self._stated.update(s for s, *_ in out)
         states = []
         for s, p, t, j, observed in out:
@@ -233,6 +278,28 @@ class LiveHandStream:
             states.append(StreamState(s, side, str(hand_model or hand.hand_model), p, np.asarray(hand.betas), t, j,
                                       STAGE_INTERACTION if grasped else STAGE_GRASPING, observed, frame_id))
         return states
+
+    def frame_for(self, world_known: bool, camera_pose_known: bool) -> str | None:
+        """The frame a perceived state goes out in: ``world`` once the world frame is fixed, before that the scene
+        stage's frame (``scene``: the first camera's), and the camera optical frame of its own stamp where no
+        camera pose is in reach; None where the state waits (``immediate_frames`` off: world frame only)."""
+        if world_known and camera_pose_known:
+            return T.FRAME_WORLD
+        if not self.config.immediate_frames:
+            return None
+        return T.FRAME_SCENE if camera_pose_known else T.FRAME_CAMERA
+
+    @staticmethod
+    def _in_frame(hand: Any, root: np.ndarray, T_scene_cam: np.ndarray | None, T_world_scene: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """A perceived hand in the frame ``frame_for`` picks: world, scene, or its camera's (identity)."""
+        if T_scene_cam is None:
+            T_frame_cam = np.eye(4)
+        elif T_world_scene is None:
+            T_frame_cam = T_scene_cam
+        else:
+            T_frame_cam = np.asarray(T_world_scene) @ T_scene_cam
+        return perceived_in_world(hand.hand_pose, hand.transl_cam, hand.joints_cam, root, T_frame_cam)
 
     def mark_stated(self, stamps_ns: Sequence[int]) -> None:
         """Frames whose state went out otherwise (a window's or the final run's): not perceived again."""

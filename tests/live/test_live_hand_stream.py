@@ -10,7 +10,7 @@ import pytest
 
 from reisom_core import topics as T
 from reisom_core.io.convert.hand import HandFrame
-from reisom_core.live import LiveHandStream
+from reisom_core.live import HandStreamConfig, LiveHandStream
 from reisom_core.optim.config import WorldFrameConfig
 from reisom_core.optim.world_frame import support_points, world_from_scene
 from reisom_core.types import STAGE_GRASPING, STAGE_INTERACTION
@@ -43,6 +43,26 @@ def test_the_side_is_the_configured_then_the_windows_then_the_most_often_labelle
     assert choice.side == "left" and "labelled most often" in choice.reason and "2 of 3" in choice.reason
     assert stream.choose_side(window_side="right").side == "right"
     assert LiveHandStream(side="right").choose_side(window_side="left").side == "right"
+
+
+def test_once_the_object_has_a_pose_the_side_is_the_hand_that_manipulates_it():
+    stream = LiveHandStream()
+    cube = np.array([[x, y, z] for x in (-0.03, 0.03) for y in (-0.03, 0.03) for z in (-0.03, 0.03)])
+    for f in range(6):  # the left hand, labelled more often, stays 30 cm away; the right one touches the object
+        hands = [_hand("left", 0.3), _hand("left", 0.35, confidence=0.5)] + ([_hand("right", 0.03)] if f % 2 else [])
+        stream.add_hands(T0 + f * PERIOD, hands)
+        stream.add_camera_pose(T0 + f * PERIOD, np.eye(4))
+    assert stream.choose_side().basis == "labels" and stream.choose_side().side == "left"
+    stream.set_object_vertices(cube)
+    stream.add_object_pose(T0, np.full((4, 4), np.nan))
+    assert stream.choose_side().basis == "labels"  # no tracked pose yet
+    T_co = _T(0.0, 0.43)
+    T_co[1, 3] = 0.03  # a corner of the cube at the right hand's joints (0.03, 0, 0.4)
+    stream.add_object_pose(T0 + 3 * PERIOD, T_co)  # held over frames 0..5
+    choice = stream.choose_side()
+    assert (choice.side, choice.basis) == ("right", "manipulating"), choice.reason
+    assert "came within 3 cm of the object in 3 frames" in choice.reason
+    assert stream.choose_side(window_side="left").side == "left"
 
 
 def test_the_world_frame_waits_for_the_model_and_a_tracked_pose_and_is_the_reconstructions():
@@ -98,9 +118,36 @@ def test_perceived_states_fill_the_skipped_frames_and_go_out_once():
     assert stream.stated() == {T0 + f * PERIOD for f in range(7)}
 
 
+def test_before_the_world_frame_states_go_out_in_the_scene_or_the_camera_frame_at_once():
+    stream = LiveHandStream()
+    for f in range(40):
+        stream.add_frame(T0 + f * PERIOD)
+    first = stream.perceive(T0, stream.add_hands(T0, [_hand("right", 0.0)]), "right", None, None, _zero_root)
+    assert [(s.stamp_ns, s.frame_id, s.observed) for s in first] == [(T0, T.FRAME_CAMERA, True)]  # no camera pose
+    np.testing.assert_allclose(first[0].transl, [0.0, 0.0, 0.4])
+    stream.add_camera_pose(T0 + 2 * PERIOD, _T(0.1))
+    stamp = T0 + 2 * PERIOD  # no interpolation from a camera-frame hand: its frame moves with the camera
+    states = stream.perceive(stamp, stream.add_hands(stamp, [_hand("right", 0.0)]), "right", None, None, _zero_root)
+    assert [(s.stamp_ns, s.frame_id) for s in states] == [(stamp, T.FRAME_SCENE)]
+    np.testing.assert_allclose(states[0].transl, [0.1, 0.0, 0.4])
+    # the world frame is fixed meanwhile: the skipped frames are interpolated in world from the scene-frame hand
+    T_world_scene = _T(0.0, 1.0)
+    stamp = T0 + 4 * PERIOD
+    states = stream.perceive(stamp, stream.add_hands(stamp, [_hand("right", 0.02)]), "right", T_world_scene, None,
+                             _zero_root)
+    assert [(s.stamp_ns, s.frame_id, s.observed) for s in states] == [
+        (T0 + 3 * PERIOD, T.FRAME_WORLD, False), (stamp, T.FRAME_WORLD, True)]
+    np.testing.assert_allclose([s.transl for s in states], [[0.11, 0.0, 1.4], [0.12, 0.0, 1.4]], atol=1e-12)
+    waiting = LiveHandStream(HandStreamConfig(immediate_frames=False))
+    waiting.add_camera_pose(T0, np.eye(4))
+    hands = waiting.add_hands(T0, [_hand("right", 0.0)])
+    assert waiting.perceive(T0, hands, "right", None, None, _zero_root) == []  # waits for the world frame
+    assert waiting.frame_for(True, False) is None and stream.frame_for(True, False) == T.FRAME_CAMERA
+
+
 @pytest.mark.parametrize("why", ["no world frame", "other side", "no camera pose", "gap too long"])
 def test_no_state_where_the_stream_cannot_place_the_hand(why):
-    stream = LiveHandStream()
+    stream = LiveHandStream(HandStreamConfig(immediate_frames=False))
     stream.add_frame(T0 + PERIOD)
     stream.add_camera_pose(T0, np.eye(4))
     hands = stream.add_hands(T0, [_hand("right", 0.0)])

@@ -83,3 +83,56 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
     assert len(probe.state_at) == timeline  # a hand state for every frame of the timeline
     assert live["windows"] >= 1 and live["frames_stated_before_final"] > 0  # states while the stream ran
     assert report["details"]["losses"]["interaction/steps"] > 0
+
+
+def test_perceived_states_go_out_in_the_scene_frame_before_the_object_is_known(tmp_path, ros_domain_id):
+    """No object model or pose arrives (as in the first seconds of a live stream, before the object model is
+    fused): every hand-stage frame with a detected hand still gets a state at once (those that came while the hand
+    model loaded, once it is loaded), in the scene stage's frame, with frames the hand stage skipped between them
+    interpolated; none is in world (no world frame yet)."""
+    from reisom_core import topics as T
+    from reisom_core.io import BagReader, BagWriter, convert
+
+    from reisom_nodes.cli.bench.live import _Probe
+    from reisom_nodes.graph import Graph, NodeSpec
+
+    bag, frames = _thinned_bag(tmp_path)
+    no_object = tmp_path / "no_object.mcap"
+    hand_stamps = []
+    with BagReader(bag) as reader, BagWriter(no_object) as writer:
+        for raw in reader.raw_messages():
+            if raw.topic in (T.OBJECT_MODEL.name, T.OBJECT_POSE.name, T.END_OF_SEQUENCE.name):
+                continue
+            writer.add(raw.topic, raw.msgtype, raw.data, raw.stamp_ns)
+        for _, stamp, msg in reader.messages(T.HAND_ESTIMATES.name):
+            if any(h.valid and h.side == "right" for h in convert.msg_to_hand_estimates(msg)):
+                hand_stamps.append(stamp)
+    assert len(hand_stamps) >= 6
+    probe = _Probe(ros_domain_id)
+    graph = Graph([NodeSpec("optimizer", parameters={"side": "right", "publish_markers": False,
+                                                     "overrides": list(FAST)})], "processes", ros_domain_id,
+                  log_dir=tmp_path / "logs")
+    try:
+        graph.start()
+        player = NodeSpec("player", parameters={"bag": str(no_object), "rate": 1.0,
+                                                "wait_for_subscribers": ["/camera/color/camera_info=1",
+                                                                         "/reisom/hand/estimates=1"],
+                                                "wait_timeout_s": 120.0})
+        graph.start([player])
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            graph.check()
+            with probe.lock:
+                frame_of = dict(probe.state_frame)
+            if graph.done(player.name) and set(frame_of) >= set(hand_stamps):
+                break
+            time.sleep(0.1)
+    finally:
+        graph.stop()
+        probe.close()
+    assert set(frame_of) >= set(hand_stamps), graph.log_tail("reisom_optimizer")  # every detected hand at once
+    assert set(frame_of.values()) == {T.FRAME_SCENE}  # the thinned /tf is in reach of every frame: no camera frame
+    # skipped frames between them, interpolated (those whose messages arrived before the next hand-stage frame's:
+    # a new DDS reader delivers its first messages late, so early camera_info may come after the hand estimates)
+    between = [s for s in frame_of if hand_stamps[0] < s < hand_stamps[-1] and s not in hand_stamps]
+    assert between, (sorted(frame_of), hand_stamps)

@@ -37,6 +37,8 @@ ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
 # Live: history of the per-frame result publishers (a run sends one state per frame in a burst).
 LIVE_RESULT_DEPTH = 1000
+# Live: hand-stage frames kept while their perceived states wait for the hand model to load (the newest; ~3 s).
+MAX_PENDING_PERCEIVED = 100
 # Window runs (live): a much lighter step budget than the final run (each window starts from the previous one's
 # optimized hand, reisom_core.optim.window_carry), so a window's hand states come out quickly and the perception
 # stages keep the cores.
@@ -88,8 +90,12 @@ class OptimizerNode(ReisomNode):
             raise InputError(f"{node_name}: timeline must be one of {', '.join(TIMELINES)}, got {self.timeline!r}")
         self.perceived_states = bool(self.declare(
             "perceived_states", True, f"live: publish each hand-stage frame's perceived hand on {T.HAND_STATE.name} "
-            "at once (in the world frame of the first window; observed, unrefined), then the window's refined "
-            "state of the same stamp"))
+            "at once (observed, unrefined; header.frame_id says its frame), then the window's refined state of the "
+            "same stamp (world)"))
+        self.perceived_before_world = bool(self.declare(
+            "perceived_before_world", True, "live: before the world frame is fixed (it waits for the object model "
+            "and pose), publish perceived hands in the scene stage's frame (scene), or in the camera optical frame "
+            "where no camera pose is in reach; false: from the world frame on only"))
         self.exit_after_run = bool(self.declare("exit_after_run", False,
                                                 "end the node after one run (set by reisom reconstruct); its "
                                                 "exit code then says whether the run failed"))
@@ -106,7 +112,8 @@ class OptimizerNode(ReisomNode):
 
         # the perceived hands: camera poses interpolated, or held from the scene stage's newest frame up to max_gap
         self.stream = LiveHandStream(HandStreamConfig(max_gap_s=self.alignment.max_gap_s,
-                                                      hold_s=self.alignment.max_gap_s),
+                                                      hold_s=self.alignment.max_gap_s,
+                                                      immediate_frames=self.perceived_before_world),
                                      self.config.world, side=self.side or None)
         from reisom_core.optim.window_carry import WindowCarry
 
@@ -114,6 +121,9 @@ class OptimizerNode(ReisomNode):
         self._refined_ns: set[int] = set()  # frames whose window-refined state went out
         self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
         self._perceived = 0  # perceived (and interpolated) hand states published
+        self._side_choice = None  # the side the perceived states follow, and why (LiveHandStream.choose_side)
+        self._pending_perceived: list[tuple[int, list]] = []  # hand-stage frames whose states wait (hand model)
+        self._loading_models: set[str] = set()  # hand models being loaded for the perceived states
         self._refined: list[tuple[int, float, float]] = []  # (stamp, s after its window, s from arrival)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
@@ -213,40 +223,60 @@ class OptimizerNode(ReisomNode):
 
     def _publish_perceived(self, stamp: int, raw: bytes) -> None:
         """The hand stage's hand of one frame on /reisom/hand/state at once (reisom_core.live.LiveHandStream: the
-        side, the world frame, the interpolated states of the frames the hand stage skipped, the stage labels); a
+        side, the frame, the interpolated states of the frames the hand stage skipped, the stage labels); a
         window refines each of them later."""
         hands = self.stream.add_hands(stamp, convert.msg_to_hand_estimates(
             deserialize(raw, T.HAND_ESTIMATES.msgtype), T.HAND_ESTIMATES.name))
-        side = self.stream.choose_side(self._hand_side).side
-        if side is None or not any(h.side == side for h in hands):
-            return
-        if self._carry.T_world_scene is None:
-            self._early_world_frame()
-        carry = self._carry
-        if carry.T_world_scene is None:
-            return
-        model = self._hand_models.get(side)
-        if model is None:  # loading it here would hold up this callback (and drop the input meanwhile)
-            threading.Thread(target=self.guarded(lambda: self._hand_model(side), "hand model"), daemon=True).start()
-            return
+        self._pending_perceived.append((stamp, hands))
+        del self._pending_perceived[:-MAX_PENDING_PERCEIVED]
+        self._flush_perceived()
+
+    def _flush_perceived(self) -> None:
+        """Publish the hand-stage frames waiting for their states, in order (the executor's thread: the hand
+        callback, and the timer for those that waited for the hand model to load)."""
         import numpy as np
         import torch
 
-        def root_joint(betas: np.ndarray) -> np.ndarray:
-            return model.root_joint(torch.as_tensor(betas, dtype=model.v_template.dtype)).detach().double().numpy()
+        while self._pending_perceived:
+            stamp, hands = self._pending_perceived[0]
+            choice = self.stream.choose_side(self._hand_side)
+            previous, self._side_choice = self._side_choice, choice
+            if choice.side is not None and (previous is None or (previous.side, previous.basis) !=
+                                            (choice.side, choice.basis)):
+                self.get_logger().info(f"perceived hand states: {choice.reason}")
+            side = choice.side
+            if side is not None and any(h.side == side for h in hands):
+                if self._carry.T_world_scene is None:
+                    self._early_world_frame()
+                if self._carry.T_world_scene is None and not self.perceived_before_world:
+                    del self._pending_perceived[0]
+                    continue
+                model = self._hand_models.get(side)
+                if model is None:  # loading it here would hold up this callback (and drop the input meanwhile)
+                    if side not in self._loading_models:
+                        self._loading_models.add(side)
+                        threading.Thread(target=self.guarded(lambda: self._hand_model(side), "hand model"),
+                                         daemon=True).start()
+                    return  # the frame waits for it (the timer publishes it then)
+                carry = self._carry
 
-        states = self.stream.perceive(stamp, hands, side, carry.T_world_scene, carry.grasp_stamp_s, root_joint,
-                                      getattr(model, "name", None))
-        for st in states:
-            self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
-                st.stamp_ns, st.side, st.hand_model, st.hand_pose, st.betas, st.transl, st.joints, st.stage,
-                st.observed, st.frame_id))
-        now = time.monotonic()
-        with self._lock:
-            for st in states:
-                self._perceived += 1
-                if st.stamp_ns in self._arrival:
-                    self._latencies.append((st.stamp_ns, now - self._arrival[st.stamp_ns]))
+                def root_joint(betas: np.ndarray, model=model) -> np.ndarray:
+                    return model.root_joint(torch.as_tensor(betas, dtype=model.v_template.dtype)).detach() \
+                        .double().numpy()
+
+                states = self.stream.perceive(stamp, hands, side, carry.T_world_scene, carry.grasp_stamp_s,
+                                              root_joint, getattr(model, "name", None))
+                for st in states:
+                    self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
+                        st.stamp_ns, st.side, st.hand_model, st.hand_pose, st.betas, st.transl, st.joints, st.stage,
+                        st.observed, st.frame_id))
+                now = time.monotonic()
+                with self._lock:
+                    for st in states:
+                        self._perceived += 1
+                        if st.stamp_ns in self._arrival:
+                            self._latencies.append((st.stamp_ns, now - self._arrival[st.stamp_ns]))
+            del self._pending_perceived[0]
 
     def _early_world_frame(self) -> None:
         """The stream's world frame as soon as the object has a pose (LiveHandStream.world_frame), so perceived
@@ -255,6 +285,9 @@ class OptimizerNode(ReisomNode):
         if fix is None:
             return
         self._carry.T_world_scene = fix.T_world_scene
+        # the states published in the scene frame so far, and the windows' in world, in one tree from now on
+        self.pubs[T.TF_STATIC.name].publish_msg(convert.T_to_tf_message(fix.T_world_scene, fix.stamp_ns,
+                                                                        T.FRAME_WORLD, T.FRAME_SCENE))
         self.get_logger().info(f"world frame fixed at the object's first pose ({fix.stamp_ns} ns)"
                                + (f": {'; '.join(fix.warnings)}" if fix.warnings else ""))
 
@@ -336,6 +369,8 @@ class OptimizerNode(ReisomNode):
         return missing
 
     def _check_ready(self) -> None:
+        if self._pending_perceived:  # perceived states that waited for the hand model
+            self._flush_perceived()
         if self._running:
             return
         if self.window_s > 0 and not self.offline:
@@ -488,6 +523,9 @@ class OptimizerNode(ReisomNode):
                                "reconstruction_coverage": coverage(frames, sequence_ns, gap),
                                "windows": self._carry.windows, "frames_stated_before_final": perceived,
                                "perceived_states": self._perceived}
+        if self._side_choice is not None:  # the side the perceived states followed last, and why
+            out["perceived_side"] = {"side": self._side_choice.side, "basis": self._side_choice.basis,
+                                     "reason": self._side_choice.reason}
 
         def stats(values) -> dict[str, float]:
             arr = np.asarray(values, dtype=np.float64)

@@ -1,12 +1,20 @@
 """``reisom bench live``: a 30 fps RGB-D bag played at its recorded rate into the live graph (graph_live.yaml: every
 stage on the newest frame it can take, sliding-window optimizer), next to the offline run of the same bag.
 
-Prints per stage the frames it processed per second and its coverage of the sequence, the end-to-end latency
-(a frame's camera_info arriving -> its hand state arriving, both seen by this process), the hand-state rate, and
-the reconstruction's metrics against the ground truth next to the offline run's (all frames, and the live run's
-frames only). Targets on 2 cores: coverage >= 90 % of the duration, hand states >= 10 Hz, latency p95 <= 1 s
-after a window closes, MRPE <= 1.2x offline. Other processes on the machine slow the live stages down (they
-skip more): the figures are then pessimistic, and the command says the load it saw.
+The bag: by default the recipe of bags/hoi4d_mug_raw.mcap (``reisom synth``, hoi4d profile, mug, seed 2, 256x192,
+raw only) synthesized at bench time with ``--frames`` frames (150: a 5 s stream, longer than the graph's start-up
+and the first object model, so that "while the stream runs" is reachable; 36 gives the committed bag itself), or
+``--bag``. The offline run reconstructs the same bag.
+
+Prints per stage the frames it processed per second and its coverage of the sequence; the hand states counted by
+when they first arrived (while the stream ran, and after it: the final run's) and the frame they came in
+(header.frame_id: scene or camera before the world frame, world after); the hand-state rate while the stream ran
+and over its second half; the latency from a frame's camera_info arriving to its first hand state arriving (both
+seen by this process), and to its refined (window) state as the optimizer measured it; and the reconstruction's
+metrics against the ground truth next to the offline run's (all frames, and the live run's frames only). Targets
+on 2 cores: coverage >= 90 % of the duration, hand states >= 10 Hz, latency p95 <= 1 s, MRPE <= 1.2x offline.
+Other processes on the machine slow the live stages down (they skip more): the figures are then pessimistic, and
+the command says the load it saw.
 """
 
 from __future__ import annotations
@@ -27,11 +35,18 @@ NAME = "live"
 HELP = "play a 30 fps bag at rate 1.0 into the live graph: per-stage rate, coverage, latency, metrics vs offline"
 
 GRAPH = Path(__file__).resolve().parents[3] / "config" / "graph_live.yaml"  # ros_ws/src/reisom_nodes/config
-DEFAULT_BAG = "bags/hoi4d_mug_raw.mcap"
+# bags/README.md's recipe of bags/hoi4d_mug_raw.mcap (36 frames there), synthesized here with --frames frames
+BENCH_SYNTH = {"object": "ycb:025_mug", "profile": "hoi4d", "seed": 2, "width": 256, "height": 192,
+               "raw_only": True, "hand_model": "open", "rgb_noise_sigma": 0.0}
+DEFAULT_FRAMES = 150
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bag", default=DEFAULT_BAG, help="RGB-D bag with a prompt (default: %(default)s)")
+    parser.add_argument("--bag", default=None, help="RGB-D bag with a prompt (default: bags/hoi4d_mug_raw.mcap's "
+                        "recipe synthesized with --frames frames)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help=f"frames of the synthesized bench bag (default: {DEFAULT_FRAMES} = a 5 s stream; 36: "
+                        "bags/hoi4d_mug_raw.mcap itself); not with --bag")
     parser.add_argument("--gt", default=None, help="its ground truth (default: BAG with .gt.npz)")
     parser.add_argument("--rate", type=float, default=1.0, help="playback rate (1.0: the camera's own)")
     parser.add_argument("--graph", default=str(GRAPH), help="the live graph (default: config/graph_live.yaml)")
@@ -61,7 +76,8 @@ class _Probe:
         self.node = ReisomNode("reisom_bench_live_probe", context=self.context,
                                parameters={"offline": True})  # deep reliable queues: every state is counted
         self.info_at: dict[int, float] = {}
-        self.state_at: dict[int, float] = {}
+        self.state_at: dict[int, float] = {}  # stamp -> when its first hand state arrived
+        self.state_frame: dict[int, str] = {}  # stamp -> the frame (header.frame_id) of its first hand state
         self.reports: list[dict[str, Any]] = []
         self.lock = threading.Lock()
 
@@ -71,9 +87,13 @@ class _Probe:
                 self.info_at.setdefault(stamp, time.monotonic())
 
         def on_state(raw: bytes) -> None:
-            stamp = header_stamp_ns(bytes(raw), T.HAND_STATE.msgtype)
+            now = time.monotonic()
+            header = deserialize(bytes(raw), T.HAND_STATE.msgtype).header
+            stamp = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
             with self.lock:
-                self.state_at.setdefault(stamp, time.monotonic())
+                if stamp not in self.state_at:
+                    self.state_at[stamp] = now
+                    self.state_frame[stamp] = str(header.frame_id)
 
         def on_report(raw: bytes) -> None:
             msg = deserialize(bytes(raw), T.RUN_REPORT.msgtype)
@@ -164,6 +184,46 @@ def _metrics_on(gt, result, stamps_ns: np.ndarray) -> dict[str, float]:
     return evaluate_against_gt(sub_gt, None, sub_res)["reisom"]
 
 
+def _stats(values: list[float]) -> dict[str, float] | None:
+    if not values:
+        return None
+    arr = np.asarray(values, dtype=np.float64)
+    return {"count": int(arr.size), "median": round(float(np.median(arr)), 3),
+            "p95": round(float(np.percentile(arr, 95)), 3), "max": round(float(arr.max()), 3)}
+
+
+def _state_figures(probe: _Probe, frames: list[int], rate: float) -> dict[str, Any]:
+    """The hand states as this process saw them: each frame's first state, counted by when it arrived (while the
+    stream ran: from the second frame's camera_info to the last frame's, the first frame being primed for
+    seconds before the stream starts; after it: mostly the final run's) and by its frame, the rate while the
+    stream ran and over its second half, and the latency from a frame's camera_info to its first state (the
+    primed first frame excluded)."""
+    with probe.lock:
+        first = dict(probe.state_at)
+        frame_of = dict(probe.state_frame)
+        info = dict(probe.info_at)
+    stream = sorted(s for s in frames if s in info)
+    if len(stream) < 2:
+        raise RuntimeError(f"only {len(stream)} of the {len(frames)} frames' camera_info arrived here")
+    start, end = info[stream[1]], max(info[s] for s in stream)
+    stream_s = max(end - start, 1e-3)
+    during = {s: t for s, t in first.items() if start <= t <= end}
+    second_half = sum(1 for t in during.values() if t >= end - stream_s / 2)
+    by_frame: dict[str, int] = {}
+    for s in during:
+        by_frame[frame_of[s]] = by_frame.get(frame_of[s], 0) + 1
+    primed = min(frames)
+    lat = [first[s] - info[s] for s in first if s in info and s != primed]
+    lat_during = [during[s] - info[s] for s in during if s in info and s != primed]
+    return {"stream_s": round(stream_s, 2), "bag_s": round((max(frames) - min(frames)) / 1e9 / rate, 2),
+            "hand_states": len(first), "hand_states_during_stream": len(during),
+            "hand_states_after_stream": sum(1 for t in first.values() if t > end),
+            "hand_states_during_stream_by_frame": by_frame,
+            "hand_state_hz_during_stream": round(len(during) / stream_s, 2),
+            "hand_state_hz_second_half": round(second_half / (stream_s / 2), 2),
+            "latency_s": _stats(lat), "latency_during_stream_s": _stats(lat_during)}
+
+
 def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     from reisom_core import topics as T
     from reisom_core.io import BagReader
@@ -246,19 +306,10 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
         own = stages.get(stage, {}).get("last", {})
         figures["stages"][stage] = {"processed_hz": own.get("processed_hz"), **cov}
     figures["reconstruction_coverage"] = live.get("reconstruction_coverage")
-    # end to end, as seen here: camera_info of a frame arriving -> its hand state arriving
-    lat = np.array([probe.state_at[s] - probe.info_at[s] for s in probe.state_at if s in probe.info_at])
-    states = sorted(probe.state_at.values())
-    figures["hand_states"] = len(probe.state_at)
-    stream_s = (max(frames) - min(frames)) / 1e9 / args.rate + 1 / 30.0
-    figures["hand_state_hz"] = round(len(probe.state_at) / stream_s, 2)
-    figures["hand_states_during_stream"] = int(sum(1 for t in states if t <= played))
-    figures["hand_state_hz_during_stream"] = round(figures["hand_states_during_stream"] / stream_s, 2)
+    figures.update(_state_figures(probe, frames, args.rate))
     figures["windows"] = live.get("windows")
     figures["perceived_states"] = live.get("perceived_states")
-    if lat.size:
-        figures["latency_s"] = {"median": round(float(np.median(lat)), 3),
-                                "p95": round(float(np.percentile(lat, 95)), 3), "max": round(float(lat.max()), 3)}
+    figures["perceived_side"] = live.get("perceived_side")
     figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s",
                                                              "refined_latency_s")}
     from reisom_nodes.stage_status import status_line
@@ -272,18 +323,42 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     return figures
 
 
+def _synth_bag(frames: int, out: Path) -> tuple[Path, Path]:
+    """The bench bag: BENCH_SYNTH with ``frames`` frames (-> input.mcap, gt.npz under ``out``)."""
+    from reisom_core.errors import ConfigError
+    from reisom_core.synth import SynthConfig, generate_sequence, write_synth_dir
+
+    if frames < 2:
+        raise ConfigError(f"--frames {frames}: a stream needs at least 2 frames")
+    t0 = time.monotonic()
+    seq = generate_sequence(SynthConfig(frames=frames, **BENCH_SYNTH))
+    bag, gt = write_synth_dir(out, seq, raw_only=True)
+    print(f"bench bag: {frames} frames synthesized in {time.monotonic() - t0:.1f} s ({bag})", flush=True)
+    return Path(bag), Path(gt)
+
+
 def run(args: argparse.Namespace) -> int:
     from reisom_core.evaluation import evaluate_result_dir
     from reisom_core.synth.sequence import load_gt
 
-    bag = Path(args.bag)
-    gt_path = Path(args.gt) if args.gt else bag.with_suffix(".gt.npz")
-    if not gt_path.is_file():
-        gt_path = bag.parent / (bag.stem + ".gt.npz")
-    gt = load_gt(gt_path)
-    figures: dict[str, Any] = {"bag": str(bag), "gt": str(gt_path)}
     with tempfile.TemporaryDirectory(prefix="reisom_bench_live_") as tmp_name:
         tmp = Path(tmp_name)
+        if args.bag:
+            if args.frames is not None:
+                from reisom_core.errors import ConfigError
+
+                raise ConfigError("--frames synthesizes the bench bag: give it or --bag, not both")
+            bag = Path(args.bag)
+            gt_path = Path(args.gt) if args.gt else bag.with_suffix(".gt.npz")
+            if not gt_path.is_file():
+                gt_path = bag.parent / (bag.stem + ".gt.npz")
+            source = str(bag)
+        else:
+            frames = DEFAULT_FRAMES if args.frames is None else args.frames
+            bag, gt_path = _synth_bag(frames, tmp / "synth")
+            source = f"bags/hoi4d_mug_raw.mcap's recipe with {frames} frames (synthesized here)"
+        gt = load_gt(gt_path)
+        figures: dict[str, Any] = {"bag": source, "gt": str(gt_path)}
         live = _live_run(args, bag, tmp)
         result = live.pop("_result")
         figures["live"] = live
@@ -324,15 +399,27 @@ def _print(f: dict[str, Any]) -> None:
     if rc:
         print(f"reconstruction: {live['result_frames']} frames, {100 * rc['duration_fraction']:.0f} % of the "
               f"sequence's duration (target >= 90 %)")
-    print(f"hand states: {live['hand_states']} ({live['hand_states_during_stream']} while the stream ran: "
-          f"{live['hand_state_hz_during_stream']:.1f} Hz; {live.get('perceived_states')} perceived at once, "
-          f"{live.get('windows')} windows), {live['hand_state_hz']:.1f} Hz over the stream's duration "
-          f"(target >= 10 Hz)")
+    frames_by = ", ".join(f"{n} in {k}" for k, n in sorted(live["hand_states_during_stream_by_frame"].items()))
+    print(f"hand states: {live['hand_states']} frames with a state; {live['hand_states_during_stream']} while the "
+          f"stream ran ({live['stream_s']:.1f} s here, {live['bag_s']:.1f} s in the bag; "
+          f"{frames_by or 'none'}), {live['hand_states_after_stream']} after it (the final run); "
+          f"{live.get('perceived_states')} perceived at once, {live.get('windows')} windows")
+    if live.get("perceived_side"):
+        print(f"perceived side: {live['perceived_side']['reason']}")
+    print(f"hand-state rate while the stream ran: {live['hand_state_hz_during_stream']:.1f} Hz, over its second "
+          f"half {live['hand_state_hz_second_half']:.1f} Hz (target >= 10 Hz)")
     lat = live.get("latency_s") or {}
-    after = (live.get("optimizer_latency") or {}).get("latency_after_window_s") or {}
-    print(f"latency frame -> hand state: median {_fmt(lat.get('median'), '.2f')} s, p95 {_fmt(lat.get('p95'), '.2f')} "
-          f"s, max {_fmt(lat.get('max'), '.2f')} s; after its window closed: median {_fmt(after.get('median'), '.2f')}"
-          f" s, p95 {_fmt(after.get('p95'), '.2f')} s (target p95 <= 1 s); final run "
+    during = live.get("latency_during_stream_s") or {}
+    opt = live.get("optimizer_latency") or {}
+    refined = opt.get("refined_latency_s") or {}
+    after = opt.get("latency_after_window_s") or {}
+    print(f"latency frame -> first hand state: median {_fmt(lat.get('median'), '.2f')} s, p95 "
+          f"{_fmt(lat.get('p95'), '.2f')} s, max {_fmt(lat.get('max'), '.2f')} s (target p95 <= 1 s); of the "
+          f"states while the stream ran: median {_fmt(during.get('median'), '.2f')} s, p95 "
+          f"{_fmt(during.get('p95'), '.2f')} s")
+    print(f"latency frame -> refined (window) state, at the optimizer: median {_fmt(refined.get('median'), '.2f')} "
+          f"s, p95 {_fmt(refined.get('p95'), '.2f')} s ({refined.get('count', 0)} frames); after its window "
+          f"closed: median {_fmt(after.get('median'), '.2f')} s, p95 {_fmt(after.get('p95'), '.2f')} s; final run "
           f"{live['final_after_stream_s']:.1f} s after the stream")
     if live.get("status_messages", -1) >= 0:
         print(f"/reisom/status: {live['status_messages']} StageStatus messages; the last of each node:")
