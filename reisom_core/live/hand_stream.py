@@ -9,8 +9,8 @@ poses from the pose stage, the scene cloud and object model once, the hand stage
   before that the side the detector labelled most often; the reason says which and why;
 * the stream's world frame as soon as the object has a pose (``world_frame``: ``optim.world_frame`` from the
   object's first tracked position, the camera pose there and the scene cloud, or the plane the object rests on);
-* the perceived states of a hand-stage frame (``perceive``): the perceived hand moved into the world frame by the
-  camera pose at its stamp (interpolated, or held from the scene stage's newest frame within ``hold_s``), after
+* the perceived states of a hand-stage frame (``perceive``): the perceived hand moved into its frame (below) by
+  the camera pose at its stamp (interpolated, or held from the scene stage's newest frame within ``hold_s``), after
   the camera frames the hand stage skipped since its previous perceived hand (interpolated between the two, not
   observed; at most ``max_gap_s`` apart), each labelled with its stage (interaction after a carried grasp).
 

@@ -174,8 +174,11 @@ class OptimizerNode(ReisomNode):
 
         self.create_service(Trigger, "~/reconstruct", self._on_trigger)
         self.create_timer(0.1, self.guarded(self._check_ready, "end-of-sequence check"))
-        if not self.offline:  # the hand model ready before the first frame (perceived states at once)
-            threading.Thread(target=self.guarded(lambda: self._hand_model(self.side or "right"), "hand model"),
+        if not self.offline:  # the hand models ready before the first frame (perceived states at once): both sides
+            # without a side (the first detections' label may be either; a model loading holds the states up)
+            sides = [self.side] if self.side else ["right", "left"]
+            self._loading_models.update(sides)
+            threading.Thread(target=self.guarded(lambda: [self._hand_model(s) for s in sides], "hand model"),
                              daemon=True).start()
 
     # --- buffering --------------------------------------------------------------------------------------------
