@@ -96,6 +96,26 @@ def test_rgb_only_plan_takes_depth_from_the_scene_stage():
     assert sensor.depth_source == "sensor" and _depth_parameters(sensor)["mask"] == {"depth_source": "sensor"}
 
 
+def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
+    """``nice`` of a node in a graph file: its process (processes mode) runs that much nicer than the launcher;
+    the live graph makes the stages it interpolates nicer than the hand stage."""
+    import os
+
+    from reisom_nodes.cli.bench.live import GRAPH
+    from reisom_nodes.graph import _niced, load_graph_file
+
+    specs, _, _ = load_graph_file(GRAPH)
+    nice = {s.kind: s.nice for s in specs}
+    assert nice["hand"] == 0 and nice["optimizer"] == 0
+    assert min(nice[k] for k in ("mask", "scene", "object_model", "object_pose")) > 0
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    proc = subprocess.Popen([sys.executable, "-c", "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"],
+                            stdout=subprocess.PIPE, text=True, preexec_fn=_niced(None, 5))
+    out, _ = proc.communicate(timeout=30)
+    assert int(out) == min(mine + 5, 19)
+    assert _niced(None, 0) is None
+
+
 def test_graph_file_errors(tmp_path):
     from reisom_nodes.graph import load_graph_file
 
@@ -105,7 +125,8 @@ def test_graph_file_errors(tmp_path):
     assert mode == "in_process" and domain is None and specs[0].name == "reisom_optimizer"
     for text, match in (("nodes: []\n", "non-empty"), ("nodes:\n  - kind: teleport\n", "unknown node kind"),
                         ("nodes:\n  - kind: hand\n    bogus: 1\n", "unknown key"),
-                        ("mode: fast\nnodes:\n  - kind: hand\n", "mode must be")):
+                        ("mode: fast\nnodes:\n  - kind: hand\n", "mode must be"),
+                        ("nodes:\n  - kind: mask\n    nice: 25\n", r"nodes\[0\]: node mask: nice must be")):
         bad = tmp_path / "bad.yaml"
         bad.write_text(text)
         with pytest.raises(ConfigError, match=match):

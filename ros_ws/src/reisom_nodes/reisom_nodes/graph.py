@@ -52,10 +52,14 @@ class NodeSpec:
     name: str = ""
     parameters: dict[str, Any] = field(default_factory=dict)
     remap: dict[str, str] = field(default_factory=dict)  # topic -> the name it has on this graph (ROS remapping)
+    nice: int = 0  # processes mode: the node's process runs this much nicer than the launcher (0..19; on 2 cores
+    # the live graph lets the hand stage, which every hand state comes from, take the cores first)
 
     def __post_init__(self) -> None:
         if self.kind not in NODE_KINDS:
             raise ConfigError(f"unknown node kind {self.kind!r}; kinds: {', '.join(NODE_KINDS)}")
+        if not isinstance(self.nice, int) or isinstance(self.nice, bool) or not 0 <= self.nice <= 19:
+            raise ConfigError(f"node {self.kind}: nice must be an integer 0..19, got {self.nice!r}")
         if not self.name:
             self.name = f"reisom_{self.kind}"
 
@@ -88,15 +92,19 @@ def load_graph_file(path: str | Path) -> tuple[list[NodeSpec], GraphMode | None,
     for i, item in enumerate(data["nodes"]):
         if not isinstance(item, dict) or "kind" not in item:
             raise ConfigError(f"{p}: nodes[{i}] needs a 'kind' ({', '.join(NODE_KINDS)})")
-        extra = set(item) - {"kind", "name", "parameters", "remap"}
+        extra = set(item) - {"kind", "name", "parameters", "remap", "nice"}
         if extra:
             raise ConfigError(f"{p}: nodes[{i}]: unknown key(s) {sorted(extra)}; valid: kind, name, parameters, "
-                              "remap")
+                              "remap, nice")
         params = item.get("parameters") or {}
         if not isinstance(params, dict):
             raise ConfigError(f"{p}: nodes[{i}].parameters must be a mapping")
         remap = {**shared, **_remaps(item.get("remap"), f"{p}: nodes[{i}].remap")}
-        specs.append(NodeSpec(str(item["kind"]), str(item.get("name") or ""), dict(params), remap))
+        try:
+            specs.append(NodeSpec(str(item["kind"]), str(item.get("name") or ""), dict(params), remap,
+                                  item.get("nice", 0)))
+        except ConfigError as exc:
+            raise ConfigError(f"{p}: nodes[{i}]: {exc}") from None
     names = [s.name for s in specs]
     if len(set(names)) != len(names):
         raise ConfigError(f"{p}: node names must be unique, got {names}")
@@ -177,6 +185,19 @@ def die_with_parent(parent_pid: int, sig: int = signal.SIGKILL) -> Any:
             os._exit(1)
 
     return setup
+
+
+def _niced(setup: Any, nice: int) -> Any:
+    """A ``preexec_fn``: ``setup`` (None: nothing), then the child ``nice`` steps nicer (0: ``setup`` itself)."""
+    if not nice:
+        return setup
+
+    def niced() -> None:
+        if setup is not None:
+            setup()
+        os.nice(nice)
+
+    return niced
 
 
 class Terminated(BaseException):
@@ -312,7 +333,7 @@ class Graph:
         self.procs[spec.name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                                  env=self.child_env(), start_new_session=True,
                                                  pass_fds=self.scope.pass_fds if self.scope is not None else (),
-                                                 preexec_fn=die_with_parent(os.getpid()))
+                                                 preexec_fn=_niced(die_with_parent(os.getpid()), spec.nice))
         log.close()
         self._logs[spec.name] = log_path
 
