@@ -242,9 +242,13 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
-    fit_warm_start: bool = False  # start from the previous frame's fit (off: every frame from its own lifted
-    #   joints + the depth surface; on one held-out DexYCB view the warm start drifted in depth: wrist 75 vs 23 mm)
+    fit_warm_start: bool = False  # start the articulation and orientation from the previous frame's fit (its
+    #   position always from this frame's lifted palm; off: every frame cold from its own lifted joints)
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
+    fit_warm_restart_ratio: float = 1.5  # a warm fit whose evidence residual exceeds this x the previous frame's
+    #   is redone cold, the better kept (0: never)
+    fit_analytic_jacobian: bool = True  # the fit's Jacobian in closed form (hand_fit.PointSkeleton.jacobian; a
+    #   model with pose correctives, MANO, always uses forward differences)
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
     ik_damping: float = 1e-3
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
@@ -262,7 +266,14 @@ class MediaPipeHandConfig:
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
-    betas_frames: int = 5  # fit the hand's shape (betas) to the bone lengths of this many detections (0: betas 0)
+    betas_frames: int = 5  # fit a candidate hand shape (betas) to the bone lengths of this many detections of a
+    #   side (0: betas 0); it is used only if it passes the check below (perception/hand_shape.py)
+    betas_check_frames: int = 5  # the candidate checked on this many later detections: cold fits with betas 0,
+    #   half and all of the candidate, scored by the 2D keypoint + depth point residual; the lowest wins (0: no check)
+    betas_attempts: int = 3  # candidates tried (each from the previous check's frames) before keeping betas 0
+    betas_max: float = 3.0  # each beta within +- this (the betas are unit-variance: standard deviations)
+    betas_prior: float = 0.05  # per unit beta^2 against the relative bone-length error^2 (a bone-length noise of
+    #   sqrt(0.05) = 22 % relative)
     handedness_fit_frames: int = 3  # a hand track's first N detections also fit both hand models: the better
     #   fitting side gets a vote (detector + fit residual + the track's vote over time; 0: the detector alone)
     handedness_fit_weight: float = 0.5  # that vote's weight per unit relative cost difference (a detector vote
