@@ -13,6 +13,8 @@ import time
 import numpy as np
 import pytest
 
+from ros_helpers import wait_for
+
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 FAST = ["interaction.steps=30", "grasping.steps=30", "sdf_resolution=32"]
@@ -114,6 +116,9 @@ def test_perceived_states_go_out_in_the_scene_frame_before_the_object_is_known(t
                   log_dir=tmp_path / "logs")
     try:
         graph.start()
+        # the states go out at once: the probe must have matched the optimizer's publisher before the first one
+        wait_for(lambda: (graph.check(), probe.node.count_publishers(T.HAND_STATE.name))[1] > 0, 60.0,
+                 "the probe to see the optimizer's hand-state publisher")
         player = NodeSpec("player", parameters={"bag": str(no_object), "rate": 1.0,
                                                 "wait_for_subscribers": ["/camera/color/camera_info=1",
                                                                          "/reisom/hand/estimates=1"],
@@ -136,3 +141,23 @@ def test_perceived_states_go_out_in_the_scene_frame_before_the_object_is_known(t
     # a new DDS reader delivers its first messages late, so early camera_info may come after the hand estimates)
     between = [s for s in frame_of if hand_stamps[0] < s < hand_stamps[-1] and s not in hand_stamps]
     assert between, (sorted(frame_of), hand_stamps)
+
+
+def test_a_window_thread_runs_nicer_and_the_node_does_not():
+    import os
+    import threading
+
+    from reisom_nodes.optimizer_node import nicer_this_thread
+
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    seen = {}
+
+    def window():
+        seen["error"] = nicer_this_thread(5)
+        seen["nice"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    thread = threading.Thread(target=window)
+    thread.start()
+    thread.join(10)
+    assert seen["error"] is None and seen["nice"] == min(before + 5, 19)
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == before  # the caller's thread as it was

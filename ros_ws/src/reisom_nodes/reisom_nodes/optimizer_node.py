@@ -79,6 +79,12 @@ class OptimizerNode(ReisomNode):
         self.window_context_carried_s = float(self.declare(
             "window_context_carried_s", 0.2, "live: the earlier frames of a window once a grasp is carried over "
             "(they only join the window to the earlier optimization), s"))
+        self.window_nice = int(self.declare("window_nice", 5,
+                                            "live: window runs this much nicer than the node (0..19; their thread "
+                                            "only), so on a busy machine the perception stages, the hand stage "
+                                            "above all, and the perceived states are served first"))
+        if not 0 <= self.window_nice <= 19:
+            raise InputError(f"{node_name}: window_nice must be 0..19, got {self.window_nice}")
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
@@ -465,6 +471,10 @@ class OptimizerNode(ReisomNode):
         """One live window: reconstruct, publish the hand states (and object /tf) of frames not published yet."""
         closed = time.monotonic()
         self._last_window_wall = closed
+        if self.window_nice > 0:
+            failed = nicer_this_thread(self.window_nice)
+            if failed:
+                self.get_logger().warning(f"window thread not made nicer: {failed}")
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
@@ -752,6 +762,19 @@ class OptimizerNode(ReisomNode):
         for pub in self.pubs.values():
             if pub.subscription_count() > 0:
                 pub.wait_for_all_acked(30.0)
+
+
+def nicer_this_thread(steps: int) -> str | None:
+    """The calling thread only runs ``steps`` nicer (Linux keeps a nice value per thread; a window's torch runs in
+    its own thread, num_threads 1); the error, or None."""
+    import os
+
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + int(steps)))
+    except OSError as exc:
+        return str(exc)
+    return None
 
 
 def _jsonable(value: Any) -> Any:
