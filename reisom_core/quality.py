@@ -19,7 +19,10 @@ outputs (no ROS):
   surface, once the mesh's depth is aligned to the masked depth (median offset: a pose's depth error is not a
   wrong mesh) (a mesh larger than the object, or one that fused a hand that then moved away; needs depth). The masked
   depth's extent in the object frame is reported beside the mesh's.
-- ``camera``: static or moving (path length and rotation of T_scene_cam) - reported, not gated.
+- ``camera``: the optimizer's decision about the scene stage's camera track (static: snapped to one pose; moving:
+  smoothed; with the noise, deviation, path and thresholds it was decided on; reisom_core.geometry.camera_track,
+  configured by the optimizer's ``camera_track``) - reported, not gated. A result without that record (made before
+  it existed) gets the decision measured here on the input track, with ``action: kept``.
 - ``wrist_jump``: the largest excess of one frame-to-frame wrist step over the median step of its neighbours
   (two frames each side): a jump of 0.2 m in one frame amid steady motion is a failed fit or a switched hand, not
   motion; a fast but smooth reach is not a jump. The largest wrist speed is reported beside it.
@@ -45,6 +48,7 @@ from typing import Any
 import numpy as np
 from jaxtyping import Bool, Float, Int
 
+from .geometry.camera_track import CameraTrackConfig, process_camera_track
 from .types import STAGE_INTERACTION, PerceptionSequence, ReconstructionResult
 
 EXIT_POOR_QUALITY = 3  # process exit code of a run whose quality gates failed (see README "Exit codes")
@@ -79,7 +83,6 @@ class QualityConfig:
     max_wrist_jump_m: float = 0.1  # a wrist step this much longer than its neighbours' median step: a jump
     max_completed_gap_frames: int = 5  # a hand / object pose filled in farther than this from an observation: invalid
     mesh_frames: int = 16  # frames sampled for the mesh/depth comparison (evenly over the tracked frames)
-    static_camera_m: float = 0.02  # camera never farther than this from its first pose, turned < 1 deg: static
     min_frames_for_ratio: int = 3  # a coverage / overlap over fewer frames than this is not judged
 
 
@@ -150,9 +153,9 @@ class QualityReport:
             f"  {mark('wrist_jump')} wrist: largest jump {round(1000 * (ws['max_excess_m'] or 0))} mm over its "
             f"neighbours (frame {ws['at_frame']}, step {round(1000 * (ws['step_m'] or 0))} mm); max speed "
             f"{ws['max_speed_m_s']} m/s",
-            f"  info camera: {'static' if cam['static'] else 'moving'} (at most {cam['max_displacement_m']} m from its "
-            f"first pose, path {cam['path_m']} m, "
-            f"rotation {cam['max_rotation_deg']} deg)",
+            f"  info camera: {'static' if cam['static'] else 'moving'}, {cam.get('action', 'kept')} (at most "
+            f"{cam['max_displacement_m']} m from its first pose, path {cam['path_m']} m -> {cam.get('path_out_m')} m, "
+            f"rotation {cam['max_rotation_deg']} deg, noise {cam.get('noise_m')} m)",
         ]
         return lines
 
@@ -188,16 +191,14 @@ def hand_choice_from_detections(detections: list[list[tuple[str, bool, Any]]] | 
     return {"side": side, "reason": reason, "detections_per_side": counts, "source": "majority of detections"}
 
 
-def _camera_motion(T_scene_cam: np.ndarray, cfg: QualityConfig) -> dict[str, Any]:
-    t = T_scene_cam[:, :3, 3]
-    path = float(np.linalg.norm(np.diff(t, axis=0), axis=1).sum()) if len(t) > 1 else 0.0
-    reach = float(np.linalg.norm(t - t[0], axis=1).max()) if len(t) else 0.0
-    R0 = T_scene_cam[0, :3, :3]
-    cos = [(np.trace(R0.T @ T[:3, :3]) - 1.0) / 2.0 for T in T_scene_cam]
-    rot = float(np.degrees(np.arccos(np.clip(min(cos), -1.0, 1.0)))) if cos else 0.0
-    static = reach < cfg.static_camera_m and rot < 1.0
-    return {"static": bool(static), "max_displacement_m": _round(reach), "path_m": _round(path),
-            "max_rotation_deg": _round(rot, 2)}
+def _camera_record(seq: PerceptionSequence, result: ReconstructionResult) -> dict[str, Any]:
+    """The optimizer's camera-track decision, or (a result without one) the decision measured on the input track,
+    not applied."""
+    if result.camera_track:
+        return dict(result.camera_track)
+    _, decision = process_camera_track(np.asarray(seq.T_scene_cam, dtype=np.float64),
+                                       np.asarray(seq.stamps_s, dtype=np.float64), CameraTrackConfig(enabled=False))
+    return decision.as_dict()
 
 
 def _wrist(result: ReconstructionResult) -> np.ndarray:
@@ -426,7 +427,7 @@ def assess_quality(seq: PerceptionSequence, result: ReconstructionResult, inputs
                                 f"({_cm(mesh['mesh_extent_m'])} cm) is larger than the object or badly posed")
 
     # camera
-    m["camera"] = _camera_motion(np.asarray(seq.T_scene_cam, dtype=np.float64), cfg)
+    m["camera"] = _camera_record(seq, result)
 
     # wrist speed
     speeds = _wrist_speeds(result)

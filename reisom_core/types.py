@@ -155,6 +155,9 @@ class ReconstructionResult:
     # the evidence gate's per-sequence decision (reisom_core.optim.evidence.EvidenceDecision.as_dict): how far the
     # contacts were allowed to move the hand and why; summary.json "evidence_gate"
     evidence_gate: dict = field(default_factory=dict)
+    # the camera track's decision (reisom_core.geometry.camera_track.CameraTrackDecision.as_dict): static or
+    # moving, snapped / smoothed / kept, and the measures it was decided on; summary.json "quality.measures.camera"
+    camera_track: dict = field(default_factory=dict)
     # live windows only (reconstruct(..., carry=...)): the reisom_core.optim.window_carry.WindowCarry for the next
     # window (grasp frame, world frame, scene-frame hand of these frames); None otherwise
     carry: Any = None

@@ -313,12 +313,13 @@ def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
                  "object": gt.object_name, "task": gt.task, "frames": gt.num_frames,
                  "grasp_frame_gt": gt.grasp_frame, "grasp_frame_reisom": result.grasp_frame,
                  "visible_frames": int(gt.visible.sum()), "reconstruct_s": t_rec, "rows": rows,
-                 "evidence_gate": dict(result.evidence_gate), "warnings": list(result.warnings),
-                 "skipped": skipped}
+                 "evidence_gate": dict(result.evidence_gate), "camera_track": dict(result.camera_track),
+                 "losses": dict(result.losses), "warnings": list(result.warnings), "skipped": skipped}
         log(f"  {variant} #{i} seed {seed} {gt.object_name} ({gt.task}, {gt.num_frames} frames): "
             f"{t_rec:.1f} s, MRPE {rows['input']['mrpe_mm']:.1f} -> {rows['reisom']['mrpe_mm']:.1f} mm, "
             f"IV {rows['dagger']['iv_mean_cm3']:.2f} -> {rows['reisom']['iv_mean_cm3']:.2f}, "
-            f"gate {result.evidence_gate.get('decision', '-')} w={result.evidence_gate.get('weight', 1):.2f}")
+            f"gate {result.evidence_gate.get('decision', '-')} w={result.evidence_gate.get('weight', 1):.2f}, "
+            f"camera {result.camera_track.get('action', '-')}")
         if profile == "paper" and i < n_bud:
             budget = {}
             for oracle in ORACLES:

@@ -212,7 +212,8 @@ def load_result(result_dir: str | Path) -> ResultFiles:
         T_world_scene=arrays["T_world_scene"], grasp_frame=None if grasp < 0 else grasp,
         stage=arrays["stage"].astype(np.int64), observed=arrays["observed"], hand_model=str(arrays["hand_model"]),
         losses=dict(summary.get("losses", {})), timings_s=dict(summary.get("timings_s", {})),
-        warnings=list(summary.get("warnings", [])), evidence_gate=dict(summary.get("evidence_gate", {})))
+        warnings=list(summary.get("warnings", [])), evidence_gate=dict(summary.get("evidence_gate", {})),
+        camera_track=dict(summary.get("quality", {}).get("measures", {}).get("camera", {})))
     width, height = (int(v) for v in arrays["image_size"])
     input_joints = arrays["input_joints_cam"]
     input_hand = HandObservations(side=hand.side, hand_pose=arrays["input_hand_pose_cam"],

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from reisom_core.errors import ConfigError
+from reisom_core.geometry.camera_track import CameraTrackConfig
 from reisom_core.quality import QualityConfig
 
 
@@ -324,6 +325,9 @@ class AcceptanceConfig:
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
+    # the scene stage's camera track before the stages: snapped when static, smoothed on SE(3) when moving (not in
+    # the paper; reisom_core.geometry.camera_track)
+    camera_track: CameraTrackConfig = field(default_factory=CameraTrackConfig)
     stage_split: StageSplitConfig = field(default_factory=StageSplitConfig)
     one_euro: OneEuroConfig = field(default_factory=OneEuroConfig)
     contacts: ContactConfig = field(default_factory=ContactConfig)

@@ -2,6 +2,8 @@
 
 ``reconstruct`` runs these named steps, one function each (paper section in brackets):
 
+0. the camera track (not in the paper, ``geometry.camera_track``): the scene stage's T_scene_cam snapped to one
+   pose when the camera is static, smoothed on SE(3) when it moves; every later step uses that track;
 1. ``object_trajectory_step`` [3.3.1 "Stage split" + supplementary "Object pose processing"]: the grasp frame t*
    on the object trajectory in the scene frame, the stationary mean before it, One-Euro after it;
 2. ``hand_in_scene_step`` [3.3]: the hand estimator's observations mapped into the scene frame;
@@ -16,6 +18,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +29,7 @@ from jaxtyping import Bool, Float
 
 from reisom_core.errors import InputError
 from reisom_core.geometry import se3
+from reisom_core.geometry.camera_track import process_camera_track
 from reisom_core.geometry.raycast import MeshRaycaster
 from reisom_core.geometry.sdf import SdfGrid
 from reisom_core.hand import load_hand_model
@@ -570,7 +574,9 @@ def reconstruct(
     grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
     frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision
     (reisom_core.optim.evidence; empty without a grasp) and, under ``stages``, each stage's acceptance against
-    its input (reisom_core.optim.acceptance). ``contact_oracle``: see ``interaction_stage_step``.
+    its input (reisom_core.optim.acceptance). ``camera_track``: what was decided about the camera track and done
+    to it (reisom_core.geometry.camera_track; summary.json ``quality.measures.camera``); ``T_world_cam`` is the
+    processed track. ``contact_oracle``: see ``interaction_stage_step``.
     ``carry`` (live windows, reisom_core.optim.window_carry): what earlier windows found (grasp frame, world
     frame, optimized hand) is reused instead of recomputed; the result's ``carry`` is then the next window's.
     """
@@ -586,7 +592,10 @@ def reconstruct(
         raise InputError(f"hand model is a {hand_model.side} hand but the sequence's hand is {sequence.hand.side}")
     dtype = hand_model.v_template.dtype
     T = sequence.num_frames
-    T_scene_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)
+
+    # 0. the camera track every step below uses: a static camera snapped, a moving one smoothed
+    T_scene_cam, camera = process_camera_track(sequence.T_scene_cam, sequence.stamps_s, config.camera_track)
+    sequence = dataclasses.replace(sequence, T_scene_cam=T_scene_cam)
 
     # 1. object trajectory and stage split (3.3.1)
     t0 = time.perf_counter()
@@ -673,6 +682,7 @@ def reconstruct(
         timings_s=timings,
         warnings=warnings,
         evidence_gate=evidence_record(inter, accepted_g),
+        camera_track=camera.as_dict(),
         carry=None if carry is None else next_carry(carry, stamps, t_star, carried_t is not None, T_world_scene,
                                                     final_pose, final_transl),
     )

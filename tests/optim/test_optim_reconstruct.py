@@ -126,3 +126,30 @@ def test_contact_rematching_runs_and_keeps_pairs(hand_model, gt_sequence):
     # re-matched around the moving hand, (almost) every interaction frame keeps pairs (with the temporal basis one
     # of the 14 frames can lose its pairs after 15 Adam steps, which move all frames together)
     assert res.losses["interaction/frames_with_contacts"] >= (res.stage == STAGE_INTERACTION).sum() - 1
+
+
+def test_a_jittering_static_camera_track_is_snapped_and_the_hand_loses_its_jitter(hand_model, gt_sequence):
+    """The scene stage's poses of a static camera jitter; reconstruct snaps them to one pose (recorded in the
+    result) and the reconstructed wrist jerks less than with the track taken as it came."""
+    s = gt_sequence.sequence
+    rng = np.random.default_rng(11)
+    T_jitter = np.asarray(s.T_scene_cam, dtype=np.float64).copy()
+    T_jitter[1:, :3, 3] += rng.normal(0.0, 0.001, (s.num_frames - 1, 3))
+    seq = replace(s, T_scene_cam=T_jitter)
+    cfg = _fast_config()
+    cfg.interaction.steps = 60
+    cfg.grasping.steps = 20
+    res = reconstruct(seq, cfg, hand_model)
+    assert res.camera_track["static"] and res.camera_track["action"] == "snapped"
+    assert np.allclose(res.T_world_cam, res.T_world_cam[0])
+    assert res.camera_track["path_m"] > 0.01 and res.camera_track["path_out_m"] == 0.0
+    cfg.camera_track.enabled = False
+    kept = reconstruct(seq, cfg, hand_model)
+    assert kept.camera_track["action"] == "kept" and not np.allclose(kept.T_world_cam, kept.T_world_cam[0])
+
+    def wrist_jerk(r):
+        w = se3.transform_points(se3.invert_T(r.T_world_scene), r.hand.joints)[:, 0]
+        return float(np.linalg.norm(np.diff(w, 3, axis=0), axis=1).mean())
+
+    print(f"\nwrist jerk: snapped {wrist_jerk(res) * 1000:.2f}, as it came {wrist_jerk(kept) * 1000:.2f} mm/frame^3")
+    assert wrist_jerk(res) < 0.7 * wrist_jerk(kept)

@@ -513,6 +513,7 @@ def _write_result_files(out: Path, input_bag: Path, run: OfflineRun, config_dict
     result.timings_s = dict(details.get("timings_s", {}))
     result.warnings = list(details.get("warnings", [])) + list(result.warnings)
     result.evidence_gate = dict(details.get("evidence_gate", {}))
+    result.camera_track = dict(details.get("camera_track", {}))
     if details.get("hand_model"):
         result.hand_model = details["hand_model"]
     if prepared is not None:

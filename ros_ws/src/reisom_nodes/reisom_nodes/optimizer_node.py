@@ -746,7 +746,7 @@ class OptimizerNode(ReisomNode):
 
         result = reconstruct(sequence, config, hand_model=model, progress=progress, carry=carry)
         details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
-                   "evidence_gate": result.evidence_gate,
+                   "evidence_gate": result.evidence_gate, "camera_track": result.camera_track,
                    "hand_model": result.hand_model, "config": to_dict(config)}
         return result, details
 
