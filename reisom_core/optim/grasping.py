@@ -22,7 +22,35 @@ from .fast_hand import FastHand
 from .interaction import StageResult
 from .motion_prior import MotionPrior
 from .objectives import GraspAnchor, SdfFn, grasping_objective, grasping_weights, weighted_total
-from .solver import ProgressFn, run_adam
+from .solver import ProgressFn, SolveReport, run_adam
+
+
+def start_is_stationary(pose: torch.Tensor, transl: torch.Tensor, terms_of, weights: dict[str, float],
+                        reg_translation_weight: float) -> bool:
+    """Whether the start (where L_reg = 0) is a minimum of the grasping objective to first order.
+
+    L_reg is a mean over the G frames of unsquared norms, |theta_k - theta^_k| + w |tau_k - tau^_k|: at the start
+    it grows by lambda7 / G per radian (lambda7 w / G per metre) in any direction of one frame's pose (translation)
+    however small the step. The start is a minimum when, in every frame, the gradient of the other terms
+    (lambda5 L_sdf + lambda6 L_sm) is no longer than that: no step lowers the objective, and Adam, which keeps its
+    best checked point, ends where it started after spending its minimum steps. That is the usual case when the
+    approach penetrates nothing (issue 13: the stage returned its start on lr 1e-2, 1e-3 and 1e-4 alike)."""
+    lam = weights.get("reg", 0.0)
+    if lam <= 0:
+        return False
+    G = pose.shape[0]
+    with torch.enable_grad():
+        t = terms_of()
+        smooth = [weights[k] * v for k, v in t.items() if k != "reg"]
+        if not smooth:
+            return True
+        g_pose, g_tr = torch.autograd.grad(sum(smooth), [pose, transl], allow_unused=True)
+    ok = True
+    if g_pose is not None:
+        ok &= bool((g_pose.norm(dim=-1) <= lam / G).all())
+    if g_tr is not None:
+        ok &= bool((g_tr.norm(dim=-1) <= lam * reg_translation_weight / G).all())
+    return ok
 
 
 def align_and_complete(
@@ -124,6 +152,10 @@ def optimize_grasping(
         return vals
 
     initial = summary()
+    if config.skip_stationary_start and start_is_stationary(pose, transl, terms_of, weights, tw):
+        return StageResult(pose.detach().cpu().numpy().astype(np.float64),
+                           transl.detach().cpu().numpy().astype(np.float64), initial,
+                           SolveReport(0, False, initial.get("total", 0.0), 0.0, stationary_start=True), None, initial)
     report = run_adam([pose, transl], total, config.steps, config.lr, config.early_stop, "grasping", progress)
     return StageResult(pose.detach().cpu().numpy().astype(np.float64), transl.detach().cpu().numpy().astype(np.float64),
                        summary(), report, None, initial)

@@ -519,6 +519,7 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
     for k, val in res.initial_losses.items():
         losses[f"grasping/initial_{k}"] = val
     losses["grasping/steps"] = float(res.report.steps)
+    losses["grasping/stationary_start"] = float(res.report.stationary_start)
     return G, res, warnings, losses, accepted
 
 
@@ -569,7 +570,9 @@ def reconstruct(
     open hand). ``progress(stage, step, total)`` is called during both optimizations ("interaction",
     "grasping"). The result's ``losses`` hold, per stage ("interaction/...", "grasping/..."), the final
     unweighted terms (con, sdf, sm, reg: only those enabled), the weighted ``total``, their ``initial_*`` values
-    (after the contact-closing initialization), ``steps`` run, and for the interaction stage the number of
+    (after the contact-closing initialization), ``steps`` run (``grasping/stationary_start`` 1: the grasping stage's
+    start was already a minimum of its objective, so it ran no step; grasping.start_is_stationary), and for the
+    interaction stage the number of
     contact ``pairs`` and ``frames_with_contacts``. ``timings_s``: split_s, sdf_s, contacts_s, interaction_s,
     grasping_s, total_s. ``warnings`` say what was completed, interpolated or not found (no grasp, lost poses,
     frames without the hand, the world frame's fallback). ``evidence_gate``: the evidence gate's decision

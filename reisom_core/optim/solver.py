@@ -21,6 +21,7 @@ class SolveReport:
     stopped_early: bool
     best_loss: float
     seconds: float
+    stationary_start: bool = False  # not run: the start is a minimum to first order (grasping.start_is_stationary)
 
 
 def run_adam(
