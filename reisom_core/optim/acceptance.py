@@ -14,7 +14,10 @@ A candidate passes when none of its terms is worse than the input's by more than
 (``AcceptanceConfig``: penetration and gap in metres, jerk relative). The optimized result is accepted when it
 passes; otherwise the stage falls back toward the input along the straight line between them, x(a) = x_in +
 a (x_opt - x_in), taking the largest a of ``AcceptanceConfig.fallback_steps`` that passes (a = 0, the input itself,
-always passes): the hand is moved only as far as what can be checked supports. ``AcceptanceDecision.as_dict`` is
+always passes): the hand is moved only as far as what can be checked supports. With a ``base`` (the interaction
+stage: the input moved by the evidence gate's global contact offset, one translation of every frame, which adds no
+jerk) the line runs toward the base instead, x(a) = x_base + a (x_opt - x_base), the base itself (a = 0,
+decision "shifted") is tried next, and the input last; every candidate is still checked against the input. ``AcceptanceDecision.as_dict`` is
 the per-stage record in summary.json (``evidence_gate.stages``).
 """
 
@@ -48,7 +51,8 @@ class StageTerms:
 
 @dataclass(frozen=True)
 class AcceptanceDecision:
-    """One stage's decision: ``decision`` "optimized" (a = 1), "blended" (0 < a < 1) or "input" (a = 0)."""
+    """One stage's decision: ``decision`` "optimized" (a = 1), "blended" (0 < a < 1), "shifted" (a = 0 on the
+    base: the input moved by the global contact offset) or "input" (the input itself)."""
 
     stage: str
     decision: str
@@ -104,11 +108,12 @@ def accept_stage(stage: str, hand: FastHand,
                  input_pose: Float[np.ndarray, "B 48"], input_transl: Float[np.ndarray, "B 3"],
                  opt_pose: Float[np.ndarray, "B 48"], opt_transl: Float[np.ndarray, "B 3"],
                  T_obj_scene: Float[np.ndarray, "B 4 4"], sdf: SdfFn | None, contact: bool,
-                 config: AcceptanceConfig
+                 config: AcceptanceConfig, base_transl: Float[np.ndarray, "B 3"] | None = None
                  ) -> tuple[Float[np.ndarray, "B 48"], Float[np.ndarray, "B 3"], AcceptanceDecision]:
     """The stage's output (pose, translation) and the decision: the optimized result when it passes against the
-    input, else the largest passing step of the fallback toward the input (module docstring). ``enabled`` false:
-    the optimized result, decision "optimized", terms still reported."""
+    input, else the largest passing step of the fallback toward the base (``base_transl`` with the input's pose;
+    default the input), then the base, then the input (module docstring). ``enabled`` false: the optimized result,
+    decision "optimized", terms still reported."""
     p_in, t_in = np.asarray(input_pose, np.float64), np.asarray(input_transl, np.float64)
     p_op, t_op = np.asarray(opt_pose, np.float64), np.asarray(opt_transl, np.float64)
     ref = stage_terms(hand, p_in, t_in, T_obj_scene, sdf, contact)
@@ -117,17 +122,26 @@ def accept_stage(stage: str, hand: FastHand,
     if not config.enabled or not worse:
         why = "acceptance check disabled" if not config.enabled else "no checked term worse than the input's"
         return p_op, t_op, AcceptanceDecision(stage, "optimized", 1.0, ref, got, got, worse, why)
-    alpha, chosen = 0.0, ref
-    for a in sorted((float(a) for a in config.fallback_steps if 0.0 < a < 1.0), reverse=True):
-        cand = stage_terms(hand, p_in + a * (p_op - p_in), t_in + a * (t_op - t_in), T_obj_scene, sdf, contact)
+    t_base = t_in if base_transl is None else np.asarray(base_transl, np.float64)
+    steps = sorted((float(a) for a in config.fallback_steps if 0.0 < a < 1.0), reverse=True)
+    if base_transl is not None:
+        steps.append(0.0)  # the base itself
+    alpha, chosen, kind = 0.0, ref, "input"
+    out_p, out_t = p_in, t_in
+    for a in steps:
+        cp, ct = p_in + a * (p_op - p_in), t_base + a * (t_op - t_base)
+        cand = stage_terms(hand, cp, ct, T_obj_scene, sdf, contact)
         if not _worse(cand, ref, config):
-            alpha, chosen = a, cand
+            alpha, chosen, out_p, out_t = a, cand, cp, ct
+            kind = "blended" if a > 0 else "shifted"
             break
-    kind = "blended" if alpha > 0 else "input"
     reason = (f"{stage} stage: optimized {', '.join(worse)} worse than the input's "
-              f"({_fmt(got)} vs input {_fmt(ref)}): {alpha:.2f} of the optimization's change kept")
-    return (p_in + alpha * (p_op - p_in), t_in + alpha * (t_op - t_in),
-            AcceptanceDecision(stage, kind, alpha, ref, got, chosen, worse, reason))
+              f"({_fmt(got)} vs input {_fmt(ref)}): " +
+              (f"the input moved by the global contact offset kept ({_fmt(chosen)})" if kind == "shifted" else
+               f"{alpha:.2f} of the optimization's change kept" +
+               (" (from the input moved by the global contact offset)" if kind == "blended" and base_transl is not None
+                else "")))
+    return out_p, out_t, AcceptanceDecision(stage, kind, alpha, ref, got, chosen, worse, reason)
 
 
 def _fmt(t: StageTerms) -> str:

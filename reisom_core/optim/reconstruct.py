@@ -434,9 +434,12 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     # kept only as far as the checkable terms are not worse than the estimator's own hand (held through the
     # unobserved frames) on these frames
     p_in, t_in = held_input(hand, I)
+    # the fallback runs toward the input moved by the gated global offset (one translation of every frame: no jerk)
+    shift = gate.weight * off if gate is not None and wide.num_pairs else None
     res.hand_pose, res.transl, accepted = accept_stage(
         "interaction", fast, p_in, t_in, res.hand_pose, res.transl, track.T_obj_scene[I],
-        sdf if ic.losses.sdf else None, True, config.acceptance)
+        sdf if ic.losses.sdf else None, True, config.acceptance,
+        base_transl=None if shift is None else t_in + shift[None])
     if accepted.decision != "optimized":
         warnings.append(f"acceptance: {accepted.reason}")
     anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None

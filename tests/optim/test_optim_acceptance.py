@@ -90,3 +90,25 @@ def test_jerkier_result_falls_back(fast):
     p, t, dec = accept_stage("grasping", fast, pose, smooth, pose, jerky, T, None, False, AcceptanceConfig())
     assert dec.worse == ("jerk",) and dec.decision == "input" and dec.alpha == 0.0
     np.testing.assert_allclose(t, smooth)
+
+
+def test_jerkier_result_falls_back_to_the_input_moved_by_the_global_offset(fast):
+    """With a base (the input moved by the contact offset, one translation of all frames) the fallback keeps that
+    shift, which adds no jerk, instead of returning to the unmoved input."""
+    pose = np.zeros((B, 48))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    far = np.tile([0.0, 0.0, 0.5], (B, 1))
+    d = _nearest_vertex_distance(fast, far[0])
+    shifted = far.copy()
+    shifted[:, 2] -= d - 0.05 - 0.001  # the offset brings the nearest vertex to 1 mm off the ball
+    jerky = shifted.copy()
+    jerky[::2, 1] += 0.01  # the optimization closed the gap but jitters
+    p, t, dec = accept_stage("interaction", fast, pose, far, pose, jerky, T, _ball(0.05), True, AcceptanceConfig(),
+                             base_transl=shifted)
+    assert "jerk" in dec.worse and dec.decision == "shifted" and dec.alpha == 0.0
+    np.testing.assert_allclose(t, shifted)
+    assert dec.chosen.jerk <= dec.input.jerk + 1e-12 and dec.chosen.contact_gap_m < dec.input.contact_gap_m
+    # without the base: back to the unmoved input
+    _, t0, dec0 = accept_stage("interaction", fast, pose, far, pose, jerky, T, _ball(0.05), True, AcceptanceConfig())
+    assert dec0.decision == "input"
+    np.testing.assert_allclose(t0, far)
