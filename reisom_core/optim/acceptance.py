@@ -16,8 +16,9 @@ passes; otherwise the stage falls back toward the input along the straight line 
 a (x_opt - x_in), taking the largest a of ``AcceptanceConfig.fallback_steps`` that passes (a = 0, the input itself,
 always passes): the hand is moved only as far as what can be checked supports. With a ``base`` (the interaction
 stage: the input moved by the evidence gate's global contact offset, one translation of every frame, which adds no
-jerk) the line runs toward the base instead, x(a) = x_base + a (x_opt - x_base), the base itself (a = 0,
-decision "shifted") is tried next, and the input last; every candidate is still checked against the input. ``AcceptanceDecision.as_dict`` is
+jerk) the line toward the base, x(a) = x_base + a (x_opt - x_base), and the base itself (a = 0, decision
+"shifted") are tried first, then the line toward the input, then the input; every candidate is checked against
+the input. ``AcceptanceDecision.as_dict`` is
 the per-stage record in summary.json (``evidence_gate.stages``).
 """
 
@@ -122,25 +123,27 @@ def accept_stage(stage: str, hand: FastHand,
     if not config.enabled or not worse:
         why = "acceptance check disabled" if not config.enabled else "no checked term worse than the input's"
         return p_op, t_op, AcceptanceDecision(stage, "optimized", 1.0, ref, got, got, worse, why)
-    t_base = t_in if base_transl is None else np.asarray(base_transl, np.float64)
     steps = sorted((float(a) for a in config.fallback_steps if 0.0 < a < 1.0), reverse=True)
-    if base_transl is not None:
-        steps.append(0.0)  # the base itself
-    alpha, chosen, kind = 0.0, ref, "input"
+    lines = [(t_in, steps, False)]
+    if base_transl is not None:  # the line toward the base and the base itself first, then the one toward the input
+        lines.insert(0, (np.asarray(base_transl, np.float64), steps + [0.0], True))
+    alpha, chosen, kind, from_base = 0.0, ref, "input", False
     out_p, out_t = p_in, t_in
-    for a in steps:
-        cp, ct = p_in + a * (p_op - p_in), t_base + a * (t_op - t_base)
-        cand = stage_terms(hand, cp, ct, T_obj_scene, sdf, contact)
-        if not _worse(cand, ref, config):
-            alpha, chosen, out_p, out_t = a, cand, cp, ct
-            kind = "blended" if a > 0 else "shifted"
+    for t_base, line_steps, is_base in lines:
+        for a in line_steps:
+            cp, ct = p_in + a * (p_op - p_in), t_base + a * (t_op - t_base)
+            cand = stage_terms(hand, cp, ct, T_obj_scene, sdf, contact)
+            if not _worse(cand, ref, config):
+                alpha, chosen, out_p, out_t, from_base = a, cand, cp, ct, is_base
+                kind = "blended" if a > 0 else "shifted"
+                break
+        if kind != "input":
             break
     reason = (f"{stage} stage: optimized {', '.join(worse)} worse than the input's "
               f"({_fmt(got)} vs input {_fmt(ref)}): " +
               (f"the input moved by the global contact offset kept ({_fmt(chosen)})" if kind == "shifted" else
                f"{alpha:.2f} of the optimization's change kept" +
-               (" (from the input moved by the global contact offset)" if kind == "blended" and base_transl is not None
-                else "")))
+               (" (from the input moved by the global contact offset)" if from_base else "")))
     return out_p, out_t, AcceptanceDecision(stage, kind, alpha, ref, got, chosen, worse, reason)
 
 
