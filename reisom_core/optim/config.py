@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from reisom_core.errors import ConfigError
+from reisom_core.geometry.camera_track import CameraTrackConfig
 from reisom_core.quality import QualityConfig
 
 
@@ -193,6 +194,10 @@ class GraspingConfig:
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
     reg_translation_weight: float = 10.0
+    # skip Adam when the start is already a minimum to first order (grasping.start_is_stationary: in every frame
+    # the gradient of lambda5 L_sdf + lambda6 L_sm is within L_reg's slope at the start); the result is the start,
+    # as Adam's would be (not in the paper; false = always run)
+    skip_stationary_start: bool = True
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -324,6 +329,9 @@ class AcceptanceConfig:
 class ReconstructConfig:
     """Everything ``reisom_core.optim.reconstruct`` needs; defaults reproduce the paper's setting."""
 
+    # the scene stage's camera track before the stages: snapped when static, smoothed on SE(3) when moving (not in
+    # the paper; reisom_core.geometry.camera_track)
+    camera_track: CameraTrackConfig = field(default_factory=CameraTrackConfig)
     stage_split: StageSplitConfig = field(default_factory=StageSplitConfig)
     one_euro: OneEuroConfig = field(default_factory=OneEuroConfig)
     contacts: ContactConfig = field(default_factory=ContactConfig)
