@@ -3,8 +3,9 @@ stage on the newest frame it can take, sliding-window optimizer), next to the of
 
 The bag: by default the recipe of bags/hoi4d_mug_raw.mcap (``reisom synth``, hoi4d profile, mug, seed 2, 256x192,
 raw only) synthesized at bench time with ``--frames`` frames (150: a 5 s stream, longer than the graph's start-up
-and the first object model, so that "while the stream runs" is reachable; 36 gives the committed bag itself), or
-``--bag``. The offline run reconstructs the same bag.
+and the first object model, so that "while the stream runs" is reachable; 36 is the committed bag's length, not its
+bytes: the generator changed since it was made), or ``--bag`` (``--bag bags/hoi4d_mug_raw.mcap``: the committed
+bag). The offline run reconstructs the same bag.
 
 Prints per stage the frames it processed per second and its coverage of the sequence; the hand states counted by
 when they first arrived (while the stream ran, and after it: the final run's) and the frame they came in
@@ -43,10 +44,10 @@ DEFAULT_FRAMES = 150
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bag", default=None, help="RGB-D bag with a prompt (default: bags/hoi4d_mug_raw.mcap's "
-                        "recipe synthesized with --frames frames)")
+                        "recipe synthesized with --frames frames; --bag bags/hoi4d_mug_raw.mcap: the committed bag)")
     parser.add_argument("--frames", type=int, default=None,
                         help=f"frames of the synthesized bench bag (default: {DEFAULT_FRAMES} = a 5 s stream; 36: "
-                        "bags/hoi4d_mug_raw.mcap itself); not with --bag")
+                        "the committed bag's length); not with --bag")
     parser.add_argument("--gt", default=None, help="its ground truth (default: BAG with .gt.npz)")
     parser.add_argument("--rate", type=float, default=1.0, help="playback rate (1.0: the camera's own)")
     parser.add_argument("--graph", default=str(GRAPH), help="the live graph (default: config/graph_live.yaml)")
