@@ -152,12 +152,6 @@ class LiveHandStream:
                 self._sides_seen[h.side] = self._sides_seen.get(h.side, 0) + 1
         return seen
 
-    @property
-    def has_world_inputs(self) -> bool:
-        """Whether the object model arrived (the world frame needs it)."""
-        with self._lock:
-            return self._object_vertices is not None
-
     # --- what the stream gives ---------------------------------------------------------------------------------
     def choose_side(self, window_side: str | None = None) -> SideChoice:
         """The side to publish, and why (see the module docstring)."""
