@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -159,6 +160,7 @@ class ReisomNode(Node):
         super().__init__(name, context=context, namespace=namespace, parameter_overrides=overrides,
                          cli_args=cli_args)
         self.fatal_error: str | None = None
+        self.raw_publishers: dict[str, RawPublisher] = {}  # topic -> this node's first publisher of it
         self.done = threading.Event()  # set by nodes that finish on their own (player, optimizer after a run)
         self._shutdown_on_fatal = False
         self.offline = bool(self.declare("offline", False,
@@ -184,7 +186,9 @@ class ReisomNode(Node):
     def raw_publisher(self, topic: str | T.Topic, typename: str | None = None,
                       kind: T.QosKind | None = None) -> RawPublisher:
         name, typename = _name_and_type(topic, typename)
-        return RawPublisher(self, name, typename, self.qos(name, kind))
+        pub = RawPublisher(self, name, typename, self.qos(name, kind))
+        self.raw_publishers.setdefault(name, pub)
+        return pub
 
     def raw_subscription(self, topic: str | T.Topic, callback: Callable[[bytes], None], typename: str | None = None,
                          kind: T.QosKind | None = None):
@@ -232,6 +236,34 @@ class ReisomNode(Node):
         self.done.set()
         if self._shutdown_on_fatal:
             self.context.try_shutdown()
+
+
+def parse_counts(items: list[str], where: str) -> dict[str, int]:
+    """``["/topic=2", ...]`` -> {topic: count}."""
+    out: dict[str, int] = {}
+    for item in items:
+        name, _, count = item.partition("=")
+        try:
+            out[name.strip()] = int(count) if count else 1
+        except ValueError:
+            raise InputError(f"{where}: {item!r} is not TOPIC=COUNT") from None
+    return out
+
+
+def wait_for_matched(publishers: dict[str, RawPublisher], counts: dict[str, int], timeout_s: float,
+                     stop: Callable[[], bool] = lambda: False) -> dict[str, str]:
+    """Wait until each publisher of ``counts``' topics has matched that many subscriptions (DDS discovery is
+    asynchronous: a VOLATILE message published before a subscription matched is never delivered to it).
+
+    Returns {} once matched, else {topic: "has N/M"} of the topics still lacking at ``timeout_s`` or ``stop()``.
+    Topics this node does not publish are ignored."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        lacking = {t: f"has {publishers[t].subscription_count()}/{n}" for t, n in counts.items()
+                   if t in publishers and publishers[t].subscription_count() < n}
+        if not lacking or time.monotonic() > deadline or stop():
+            return lacking
+        time.sleep(0.02)
 
 
 def _name_and_type(topic: str | T.Topic, typename: str | None) -> tuple[str, str]:

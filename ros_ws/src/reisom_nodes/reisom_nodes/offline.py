@@ -194,9 +194,11 @@ class _StageWatchdog:
                                  "see the stage's log above")
 
 
-def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: list[str]) -> list[str]:
-    """``TOPIC=COUNT`` for the player: how many graph nodes subscribe to each topic it plays."""
-    counts = {t: (1 if t in record_topics else 0) for t in topics}
+def _subscriber_counts(specs: list[NodeSpec], record_topics: list[str], topics: list[str],
+                       player_topics: list[str] = ()) -> list[str]:
+    """``TOPIC=COUNT``: how many graph nodes (and the recorder; the player for ``player_topics``, those it paces
+    on) subscribe to each of ``topics``."""
+    counts = {t: (1 if t in record_topics else 0) + (1 if t in player_topics else 0) for t in topics}
     for spec in specs:
         inputs = [i.name for i in getattr(spec.node_class(), "INPUTS", ())]
         p = spec.parameters or {}
@@ -333,6 +335,13 @@ def _run_graph_in(scope: RunScope, input_bag: Path, out_bag: Path, plan: Plan, f
     waits = _subscriber_counts(specs, record, plan.player_topics)
     # computed per-frame outputs pace the player (bounded queues in the stage nodes)
     pace = [o.name for k in plan.run for o in stages_for(plan.depth_source)[k].outputs if o.qos != "latched"]
+    # each stage waits for its outputs' subscribers (the graph's, the recorder's, the player's pace) before its
+    # first frame: discovery is asynchronous, and a message published before a subscription matched is lost to it
+    for spec in specs:
+        if spec.kind in plan.run:
+            outputs = [o.name for o in stages_for(plan.depth_source)[spec.kind].outputs]
+            counts = _subscriber_counts(specs, record, outputs, pace)
+            spec.parameters = {"wait_for_subscribers": counts, **(spec.parameters or {})}
     played = [w.rsplit("=", 1)[0] for w in waits]  # topics nobody in the graph takes are not played
     recorder_spec = NodeSpec("recorder", parameters={**offline, "output": str(out_bag), "topics": record,
                                                      "stamp_source": "header", "stream": False})

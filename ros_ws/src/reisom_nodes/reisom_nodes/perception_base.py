@@ -250,6 +250,15 @@ class PerceptionNode(ReisomNode):
             from reisom_core.perception.backends import rgb_only_config
 
             self.config = rgb_only_config(self.config)
+        from reisom_nodes.node_base import parse_counts
+
+        self.wait_for = parse_counts(self.declare(
+            "wait_for_subscribers", [], "offline: TOPIC=COUNT, before the first frame wait until this node's "
+            "publisher of TOPIC matched COUNT subscriptions (what it publishes earlier never reaches a late one)"),
+            "wait_for_subscribers")
+        self.wait_timeout_s = float(self.declare("wait_timeout_s", 30.0, "how long to wait for wait_for_subscribers "
+                                                 "before going on with a warning"))
+        self._outputs_matched = not self.wait_for
         self.frames_seen = 0
         self.sync: StampSync | LatestFrameSync | None = None
         self._status_pub = None
@@ -263,7 +272,12 @@ class PerceptionNode(ReisomNode):
         topics = [t for t in topics if t is not None]
         guarded = self.guarded(on_frame, where)
         if self.offline:
-            return StampSync(self, topics, guarded)
+            def first_matched(stamp_ns: int, parts: dict[str, Any]) -> Any:
+                if not self._outputs_matched:
+                    self._await_outputs_matched()
+                return guarded(stamp_ns, parts)
+
+            return StampSync(self, topics, first_matched)
         sync = LatestFrameSync(self, topics, guarded, history=history, max_rate_hz=self.max_rate_hz)
         if self.status_period_s > 0:
             from reisom_nodes.stage_status import StatusPublisher
@@ -273,6 +287,19 @@ class PerceptionNode(ReisomNode):
             self._status_at = (time.monotonic(), 0.0)  # (when, busy_s) at the previous status
             self.create_timer(self.status_period_s, self.guarded(self._report_status, "status report"))
         return sync
+
+    def _await_outputs_matched(self) -> None:
+        """Once, before the first frame's outputs: wait for ``wait_for_subscribers`` (bounded; a shortfall is
+        warned about, and the optimizer's completeness check names any frame it then lacks)."""
+        from reisom_nodes.node_base import wait_for_matched
+
+        self._outputs_matched = True
+        lacking = wait_for_matched(self.raw_publishers, self.wait_for, self.wait_timeout_s,
+                                   lambda: not self.context.ok())
+        if lacking:
+            self.get_logger().warning(
+                f"subscribers did not appear within {self.wait_timeout_s:.0f} s: "
+                + ", ".join(f"{t} {why}" for t, why in lacking.items()) + "; going on (early outputs may not reach them)")
 
     def _report_status(self) -> None:
         from reisom_core.io import new_msg

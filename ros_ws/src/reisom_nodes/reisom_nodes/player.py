@@ -14,7 +14,7 @@ from reisom_core.errors import InputError
 from reisom_core.io import BagReader
 from reisom_core.io.convert.stamps import header
 
-from reisom_nodes.node_base import RawPublisher, ReisomNode, main_for, qos_kind_of
+from reisom_nodes.node_base import RawPublisher, ReisomNode, main_for, parse_counts, qos_kind_of, wait_for_matched
 
 
 @dataclass
@@ -34,18 +34,6 @@ class PlayStats:
     @property
     def mb_per_s(self) -> float:
         return self.bytes / 1e6 / self.seconds if self.seconds > 0 else float("nan")
-
-
-def parse_counts(items: list[str], where: str) -> dict[str, int]:
-    """``["/topic=2", ...]`` -> {topic: count}."""
-    out: dict[str, int] = {}
-    for item in items:
-        name, _, count = item.partition("=")
-        try:
-            out[name.strip()] = int(count) if count else 1
-        except ValueError:
-            raise InputError(f"{where}: {item!r} is not TOPIC=COUNT") from None
-    return out
 
 
 class PlayerNode(ReisomNode):
@@ -155,16 +143,10 @@ class PlayerNode(ReisomNode):
         pubs = dict(self.publishers_by_topic)
         if self.eos_pub is not None:
             pubs[T.END_OF_SEQUENCE.name] = self.eos_pub
-        deadline = time.monotonic() + self.wait_timeout_s
-        while True:
-            lacking = {t: n for t, n in self.wait_for.items()
-                       if t in pubs and pubs[t].subscription_count() < n}
-            if not lacking:
-                return
-            if time.monotonic() > deadline or self._stop.is_set():
-                detail = ", ".join(f"{t} has {pubs[t].subscription_count()}/{n}" for t, n in lacking.items())
-                raise InputError(f"player: subscribers did not appear within {self.wait_timeout_s:.0f} s ({detail})")
-            time.sleep(0.02)
+        lacking = wait_for_matched(pubs, self.wait_for, self.wait_timeout_s, self._stop.is_set)
+        if lacking:
+            detail = ", ".join(f"{t} {why}" for t, why in lacking.items())
+            raise InputError(f"player: subscribers did not appear within {self.wait_timeout_s:.0f} s ({detail})")
 
     def _announce(self) -> None:
         import json
