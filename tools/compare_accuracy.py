@@ -3,6 +3,8 @@ distributions (mean / median / worst) of MRPE ratio, IV, MPJPE and JM, and how m
 their input (the bench's own rule, reisom_core.bench.accuracy.worse_than_input). Prints markdown.
 
     python tools/compare_accuracy.py before/results.json after/results.json --labels before,after
+
+A run may be several results.json joined by "+" (e.g. two seed bases of the same code): their sequences are pooled.
 """
 
 from __future__ import annotations
@@ -65,13 +67,17 @@ def compare_markdown(runs: list[dict], labels: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("results", nargs="+", help="results.json of each run")
+    ap.add_argument("results", nargs="+", help="results.json of each run (several joined by '+': pooled)")
     ap.add_argument("--labels", help="comma-separated run labels (default: run1, run2, ...)")
     a = ap.parse_args(argv)
     labels = a.labels.split(",") if a.labels else [f"run{i + 1}" for i in range(len(a.results))]
     if len(labels) != len(a.results):
         ap.error("--labels needs one label per results file")
-    runs = [json.loads(Path(p).read_text(encoding="utf-8")) for p in a.results]
+    runs = []
+    for arg in a.results:
+        parts = [json.loads(Path(p).read_text(encoding="utf-8")) for p in arg.split("+")]
+        runs.append({"seed_base": "+".join(str(r.get("seed_base")) for r in parts),
+                     "sequences": [e for r in parts for e in r["sequences"]]})
     sys.stdout.write(compare_markdown(runs, labels))
     return 0
 
