@@ -2,8 +2,8 @@
 hand states published at once: ``hand_stream``) and the live stages' outputs on one timeline (``timeline``). The
 optimizer node only decodes messages into these and publishes what they return."""
 
-from .hand_stream import HandStreamConfig, LiveHandStream, SideChoice, StreamState, WorldFrameFix
+from .hand_stream import HandStreamConfig, LiveHandStream, SideChoice, WorldFrameFix
 from .timeline import LiveTimeline, align_live_timeline
 
-__all__ = ["HandStreamConfig", "LiveHandStream", "LiveTimeline", "SideChoice", "StreamState", "WorldFrameFix",
+__all__ = ["HandStreamConfig", "LiveHandStream", "LiveTimeline", "SideChoice", "WorldFrameFix",
            "align_live_timeline"]

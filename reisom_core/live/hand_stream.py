@@ -14,7 +14,7 @@ poses from the pose stage, the scene cloud and object model once, the hand stage
   the camera frames the hand stage skipped since its previous perceived hand (interpolated between the two, not
   observed; at most ``max_gap_s`` apart), each labelled with its stage (interaction after a carried grasp).
 
-Frames (``StreamState.frame_id``, so consumers know; ``frame_for``): ``world`` (topics.FRAME_WORLD, object-centred,
+Frames (``HandStateFrame.frame_id`` of each state; ``frame_for``): ``world`` (topics.FRAME_WORLD, object-centred,
 z up) once the world frame is fixed; before that (the object model and its first pose take seconds) ``scene``
 (topics.FRAME_SCENE, the scene stage's frame: its first camera's, which for a static camera is the camera
 itself), so a state goes out with the first hand-stage frame instead of waiting for the object; and, where no
@@ -37,6 +37,7 @@ import numpy as np
 from jaxtyping import Float
 
 from reisom_core import topics as T
+from reisom_core.io.convert.result import HandStateFrame
 from reisom_core.optim.config import WorldFrameConfig
 from reisom_core.optim.window_carry import interpolate_hands, perceived_in_world
 from reisom_core.perception.stage_alignment import AlignmentConfig, interpolate_poses
@@ -67,22 +68,6 @@ class WorldFrameFix:
     T_world_scene: Float[np.ndarray, "4 4"]
     stamp_ns: int  # the object pose it was fixed at
     warnings: list[str] = field(default_factory=list)
-
-
-@dataclass
-class StreamState:
-    """One hand state to publish (as reisom_msgs/HandState), in ``frame_id``."""
-
-    stamp_ns: int
-    side: str
-    hand_model: str
-    hand_pose: Float[np.ndarray, "48"]
-    betas: Float[np.ndarray, "10"]
-    transl: Float[np.ndarray, "3"]
-    joints: Float[np.ndarray, "21 3"] | None
-    stage: int  # reisom_core.types.STAGE_GRASPING / STAGE_INTERACTION
-    observed: bool  # False: interpolated for a frame the hand stage skipped
-    frame_id: str
 
 
 @dataclass
@@ -229,7 +214,7 @@ class LiveHandStream:
 
     def perceive(self, stamp_ns: int, hands: Sequence[Any], side: str, T_world_scene: np.ndarray | None,
                  grasp_stamp_s: float | None, root_joint: Callable[[np.ndarray], np.ndarray],
-                 hand_model: str | None = None) -> list[StreamState]:
+                 hand_model: str | None = None) -> list[HandStateFrame]:
         """The states of hand-stage frame ``stamp_ns`` whose valid hands are ``hands``: the interpolated ones of the
         frames skipped since the previous perceived hand, then its own, in the frame ``frame_for`` names; [] when
         there is no hand of ``side``, the frame has a state already, or (``immediate_frames`` off) there is no
@@ -269,8 +254,8 @@ class LiveHandStream:
         states = []
         for s, p, t, j, observed in out:
             grasped = grasp_stamp_s is not None and s / 1e9 > grasp_stamp_s
-            states.append(StreamState(s, side, str(hand_model or hand.hand_model), p, np.asarray(hand.betas), t, j,
-                                      STAGE_INTERACTION if grasped else STAGE_GRASPING, observed, frame_id))
+            states.append(HandStateFrame(s, side, str(hand_model or hand.hand_model), p, np.asarray(hand.betas), t,
+                                         j, STAGE_INTERACTION if grasped else STAGE_GRASPING, observed, frame_id))
         return states
 
     def frame_for(self, world_known: bool, camera_pose_known: bool) -> str | None:
@@ -338,4 +323,4 @@ class LiveHandStream:
         return T_sc[0] if ok[0] else None
 
 
-__all__ = ["HandStreamConfig", "LiveHandStream", "SideChoice", "StreamState", "WorldFrameFix"]
+__all__ = ["HandStreamConfig", "LiveHandStream", "SideChoice", "WorldFrameFix"]

@@ -77,7 +77,8 @@ def trajectory_msg_to_result(msg: Any, T_world_cam: Float[np.ndarray, "T 4 4"] |
 
 @dataclass
 class HandStateFrame:
-    """One frame of the reconstruction as a HandState message carries it (world frame)."""
+    """One hand state as a HandState message carries it, in ``frame_id`` (the world frame unless a live state
+    published before the world frame says otherwise: reisom_core.live.hand_stream)."""
 
     stamp_ns: int
     side: str

@@ -297,9 +297,9 @@ class PerceptionNode(ReisomNode):
         lacking = wait_for_matched(self.raw_publishers, self.wait_for, self.wait_timeout_s,
                                    lambda: not self.context.ok())
         if lacking:
-            self.get_logger().warning(
-                f"subscribers did not appear within {self.wait_timeout_s:.0f} s: "
-                + ", ".join(f"{t} {why}" for t, why in lacking.items()) + "; going on (early outputs may not reach them)")
+            detail = ", ".join(f"{t} {why}" for t, why in lacking.items())
+            self.get_logger().warning(f"subscribers did not appear within {self.wait_timeout_s:.0f} s: {detail}; "
+                                      "going on (early outputs may not reach them)")
 
     def _report_status(self) -> None:
         from reisom_core.io import new_msg
