@@ -348,7 +348,8 @@ class PointSkeleton:
         bones; joints move with their strict ancestors only; translation moves everything. ``rigid_only``: only
         the columns of the global rotation (0-2) and translation (48-50) are filled (the rest are left 0)."""
         if self.posedirs is not None:
-            raise NotImplementedError("the analytic Jacobian ignores pose correctives: use finite differences")
+            raise ValueError("PointSkeleton.jacobian: this skeleton has pose correctives (MANO), which the closed "
+                             "form leaves out; check has_analytic_jacobian (the fit then uses finite differences)")
         J = len(self.parents)
         rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
         pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
