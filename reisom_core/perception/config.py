@@ -266,6 +266,11 @@ class MediaPipeHandConfig:
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
+    w_wrist_depth: float = 3.0  # per cm^2 of the fitted wrist joint from the sensor's wrist point (its keypoint's
+    #   ray at the depth seen there + joint_depth_offset_m), every fit stage; RGB-D only (0: off). MediaPipe's
+    #   relative depth puts the wrist 14-32 mm too deep on real DexYCB views, tilting the whole hand
+    wrist_depth_tol_m: float = 0.06  # the wrist's sensor depth is used only within this of the palm keypoints'
+    #   median sensor depth (farther: the pixel sees the background or the object, not the wrist)
     betas_frames: int = 5  # fit a candidate hand shape (betas) to the bone lengths of this many detections of a
     #   side (0: betas 0); it is used only if it passes the check below (perception/hand_shape.py)
     betas_check_frames: int = 5  # the candidate checked on this many later detections: cold fits with betas 0,

@@ -10,6 +10,10 @@ Evidence, each an optional residual block (units in the names of the weights, Me
   makes the wrist depth and the palm's out-of-plane orientation observable; without depth (RGB-only input) the
   absolute depth comes from the 2D fit alone, with the hand model's own size (perspective, not MediaPipe's
   relative depths);
+- the wrist's sensor point (cm): the wrist joint on its keypoint's ray at the depth the sensor sees there (+ the
+  skin-to-joint offset), in every stage. MediaPipe's relative depth of the wrist against the knuckles is its
+  weakest output (on real DexYCB views the fit's wrist sat 14-32 mm too deep, the hand tilted 10-30 deg), and the
+  wrist is seldom hidden by a held object;
 - priors: finger pose toward the flat hand, joint limits (hinge on each joint's axis-angle components in MANO's
   rest frame: flexion about z, spread about y, twist about x, mirrored for a left hand), a temporal term to the
   previous frame's solution (warm start).
@@ -165,6 +169,7 @@ class HandEvidence:
     K: Float[np.ndarray, "3 3"]
     depth_points: Float[np.ndarray, "N 3"] | None  # sensor points on the hand's surface (camera frame)
     init_joints: Float[np.ndarray, "21 3"]  # a 3D guess (lifted keypoints) for a cold start
+    wrist_m: Float[np.ndarray, "3"] | None = None  # the wrist joint as the sensor sees it (sensor_wrist_point)
 
 
 @dataclass
@@ -179,6 +184,18 @@ class FitResult:
     evidence_cost: float  # the observations' residual alone, at the fit's weights: w_reproj x mean px^2 of the
     #   keypoints + w_depth x mean cm^2 of the kept depth points (no MediaPipe relative 3D, no priors); comparable
     #   between fits of one evidence with different shapes (hand_shape.py)
+
+
+def sensor_wrist_point(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, patch_half: int,
+                       joint_depth_offset_m: float, tol_m: float) -> np.ndarray | None:
+    """The wrist joint (3,) as an RGB-D sensor sees it: on its keypoint's ray (MANO21 keypoint 0) at the depth seen
+    in a patch there + ``joint_depth_offset_m`` (the joint lies behind the skin). None when that pixel has no valid
+    depth or its depth is more than ``tol_m`` from the palm keypoints' median depth (it sees past the hand)."""
+    d = patch_median_depth(depth_m, keypoints_px[MANO21_PALM], patch_half)
+    if not np.isfinite(d[0]) or np.isfinite(d[1:]).sum() < 2 or abs(d[0] - np.nanmedian(d[1:])) > tol_m:
+        return None
+    z = float(d[0]) + joint_depth_offset_m
+    return np.array([(keypoints_px[0, 0] - K[0, 2]) / K[0, 0] * z, (keypoints_px[0, 1] - K[1, 2]) / K[1, 1] * z, z])
 
 
 def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, z_guess: float,
@@ -471,6 +488,8 @@ class HandFitter:
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
+        if ev.get("wrist") is not None:
+            parts.append(np.sqrt(cfg.w_wrist_depth) * (j[:, 0] - ev["wrist"]) / 0.01)
         if ev.get("pts") is not None:
             v = out[:, 21:][:, ev["vpos"]]
             r = ((v - ev["pts"]) * ev["nrm"]).sum(-1) / 0.01
@@ -509,6 +528,10 @@ class HandFitter:
             s = np.sqrt(cfg.w_joint3d) / 0.01
             r.append(s * ((j - ev["abs"]) * w).reshape(-1))
             jac.append(s * (Dj * w[..., None]).reshape(-1, 51))
+        if ev.get("wrist") is not None:
+            s = np.sqrt(cfg.w_wrist_depth) / 0.01
+            r.append(s * (j[0] - ev["wrist"]))
+            jac.append(s * Dj[0])
         if ev.get("pts") is not None:
             v, dv = out[21:][ev["vpos"]], D[21:][ev["vpos"]]
             s = np.sqrt(cfg.w_depth / max(len(ev["vid"]), 1) * 21) / 0.01
@@ -618,6 +641,8 @@ class HandFitter:
                 rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
             e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
+        if ev.wrist_m is not None and cfg.w_wrist_depth > 0:
+            e["wrist"] = np.asarray(ev.wrist_m, np.float64)
         if warm:
             x = self.prev.copy()
             j = self.skeleton(x[None], self._none)[0, :21]

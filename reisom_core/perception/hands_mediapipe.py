@@ -22,7 +22,7 @@ from ..errors import ModelUnavailableError
 from ..hand.joints import MEDIAPIPE_TO_MANO21
 from .config import MediaPipeHandConfig
 from .hand_fit import (MANO21_PALM, MP_PALM, FitResult, HandEvidence, HandFitter, JointSkeleton,  # noqa: F401
-                       hand_depth_points, lift_keypoints, patch_median_depth)
+                       hand_depth_points, lift_keypoints, patch_median_depth, sensor_wrist_point)
 from ..types import CameraEstimate, Frame, HandEstimate
 
 log = logging.getLogger(__name__)
@@ -192,7 +192,11 @@ class MediaPipeHandEstimator:
         if used_depth and fitter is not None:
             z_palm = float(np.median(joints[MANO21_PALM, 2]))
             pts = hand_depth_points(depth, kp, K, z_palm, band_m=cfg.depth_band_m)
-        return HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints), joints, used_depth
+        wrist = None
+        if used_depth and cfg.w_wrist_depth > 0:
+            wrist = sensor_wrist_point(depth, kp, K, cfg.depth_patch_px, cfg.joint_depth_offset_m,
+                                       cfg.wrist_depth_tol_m)
+        return HandEvidence(kp, det.world_m[MEDIAPIPE_TO_MANO21], K, pts, joints, wrist), joints, used_depth
 
     def fit_costs(self, det: HandDetection2D, frame: Frame, camera: CameraEstimate | None = None
                   ) -> dict[str, FitResult]:
