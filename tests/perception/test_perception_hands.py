@@ -344,3 +344,45 @@ def test_offline_relabel_refits_a_tracks_early_frames_with_its_settled_side():
     after = [np.linalg.norm(h[0].joints_cam - gt, axis=1).mean() for h in hands[:4]]
     assert max(after) < 0.5 * min(before), (before, after)
     assert est.relabel_tracks(frames, hands) == 0  # settled: nothing left to change
+
+
+def test_sensor_wrist_point_is_on_the_wrist_ray_behind_the_skin_and_refused_past_the_hand():
+    from reisom_core.hand.joints import MANO21_PARENTS  # noqa: F401  (MANO21 order: 0 wrist)
+    from reisom_core.perception.hand_fit import MANO21_PALM, sensor_wrist_point
+
+    kp = np.array([[300.0, 300.0]] + [[0.0, 0.0]] * 20)
+    kp[MANO21_PALM[1:]] = [[330, 220], [320, 215], [290, 225], [305, 218]]
+    depth = np.zeros((480, 640), np.float32)
+    for u, v in kp[MANO21_PALM[1:]].astype(int):
+        depth[v - 3:v + 4, u - 3:u + 4] = 0.60
+    depth[297:304, 297:304] = 0.58  # the wrist's skin, nearer than the knuckles
+    p = sensor_wrist_point(depth, kp, K_TEST, 2, 0.015, 0.06)
+    np.testing.assert_allclose(p[2], 0.595, atol=1e-6)
+    np.testing.assert_allclose(p[:2] / p[2] * 600 + [320, 240], kp[0], atol=1e-6)
+    depth[297:304, 297:304] = 0.90  # the wrist's pixel sees the table behind the hand: no wrist point
+    assert sensor_wrist_point(depth, kp, K_TEST, 2, 0.015, 0.06) is None
+    depth[297:304, 297:304] = 0.0  # no depth there
+    assert sensor_wrist_point(depth, kp, K_TEST, 2, 0.015, 0.06) is None
+
+
+def test_the_sensor_wrist_point_corrects_a_relative_3d_whose_wrist_is_too_deep():
+    """MediaPipe's relative 3D (and the lifting from it) turned 30 deg out of the image plane, its wrist too deep
+    against the knuckles (what tilted the fitted hand on real DexYCB views) and too few surface points to overrule it (a hand mostly hidden
+    by what it holds): the sensor's wrist point pulls the fitted wrist toward the depth the sensor saw (measured:
+    wrist depth error 9 vs 16 mm, joints 14 vs 16 mm)."""
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=9)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    from scipy.spatial.transform import Rotation
+
+    c = gt.mean(0)
+    rel = (gt - c) @ Rotation.from_rotvec([0.0, np.radians(30), 0.0]).as_matrix().T  # tilted out of the image
+    lifted = rel + c
+    faces_cam = V[((n * V).sum(-1) < 0) & (np.linalg.norm(V - gt[0], axis=1) > 0.04)][:10]  # < fit_min_depth_points
+    with_wrist = HandFitter(model, MediaPipeHandConfig()).fit(HandEvidence(px, rel, K_TEST, faces_cam, lifted,
+                                                                           gt[0] + [0, 0, 0.003]), warm=False)
+    without = HandFitter(model, MediaPipeHandConfig()).fit(HandEvidence(px, rel, K_TEST, faces_cam, lifted),
+                                                           warm=False)
+    e_with, e_without = (np.linalg.norm(r.joints - gt, axis=1).mean() for r in (with_wrist, without))
+    z_with, z_without = (abs(r.joints[0, 2] - gt[0, 2]) for r in (with_wrist, without))
+    assert z_with < 0.7 * z_without and e_with < e_without, (z_with, z_without, e_with, e_without)
