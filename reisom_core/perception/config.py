@@ -247,6 +247,9 @@ class MediaPipeHandConfig:
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
     fit_warm_restart_ratio: float = 1.5  # a warm fit whose evidence residual exceeds this x the previous frame's
     #   is redone cold, the better kept (0: never)
+    fit_warm_max_turn_deg: float = 45.0  # a warm fit whose global orientation is more than this from the frame's
+    #   own cold start (the flat hand's palm aligned to the lifted palm) is redone cold, and the cold fit kept unless
+    #   its evidence residual is fit_warm_restart_ratio x worse: a wrong (flipped) frame is not carried (0: never)
     fit_analytic_jacobian: bool = True  # the fit's Jacobian in closed form (hand_fit.PointSkeleton.jacobian; a
     #   model with pose correctives, MANO, always uses forward differences)
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction

@@ -426,7 +426,8 @@ class HandFitter:
         self.lim_lo, self.lim_hi = joint_limits(self.side)
         self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
         self.prev_evidence = 0.0  # its evidence residual (FitResult.evidence_cost)
-        self.restarts = 0  # warm fits redone cold (their residual rose)
+        self.restarts = 0  # warm fits redone cold (their residual rose, or they turned from the frame's own start)
+        self.turn_restarts = 0  # ... of which because they turned (fit_warm_max_turn_deg)
         self.set_betas(np.zeros(hand_model.num_betas))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -615,15 +616,29 @@ class HandFitter:
         cfg = self.config
         warm = warm and self.prev is not None
         res = self._fit(ev, warm)
-        if warm and cfg.fit_warm_restart_ratio > 0 and res.evidence_cost > cfg.fit_warm_restart_ratio * max(
-                self.prev_evidence, cfg.w_reproj):
+        turned = warm and cfg.fit_warm_max_turn_deg > 0 and self.turn_from_own_start(res, ev) > np.radians(
+            cfg.fit_warm_max_turn_deg)
+        if warm and (turned or cfg.fit_warm_restart_ratio > 0 and res.evidence_cost > cfg.fit_warm_restart_ratio * max(
+                self.prev_evidence, cfg.w_reproj)):
             cold = self._fit(ev, False)
             self.restarts += 1
-            if cold.evidence_cost < res.evidence_cost:
+            self.turn_restarts += int(turned)
+            # a turned warm fit is the suspect one: the cold fit is kept unless it explains the frame clearly worse
+            limit = res.evidence_cost * (max(cfg.fit_warm_restart_ratio, 1.0) if turned else 1.0)
+            if cold.evidence_cost < limit:
                 res = cold
         self.prev = np.concatenate([res.hand_pose, res.transl])
         self.prev_evidence = res.evidence_cost
         return res
+
+    def turn_from_own_start(self, res: FitResult, ev: HandEvidence) -> float:
+        """The angle (rad) between a fit's global orientation and this frame's own cold start (the flat hand's palm
+        aligned to the lifted palm joints): how far a warm start carried the hand from what the frame shows."""
+        ok = np.isfinite(ev.init_joints[MANO21_PALM]).all(-1)
+        if ok.sum() < 3:
+            return 0.0
+        R = rodrigues(res.hand_pose[:3]) @ rodrigues(self.init_from_joints(ev.init_joints)[:3]).T
+        return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
     def fit_detached(self, ev: HandEvidence) -> FitResult:
         """A cold fit that leaves the warm-start state (the previous frame's solution) as it was: for side and

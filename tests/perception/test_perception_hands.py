@@ -386,3 +386,26 @@ def test_the_sensor_wrist_point_corrects_a_relative_3d_whose_wrist_is_too_deep()
     e_with, e_without = (np.linalg.norm(r.joints - gt, axis=1).mean() for r in (with_wrist, without))
     z_with, z_without = (abs(r.joints[0, 2] - gt[0, 2]) for r in (with_wrist, without))
     assert z_with < 0.7 * z_without and e_with < e_without, (z_with, z_without, e_with, e_without)
+
+
+def test_a_warm_fit_turned_away_from_the_frames_own_start_is_redone_cold_even_if_its_residual_did_not_rise():
+    """The carried wrong frame: the previous solution turned over, and the previous frame's residual as high as
+    this one's (so the residual rule cannot fire). The warm fit's orientation is far from this frame's own cold
+    start, so it is redone cold; with the turn check off it stays wrong."""
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=7)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = HandEvidence(px, gt - gt.mean(0), K_TEST, V[(n * V).sum(-1) < 0][::3], gt + [0, 0, 0.01])
+    kw = dict(fit_warm_start=True, fit_max_iterations_warm=1, fit_depth_rounds_warm=1, fit_warm_restart_ratio=0.0)
+    good = HandFitter(model, MediaPipeHandConfig(**kw)).fit(ev, warm=False)
+    from scipy.spatial.transform import Rotation
+
+    bad = good.hand_pose.copy()  # turned 150 deg about the camera's x axis: one warm iteration leaves it turned
+    bad[:3] = (Rotation.from_rotvec([np.radians(150), 0.0, 0.0]) * Rotation.from_rotvec(bad[:3])).as_rotvec()
+    for max_turn, recovers in ((45.0, True), (0.0, False)):
+        f = HandFitter(model, MediaPipeHandConfig(fit_warm_max_turn_deg=max_turn, **kw))
+        f.prev, f.prev_evidence = np.concatenate([bad, good.transl]), 1e6  # the last frame was as bad
+        r = f.fit(ev, warm=True)
+        err = np.linalg.norm(r.joints - gt, axis=1).mean()
+        assert f.turn_restarts == int(recovers)
+        assert (err < 0.006) == recovers, (max_turn, err)
