@@ -300,13 +300,23 @@ def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ hand images
-def bench_hand_images(log=print) -> dict:
-    """Fitted vs raw MediaPipe on the real hand images (InterHand 3D, FreiHAND 2D) and the stage's frames/s."""
+def _hand_config(overrides: list[str] | tuple = ()):
+    """The MediaPipeHandConfig of the CPU hand stage with ``hand.mediapipe.*`` PerceptionConfig overrides applied."""
+    from reisom_core.configio import load_yaml
+    from reisom_core.perception import PerceptionConfig
+
+    return load_yaml(PerceptionConfig, None, list(overrides)).hand.mediapipe
+
+
+def bench_hand_images(log=print, overrides: list[str] | tuple = ()) -> dict:
+    """Fitted vs raw MediaPipe on the real hand images (InterHand 3D, FreiHAND 2D): the stage's configuration with
+    ``overrides`` (e.g. hand.mediapipe.model_complexity=0), in static-image mode, up to 2 hands, confidence 0.3."""
+    import dataclasses
+
     import cv2
 
     from reisom_core.bench.perception import MP_TO_INTERHAND, _coco_items
     from reisom_core.hand.joints import MEDIAPIPE_TO_MANO21
-    from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
     from reisom_core.types import Frame
     from reisom_core.types import CameraIntrinsics
@@ -315,8 +325,8 @@ def bench_hand_images(log=print) -> dict:
     if not root.is_dir():
         log(f"  hand images: {root} absent, skipped")
         return {}
-    est = MediaPipeHandEstimator(MediaPipeHandConfig(static_image_mode=True, max_num_hands=2,
-                                                     min_detection_confidence=0.3))
+    est = MediaPipeHandEstimator(dataclasses.replace(_hand_config(overrides), static_image_mode=True,
+                                                     max_num_hands=2, min_detection_confidence=0.3))
     rec = {"raw": {"pa": [], "e2d": []}, "fit": {"pa": [], "e2d": []}}
     hands, side_ok, lat_fit = 0, [], []
 
@@ -397,10 +407,10 @@ def bench_hand_images(log=print) -> dict:
     return out
 
 
-def bench_hand_fps(frames: int = 60, log=print) -> dict:
-    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D) on the 640x480 DexYCB frames of one view."""
+def bench_hand_fps(frames: int = 60, log=print, overrides: list[str] | tuple = ()) -> dict:
+    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D; its configuration with ``overrides``) on the
+    640x480 DexYCB frames of one view."""
     from reisom_core.io.importers.dexycb import camera_serials
-    from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
 
     seq_dir = dexycb_root() / "20200709_141754"
@@ -417,7 +427,7 @@ def bench_hand_fps(frames: int = 60, log=print) -> dict:
             break
         fr.append(Frame(sf.index, sf.index / 30.0, sf.rgb, np.asarray(sf.depth_raw, np.float32) / 1000.0,
                         source.color.intrinsics))
-    est = MediaPipeHandEstimator(MediaPipeHandConfig())
+    est = MediaPipeHandEstimator(_hand_config(overrides))
     est.warm_up(fr[0].width, fr[0].height)
     lat, cpu, found = [], [], 0
     for f in fr:
@@ -451,8 +461,8 @@ def run_real_benchmark(config: RealBenchConfig, log=print) -> dict:
     out: dict = {"paper_dexycb": PAPER}
     if config.hand_images:
         log("real hand images (fitted hand vs raw MediaPipe):")
-        out["hand_images"] = bench_hand_images(log=log)
-        out["hand_fps"] = bench_hand_fps(log=log)
+        out["hand_images"] = bench_hand_images(log=log, overrides=config.perception_overrides)
+        out["hand_fps"] = bench_hand_fps(log=log, overrides=config.perception_overrides)
     if config.dexycb and config.hand_stage_only:
         log("DexYCB, the CPU hand stage alone:")
         out["dexycb_hand_stage"] = bench_dexycb_hand_stage(config, log=log)
