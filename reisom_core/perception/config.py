@@ -242,8 +242,10 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
-    fit_warm_start: bool = False  # start the articulation and orientation from the previous frame's fit (its
-    #   position always from this frame's lifted palm; off: every frame cold from its own lifted joints)
+    fit_warm_start: bool = True  # start the articulation and orientation from the previous frame's fit (its
+    #   position always from this frame's lifted palm; redone cold when its residual rises or it turned, below;
+    #   off: every frame cold from its own lifted joints). ~30 % less fit work at the same accuracy (DexYCB and
+    #   synthetic seeds, docs/real_benchmark.md)
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
     fit_warm_restart_ratio: float = 1.5  # a warm fit whose evidence residual exceeds this x the previous frame's
     #   is redone cold, the better kept (0: never)
