@@ -45,6 +45,9 @@ class RealBenchConfig:
     hand_images: bool = True
     dexycb: bool = True
     hand_stage_only: bool = False  # DexYCB: the CPU hand stage alone per view (no object stages, no reconstruct)
+    hand_oracle: str = ""  # hand stage only, a diagnosis: each scored detection refitted (cold) with ground truth
+    #   in place of MediaPipe's "keypoints" (GT joints projected), "relative3d" (GT joints about their palm) or both
+    #   ("keypoints,relative3d"); what is left is the fit's and the depth's share of the error
     perception_overrides: list[str] = field(default_factory=list)  # PerceptionConfig dotted overrides
     reconstruct_overrides: list[str] = field(default_factory=list)  # ReconstructConfig dotted overrides
     num_threads: int = 1
@@ -237,13 +240,19 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     rows, per_joint = [], []
     t0 = time.perf_counter()
     est.keep_history = True
+    oracle = {o.strip() for o in config.hand_oracle.split(",") if o.strip()}
+    if oracle - {"keypoints", "relative3d"}:
+        raise ValueError(f"hand_oracle: {sorted(oracle)} not among 'keypoints', 'relative3d'")
     try:
         per_frame = [est.update_all(f) for f in frames]
         est.relabel_tracks(frames, per_frame)  # as the offline driver does once every frame is seen
+        dets = {(i, d.side): d for i, d, _ in est._history}  # (after the relabel: its refits keep their det)
         for f, hands in zip(frames, per_frame):
             if not hands or not vis[f.index]:
                 continue
             h = max(hands, key=lambda h: h.confidence)
+            if oracle and (f.index, h.side) in dets:
+                h = _oracle_refit(est, dets[(f.index, h.side)], f, gt.joints_world[f.index], oracle)
             j = np.asarray(h.joints_cam, np.float64)
             g = gt.joints_world[f.index]
             rr = np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1) * 1000
@@ -268,6 +277,23 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     out["seconds"] = round(time.perf_counter() - t0, 1)
     out["hand_shape"] = shapes  # per side: the betas used and each candidate's evidence check
     return out
+
+
+def _oracle_refit(est, det, frame, g: np.ndarray, oracle: set):
+    """``det`` refitted cold (est._refit) with the ground truth joints ``g`` (MANO21, camera frame) in place of
+    its keypoints (projected) and/or its relative 3D (about the palm centre)."""
+    import dataclasses
+
+    from reisom_core.hand.joints import MANO21_TO_MEDIAPIPE
+    from reisom_core.perception.hand_fit import MANO21_PALM
+
+    d = dataclasses.replace(det)
+    if "keypoints" in oracle:
+        uvz = g @ frame.intrinsics.K.T
+        d.keypoints_px = (uvz[:, :2] / uvz[:, 2:])[MANO21_TO_MEDIAPIPE]
+    if "relative3d" in oracle:
+        d.world_m = (g - g[MANO21_PALM].mean(0))[MANO21_TO_MEDIAPIPE]
+    return est._refit(d, frame)
 
 
 HAND_STAGE_KEYS = ("detection_rate", "mpjpe_mm", "mpjpe_median_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm",

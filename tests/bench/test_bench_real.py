@@ -37,3 +37,39 @@ def test_report_lists_views_mean_and_paper_rows():
     text = format_report(rep)
     assert "| 836212060125 | input |" in text and "| mean | reisom |" in text and "45.71" in text
     assert json_ready({"a": float("nan"), "b": np.float32(2.0)}) == {"a": None, "b": 2.0}
+
+
+def test_the_hand_oracle_refit_replaces_mediapipes_evidence_with_ground_truth():
+    """The diagnosis of ``--hand-oracle``: a detection whose keypoints and relative 3D are both wrong, refitted
+    with the ground truth in their place, lands on the ground truth (root-aligned); with one of them only, between."""
+    import torch
+
+    from reisom_core.bench.real import _oracle_refit
+    from reisom_core.hand import load_hand_model
+    from reisom_core.hand.joints import MANO21_TO_MEDIAPIPE
+    from reisom_core.perception.config import MediaPipeHandConfig
+    from reisom_core.perception.hands_mediapipe import HandDetection2D, MediaPipeHandEstimator
+    from reisom_core.types import CameraIntrinsics, Frame
+
+    model = load_hand_model("right", kind="open")
+    torch.manual_seed(3)
+    pose = torch.zeros(1, 48)
+    pose[0, :3] = torch.tensor([0.3, -1.2, 0.4])
+    pose[0, 3:] = torch.randn(45) * 0.2
+    g = model(pose, torch.zeros(10), torch.tensor([[0.05, -0.02, 0.6]])).joints[0].double().numpy()
+    intr = CameraIntrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
+    frame = Frame(0, 0.0, np.zeros((480, 640, 3), np.uint8), None, intr)
+    rng = np.random.default_rng(0)
+    px = g[:, :2] / g[:, 2:] * 600 + [320, 240] + rng.normal(0, 12, (21, 2))
+    rel = (g - g.mean(0)) + rng.normal(0, 0.015, (21, 3))
+    det = HandDetection2D(px[MANO21_TO_MEDIAPIPE], rel[MANO21_TO_MEDIAPIPE], "right", "Left", 0.9)
+    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", betas_frames=0))
+    try:
+        def err(oracle):
+            j = _oracle_refit(est, det, frame, g, oracle).joints_cam
+            return np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1).mean()
+
+        e_none, e_kp, e_both = err(set()), err({"keypoints"}), err({"keypoints", "relative3d"})
+    finally:
+        est.close()
+    assert e_both < 0.004 and e_kp < e_none and e_none > 0.008, (e_none, e_kp, e_both)

@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hand-stage-only", action="store_true",
                         help="DexYCB: the CPU hand stage alone per view (orientation and per-joint errors; no "
                              "object stages, no reconstruct)")
+    parser.add_argument("--hand-oracle", default="", metavar="WHAT",
+                        help="with --hand-stage-only, a diagnosis: refit each scored detection with ground truth in "
+                             "place of MediaPipe's 'keypoints', 'relative3d' or both ('keypoints,relative3d')")
     parser.add_argument("--no-hand-images", action="store_true", help="skip the hand images and the fps figure")
     parser.add_argument("--perception-set", action="append", default=[], metavar="KEY=VALUE",
                         help="PerceptionConfig override (repeatable), e.g. hand.side=right")
@@ -31,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = RealBenchConfig(views=tuple(v for v in args.views.split(",") if v), max_frames=args.frames,
                           hand_images=not args.no_hand_images, dexycb=not args.no_dexycb,
-                          hand_stage_only=args.hand_stage_only,
+                          hand_stage_only=args.hand_stage_only, hand_oracle=args.hand_oracle,
                           perception_overrides=list(args.perception_set), reconstruct_overrides=list(args.overrides),
                           num_threads=args.threads)
     report = run_real_benchmark(cfg, log=lambda s: print(s, flush=True))
