@@ -272,8 +272,11 @@ class MediaPipeHandConfig:
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
     w_wrist_depth: float = 3.0  # per cm^2 of the fitted wrist joint from the sensor's wrist point (its keypoint's
-    #   ray at the depth seen there + joint_depth_offset_m), every fit stage; RGB-D only (0: off). MediaPipe's
-    #   relative depth puts the wrist 14-32 mm too deep on real DexYCB views, tilting the whole hand
+    #   ray at the depth seen there + joint_depth_offset_m), RGB-D only (0: off). MediaPipe's
+    #   relative depth puts the wrist 14-32 mm too deep on real DexYCB views, tilting the whole hand; gated below
+    wrist_depth_gate_m: float = 0.04  # it fits stage 1, then stays only if the rigid surface fit without it
+    #   (stage 2's first round) keeps the wrist within this of it: farther, the pixel sees what is in front of the
+    #   wrist (its forearm end-on, the held object; hand_fit.HandFitter._fit)
     wrist_depth_tol_m: float = 0.06  # the wrist's sensor depth is used only within this of the palm keypoints'
     #   median sensor depth (farther: the pixel sees the background or the object, not the wrist)
     betas_frames: int = 5  # fit a candidate hand shape (betas) to the bone lengths of this many detections of a

@@ -11,7 +11,7 @@ Evidence, each an optional residual block (units in the names of the weights, Me
   absolute depth comes from the 2D fit alone, with the hand model's own size (perspective, not MediaPipe's
   relative depths);
 - the wrist's sensor point (cm): the wrist joint on its keypoint's ray at the depth the sensor sees there (+ the
-  skin-to-joint offset), in every stage. MediaPipe's relative depth of the wrist against the knuckles is its
+  skin-to-joint offset), in stage 1, then kept only if the surface fit without it agrees (a gate). MediaPipe's relative depth of the wrist against the knuckles is its
   weakest output (on real DexYCB views the fit's wrist sat 14-32 mm too deep, the hand tilted 10-30 deg), and the
   wrist is seldom hidden by a held object;
 - priors: finger pose toward the flat hand, joint limits (hinge on each joint's axis-angle components in MANO's
@@ -426,6 +426,7 @@ class HandFitter:
         self.prev_evidence = 0.0  # its evidence residual (FitResult.evidence_cost)
         self.restarts = 0  # warm fits redone cold (their residual rose, or they turned from the frame's own start)
         self.turn_restarts = 0  # ... of which because they turned (fit_warm_max_turn_deg)
+        self.wrist_used = self.wrist_refused = 0  # fits that took / refused the sensor's wrist point (the gate)
         self.set_betas(np.zeros(hand_model.num_betas))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -654,8 +655,25 @@ class HandFitter:
                 rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
             e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
-        if ev.wrist_m is not None and cfg.w_wrist_depth > 0:
-            e["wrist"] = np.asarray(ev.wrist_m, np.float64)
+        wrist = np.asarray(ev.wrist_m, np.float64) if ev.wrist_m is not None and cfg.w_wrist_depth > 0 else None
+
+        gate_done: list = []
+
+        def gate_wrist(x: np.ndarray) -> bool:
+            """The sensor's wrist point stays in the fit (after stage 1, which used it) if the rigid fit to the
+            hand's surface points without it (stage 2's first round) keeps the wrist within
+            ``wrist_depth_gate_m`` of it: farther, the surface disagrees, and the pixel saw something in front of
+            the wrist (its own forearm seen end-on, the held object), not the wrist."""
+            if wrist is None or gate_done:
+                return False
+            gate_done.append(True)
+            if np.linalg.norm(self.skeleton(x[None], self._none)[0, 0] - wrist) <= cfg.wrist_depth_gate_m:
+                e["wrist"] = wrist
+                self.wrist_used += 1
+                return True
+            self.wrist_refused += 1
+            return False
+
         if warm:
             x = self.prev.copy()
             j = self.skeleton(x[None], self._none)[0, :21]
@@ -673,7 +691,13 @@ class HandFitter:
         palm_w = np.zeros((21, 1))
         palm_w[MANO21_PALM] = 1.0
         e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
+        if wrist is not None:
+            e["wrist"] = wrist  # stage 1 with it; then its gate decides (stage 2's first round runs without it)
         x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
+        e.pop("wrist", None)
+        if not use_depth and gate_wrist(x):
+            x, n, cost = self._lm(x, e, prev, iters)
+            n_total += n
         depth_rmse = float("nan")
         if use_depth:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
@@ -691,6 +715,10 @@ class HandFitter:
                 e.update(pts=pts[pi], vid=vid, nrm=nrm, sel=sel, vpos=vpos)
                 x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                 n_total += n
+                if k == 0 and gate_wrist(x) and rounds == 1:
+                    x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
+                    n_total += n
+            gate_wrist(x)  # (no depth round ran: decided on the joints alone)
             if "vid" in e:
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
                 matched = {k: e[k] for k in ("sel", "vpos", "pts", "nrm")}

@@ -409,3 +409,19 @@ def test_a_warm_fit_turned_away_from_the_frames_own_start_is_redone_cold_even_if
         err = np.linalg.norm(r.joints - gt, axis=1).mean()
         assert f.turn_restarts == int(recovers)
         assert (err < 0.006) == recovers, (max_turn, err)
+
+
+def test_a_sensor_wrist_point_the_hand_surface_contradicts_is_refused():
+    """The wrist's pixel seeing its own forearm end-on (8 cm in front of the wrist): the surface fit without the
+    point disagrees by more than wrist_depth_gate_m, so the point is dropped and the wrist stays where the surface
+    put it; a point where the wrist is is kept."""
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=10)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    pts = V[(n * V).sum(-1) < 0][::3]
+    ray = gt[0] / gt[0, 2]
+    for wrist, used in ((gt[0] - 0.08 * ray, False), (gt[0] + 0.003 * ray, True)):
+        f = HandFitter(model, MediaPipeHandConfig())
+        r = f.fit(HandEvidence(px, gt - gt.mean(0), K_TEST, pts, gt + [0, 0, 0.01], wrist), warm=False)
+        assert (f.wrist_used, f.wrist_refused) == (int(used), int(not used))
+        assert np.linalg.norm(r.joints[0] - gt[0]) < 0.008, (used, r.joints[0] - gt[0])
