@@ -287,3 +287,23 @@ def test_raw_bytes_field_types_read_duck_typed():
     info = convert.intrinsics_to_msg(intrinsics(), 0)
     duck_info = SimpleNamespace(k=list(info.k), d=array.array("d", []), width=64, height=48, distortion_model="")
     assert convert.msg_to_intrinsics(duck_info) == intrinsics()
+
+
+def test_hand_state_frame_round_trip():
+    """hand_state_frame_to_msg and msg_to_hand_state are inverses (through CDR), joints present or absent, any
+    frame_id."""
+    rng = np.random.default_rng(3)
+    for joints, frame_id in ((rng.normal(size=(21, 3)).astype(np.float32), "world"), (None, "scene")):
+        state = convert.HandStateFrame(1_700_000_123_456_789, "left", "open",
+                                       rng.normal(size=48).astype(np.float32), rng.normal(size=10).astype(np.float32),
+                                       np.array([0.1, -0.25, 0.5]), joints, 2, False, frame_id)
+        back = convert.msg_to_hand_state(through_cdr(convert.hand_state_frame_to_msg(state)))
+        assert (back.stamp_ns, back.side, back.hand_model, back.stage, back.observed, back.frame_id) == \
+            (state.stamp_ns, "left", "open", 2, False, frame_id)
+        np.testing.assert_array_equal(back.hand_pose, state.hand_pose)
+        np.testing.assert_array_equal(back.betas, state.betas)
+        np.testing.assert_allclose(back.transl, state.transl, rtol=0, atol=1e-15)
+        if joints is None:
+            assert back.joints is None
+        else:
+            np.testing.assert_array_equal(back.joints, joints)

@@ -95,26 +95,26 @@ class HandStateFrame:
 def hand_state_to_msg(result: ReconstructionResult, t: int, frame_id: str = FRAME_WORLD) -> Any:
     """HandState of frame ``t`` of a result (joints NaN when the result has none)."""
     hand = result.hand
-    return hand_state_msg(seconds_to_ns(result.stamps_s[t]), hand.side, result.hand_model, hand.hand_pose[t],
-                          hand.betas, hand.transl[t], None if hand.joints is None else hand.joints[t],
-                          int(result.stage[t]), bool(result.observed[t]), frame_id)
+    return hand_state_frame_to_msg(HandStateFrame(
+        seconds_to_ns(result.stamps_s[t]), hand.side, result.hand_model, hand.hand_pose[t], hand.betas,
+        hand.transl[t], None if hand.joints is None else hand.joints[t], int(result.stage[t]),
+        bool(result.observed[t]), frame_id))
 
 
-def hand_state_msg(stamp_ns: int, side: str, hand_model: str, hand_pose: np.ndarray, betas: np.ndarray,
-                   transl: np.ndarray, joints: np.ndarray | None, stage: int, observed: bool,
-                   frame_id: str = FRAME_WORLD) -> Any:
-    """A HandState from its values (joints NaN when None)."""
-    joints = np.full(63, np.nan, dtype=np.float32) if joints is None else \
-        np.asarray(joints, dtype=np.float32).reshape(63)
-    x, y, z = (float(v) for v in transl)
-    return new_msg("reisom_msgs/msg/HandState", header=header(int(stamp_ns), frame_id), side=side,
-                   hand_model=hand_model, hand_pose=np.asarray(hand_pose, dtype=np.float32).reshape(48),
-                   betas=np.asarray(betas, dtype=np.float32).reshape(10),
+def hand_state_frame_to_msg(state: HandStateFrame) -> Any:
+    """The HandState message of a HandStateFrame (joints NaN when None); ``msg_to_hand_state`` is its inverse."""
+    joints = np.full(63, np.nan, dtype=np.float32) if state.joints is None else \
+        np.asarray(state.joints, dtype=np.float32).reshape(63)
+    x, y, z = (float(v) for v in np.asarray(state.transl).reshape(3))
+    return new_msg("reisom_msgs/msg/HandState", header=header(int(state.stamp_ns), state.frame_id), side=state.side,
+                   hand_model=state.hand_model, hand_pose=np.asarray(state.hand_pose, dtype=np.float32).reshape(48),
+                   betas=np.asarray(state.betas, dtype=np.float32).reshape(10),
                    transl=new_msg("geometry_msgs/msg/Vector3", x=x, y=y, z=z), joints=joints,
-                   stage=int(stage), observed=bool(observed))
+                   stage=int(state.stage), observed=bool(state.observed))
 
 
 def msg_to_hand_state(msg: Any) -> HandStateFrame:
+    """The HandStateFrame of a HandState message (joints None when NaN); inverse of ``hand_state_frame_to_msg``."""
     joints = as_array(msg.joints, np.float32)
     return HandStateFrame(stamp_to_ns(msg.header.stamp), str(msg.side), str(msg.hand_model),
                           as_array(msg.hand_pose, np.float32), as_array(msg.betas, np.float32),

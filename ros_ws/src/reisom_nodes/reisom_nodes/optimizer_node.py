@@ -276,9 +276,7 @@ class OptimizerNode(ReisomNode):
                 states = self.stream.perceive(stamp, hands, side, carry.T_world_scene, carry.grasp_stamp_s,
                                               root_joint, getattr(model, "name", None))
                 for st in states:
-                    self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_msg(
-                        st.stamp_ns, st.side, st.hand_model, st.hand_pose, st.betas, st.transl, st.joints, st.stage,
-                        st.observed, st.frame_id))
+                    self.pubs[T.HAND_STATE.name].publish_msg(convert.hand_state_frame_to_msg(st))
                 now = time.monotonic()
                 with self._lock:
                     for st in states:
