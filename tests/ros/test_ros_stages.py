@@ -114,6 +114,14 @@ def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
     out, _ = proc.communicate(timeout=30)
     assert int(out) == min(mine + 5, 19)
     assert _niced(None, 0) is None
+    # in a session of its own (as every node of a graph runs) the session's autogroup is nicer too: with the
+    # kernel's autogroups a nice value alone counts only inside its session, not against the hand stage's
+    if not os.path.exists("/proc/self/autogroup"):
+        pytest.skip("this kernel has no autogroups (/proc/self/autogroup): the process nice is all there is")
+    proc = subprocess.Popen([sys.executable, "-c", "print(open('/proc/self/autogroup').read())"],
+                            stdout=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_niced(None, 5))
+    out, _ = proc.communicate(timeout=30)
+    assert out.split()[-1] == "5" and "nice" in out
 
 
 def test_graph_file_errors(tmp_path):

@@ -188,13 +188,20 @@ def die_with_parent(parent_pid: int, sig: int = signal.SIGKILL) -> Any:
 
 
 def _niced(setup: Any, nice: int) -> Any:
-    """A ``preexec_fn``: ``setup`` (None: nothing), then the child ``nice`` steps nicer (0: ``setup`` itself)."""
+    """A ``preexec_fn``: ``setup`` (None: nothing), then the child ``nice`` steps nicer (0: ``setup`` itself).
+
+    Each node runs in a session of its own (its process group: the stop), and with the kernel's autogroup
+    scheduling CPU time is shared between sessions before nice values count, so the child's session's autogroup
+    nice is set too (``/proc/self/autogroup``; where there are none, the process nice is all there is). Without it a
+    nicer node took as much CPU as the hand stage it was meant to yield to (measured: 50/50 instead of 26/74)."""
     if not nice:
         return setup
+    from reisom_core.live.run_worker import set_autogroup_nice
 
     def niced() -> None:
         if setup is not None:
             setup()
+        set_autogroup_nice(nice)  # a failure leaves the process nice only (this child cannot log it)
         os.nice(nice)
 
     return niced

@@ -17,23 +17,21 @@ offline path uses), so live topics and bags are validated identically.
 from __future__ import annotations
 
 import json
-import tempfile
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
-from reisom_core.io import BagWriter, convert, new_msg
+from reisom_core.io import convert, new_msg
 from reisom_core.io.cdr import deserialize
+from reisom_core.live import buffers
 
 from reisom_nodes.node_base import ReisomNode, main_for
 from reisom_nodes.recorder import header_stamp_ns
 
 # Per-frame inputs (header stamp = image stamp) and once-per-sequence inputs of the optimizer.
-PER_FRAME = (T.CAMERA_INFO, T.TF, T.OBJECT_POSE, T.HAND_ESTIMATES)
-ONCE = (T.OBJECT_MODEL, T.SCENE_CLOUD)
+PER_FRAME, ONCE = buffers.PER_FRAME, buffers.ONCE
 INPUTS = PER_FRAME + ONCE + (T.END_OF_SEQUENCE,)
 # Live: history of the per-frame result publishers (a run sends one state per frame in a burst).
 LIVE_RESULT_DEPTH = 1000
@@ -80,11 +78,16 @@ class OptimizerNode(ReisomNode):
             "window_context_carried_s", 0.2, "live: the earlier frames of a window once a grasp is carried over "
             "(they only join the window to the earlier optimization), s"))
         self.window_nice = int(self.declare("window_nice", 5,
-                                            "live: window runs this much nicer than the node (0..19; their thread "
-                                            "only), so on a busy machine the perception stages, the hand stage "
-                                            "above all, and the perceived states are served first"))
+                                            "live: window and final runs this much nicer than the node (0..19; the "
+                                            "run worker's session, else their thread), so on a busy machine the "
+                                            "perception stages, the hand stage above all, and the perceived states "
+                                            "are served first"))
         if not 0 <= self.window_nice <= 19:
             raise InputError(f"{node_name}: window_nice must be 0..19, got {self.window_nice}")
+        self.use_run_worker = bool(self.declare(
+            "run_worker", True, "live: reconstruct windows and the final run in a worker process "
+            "(reisom_core.live.run_worker: they neither hold this node's interpreter, where the perceived states "
+            "are published, nor run at its priority); false: in a thread of this node"))
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
@@ -150,6 +153,14 @@ class OptimizerNode(ReisomNode):
         self._model_lock = threading.Lock()
         self.runs = 0
         self.last_result = None
+        self.obj = None  # the last run's sequence object (its mesh: the markers)
+        self._run_worker = None
+        if not self.offline and self.use_run_worker:
+            from reisom_core.live.run_worker import RunWorker
+
+            self._run_worker = RunWorker(nice=self.window_nice, name=f"{node_name} run worker")
+            self.get_logger().info(f"run worker started (pid {self._run_worker.pid}, {self.window_nice} nicer): "
+                                   "windows and the final run are reconstructed there")
 
         self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
         self.stage_status = None
@@ -219,7 +230,7 @@ class OptimizerNode(ReisomNode):
         if topic in self._per_frame:
             self.stream.add_frame(stamp)
         if topic == T.TF.name:
-            self.stream.add_camera_pose(stamp, self._scene_cam(raw))
+            self.stream.add_camera_pose(stamp, buffers.scene_cam(raw))
         elif topic == T.OBJECT_POSE.name:
             self.stream.add_object_pose(stamp, convert.pose_stamped_to_T(
                 deserialize(raw, T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name))
@@ -469,14 +480,15 @@ class OptimizerNode(ReisomNode):
         """One live window: reconstruct, publish the hand states (and object /tf) of frames not published yet."""
         closed = time.monotonic()
         self._last_window_wall = closed
-        if self.window_nice > 0:
+        if self.window_nice > 0 and self._run_worker is None:
             failed = nicer_this_thread(self.window_nice)
             if failed:
                 self.get_logger().warning(f"window thread not made nicer: {failed}")
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
-            result, _ = self._reconstruct(per_frame, once, self.window_config, carry=self._carry)
+            result, _ = self._reconstruct(per_frame, once, self.window_config, carry=self._carry,
+                                          label=f"window up to {window_end} ns")
             self._carry = result.carry
             self._hand_side = result.hand.side
             self._publish_states(result, closed)
@@ -565,7 +577,7 @@ class OptimizerNode(ReisomNode):
 
                 # from scratch (grasp searched again, full budget), in the world frame the stream's states are in
                 world = WindowCarry(T_world_scene=self._carry.T_world_scene)
-            result, details = self._reconstruct(per_frame, once, carry=world)
+            result, details = self._reconstruct(per_frame, once, carry=world, label="final run")
             if self._partial is not None:  # an accepted partial run says so in its report (-> summary.json)
                 details["completeness"] = dict(self._partial, accepted_partial=True)
                 details["warnings"] = list(details.get("warnings", [])) + [
@@ -626,90 +638,33 @@ class OptimizerNode(ReisomNode):
                 self.stream.mark_stated([stamp])
             self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
 
-    def _align_live(self, per_frame: dict[str, dict[int, bytes]]) -> tuple[dict[str, dict[int, bytes]], list[str]]:
-        """The live buffers on one timeline (reisom_core.live.align_live_timeline, ``timeline``): decoded, aligned,
-        and serialized again as the per-frame messages of the reconstruction's input. Returns them and notes."""
-        import numpy as np
-
-        from reisom_core.io.cdr import serialize
-        from reisom_core.live import align_live_timeline
-
-        hand_frames = per_frame[T.HAND_ESTIMATES.name]
-        infos = per_frame[T.CAMERA_INFO.name]
-        tfs, poses = per_frame[T.TF.name], per_frame[T.OBJECT_POSE.name]
-        tf_stamps, pose_stamps = sorted(tfs), sorted(poses)
-        line = align_live_timeline(
-            np.array(sorted(hand_frames), np.int64), np.array(sorted(infos), np.int64),
-            np.array(tf_stamps, np.int64), np.array([self._scene_cam(tfs[s]) for s in tf_stamps]).reshape(-1, 4, 4),
-            np.array(pose_stamps, np.int64),
-            np.array([convert.pose_stamped_to_T(deserialize(poses[s], T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)
-                      for s in pose_stamps]).reshape(-1, 4, 4), self.timeline, self.alignment)
-        out: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
-        for k, stamp in enumerate(line.stamps_ns.tolist()):
-            info = int(line.info_stamps_ns[k])
-            intr = convert.msg_to_intrinsics(deserialize(infos[info], T.CAMERA_INFO.msgtype), T.CAMERA_INFO.name)
-            out[T.CAMERA_INFO.name][stamp] = serialize(convert.intrinsics_to_msg(intr, stamp), T.CAMERA_INFO.msgtype)
-            out[T.TF.name][stamp] = serialize(convert.T_to_tf_message(line.T_scene_cam[k], stamp, T.FRAME_SCENE,
-                                                                      T.FRAME_CAMERA), T.TF.msgtype)
-            T_co = line.T_cam_obj[k] if line.object_valid[k] else None
-            out[T.OBJECT_POSE.name][stamp] = serialize(convert.T_to_pose_stamped(T_co, stamp, T.FRAME_CAMERA),
-                                                       T.OBJECT_POSE.msgtype)
-            out[T.HAND_ESTIMATES.name][stamp] = hand_frames[stamp] if line.hand_processed[k] else serialize(
-                convert.hand_estimates_to_msg([], stamp, T.FRAME_CAMERA), T.HAND_ESTIMATES.msgtype)
-        return out, line.notes
-
-    @staticmethod
-    def _scene_cam(raw: bytes):
-        msg = deserialize(raw, T.TF.msgtype, where=f"topic {T.TF.name}")
-        for tf in convert.tf_message_to_transforms(msg, T.TF.name):
-            if tf.parent == T.FRAME_SCENE and tf.child == T.FRAME_CAMERA:
-                return tf.T_parent_child
-        raise InputError(f"{T.TF.name}: no {T.FRAME_SCENE} -> {T.FRAME_CAMERA} transform")
-
     def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
-                     config=None, carry=None):
-        from reisom_core.configio import to_dict
-        from reisom_core.io.sequence_bag import read_perception_sequence
-        from reisom_core.optim.reconstruct import reconstruct
+                     config=None, carry=None, label: str = "run"):
+        """``reisom_core.live.buffers.reconstruct_buffers`` of the buffers (live: on one timeline first), in the run
+        worker when there is one (live), else here. Returns (result, details); ``self.obj`` is the sequence's
+        object (the markers' mesh)."""
+        from reisom_core.live.buffers import HandModelSpec, RunJob, reconstruct_buffers
 
-        config = config or self.config
-        notes: list[str] = []
-        if not self.offline:
-            per_frame, notes = self._align_live(per_frame)
+        job = RunJob(per_frame, once, config or self.config, side=self.side or None, carry=carry,
+                     carried_side=self._hand_side, timeline=None if self.offline else self.timeline,
+                     alignment=self.alignment, label=label,
+                     hand_model=HandModelSpec(self.hand_model_kind, self.mano_dir or None, self.config.dtype))
+        if self._run_worker is not None:
+            outcome = self._run_worker.run(job)
+        else:
+            last_log = [0.0]
 
-        with tempfile.TemporaryDirectory(prefix="reisom_optimizer_") as tmp:
-            path = Path(tmp) / "perception.mcap"
-            with BagWriter(path, compression="none") as bag:
-                for topic, (stamp, raw) in sorted(once.items()):
-                    bag.add(topic, T.by_name(topic).msgtype, raw, stamp)
-                for topic, by_stamp in per_frame.items():
-                    for stamp in sorted(by_stamp):
-                        bag.add(topic, T.by_name(topic).msgtype, by_stamp[stamp], stamp)
-            try:
-                sequence = read_perception_sequence(path, side=self.side or None, name="live")
-            except InputError as exc:
-                raise InputError(str(exc).replace(str(path), "the optimizer's input topics")) from None
-        self.sequence = sequence
-        if carry is not None and carry.stamps_s.size and self._hand_side not in (None, sequence.hand.side):
-            from reisom_core.optim.window_carry import WindowCarry
+            def progress(stage: str, i: int, total: int) -> None:
+                now = time.monotonic()
+                if now - last_log[0] > 2.0 or i == total:
+                    last_log[0] = now
+                    self.get_logger().info(f"{stage}: {i}/{total}")
 
-            self.get_logger().warning(f"the window's hand is a {sequence.hand.side} hand, the earlier windows' a "
-                                      f"{self._hand_side} one: its grasp and hand are not carried over")
-            carry = WindowCarry(T_world_scene=carry.T_world_scene)
-        model = self._hand_model(sequence.hand.side)
-        last_log = [0.0]
-
-        def progress(stage: str, i: int, total: int) -> None:
-            now = time.monotonic()
-            if now - last_log[0] > 2.0 or i == total:
-                last_log[0] = now
-                self.get_logger().info(f"{stage}: {i}/{total}")
-
-        result = reconstruct(sequence, config, hand_model=model, progress=progress, carry=carry)
-        details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
-                   "evidence_gate": result.evidence_gate, "camera_track": result.camera_track,
-                   "hand_model": result.hand_model, "config": to_dict(config)}
-        return result, details
+            outcome = reconstruct_buffers(job, self._hand_model, progress)
+        for warning in outcome.log_warnings:
+            self.get_logger().warning(warning)
+        self.obj = outcome.obj
+        return outcome.result, outcome.details
 
     def _hand_model(self, side: str):
         with self._model_lock:
@@ -728,8 +683,8 @@ class OptimizerNode(ReisomNode):
         offline run checks its recording against it: reisom_nodes.record_plan)."""
         from reisom_core.io.result_bag import result_messages
 
-        seq = self.sequence
-        kwargs: dict[str, Any] = {"object_id": seq.obj.object_id,
+        obj = self.obj
+        kwargs: dict[str, Any] = {"object_id": obj.object_id,
                                   "translation_threshold_m": self.config.stage_split.eps_o_m,
                                   "rotation_threshold_rad": self.config.stage_split.eps_r_rad}
         if self.publish_markers:
@@ -743,13 +698,18 @@ class OptimizerNode(ReisomNode):
                             torch.as_tensor(np.asarray(result.hand.betas), dtype=dtype),
                             torch.as_tensor(np.asarray(result.hand.transl), dtype=dtype))
             kwargs.update(hand_vertices_world=out.vertices.double().numpy(),
-                          hand_faces=model.faces.cpu().numpy(), object_vertices_obj=seq.obj.vertices_obj,
-                          object_faces=seq.obj.faces, object_colors=seq.obj.vertex_colors)
+                          hand_faces=model.faces.cpu().numpy(), object_vertices_obj=obj.vertices_obj,
+                          object_faces=obj.faces, object_colors=obj.vertex_colors)
         published: dict[str, int] = {}
         for topic, msg, _ in result_messages(result, **kwargs):
             self.pubs[topic.name].publish_msg(msg)
             published[topic.name] = published.get(topic.name, 0) + 1
         return published
+
+    def destroy_node(self) -> None:
+        if self._run_worker is not None:
+            self._run_worker.close()
+        super().destroy_node()
 
     def _report(self, status: str, message: str, num_frames: int, stamp_ns: int, details: dict) -> None:
         msg = new_msg("reisom_msgs/msg/RunReport", header=convert.header(stamp_ns, ""),

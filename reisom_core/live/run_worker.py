@@ -1,0 +1,229 @@
+"""The live optimizer's run worker: a child process that runs ``reisom_core.live.buffers.reconstruct_buffers`` jobs
+one at a time, so that a window's reconstruction (seconds of torch and Python) neither holds the optimizer node's
+interpreter (its executor publishes the perceived hand states of every hand-stage frame meanwhile) nor competes
+with the hand stage at the hand stage's priority.
+
+Priority: the worker runs in a session of its own and ``nice`` steps nicer. With the kernel's autogroup scheduling
+(Linux's default on desktops and many servers, ``/proc/sys/kernel/sched_autogroup_enabled``), CPU time is shared
+between sessions first and a nice value only counts inside its session, so the worker also sets its session's
+autogroup nice (``/proc/self/autogroup``): without it, ``nice`` would not make it yield to the hand stage's
+process at all.
+
+Hygiene: the worker dies with the process that started it (PR_SET_PDEATHSIG, checked against the parent's pid
+for the race at start), ``close()`` ends it (SIGTERM, then SIGKILL), and a worker that died is reported as a
+``RunWorkerError`` naming its exit status, never as a hang.
+
+Protocol (private): pickled ``RunJob`` on the child's stdin, pickled ``("ok", RunOutcome)`` or
+``("error", class name, message, traceback)`` on its stdout, each a length-prefixed frame; the child's stderr
+(its log lines) is the parent's.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from typing import IO, Any
+
+from reisom_core.errors import InputError, ReisomError
+
+_HEADER = struct.Struct("<Q")
+_PR_SET_PDEATHSIG = 1
+
+
+class RunWorkerError(ReisomError):
+    """The run worker died or could not be started."""
+
+
+def _write_frame(stream: IO[bytes], obj: Any) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)) + data)
+    stream.flush()
+
+
+def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
+    chunks, left = [], n
+    while left:
+        chunk = stream.read(left)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _read_frame(stream: IO[bytes]) -> Any:
+    head = _read_exact(stream, _HEADER.size)
+    if head is None:
+        raise EOFError
+    data = _read_exact(stream, _HEADER.unpack(head)[0])
+    if data is None:
+        raise EOFError
+    return pickle.loads(data)
+
+
+def set_autogroup_nice(nice: int) -> str | None:
+    """This process's session's autogroup nice (see the module docstring); the error, or None (also None where
+    the kernel has no autogroups)."""
+    try:
+        with open("/proc/self/autogroup", "w", encoding="ascii") as f:
+            f.write(str(int(nice)))
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return str(exc)
+    return None
+
+
+class RunWorker:
+    """A run worker process (started at once: its imports and hand models load before the first job)."""
+
+    def __init__(self, nice: int = 5, name: str = "run worker", env: dict[str, str] | None = None) -> None:
+        if not 0 <= int(nice) <= 19:
+            raise InputError(f"{name}: nice must be 0..19, got {nice}")
+        self.name = name
+        self._lock = threading.Lock()
+        self._closed = False
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "reisom_core.live.run_worker", str(os.getpid()), str(int(nice)), name],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, start_new_session=True,
+            env=dict(os.environ if env is None else env), close_fds=True)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def run(self, job: Any) -> Any:
+        """Run ``job`` (a RunJob) in the worker and return its RunOutcome; blocks (the interpreter is free
+        meanwhile). A ReisomError of the job is raised again here as the same class where it can be (else a
+        ReisomError with its message); a crash of the worker is a RunWorkerError."""
+        with self._lock:
+            if self._closed or not self.alive():
+                raise RunWorkerError(f"{self.name} is not running ({self._exit_status()})")
+            try:
+                assert self.proc.stdin is not None and self.proc.stdout is not None
+                _write_frame(self.proc.stdin, job)
+                reply = _read_frame(self.proc.stdout)
+            except (BrokenPipeError, EOFError, OSError) as exc:
+                raise RunWorkerError(f"{self.name} died during a job ({self._exit_status()}): {exc}") from None
+        if reply[0] == "ok":
+            return reply[1]
+        _, cls_name, message, trace = reply
+        if cls_name is None:  # a bug in the job: its traceback comes along
+            raise RuntimeError(f"{self.name}: the job failed unexpectedly:\n{trace}")
+        import reisom_core.errors as errors
+
+        cls = getattr(errors, cls_name, None)
+        if isinstance(cls, type) and issubclass(cls, ReisomError):
+            raise cls(message)
+        raise ReisomError(message)
+
+    def _exit_status(self) -> str:
+        code = self.proc.poll()
+        if code is None:
+            return "still running"
+        if code < 0:
+            return f"killed by {signal.Signals(-code).name}"
+        return f"exit status {code}"
+
+    def close(self, timeout_s: float = 3.0) -> None:
+        """End the worker (a job in progress is abandoned): EOF on its stdin, SIGTERM, then SIGKILL."""
+        self._closed = True
+        if self.proc.poll() is None:
+            try:
+                if self.proc.stdin is not None:
+                    self.proc.stdin.close()
+            except OSError:
+                pass
+            try:
+                self.proc.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(timeout=timeout_s)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+        for stream in (self.proc.stdin, self.proc.stdout):
+            try:
+                if stream is not None:
+                    stream.close()
+            except OSError:
+                pass
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux: close() and EOF on stdin still end it
+        pass
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _serve(parent_pid: int, nice: int, name: str) -> int:
+    _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
+    if nice:
+        failed = set_autogroup_nice(nice)
+        if failed:
+            print(f"[{name}] autogroup nice not set: {failed}", file=sys.stderr, flush=True)
+        os.nice(nice)
+    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr  # nothing but replies on the pipe
+    import torch
+
+    from reisom_core.hand import load_hand_model
+    from reisom_core.live.buffers import reconstruct_buffers
+
+    models: dict[tuple[str, str, str | None, str], Any] = {}
+
+    def hand_model_of(spec: Any) -> Any:
+        def get(side: str) -> Any:
+            key = (side, spec.kind, spec.mano_dir, spec.dtype)
+            if key not in models:
+                models[key] = load_hand_model(side, kind=spec.kind, mano_dir=spec.mano_dir,
+                                              dtype=getattr(torch, spec.dtype))
+            return models[key]
+
+        return get
+
+    while True:
+        try:
+            job = _read_frame(stdin)
+        except EOFError:
+            return 0
+        last = [0.0]
+
+        def progress(stage: str, i: int, total: int, label: str = job.label) -> None:
+            now = time.monotonic()
+            if now - last[0] > 2.0 or i == total:
+                last[0] = now
+                print(f"[{name}] {label}: {stage}: {i}/{total}", file=sys.stderr, flush=True)
+
+        try:
+            reply: tuple = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))
+        except ReisomError as exc:
+            reply = ("error", type(exc).__name__, str(exc), "")
+        except Exception as exc:  # a bug: the parent gets its traceback
+            import traceback
+
+            reply = ("error", None, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        try:
+            _write_frame(stdout, reply)
+        except (BrokenPipeError, OSError):
+            return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_serve(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3] if len(sys.argv) > 3 else "run worker"))

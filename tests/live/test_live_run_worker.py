@@ -1,0 +1,133 @@
+"""The live optimizer's run worker (reisom_core.live.run_worker): a job reconstructed there is the job reconstructed
+here; a job's error comes back as its class; the worker runs nicer, in a session (autogroup) of its own; it dies
+with the process that started it, and close() ends it."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reisom_core import topics as T
+from reisom_core.errors import InputError
+from reisom_core.live.buffers import ONCE, PER_FRAME, HandModelSpec, RunJob, reconstruct_buffers
+from reisom_core.live.run_worker import RunWorker, RunWorkerError
+
+SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample.mcap"
+
+
+def _buffers(frames: int, first: int = 8):
+    """The optimizer's buffers of ``frames`` frames of the sample bag from frame ``first`` (its hand comes in at
+    frame 11), as the live node buffers them."""
+    from reisom_core.io import BagReader
+
+    per_frame = {t.name: {} for t in PER_FRAME}
+    once = {}
+    with BagReader(SAMPLE) as reader:
+        stamps = sorted(s for _, s, _ in reader.messages(T.CAMERA_INFO.name))[first:first + frames]
+        for m in reader.raw_messages([t.name for t in PER_FRAME + ONCE]):
+            if m.topic in per_frame and m.stamp_ns in stamps:
+                per_frame[m.topic][m.stamp_ns] = m.data
+            elif m.topic not in per_frame:
+                once[m.topic] = (m.stamp_ns, m.data)
+    return per_frame, once
+
+
+def _job(frames: int = 12) -> RunJob:
+    from reisom_core.configio import load_yaml
+    from reisom_core.optim import ReconstructConfig
+
+    config = load_yaml(ReconstructConfig, None, ["interaction.steps=10", "grasping.steps=5", "sdf_resolution=24",
+                                                 "sdf_hand_vertices=778", "num_threads=1"])
+    per_frame, once = _buffers(frames)
+    return RunJob(per_frame, once, config, timeline="camera", hand_model=HandModelSpec(kind="open"), label="test")
+
+
+def _wait_gone(pid: int, timeout_s: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        try:  # a zombie of ours counts as gone
+            if os.waitpid(pid, os.WNOHANG)[0] == pid:
+                return True
+        except ChildProcessError:
+            pass
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.slow
+def test_a_job_in_the_worker_is_the_job_here_and_errors_keep_their_class():
+    from reisom_core.hand import load_hand_model
+
+    job = _job()
+    here = reconstruct_buffers(job, lambda side: load_hand_model(side, kind="open"))
+    worker = RunWorker(nice=0, name="test worker")
+    try:
+        there = worker.run(job)
+        assert there.result.num_frames == here.result.num_frames == 12
+        np.testing.assert_allclose(there.result.hand.hand_pose, here.result.hand.hand_pose, atol=1e-6)
+        np.testing.assert_allclose(there.result.hand.transl, here.result.hand.transl, atol=1e-7)
+        assert there.result.grasp_frame == here.result.grasp_frame
+        assert there.obj.object_id == here.obj.object_id and there.obj.vertices_obj.shape[0] > 0
+        assert there.details["timings_s"] and there.seconds > 0
+        # a job the reader refuses: the same InputError class, naming the live topics (not a temporary bag)
+        bad = RunJob({t.name: {} for t in PER_FRAME}, {}, job.config, hand_model=job.hand_model)
+        with pytest.raises(InputError, match="optimizer's input topics"):
+            worker.run(bad)
+        assert worker.alive()  # the worker survives a job's error and takes the next one
+        assert worker.run(job).result.num_frames == 12
+    finally:
+        worker.close()
+    assert not worker.alive()
+    with pytest.raises(RunWorkerError, match="not running"):
+        worker.run(job)
+
+
+def test_the_worker_runs_nicer_in_a_session_of_its_own():
+    worker = RunWorker(nice=5, name="test worker")
+    try:
+        want = min(os.getpriority(os.PRIO_PROCESS, 0) + 5, 19)
+        deadline = time.monotonic() + 20
+        while os.getpriority(os.PRIO_PROCESS, worker.pid) != want and time.monotonic() < deadline:
+            time.sleep(0.05)  # it sets its priority when it starts
+        assert os.getpriority(os.PRIO_PROCESS, worker.pid) == want
+        assert os.getsid(worker.pid) == worker.pid != os.getsid(0)
+        if os.path.exists("/proc/self/autogroup"):
+            assert open(f"/proc/{worker.pid}/autogroup").read().split()[-1] == "5"
+    finally:
+        worker.close()
+    assert _wait_gone(worker.pid)
+
+
+def test_the_worker_dies_with_the_process_that_started_it(tmp_path):
+    """SIGKILL to its parent (nothing runs there to end it): the worker goes too (PR_SET_PDEATHSIG)."""
+    script = textwrap.dedent("""
+        import sys, time
+        from reisom_core.live.run_worker import RunWorker
+        w = RunWorker(nice=0)
+        print(w.pid, flush=True)
+        time.sleep(120)
+    """)
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                              env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    try:
+        pid = int(parent.stdout.readline())
+        time.sleep(0.5)
+        os.kill(pid, 0)  # running
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=10)
+        assert _wait_gone(pid), f"run worker {pid} outlived its parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
