@@ -28,6 +28,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from typing import IO, Any
 
 from reisom_core.errors import InputError, ReisomError
@@ -38,6 +39,15 @@ _PR_SET_PDEATHSIG = 1
 
 class RunWorkerError(ReisomError):
     """The run worker died or could not be started."""
+
+
+@dataclass
+class WarmUp:
+    """A job that only loads what later jobs need (the hand models of ``sides``, the object SDF's libraries), so
+    the first window does not wait for it; its outcome is None."""
+
+    hand_model: Any  # reisom_core.live.buffers.HandModelSpec
+    sides: tuple[str, ...] = ("right", "left")
 
 
 def _write_frame(stream: IO[bytes], obj: Any) -> None:
@@ -171,6 +181,18 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
+def _warm_sdf() -> None:
+    """An object SDF grid of a box: a process's first grid takes seconds more than the next ones (the libraries'
+    first use; measured 5.2 s then 0.3 s under load), which the first window would wait for otherwise."""
+    import numpy as np
+    import trimesh
+
+    from reisom_core.geometry.sdf import SdfGrid
+
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    SdfGrid.from_mesh(np.asarray(box.vertices), np.asarray(box.faces), resolution=16)
+
+
 def _serve(parent_pid: int, nice: int, name: str) -> int:
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
@@ -183,8 +205,10 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
     sys.stdout = sys.stderr  # nothing but replies on the pipe
     import torch
 
+    import reisom_core.optim.reconstruct  # noqa: F401  (imported before the first job: it takes seconds)
     from reisom_core.hand import load_hand_model
     from reisom_core.live.buffers import reconstruct_buffers
+    from reisom_core.live.run_worker import WarmUp as warm_up  # the class jobs are pickled with (not __main__'s)
 
     models: dict[tuple[str, str, str | None, str], Any] = {}
 
@@ -205,14 +229,20 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
             return 0
         last = [0.0]
 
-        def progress(stage: str, i: int, total: int, label: str = job.label) -> None:
+        def progress(stage: str, i: int, total: int, label: str = getattr(job, "label", "")) -> None:
             now = time.monotonic()
             if now - last[0] > 2.0 or i == total:
                 last[0] = now
                 print(f"[{name}] {label}: {stage}: {i}/{total}", file=sys.stderr, flush=True)
 
         try:
-            reply: tuple = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))
+            if isinstance(job, warm_up):
+                for side in job.sides:
+                    hand_model_of(job.hand_model)(side)
+                _warm_sdf()
+                reply: tuple = ("ok", None)
+            else:
+                reply = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))
         except ReisomError as exc:
             reply = ("error", type(exc).__name__, str(exc), "")
         except Exception as exc:  # a bug: the parent gets its traceback

@@ -18,7 +18,7 @@ import pytest
 from reisom_core import topics as T
 from reisom_core.errors import InputError
 from reisom_core.live.buffers import ONCE, PER_FRAME, HandModelSpec, RunJob, reconstruct_buffers
-from reisom_core.live.run_worker import RunWorker, RunWorkerError
+from reisom_core.live.run_worker import RunWorker, RunWorkerError, WarmUp
 
 SAMPLE = Path(__file__).resolve().parents[2] / "bags" / "sample.mcap"
 
@@ -74,6 +74,7 @@ def test_a_job_in_the_worker_is_the_job_here_and_errors_keep_their_class():
     here = reconstruct_buffers(job, lambda side: load_hand_model(side, kind="open"))
     worker = RunWorker(nice=0, name="test worker")
     try:
+        assert worker.run(WarmUp(HandModelSpec(kind="open"), ("right",))) is None  # loads the model only
         there = worker.run(job)
         assert there.result.num_frames == here.result.num_frames == 12
         np.testing.assert_allclose(there.result.hand.hand_pose, here.result.hand.hand_pose, atol=1e-6)

@@ -4,7 +4,7 @@ two (as live stages that cannot keep up do). The optimizer reconstructs every ca
 poses the stages skipped, completing the hand where the hand stage skipped), publishes hand states from its
 sliding windows (and the perceived hand at once, once a window fixed the world frame) while the stream runs,
 carries the grasp from window to window, reconstructs the whole stream at its end and reports coverage and
-latency."""
+latency. Windows and the final run are reconstructed in the optimizer's run worker (another process)."""
 
 from __future__ import annotations
 
@@ -55,6 +55,9 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
                   log_dir=tmp_path / "logs")
     try:
         graph.start()
+        # a live graph warmed up (a camera's stream starts after it): the run worker has its models loaded
+        wait_for(lambda: (graph.check(), "run worker ready" in graph.log_tail("reisom_optimizer", 1000))[1], 120.0,
+                 "the optimizer's run worker")
         player = NodeSpec("player", parameters={"bag": str(bag), "rate": 1.0, "prime_s": 1.0,
                                                 "wait_for_subscribers": ["/camera/color/camera_info=2",
                                                                          "/reisom/hand/estimates=1"],

@@ -39,8 +39,9 @@ LIVE_RESULT_DEPTH = 1000
 MAX_PENDING_PERCEIVED = 100
 # Window runs (live): a much lighter step budget than the final run (each window starts from the previous one's
 # optimized hand, reisom_core.optim.window_carry), so a window's hand states come out quickly and the perception
-# stages keep the cores.
-WINDOW_OVERRIDES = ("interaction.steps=40", "grasping.steps=20", "sdf_resolution=32", "sdf_hand_vertices=778")
+# stages keep the cores (CPU of a 21-frame window of bags/sample.mcap: 1.0-1.6 s with 15 + 10 steps, 3.2-4.1 s
+# with 40 + 20; the rest of a window is the fixed part: contacts, object trajectory, acceptance, assembly).
+WINDOW_OVERRIDES = ("interaction.steps=15", "grasping.steps=10", "sdf_resolution=32", "sdf_hand_vertices=778")
 TIMELINES = ("camera", "hand")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
 
@@ -88,6 +89,10 @@ class OptimizerNode(ReisomNode):
             "run_worker", True, "live: reconstruct windows and the final run in a worker process "
             "(reisom_core.live.run_worker: they neither hold this node's interpreter, where the perceived states "
             "are published, nor run at its priority); false: in a thread of this node"))
+        self.window_max_s = float(self.declare(
+            "window_max_s", 1.0, "live: a window run takes at most this much of the newest stream no run published "
+            "yet (when runs cannot keep up with the stream, older frames wait for the final run instead of making "
+            "every later window longer: the latency after a window closes stays bounded), s"))
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
@@ -133,12 +138,18 @@ class OptimizerNode(ReisomNode):
         self._side_choice = None  # the side the perceived states follow, and why (LiveHandStream.choose_side)
         self._pending_perceived: list[tuple[int, list]] = []  # hand-stage frames whose states wait (hand model)
         self._loading_models: set[str] = set()  # hand models being loaded for the perceived states
-        self._refined: list[tuple[int, float, float]] = []  # (stamp, s after its window, s from arrival)
+        self._refined: list[tuple[int, float, float]] = []  # (stamp, s after its window closed, s from arrival)
+        from reisom_core.live.windows import WindowSchedule
+
+        self._windows = WindowSchedule(self.window_s)  # when windows close (the latency after a window closes)
+        self._window_runs: list[dict[str, Any]] = []  # per window run: frames, new frames, seconds (live details)
+        self._final_only: list[float] = []  # frames only the final run reached: s from the stream's end
+        self._eos_at: float | None = None  # monotonic time the end-of-sequence marker arrived (live)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
-        self._window_end_ns: int | None = None
         self._last_window_wall = time.monotonic()
+        self._last_hand_at = -float("inf")  # monotonic time the newest hand-stage frame arrived
         self._latencies: list[tuple[int, float]] = []  # (stamp, s from its arrival to its first hand state)
         self._lock = threading.Lock()
         self._per_frame: dict[str, dict[int, bytes]] = {t.name: {} for t in PER_FRAME}
@@ -158,9 +169,15 @@ class OptimizerNode(ReisomNode):
         if not self.offline and self.use_run_worker:
             from reisom_core.live.run_worker import RunWorker
 
+            from reisom_core.live.buffers import HandModelSpec
+            from reisom_core.live.run_worker import WarmUp
+
             self._run_worker = RunWorker(nice=self.window_nice, name=f"{node_name} run worker")
             self.get_logger().info(f"run worker started (pid {self._run_worker.pid}, {self.window_nice} nicer): "
                                    "windows and the final run are reconstructed there")
+            warm = WarmUp(HandModelSpec(self.hand_model_kind, self.mano_dir or None, self.config.dtype),
+                          (self.side,) if self.side else ("right", "left"))
+            threading.Thread(target=self._warm_up_worker, args=(warm,), daemon=True).start()
 
         self.pubs = {t.name: self.raw_publisher(t) for t in OUTPUTS}
         self.stage_status = None
@@ -209,6 +226,8 @@ class OptimizerNode(ReisomNode):
             raise InputError(f"{topic}: message without a header stamp")
         with self._lock:
             self._last_input = time.monotonic()
+            if topic == T.HAND_ESTIMATES.name:
+                self._last_hand_at = self._last_input
             if topic in self._per_frame:
                 self._per_frame[topic][stamp] = raw
                 n = len(self._per_frame[T.HAND_ESTIMATES.name])
@@ -222,7 +241,7 @@ class OptimizerNode(ReisomNode):
                 self._publish_perceived(stamp, raw)
         if self.window_frames and n >= self.window_frames and not self._running:
             self._start_run("window")
-        if self.window_s > 0 and not self.offline and topic == T.CAMERA_INFO.name:
+        if self.window_s > 0 and not self.offline and topic == T.HAND_ESTIMATES.name:
             self._maybe_close_window(stamp)
 
     def _decode_for_stream(self, topic: str, stamp: int, raw: bytes) -> None:
@@ -316,28 +335,34 @@ class OptimizerNode(ReisomNode):
                 self._mask_stamps.add(stamp)
 
     def _window_due(self) -> None:
-        """A window also closes on the wall clock: when ``window_s`` passed since the last one and hand frames wait
-        unpublished (a stage or the object model came late, or the stream stopped)."""
+        """A window that closed while a run was in progress runs now (it takes the frames no run published; also
+        after the end of the stream: the final run then waits for it); a window also closes on the wall clock
+        when no hand-stage frame came for ``window_s`` while hand frames wait unpublished (the stream stopped, or
+        a stage or the object model came late)."""
+        now = time.monotonic()
         with self._lock:
             hands = self._per_frame[T.HAND_ESTIMATES.name]
             newest = max(hands, default=-1)
-            waiting = newest > self._published_ns and T.OBJECT_MODEL.name in self._once and \
-                bool(self._per_frame[T.OBJECT_POSE.name]) and bool(self._per_frame[T.TF.name])
-            due = time.monotonic() - self._last_window_wall >= self.window_s
-        if waiting and due:
+            inputs = T.OBJECT_MODEL.name in self._once and bool(self._per_frame[T.OBJECT_POSE.name]) and \
+                bool(self._per_frame[T.TF.name])
+            pending, closed_end = self._windows.pending, self._windows.closed_end_ns
+            stalled = newest > self._published_ns and inputs and self._eos_stamp is None and \
+                min(now - self._last_window_wall, now - self._last_hand_at) >= self.window_s
+        if pending:
+            self._start_run("window", window_end=closed_end)
+        elif stalled:
             self._start_run("window", window_end=newest)
 
     def _maybe_close_window(self, stamp: int) -> None:
-        """Start a window run once the stream reached ``window_s`` past the previous window's end."""
+        """A hand-stage frame closes the window it passes the end of (reisom_core.live.windows); its run starts
+        at once, or as soon as the run in progress ends (the timer: ``_window_due``)."""
         with self._lock:
-            if self._window_end_ns is None:
-                self._window_end_ns = stamp + int(self.window_s * 1e9)
+            if self._eos_stamp is not None:
                 return
-            if stamp < self._window_end_ns or self._running or self._eos_stamp is not None:
-                return
-            end = stamp
-            self._window_end_ns = stamp + int(self.window_s * 1e9)
-        self._start_run("window", window_end=end)
+            closed = self._windows.on_hand_frame(stamp, time.monotonic())
+            running = self._running
+        if closed is not None and not running:
+            self._start_run("window", window_end=closed)
 
     def _is_scene_camera_tf(self, raw: bytes) -> bool:
         msg = deserialize(raw, T.TF.msgtype, where=f"topic {T.TF.name}")
@@ -347,7 +372,7 @@ class OptimizerNode(ReisomNode):
     def _on_end_of_sequence(self, msg: Any) -> None:
         with self._lock:
             self._eos_stamp = convert.stamp_to_ns(msg.stamp)
-            self._last_input = time.monotonic()
+            self._last_input = self._eos_at = time.monotonic()
         self.get_logger().info(f"end of sequence at {self._eos_stamp} ns; waiting for every stage to catch up")
 
     def _on_sequence(self, msg: Any) -> None:
@@ -450,9 +475,13 @@ class OptimizerNode(ReisomNode):
             if window_end is not None:  # a live window: its frames and the context before them; keep buffering
                 context_s = self.window_context_s if self._carry.grasp_stamp_s is None else \
                     min(self.window_context_s, self.window_context_carried_s)
-                start = min(window_end - int(self.window_s * 1e9), self._published_ns + 1) - \
-                    int(context_s * 1e9)  # every unpublished frame, and the context before them
+                # every unpublished frame (at most window_max_s of the newest: older ones wait for the final
+                # run), and the context before them
+                new_from = max(min(window_end - int(self.window_s * 1e9), self._published_ns + 1),
+                               window_end - int(max(self.window_max_s, self.window_s) * 1e9))
+                start = new_from - int(context_s * 1e9)
                 per_frame = {k: {s: r for s, r in v.items() if start <= s <= window_end} for k, v in per_frame.items()}
+                self._windows.started(window_end)
                 self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, window_end),
                                                 name="reisom_optimizer_window", daemon=True)
                 self._worker.start()
@@ -478,8 +507,8 @@ class OptimizerNode(ReisomNode):
     def _run_window(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
                     window_end: int) -> None:
         """One live window: reconstruct, publish the hand states (and object /tf) of frames not published yet."""
-        closed = time.monotonic()
-        self._last_window_wall = closed
+        started = time.monotonic()
+        self._last_window_wall = started
         if self.window_nice > 0 and self._run_worker is None:
             failed = nicer_this_thread(self.window_nice)
             if failed:
@@ -487,14 +516,19 @@ class OptimizerNode(ReisomNode):
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
-            result, _ = self._reconstruct(per_frame, once, self.window_config, carry=self._carry,
-                                          label=f"window up to {window_end} ns")
+            result, details = self._reconstruct(per_frame, once, self.window_config, carry=self._carry,
+                                                label=f"window up to {window_end} ns")
             self._carry = result.carry
             self._hand_side = result.hand.side
-            self._publish_states(result, closed)
+            new = self._publish_states(result, started)
+            wall = time.monotonic() - started
+            with self._lock:
+                self._window_runs.append({"end_ns": int(window_end), "frames": int(result.num_frames),
+                                          "new_frames": new, "wall_s": round(wall, 3),
+                                          "reconstruct_s": round(float(details["timings_s"].get("total_s", 0)), 3)})
             self._publish_status(per_frame, result)
-            self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames in "
-                                   f"{time.monotonic() - closed:.2f} s")
+            self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames ({new} new) in "
+                                   f"{wall:.2f} s")
         except ReisomError as exc:
             self.get_logger().warning(f"window up to {window_end} ns not reconstructed: {exc}")
         except Exception:  # a bug: report it, keep the traceback in the log
@@ -504,8 +538,9 @@ class OptimizerNode(ReisomNode):
         finally:
             self._running = False
 
-    def _publish_states(self, result, closed: float | None) -> None:
-        """Hand states and world -> object /tf of the result's frames no window refined yet."""
+    def _publish_states(self, result, started: float) -> int:
+        """Hand states and world -> object /tf of the result's frames no window refined yet (a window run that
+        started at ``started``); how many."""
         from reisom_core.io.result_bag import result_messages
 
         stamps = [convert.seconds_to_ns(s) for s in result.stamps_s]
@@ -518,13 +553,14 @@ class OptimizerNode(ReisomNode):
         with self._lock:
             for stamp in sorted(new):
                 if stamp in self._arrival:
-                    after = now - closed if closed is not None else float("nan")
+                    after = now - self._windows.close_of(stamp, started)
                     self._refined.append((stamp, after, now - self._arrival[stamp]))
                     if not self.stream.is_stated(stamp):
                         self._latencies.append((stamp, now - self._arrival[stamp]))
                 self.stream.mark_stated([stamp])
             self._refined_ns |= new
             self._published_ns = max([self._published_ns, *stamps])
+        return len(new)
 
     def _live_details(self, per_frame: dict[str, dict[int, bytes]], sequence_ns: list[int]) -> dict[str, Any]:
         """Coverage per stage (of the run's camera frames) and latency figures of a live run (JSON-ready)."""
@@ -541,6 +577,8 @@ class OptimizerNode(ReisomNode):
             lat = [a for s, a in self._latencies if first <= s <= last]
             refined = [(b, c) for s, b, c in self._refined if first <= s <= last]
             perceived = len(self.stream.stated() & set(stages["hand"]))
+            runs = [r for r in self._window_runs if first <= r["end_ns"] <= last]
+            final_only = list(self._final_only)
         gap = self.alignment.max_gap_s
         out: dict[str, Any] = {"coverage": {k: coverage(frames, v, gap) for k, v in stages.items()},
                                "reconstruction_coverage": coverage(frames, sequence_ns, gap),
@@ -558,8 +596,18 @@ class OptimizerNode(ReisomNode):
         if lat:
             out["latency_s"] = stats(lat)  # a frame's arrival -> its first hand state (perceived or refined)
         if refined:
-            out["latency_after_window_s"] = stats([b for b, _ in refined])  # window closed -> its refined states
-            out["refined_latency_s"] = stats([c for _, c in refined])  # a frame's arrival -> its refined state
+            # per frame a window refined: its window closed (a hand-stage frame at or past the window's end
+            # arrived) -> its refined state went out; and its arrival -> its refined state
+            out["latency_after_window_s"] = stats([b for b, _ in refined])
+            out["refined_latency_s"] = stats([c for _, c in refined])
+        if runs:  # what the windows cost: frames per run and wall time (close of the run's window excluded)
+            out["window_runs"] = {"count": len(runs), "frames": stats([r["frames"] for r in runs]),
+                                  "new_frames": stats([r["new_frames"] for r in runs]),
+                                  "wall_s": stats([r["wall_s"] for r in runs]),
+                                  "reconstruct_s": stats([r["reconstruct_s"] for r in runs])}
+        out["frames_refined_by_windows"] = len(refined)
+        if final_only:  # frames no window reached: first refined by the final run, s after the stream's end
+            out["final_only"] = {"frames": len(final_only), "after_stream_end_s": stats(final_only)}
         return out
 
     def _run(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
@@ -592,7 +640,10 @@ class OptimizerNode(ReisomNode):
             if eos is not None:  # the next stream starts over
                 from reisom_core.optim.window_carry import WindowCarry
 
+                from reisom_core.live.windows import WindowSchedule
+
                 self._carry, self._hand_side = WindowCarry(), None
+                self._windows = WindowSchedule(self.window_s)
                 self.stream.end_of_stream()
             self._report("ok", "", result.num_frames, last_stamp, details)
             self.get_logger().info(f"published the reconstruction of {result.num_frames} frames "
@@ -631,8 +682,11 @@ class OptimizerNode(ReisomNode):
         """The final run published every state; count the latency of frames that had no state yet."""
         now = time.monotonic()
         with self._lock:
+            end = self._eos_at if self._eos_at is not None else now
             for s in result.stamps_s:
                 stamp = convert.seconds_to_ns(s)
+                if stamp not in self._refined_ns:  # no window reached it: the final run refined it first
+                    self._final_only.append(now - end)
                 if not self.stream.is_stated(stamp) and stamp in self._arrival:
                     self._latencies.append((stamp, now - self._arrival[stamp]))
                 self.stream.mark_stated([stamp])
@@ -705,6 +759,16 @@ class OptimizerNode(ReisomNode):
             self.pubs[topic.name].publish_msg(msg)
             published[topic.name] = published.get(topic.name, 0) + 1
         return published
+
+    def _warm_up_worker(self, warm: Any) -> None:
+        """The run worker loads the hand models before the first window (which waits for it: one job at a time);
+        a failure here is only logged (the first run then loads them, or fails with the reason)."""
+        t0 = time.monotonic()
+        try:
+            self._run_worker.run(warm)
+            self.get_logger().info(f"run worker ready in {time.monotonic() - t0:.1f} s")
+        except Exception as exc:
+            self.get_logger().warning(f"run worker warm-up failed: {exc}")
 
     def destroy_node(self) -> None:
         if self._run_worker is not None:

@@ -225,6 +225,29 @@ def _state_figures(probe: _Probe, frames: list[int], rate: float) -> dict[str, A
             "latency_s": _stats(lat), "latency_during_stream_s": _stats(lat_during)}
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) a process and its descendants used so far (Linux /proc; 0 when gone)."""
+    total, todo, seen = 0.0, [pid], set()
+    tick = os.sysconf("SC_CLK_TCK")
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen.add(p)
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+            for task in Path(f"/proc/{p}/task").iterdir():
+                todo += [int(c) for c in (task / "children").read_text().split()]
+        except (OSError, ValueError, IndexError):
+            continue
+    return total
+
+
+def _cpu_by_node(graph: Any) -> dict[str, float]:
+    return {name: _cpu_s(proc.pid) for name, proc in graph.procs.items()}
+
+
 def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     from reisom_core import topics as T
     from reisom_core.io import BagReader
@@ -266,19 +289,32 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
         graph.start([player])
         print(f"live graph: {len(specs)} nodes starting (domain {domain}); the player waits until they subscribe",
               flush=True)
+        cpu0 = None  # each node's CPU seconds when the stream started (the second frame, the first is primed)
         while not graph.done(player.name):
             graph.check()
             if time.monotonic() - t0 > args.timeout:
                 raise RuntimeError(f"the player did not finish within {args.timeout:.0f} s")
+            if cpu0 is None and len(probe.info_at) >= 2:
+                cpu0, streamed = _cpu_by_node(graph), time.monotonic()
             time.sleep(0.05)
         figures["startup_s"] = round(min(probe.info_at.values(), default=time.monotonic()) - t0, 1)
         played = time.monotonic()
+        cpu1 = _cpu_by_node(graph)
         while probe.final_report() is None:
             graph.check()
             if time.monotonic() - t0 > args.timeout:
                 raise RuntimeError(f"no final report from the optimizer within {args.timeout:.0f} s")
             time.sleep(0.1)
         report = probe.final_report()
+        cpu2 = _cpu_by_node(graph)
+        if cpu0 is not None:  # what each node (the optimizer with its run worker) cost while the stream ran
+            span = max(played - streamed, 1e-3)
+            figures["cpu_during_stream"] = {
+                "stream_s": round(span, 2), "cores": os.cpu_count(),
+                "nodes": {n: {"cpu_s": round(cpu1[n] - cpu0.get(n, 0.0), 2),
+                              "cores_used": round((cpu1[n] - cpu0.get(n, 0.0)) / span, 2),
+                              "cpu_s_after_stream": round(cpu2.get(n, 0.0) - cpu1[n], 2)}
+                          for n in cpu1 if n != player.name}}
         figures["final_after_stream_s"] = round(report["at"] - played, 2)
         time.sleep(1.0)  # the last states still in flight
     finally:
@@ -313,6 +349,8 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     figures["perceived_side"] = live.get("perceived_side")
     figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s",
                                                              "refined_latency_s")}
+    for key in ("window_runs", "frames_refined_by_windows", "final_only"):
+        figures[key] = live.get(key)
     from reisom_nodes.stage_status import status_line
 
     with probe.lock:
@@ -414,14 +452,35 @@ def _print(f: dict[str, Any]) -> None:
     opt = live.get("optimizer_latency") or {}
     refined = opt.get("refined_latency_s") or {}
     after = opt.get("latency_after_window_s") or {}
-    print(f"latency frame -> first hand state: median {_fmt(lat.get('median'), '.2f')} s, p95 "
-          f"{_fmt(lat.get('p95'), '.2f')} s, max {_fmt(lat.get('max'), '.2f')} s (target p95 <= 1 s); of the "
-          f"states while the stream ran: median {_fmt(during.get('median'), '.2f')} s, p95 "
-          f"{_fmt(during.get('p95'), '.2f')} s")
-    print(f"latency frame -> refined (window) state, at the optimizer: median {_fmt(refined.get('median'), '.2f')} "
-          f"s, p95 {_fmt(refined.get('p95'), '.2f')} s ({refined.get('count', 0)} frames); after its window "
-          f"closed: median {_fmt(after.get('median'), '.2f')} s, p95 {_fmt(after.get('p95'), '.2f')} s; final run "
-          f"{live['final_after_stream_s']:.1f} s after the stream")
+    runs = live.get("window_runs") or {}
+    final_only = live.get("final_only") or {}
+    print(f"latency after a window closed -> its refined states (the target: p95 <= 1 s; a window closes when the "
+          f"hand stage's frame at or past its end reaches the optimizer; at the optimizer): median "
+          f"{_fmt(after.get('median'), '.2f')} s, p95 {_fmt(after.get('p95'), '.2f')} s, max "
+          f"{_fmt(after.get('max'), '.2f')} s, over the {live.get('frames_refined_by_windows') or 0} frames windows "
+          f"refined (of {live['result_frames']})")
+    if runs:
+        print(f"window runs: {runs['count']}, {_fmt(runs['frames']['median'], '.0f')} frames each (median; "
+              f"{_fmt(runs['new_frames']['median'], '.0f')} new), {_fmt(runs['wall_s']['median'], '.2f')} s each "
+              f"(median, p95 {_fmt(runs['wall_s']['p95'], '.2f')} s; reconstruct() alone "
+              f"{_fmt(runs['reconstruct_s']['median'], '.2f')} s)")
+    no_window = final_only.get("frames", 0)
+    after_end = final_only.get("after_stream_end_s") or {}
+    print(f"frames no window reached: {no_window}" + (
+        f", first refined by the final run {_fmt(after_end.get('median'), '.1f')} s after the stream's end"
+        if no_window else "") + f"; final run {live['final_after_stream_s']:.1f} s after the stream")
+    print(f"latency frame -> its first hand state (perceived at once or refined; camera_info and state arrival "
+          f"here): median {_fmt(lat.get('median'), '.2f')} s, p95 {_fmt(lat.get('p95'), '.2f')} s over all "
+          f"{lat.get('count', 0)} frames; over the {during.get('count', 0)} states while the stream ran: median "
+          f"{_fmt(during.get('median'), '.2f')} s, p95 {_fmt(during.get('p95'), '.2f')} s")
+    print(f"latency frame -> its refined state, at the optimizer: median {_fmt(refined.get('median'), '.2f')} s, "
+          f"p95 {_fmt(refined.get('p95'), '.2f')} s ({refined.get('count', 0)} frames)")
+    cpu = live.get("cpu_during_stream")
+    if cpu:
+        used = sum(n["cores_used"] for n in cpu["nodes"].values())
+        print(f"CPU while the stream ran ({cpu['stream_s']:.1f} s, {cpu['cores']} cores; the optimizer with its "
+              f"run worker): " + ", ".join(f"{k.removeprefix('reisom_')} {v['cores_used']:.2f}"
+                                           for k, v in sorted(cpu["nodes"].items())) + f" cores; {used:.2f} in all")
     if live.get("status_messages", -1) >= 0:
         print(f"/reisom/status: {live['status_messages']} StageStatus messages; the last of each node:")
         for node, line in sorted(live.get("status_lines", {}).items()):

@@ -1,0 +1,55 @@
+"""When the live optimizer's sliding windows close, and from when a refined state's latency counts.
+
+A window covers ``window_s`` of stream. It closes when the optimizer receives the hand stage's estimate of a frame
+at or past its end (the hand stage lags the camera by its processing time: only then are the window's hand-stage
+frames all in), and that moment is when "the latency after a window closes" starts for each frame of it (the
+issue's figure: a frame's refined state published - its window's close). The next window ends ``window_s`` after
+that frame. A window that closes while a run is in progress is pending: the next run starts as soon as the
+running one ends and takes every frame no run published yet, so its frames' latency includes that wait.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass, field
+
+
+@dataclass
+class WindowSchedule:
+    """The live windows' ends and close times (stamps in ns, times in monotonic seconds)."""
+
+    window_s: float
+    closes: list[tuple[int, float]] = field(default_factory=list)  # (end stamp, when it closed), by stamp
+    next_end_ns: int | None = None  # the end of the window being filled
+    closed_end_ns: int = -1  # the newest closed window's end
+    run_end_ns: int = -1  # the end of the newest window a run started on
+
+    def on_hand_frame(self, stamp_ns: int, now: float) -> int | None:
+        """A hand-stage frame arrived at ``now``: the end of the window it closed (its stamp), or None."""
+        if self.next_end_ns is None:  # the stream's first hand-stage frame opens the first window
+            self.next_end_ns = stamp_ns + int(self.window_s * 1e9)
+            return None
+        if stamp_ns < self.next_end_ns:
+            return None
+        self.closes.append((stamp_ns, now))
+        self.closed_end_ns = stamp_ns
+        self.next_end_ns = stamp_ns + int(self.window_s * 1e9)
+        return stamp_ns
+
+    @property
+    def pending(self) -> bool:
+        """A window closed that no run started on yet."""
+        return self.closed_end_ns > self.run_end_ns
+
+    def started(self, window_end_ns: int) -> None:
+        """A window run started on the frames up to ``window_end_ns``."""
+        self.run_end_ns = max(self.run_end_ns, int(window_end_ns))
+
+    def close_of(self, stamp_ns: int, default: float) -> float:
+        """When the window of the frame at ``stamp_ns`` closed: the first window whose end is at or after it;
+        ``default`` where none has (a window closed by the wall clock, e.g. after the stream stopped)."""
+        i = bisect.bisect_left(self.closes, (int(stamp_ns), -float("inf")))
+        return self.closes[i][1] if i < len(self.closes) else default
+
+
+__all__ = ["WindowSchedule"]
