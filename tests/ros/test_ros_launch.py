@@ -77,7 +77,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_signal_to_launch_leaves_no_process_behind(tmp_path, ros_domain_id, sig):
     """SIGTERM (what systemd, docker, supervisors send) stops every node with a message; even SIGKILL of the
-    launcher takes its nodes with it (PR_SET_PDEATHSIG)."""
+    launcher takes its nodes with it (PR_SET_PDEATHSIG), and the live optimizer's run worker with its node."""
     graph = tmp_path / "graph.yaml"
     graph.write_text(f"""mode: processes
 domain_id: {ros_domain_id}
@@ -93,9 +93,12 @@ nodes:
     try:
         def both_running() -> bool:
             nodes.update(children(proc.pid))
-            return len([c for c in nodes.values() if "reisom_nodes." in c]) >= 2 or proc.poll() is not None
+            for pid in list(nodes):  # the live optimizer's run worker (a process of its own session)
+                nodes.update(children(pid))
+            return (len([c for c in nodes.values() if "reisom_nodes." in c]) >= 2 and
+                    any("reisom_core.live.run_worker" in c for c in nodes.values())) or proc.poll() is not None
 
-        wait_for(both_running, 60, "the two launched nodes")
+        wait_for(both_running, 60, "the two launched nodes and the optimizer's run worker")
         time.sleep(1.0)  # let them get past start-up
         assert proc.poll() is None
         t0 = time.monotonic()

@@ -55,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-offline", action="store_true", help="skip the offline run of the same bag")
     parser.add_argument("--timeout", type=float, default=600.0, help="give up after this many seconds")
     parser.add_argument("--json", default=None, help="also write the figures here")
-    parser.add_argument("--keep", default=None, help="keep the live run's recording and node logs in this folder")
+    parser.add_argument("--keep", default=None, help="keep the live run's recording (no images) and node logs in "
+                        "this folder")
 
 
 class _Probe:
@@ -267,7 +268,10 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     scope = RunScope.acquire()  # a private domain no other run holds
     domain = scope.domain_id
     out_bag = tmp / "live.mcap"
-    record = [t.name for t in RECORD_TOPICS] + [T.RUN_REPORT.name]
+    # what the figures read (the result, its /tf, the perception outputs), not the images: recording 50 MB of them
+    # in this process would take CPU from the graph it measures
+    images = (T.RGB, T.OBJECT_MASK, T.ESTIMATED_DEPTH, T.PROMPT_MASK)
+    record = [t.name for t in RECORD_TOPICS if t not in images] + [T.RUN_REPORT.name]
     local = Graph([NodeSpec("recorder", parameters={"output": str(out_bag), "topics": sorted(set(record)),
                                                     "stamp_source": "header", "stream": False})],
                   "in_process", scope=scope)
