@@ -231,8 +231,11 @@ class PoseConfig:
 class MediaPipeHandConfig:
     """CPU hands: MediaPipe hand landmarker (offline models in the wheel) + depth lifting + MANO IK."""
 
-    max_num_hands: int = 2
-    model_complexity: int = 1  # 1: hand_landmark_full, 0: lite
+    max_num_hands: int = 2  # 1: MediaPipe skips palm detection while it tracks one hand (hand stage 62 -> 50 ms
+    #   CPU a frame on DexYCB) but never finds a second hand (the idle one of a two-hand scene); same accuracy on
+    #   the one-hand DexYCB sequence (docs/real_benchmark.md, third session)
+    model_complexity: int = 1  # 1: hand_landmark_full, 0: lite (palm + landmark lite models in the wheel; 62 ->
+    #   53 ms CPU a frame, DexYCB root-aligned MPJPE 28.0 -> 30.0 mm mean, 19.4 -> 29.0 on its worst view)
     min_detection_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     static_image_mode: bool = False  # False: video tracking between frames
