@@ -11,7 +11,7 @@ input and on the optimized result alike, with the same hand model, object SDF an
   consecutive frames of the stage (the JM metric's quantity in the scene frame; L_sm's purpose).
 
 A candidate passes when none of its terms is worse than the input's by more than the tolerance of that term
-(``AcceptanceConfig``: penetration and gap in metres, jerk relative). The optimized result is accepted when it
+(``AcceptanceConfig``: penetration and gap in metres, jerk relative plus absolute). The optimized result is accepted when it
 passes; otherwise the stage falls back toward the input along the straight line between them, x(a) = x_in +
 a (x_opt - x_in), taking the largest a of ``AcceptanceConfig.fallback_steps`` that passes (a = 0, the input itself,
 always passes): the hand is moved only as far as what can be checked supports. With a ``base`` (the interaction
@@ -100,7 +100,7 @@ def _worse(cand: StageTerms, ref: StageTerms, config: AcceptanceConfig) -> tuple
         out.append("penetration")
     if np.isfinite(cand.contact_gap_m) and cand.contact_gap_m > ref.contact_gap_m + config.contact_gap_tol_m:
         out.append("contact_gap")
-    if np.isfinite(cand.jerk) and np.isfinite(ref.jerk) and cand.jerk > ref.jerk * (1.0 + config.jerk_rel_tol):
+    if np.isfinite(cand.jerk) and np.isfinite(ref.jerk) and cand.jerk > ref.jerk * (1.0 + config.jerk_rel_tol) + config.jerk_abs_tol:
         out.append("jerk")
     return tuple(out)
 

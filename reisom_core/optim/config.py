@@ -185,7 +185,9 @@ class GraspingConfig:
     # tau[0:t*] += tau*[t*+1] - tau^[t*] (the printed equation; it also adds the hand's motion between t* and
     # t*+1); "correction" carries the interaction stage's correction at t*+1 to the approach,
     # tau[0:t*] += tau*[t*+1] - tau^[t*+1] (the estimator's depth error at the grasp, without that motion)
-    alignment: Literal["paper", "correction"] = "paper"
+    # default "correction" (issue 13): with "paper" an early t* (the object track's noise read as the lift, the
+    # hand still approaching) carried one frame of the approach's motion, a few cm, into every approach frame
+    alignment: Literal["paper", "correction"] = "correction"
     lambda_sdf: float = 2.0  # lambda5
     lambda_sm: float = 1.0  # lambda6
     lambda_reg: float = 5.0  # lambda7
@@ -302,6 +304,18 @@ class EvidenceGateConfig:
     onset_contact_m: float = 0.02
     onset_frames: int = 3
     onset_max_shift_frames: int = 12
+    # the surface check (reisom_core.optim.surface_check): the offset is applied at most as far as it brings the
+    # hand closer to the object's surface (median over the observed interaction frames of the deepest / nearest
+    # vertex's |signed distance|, within surface_tol_m of the best of surface_fractions); L_con is weighed by the
+    # applied fraction too, so the optimization does not re-apply what was withheld. false = the gate alone
+    surface_check: bool = True
+    surface_tol_m: float = 0.002
+    surface_fractions: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    scale_contact_loss: bool = True
+    # the interaction stage's own global translation (the mean over the observed frames of optimized - start,
+    # which L_con makes close the withheld offset anyway: the objective holds no translation) applied to the same
+    # fraction w; false = kept whole
+    limit_optimized_offset: bool = True
 
 
 @dataclass
@@ -314,7 +328,7 @@ class AcceptanceConfig:
     result is kept when none is worse than the input's by more than its tolerance; otherwise the stage falls
     back along the line to the input, to the largest ``fallback_steps`` fraction that passes (0: the input).
     Tolerances: ``penetration_tol_m`` / ``contact_gap_tol_m`` the contact model's resolution (the SDF grid and
-    a fingertip pad's give), ``jerk_rel_tol`` relative. ``enabled: false`` keeps every optimized result (the
+    a fingertip pad's give), jerk: ``jerk_rel_tol`` relative plus ``jerk_abs_tol`` absolute. ``enabled: false`` keeps every optimized result (the
     decisions are still recorded).
     """
 
@@ -322,6 +336,9 @@ class AcceptanceConfig:
     penetration_tol_m: float = 0.001
     contact_gap_tol_m: float = 0.001
     jerk_rel_tol: float = 0.0
+    # added to the relative one, in the jerk's own unit (m per frame^3): a stage that removes penetration is not
+    # discarded for a rise below what the JM metric resolves (issue 13: 0 % discarded stages for a 0.9 % rise)
+    jerk_abs_tol: float = 0.0002
     fallback_steps: tuple[float, ...] = (0.75, 0.5, 0.25)
 
 

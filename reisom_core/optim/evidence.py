@@ -29,7 +29,8 @@ from .config import EvidenceGateConfig
 class EvidenceDecision:
     """The gate's decision for one sequence (metres)."""
 
-    decision: str  # "contacts" (w >= 0.9), "partial", "input" (w <= 0.1), "off" (gate disabled), "no contacts"
+    decision: str  # "contacts" (w >= 0.9), "partial", "input" (w <= 0.1), "off" (gate disabled), "no contacts",
+    # "surface" (the surface check lowered w below the gate's, to > 0.1; "input" when to <= 0.1)
     weight: float  # w: the fraction of the contact offset applied
     offset_m: float  # |d|, the offset the contacts ask for
     applied_offset_m: float  # |w d|
@@ -40,9 +41,19 @@ class EvidenceDecision:
     frames_with_contacts: int
     pairs: int
     reason: str
+    # the surface check's outcome (optim.surface_check.SurfaceCheck.as_dict) when it ran; ``weight`` is then
+    # min(the gate's weight, its fraction) and ``gate_weight`` the gate's own
+    surface: dict | None = None
+    gate_weight: float | None = None
+
+    @property
+    def surface_limited(self) -> bool:
+        """The surface check lowered the gate's weight."""
+        return self.gate_weight is not None and self.weight < self.gate_weight - 1e-9
 
     def as_dict(self) -> dict:
-        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()
+                if v is not None or k not in ("surface", "gate_weight")}
 
 
 def _robust_scatter(x: Float[np.ndarray, "N 3"], center: Float[np.ndarray, "3"]) -> float:

@@ -55,6 +55,7 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
+from .surface_check import SurfaceCheck, check_offset
 from .window_carry import WindowCarry, next_carry
 from .world_frame import support_points, world_from_scene
 
@@ -364,6 +365,20 @@ def contact_confirmed_grasp_frame(sequence: PerceptionSequence, hand_model: torc
                  f"{new + 1} on (contact residual <= {ec.onset_contact_m * 1000:.0f} mm): grasp frame {t_star} -> {new}")
 
 
+def _surface_limited(gate: EvidenceDecision, check: SurfaceCheck) -> EvidenceDecision:
+    """The gate's decision with the surface check's fraction applied: weight min(gate, check)."""
+    w = min(gate.weight, check.fraction)
+    limited = w < gate.weight - 1e-9
+    reason = gate.reason + (f"; surface check: {check.fraction:.2f} of it brings the hand nearest the object's "
+                            f"surface (median distance {check.distance_input_m * 1000:.1f} mm as estimated, "
+                            f"{check.distance_chosen_m * 1000:.1f} mm moved, "
+                            f"{check.distance_full_m * 1000:.1f} mm with all of it): {w:.2f} applied"
+                            if limited else "")
+    kind = ("surface" if w > 0.1 else "input") if limited else gate.decision
+    return dataclasses.replace(gate, decision=kind, weight=float(w), applied_offset_m=float(w * gate.offset_m),
+                               reason=reason, surface=check.as_dict(), gate_weight=float(gate.weight))
+
+
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
                            progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None,
@@ -415,6 +430,11 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         off = geometric_median(d) if wide.num_pairs else np.zeros(3)
         gate = gate_contact_offset(off, d, np.asarray(wide.frame), I.size, track.T_scene_obj_raw[I, :3, 3],
                                    track.T_scene_obj[I, :3, 3], config.evidence)
+        if wide.num_pairs and gate.weight > 0 and ic.losses.sdf and config.evidence.enabled \
+                and config.evidence.surface_check:
+            gate = _surface_limited(gate, check_offset(
+                fast, p0, tr0, off, track.T_obj_scene[I], sdf, obs_I, config.evidence.surface_fractions,
+                config.evidence.surface_tol_m))
         if wide.num_pairs:
             tr0 = tr0 + gate.weight * off[None]
             losses["interaction/global_offset_m"] = float(np.linalg.norm(off))
@@ -425,12 +445,25 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     timings["contacts_s"] = time.perf_counter() - t0
     if ic.losses.con and pairs.num_pairs == 0:
         warnings.append("no hand-object contact candidates fell on the object in the interaction stage")
+    ic_run = ic
+    if gate is not None and config.evidence.enabled and config.evidence.scale_contact_loss and gate.weight < 1.0:
+        # L_con weighed by the applied fraction: the optimization does not re-apply a withheld offset
+        ic_run = dataclasses.replace(ic, lambda_con=ic.lambda_con * gate.weight)
     res = optimize_interaction(
         fast, p0, tr0, p0, obs_I, track.T_obj_scene[I], sdf if ic.losses.sdf else None,
-        pairs, ic, config.loss_shape,
+        pairs, ic_run, config.loss_shape,
         rematch=match if cc.rematch_contacts else None,
         rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev,
-        contact_offset_weight=gate.weight if gate is not None else 1.0)
+        contact_offset_weight=0.0 if gate is not None and gate.surface_limited else
+        (gate.weight if gate is not None else 1.0))
+    if gate is not None and config.evidence.enabled and config.evidence.limit_optimized_offset and gate.weight < 1.0:
+        # the interaction objective holds no translation (L_reg is on the pose), so L_con closes the pairs the gate
+        # withheld whatever the start: the optimization's global translation (its mean over the observed frames)
+        # is applied to the same fraction w as the contact offset; the per-frame changes stay
+        drift = (res.transl - tr0)[obs_I].mean(axis=0) if obs_I.any() else np.zeros(3)
+        res.transl = res.transl - (1.0 - gate.weight) * drift[None]
+        losses["interaction/optimized_offset_m"] = float(np.linalg.norm(drift))
+        losses["interaction/optimized_offset_applied_m"] = float(gate.weight * np.linalg.norm(drift))
     # kept only as far as the checkable terms are not worse than the estimator's own hand (held through the
     # unobserved frames) on these frames
     p_in, t_in = held_input(hand, I)
@@ -449,7 +482,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         losses[f"interaction/initial_{k}"] = val
     losses["interaction/steps"] = float(res.report.steps)
     timings["interaction_s"] = time.perf_counter() - t0
-    if gate is not None and gate.decision in ("input", "partial", "no contacts"):
+    if gate is not None and gate.decision in ("input", "partial", "no contacts", "surface"):
         warnings.append(f"evidence gate: {gate.reason}")
     return InteractionOutcome(I, res, res.hand_pose[0], res.transl[0], anchor_estimate, losses, timings, warnings,
                               gate, accepted)

@@ -1,0 +1,103 @@
+"""The surface check of the contact offset (optim.surface_check) and the interaction stage's limit on the
+optimization's own global translation: the hand is moved only as far as the object's surface supports."""
+
+import numpy as np
+import pytest
+import torch
+
+from reisom_core.optim.config import AcceptanceConfig, EvidenceGateConfig
+from reisom_core.optim.acceptance import accept_stage
+from reisom_core.optim.evidence import EvidenceDecision
+from reisom_core.optim.fast_hand import FastHand
+from reisom_core.optim.reconstruct import _surface_limited
+from reisom_core.optim.surface_check import check_offset, surface_distance
+
+B = 5
+FRACTIONS = EvidenceGateConfig().surface_fractions
+TOL = EvidenceGateConfig().surface_tol_m
+
+
+@pytest.fixture
+def fast(hand_model):
+    return FastHand(hand_model, torch.zeros(10, dtype=hand_model.v_template.dtype))
+
+
+def _ball(radius: float):
+    return lambda p: p.norm(dim=-1) - radius
+
+
+def _touching(fast, radius=0.05):
+    """Translations (B, 3) that put the rest hand's nearest vertex on the ball's surface, coming from +z."""
+    t = np.array([0.0, 0.0, 0.5])
+    for _ in range(20):  # the nearest vertex changes as the hand comes down
+        t = t - [0.0, 0.0, surface_distance(fast, np.zeros((1, 48)), t[None], np.eye(4)[None], _ball(radius))[0]]
+    return np.tile(t, (B, 1))
+
+
+def test_a_hand_that_already_touches_is_not_moved_by_a_confident_offset(fast):
+    tr = _touching(fast)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    # a consistent but wrong matching asks for 4 cm along the ray, away from the surface
+    chk = check_offset(fast, np.zeros((B, 48)), tr, np.array([0.0, 0.0, 0.04]), T, _ball(0.05), np.ones(B, bool),
+                       FRACTIONS, TOL)
+    assert chk.fraction == 0.0
+    assert chk.distance_input_m < 1e-3 and chk.distance_full_m > 0.03
+
+
+def test_a_floating_hand_is_moved_as_far_as_it_takes_to_touch(fast):
+    tr = _touching(fast) + [0.0, 0.0, 0.06]  # 6 cm above the surface
+    T = np.tile(np.eye(4), (B, 1, 1))
+    chk = check_offset(fast, np.zeros((B, 48)), tr, np.array([0.0, 0.0, -0.06]), T, _ball(0.05), np.ones(B, bool),
+                       FRACTIONS, TOL)
+    assert chk.fraction == pytest.approx(1.0)
+    # an offset twice too long: stopped where the hand touches (within the tolerance), not pushed inside
+    chk2 = check_offset(fast, np.zeros((B, 48)), tr, np.array([0.0, 0.0, -0.12]), T, _ball(0.05), np.ones(B, bool),
+                        FRACTIONS, TOL)
+    assert 0.4 <= chk2.fraction <= 0.5
+    assert chk2.distance_chosen_m <= TOL
+
+
+def test_no_frame_to_check_leaves_the_gate_weight(fast):
+    tr = _touching(fast)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    chk = check_offset(fast, np.zeros((B, 48)), tr, np.array([0.0, 0.0, 0.04]), T, _ball(0.05), np.zeros(B, bool),
+                       FRACTIONS, TOL)
+    assert chk.fraction == 1.0
+
+
+def _gate(weight):
+    return EvidenceDecision("contacts", weight, 0.04, weight * 0.04, 0.005, 0.003, 0.001, 30, 25, 400, "clear")
+
+
+def test_surface_limited_decision_is_recorded(fast):
+    tr = _touching(fast)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    chk = check_offset(fast, np.zeros((B, 48)), tr, np.array([0.0, 0.0, 0.04]), T, _ball(0.05), np.ones(B, bool),
+                       FRACTIONS, TOL)
+    g = _surface_limited(_gate(0.95), chk)
+    assert g.weight == 0.0 and g.decision == "input" and g.surface_limited
+    rec = g.as_dict()
+    assert rec["gate_weight"] == pytest.approx(0.95) and rec["surface"]["fraction"] == 0.0
+    assert "surface check" in rec["reason"]
+    # a check that supports more than the gate does not raise the gate's weight
+    g2 = _surface_limited(_gate(0.3), chk.__class__(1.0, 0.05, 0.0, 0.0, B))
+    assert g2.weight == pytest.approx(0.3) and not g2.surface_limited and g2.decision == "contacts"
+    assert "surface" in g2.as_dict()
+
+
+def test_jerk_tolerance_in_physical_units(fast):
+    pose = np.zeros((8, 48))
+    T = np.tile(np.eye(4), (8, 1, 1))
+    base = np.tile([0.0, 0.0, 0.5], (8, 1))
+    base[:, 0] = 0.01 * np.arange(8)  # a steady motion: no jerk
+    tiny = base.copy()
+    tiny[3, 0] += 2e-5  # a jerk rise far below a millimetre per frame^3
+    _, _, dec = accept_stage("grasping", fast, pose, base, pose, tiny, T, None, False, AcceptanceConfig())
+    assert dec.decision == "optimized"
+    _, _, dec0 = accept_stage("grasping", fast, pose, base, pose, tiny, T, None, False,
+                              AcceptanceConfig(jerk_abs_tol=0.0))
+    assert dec0.decision != "optimized" and "jerk" in dec0.worse
+    big = base.copy()
+    big[3, 0] += 0.003
+    _, _, dec1 = accept_stage("grasping", fast, pose, base, pose, big, T, None, False, AcceptanceConfig())
+    assert "jerk" in dec1.worse
