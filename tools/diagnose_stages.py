@@ -87,6 +87,12 @@ def split_rows(seq, result, hand_model, per=None):
     out["abs_re_t0"] = float(1000 * np.linalg.norm(rw[t0] - gw[t0]))
     out["abs_re_ti"] = float(1000 * np.linalg.norm(rw[ti] - gw[ti]))
     out["t0"], out["t_grasp_gt"], out["t_grasp_re"] = t0, int(gt.grasp_frame), result.grasp_frame
+    # diagnostic only (not the metric): reisom's MRPE aligned at the input's first frame (visible and detected)
+    # instead of the first visible one, which may be a frame the motion prior completed
+    t0_in = int(np.flatnonzero(vis & valid)[0])
+    err = 1000 * np.linalg.norm((rw - gw) - (rw[t0_in] - gw[t0_in]), axis=1)
+    out["re_all_at_input_t0"] = float(err[vis].mean())
+    out["t0_input"] = t0_in
     return out
 
 
@@ -148,7 +154,8 @@ def main(argv=None) -> int:
                     fo.flush()
                     print(f"{seed} {variant:12s} {n:26s} MRPE in {sp['in_all']:6.1f} (G {sp['in_G']:6.1f} I "
                           f"{sp['in_I']:6.1f}) re {sp['re_all']:6.1f} (G {sp['re_G']:6.1f} I {sp['re_I']:6.1f}) "
-                          f"abs t0 {sp['abs_re_t0']:5.1f} ti {sp['abs_re_ti']:5.1f} t* {sp['t_grasp_gt']}/"
+                          f"[at input t0 {sp['t0_input']}: {sp['re_all_at_input_t0']:6.1f}] abs t0 {sp['abs_re_t0']:5.1f} ti "
+                          f"{sp['abs_re_ti']:5.1f} t* {sp['t_grasp_gt']}/"
                           f"{sp['t_grasp_re']} IV {rec['iv_re']:.2f}/{rec['iv_dag']:.2f} JM {rec['jm_re']:.2f}/"
                           f"{rec['jm_in']:.2f} gate {rec['gate']} w={rec['w'] if rec['w'] is None else round(rec['w'], 2)}"
                           f" off {rec['off_mm']:.0f} acc {rec['acc_I']}/{rec['acc_G']}", flush=True)

@@ -307,15 +307,26 @@ class EvidenceGateConfig:
     # the surface check (reisom_core.optim.surface_check): the offset is applied at most as far as it brings the
     # hand closer to the object's surface (median over the observed interaction frames of the deepest / nearest
     # vertex's |signed distance|, within surface_tol_m of the best of surface_fractions); L_con is weighed by the
-    # applied fraction too, so the optimization does not re-apply what was withheld. false = the gate alone
-    surface_check: bool = True
+    # applied fraction too, so the optimization does not re-apply what was withheld. Off by default: on the
+    # optimizer tests' six box lifts (dexycb-mild) it raised the IV ratio against the GT-wrist input from 0.39 to
+    # 0.60 at equal MRPE (the median surface distance left hands inside the object in some frames); true = on
+    surface_check: bool = False
     surface_tol_m: float = 0.002
     surface_fractions: tuple[float, ...] = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
     scale_contact_loss: bool = True
     # the interaction stage's own global translation (the mean over the observed frames of optimized - start,
     # which L_con makes close the withheld offset anyway: the objective holds no translation) applied to the same
-    # fraction w; false = kept whole
+    # fraction w, as far as taking it back adds no penetration (acceptance.penetration_tol_m); false = kept whole
     limit_optimized_offset: bool = True
+    # the release (optim.surface_check.detect_release): trailing interaction frames whose observed hand is farther
+    # than release_gap_m from the object at every depth within release_reach_m along its camera ray (in at least
+    # release_min_frames observed frames) get the estimator's hand moved by the held frames' (median) correction;
+    # release_gap_m 0 = off
+    release_gap_m: float = 0.03
+    release_min_frames: int = 3
+    release_reach_m: float = 0.4
+    release_step_m: float = 0.01
+    release_blend_frames: int = 3  # the change to the released hand is blended in over these frames before it
 
 
 @dataclass

@@ -45,6 +45,7 @@ class EvidenceDecision:
     # min(the gate's weight, its fraction) and ``gate_weight`` the gate's own
     surface: dict | None = None
     gate_weight: float | None = None
+    release: dict | None = None  # the release check's outcome (optim.surface_check.Release.as_dict)
 
     @property
     def surface_limited(self) -> bool:
@@ -53,7 +54,7 @@ class EvidenceDecision:
 
     def as_dict(self) -> dict:
         return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()
-                if v is not None or k not in ("surface", "gate_weight")}
+                if v is not None or k not in ("surface", "gate_weight", "release")}
 
 
 def _robust_scatter(x: Float[np.ndarray, "N 3"], center: Float[np.ndarray, "3"]) -> float:

@@ -55,7 +55,7 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
-from .surface_check import SurfaceCheck, check_offset
+from .surface_check import SurfaceCheck, check_offset, detect_release, ray_surface_distance, surface_distance
 from .window_carry import WindowCarry, next_carry
 from .world_frame import support_points, world_from_scene
 
@@ -379,6 +379,41 @@ def _surface_limited(gate: EvidenceDecision, check: SurfaceCheck) -> EvidenceDec
                                reason=reason, surface=check.as_dict(), gate_weight=float(gate.weight))
 
 
+def _take_back(fast: FastHand, pose: np.ndarray, transl: np.ndarray, drift: np.ndarray, most: float,
+               T_obj_scene: np.ndarray, sdf, tol_m: float, steps: int = 10) -> float:
+    """The largest b in [0, ``most``] (``steps`` equal steps down) such that ``transl`` - b ``drift`` penetrates
+    the object (mean over frames of the deepest vertex) no more than ``transl`` does plus ``tol_m``."""
+    if most <= 0:
+        return 0.0
+    if sdf is None:
+        return float(most)
+    bs = [most * (steps - i) / steps for i in range(steps)] + [0.0]
+    pa = np.concatenate([pose] * len(bs))
+    ta = np.concatenate([transl - b * drift[None] for b in bs])
+    Ta = np.concatenate([T_obj_scene] * len(bs))
+    pen = np.maximum(-surface_distance(fast, pa, ta, Ta, sdf), 0.0).reshape(len(bs), -1).mean(axis=1)
+    ok = np.flatnonzero(pen <= pen[-1] + tol_m)
+    return float(bs[int(ok[0])])
+
+
+def _trailing_ray_distance(fast: FastHand, pose: np.ndarray, transl: np.ndarray, T_obj_scene: np.ndarray, sdf,
+                           cam_centre: np.ndarray, observed: np.ndarray, ec) -> np.ndarray:
+    """``ray_surface_distance`` on the trailing frames only, in chunks from the end back to the first observed
+    frame that touches (a release is at the end); NaN for the frames not searched."""
+    B = pose.shape[0]
+    out = np.full(B, np.nan)
+    end = B
+    while end > 0:
+        lo = max(0, end - 8)
+        out[lo:end] = ray_surface_distance(fast, pose[lo:end], transl[lo:end], T_obj_scene[lo:end], sdf,
+                                           cam_centre[lo:end], ec.release_reach_m, ec.release_step_m)
+        seen = observed[lo:end]
+        if (out[lo:end][seen] <= ec.release_gap_m).any():
+            break
+        end = lo
+    return out
+
+
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
                            progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None,
@@ -460,10 +495,14 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         # the interaction objective holds no translation (L_reg is on the pose), so L_con closes the pairs the gate
         # withheld whatever the start: the optimization's global translation (its mean over the observed frames)
         # is applied to the same fraction w as the contact offset; the per-frame changes stay
+        # is applied to the same fraction w as the contact offset, as far as taking it back does not push the hand
+        # into the object (L_sdf's part of it stays); the per-frame changes stay
         drift = (res.transl - tr0)[obs_I].mean(axis=0) if obs_I.any() else np.zeros(3)
-        res.transl = res.transl - (1.0 - gate.weight) * drift[None]
+        back = _take_back(fast, res.hand_pose, res.transl, drift, 1.0 - gate.weight, track.T_obj_scene[I],
+                          sdf if ic.losses.sdf else None, config.acceptance.penetration_tol_m)
+        res.transl = res.transl - back * drift[None]
         losses["interaction/optimized_offset_m"] = float(np.linalg.norm(drift))
-        losses["interaction/optimized_offset_applied_m"] = float(gate.weight * np.linalg.norm(drift))
+        losses["interaction/optimized_offset_applied_m"] = float((1.0 - back) * np.linalg.norm(drift))
     # kept only as far as the checkable terms are not worse than the estimator's own hand (held through the
     # unobserved frames) on these frames
     p_in, t_in = held_input(hand, I)
@@ -475,7 +514,34 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         base_transl=None if shift is None else t_in + shift[None])
     if accepted.decision != "optimized":
         warnings.append(f"acceptance: {accepted.reason}")
-    anchor_estimate = tr_est[0] if (config.grasping.alignment == "correction" and obs_I[0]) else None
+    ec = config.evidence
+    release = None
+    if sdf is not None and ic.losses.sdf and ec.enabled and ec.release_gap_m > 0 and I.size > 1:
+        t_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)[I, :3, 3]
+        base_in = t_in + (shift[None] if shift is not None else 0.0)
+        release = detect_release(_trailing_ray_distance(fast, p_in, base_in, track.T_obj_scene[I], sdf, t_cam,
+                                                        obs_I, ec), obs_I, ec.release_gap_m, ec.release_min_frames)
+        if release.first is not None and release.first > 0:
+            k = release.first
+            res.hand_pose = res.hand_pose.copy()
+            res.transl = res.transl.copy()
+            # the correction of the held frames (their median: the last ones are already drawn toward the object
+            # by the smoothness of the stage's frames after them)
+            held = np.flatnonzero(obs_I[:k]) if obs_I[:k].any() else np.arange(k)
+            corr = np.median(res.transl[held] - t_in[held], axis=0)
+            # blended in over the release_blend_frames frames before it (a step there was most of the jerk)
+            beta = np.clip((np.arange(I.size) - (k - ec.release_blend_frames - 1)) / (ec.release_blend_frames + 1),
+                           0.0, 1.0)[:, None]
+            res.transl = (1 - beta) * res.transl + beta * (t_in + corr[None])
+            res.hand_pose = unwrap_hand_pose((1 - beta) * res.hand_pose + beta * p_in)
+            warnings.append(f"release: the hand is more than {ec.release_gap_m * 1000:.0f} mm from the object at any "
+                            f"depth from frame {int(I[k])} on ({release.frames} frames): the estimator's hand moved by "
+                            "the held frames' correction")
+        if gate is not None:
+            gate = dataclasses.replace(gate, release=release.as_dict())
+    # the estimator's own translation at t*+1 (not the initialisation smoothed relative to the object): the approach
+    # then joins the interaction stage with the estimator's velocity, no step at the junction
+    anchor_estimate = transl_sc[I[0]].copy() if (config.grasping.alignment == "correction" and obs_I[0]) else None
     for k, val in res.losses.items():
         losses[f"interaction/{k}"] = val
     for k, val in res.initial_losses.items():

@@ -12,6 +12,11 @@ S(a) = median_t |s(t)| with the hand moved by a d for a in ``fractions`` (0 .. 1
 S(a) is within ``tol_m`` of the least S: an input that already touches keeps its place (a = 0), a hand 10 cm off
 is moved the whole way. The interaction stage applies min(gate weight, a) of d and weighs L_con by the same
 fraction, so the optimization does not re-apply an offset the evidence does not support.
+
+The same SDF finds a release (``detect_release``): trailing interaction frames where the estimator's hand is far
+from the object at every depth along its camera ray (``ray_surface_distance``; the depth error moves the hand along
+that ray only) has let go of it; the interaction stage then gives those frames the estimator's hand moved by the
+held frames' correction, as the approach is moved by one correction, instead of holding it to the object.
 """
 
 from __future__ import annotations
@@ -77,3 +82,63 @@ def check_offset(hand: FastHand, hand_pose: Float[np.ndarray, "B 48"], transl: F
     S = np.median(s, axis=1)
     k = int(np.flatnonzero(S <= S.min() + tol_m)[0])
     return SurfaceCheck(fr[k], float(S[0]), float(S[k]), float(S[-1]), B)
+
+
+def ray_surface_distance(hand: FastHand, hand_pose: Float[np.ndarray, "B 48"], transl: Float[np.ndarray, "B 3"],
+                         T_obj_scene: Float[np.ndarray, "B 4 4"], sdf: SdfFn,
+                         cam_centre_scene: Float[np.ndarray, "B 3"], reach_m: float, step_m: float
+                         ) -> Float[np.ndarray, "B"]:
+    """Per frame, the least |s| over the hand moved along its camera ray by -reach_m .. reach_m (``step_m``
+    apart): how far the hand is from touching the object whatever the estimator's depth error, which moves the
+    hand along that ray only (the 2D position in the image is right). A hand that lets go and moves away stays
+    far at every depth."""
+    p = np.asarray(hand_pose)
+    t = np.asarray(transl, np.float64)
+    B = p.shape[0]
+    if B == 0:
+        return np.zeros(0)
+    with torch.no_grad():
+        centre = hand(torch.as_tensor(p, dtype=hand.dtype),
+                      torch.as_tensor(t, dtype=hand.dtype)).vertices.double().mean(1).cpu().numpy()
+    u = centre - np.asarray(cam_centre_scene, np.float64)
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-9)
+    lam = np.arange(-reach_m, reach_m + 0.5 * step_m, step_m)
+    pa = np.concatenate([p] * lam.size)
+    ta = np.concatenate([t + a * u for a in lam])
+    Ta = np.concatenate([np.asarray(T_obj_scene)] * lam.size)
+    s = np.abs(surface_distance(hand, pa, ta, Ta, sdf)).reshape(lam.size, B)
+    return s.min(axis=0)
+
+
+@dataclass(frozen=True)
+class Release:
+    """Trailing interaction frames where the hand has let go: from ``first`` (an index into the stage's frames)
+    on, every observed frame is farther than the threshold from the object at any depth."""
+
+    first: int | None  # None: no release
+    frames: int
+    min_distance_m: float  # the least ray-searched distance over the release's observed frames
+
+    def as_dict(self) -> dict:
+        return {"first": self.first, "frames": self.frames, "min_distance_mm": round(self.min_distance_m * 1000, 2)}
+
+
+def detect_release(ray_distance: Float[np.ndarray, "B"], observed: Bool[np.ndarray, "B"], gap_m: float,
+                   min_frames: int) -> Release:
+    """The trailing run of frames whose observed ones all have ``ray_distance`` > ``gap_m`` (at least
+    ``min_frames`` observed ones; unobserved frames at the end join it), extended back over the observed frames
+    farther than ``gap_m`` / 3 (the hand leaving), else no release; NaN distances (frames not searched) count as
+    touching."""
+    obs = np.flatnonzero(np.asarray(observed, bool))
+    far = np.asarray(ray_distance) > gap_m
+    k = obs.size
+    while k > 0 and far[obs[k - 1]]:
+        k -= 1
+    n = obs.size - k
+    if n < max(1, int(min_frames)) or k == 0:  # a hand never near the object is not a release
+        return Release(None, 0, float("nan"))
+    # back to where the hand began to leave: observed frames more than a third of the gap away
+    while k > 1 and np.asarray(ray_distance)[obs[k - 1]] > gap_m / 3.0:
+        k -= 1
+    first = int(obs[k])  # the first observed frame leaving the object
+    return Release(first, int(len(ray_distance) - first), float(np.asarray(ray_distance)[obs[k:]].min()))

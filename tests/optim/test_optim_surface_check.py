@@ -101,3 +101,31 @@ def test_jerk_tolerance_in_physical_units(fast):
     big[3, 0] += 0.003
     _, _, dec1 = accept_stage("grasping", fast, pose, base, pose, big, T, None, False, AcceptanceConfig())
     assert "jerk" in dec1.worse
+
+
+def test_ray_distance_ignores_the_depth_error_but_not_a_hand_moved_away(fast):
+    from reisom_core.optim.surface_check import ray_surface_distance
+
+    tr = _touching(fast)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    cam = np.tile([0.0, 0.0, 1.5], (B, 1))  # a camera above: the ray is along z
+    deep = tr + [0.0, 0.0, 0.15]  # 15 cm too far along the ray: still touching at some depth
+    d = ray_surface_distance(fast, np.zeros((B, 48)), deep, T, _ball(0.05), cam, 0.4, 0.005)
+    assert (d < 0.006).all()
+    side = tr + [0.4, 0.0, 0.0]  # 40 cm to the side: away at every depth
+    d2 = ray_surface_distance(fast, np.zeros((B, 48)), side, T, _ball(0.05), cam, 0.4, 0.005)
+    assert (d2 > 0.05).all()
+
+
+def test_release_is_the_trailing_run_away_from_the_object():
+    from reisom_core.optim.surface_check import detect_release
+
+    d = np.array([0.0, 0.002, 0.001, 0.0, 0.015, 0.05, 0.09, 0.12, 0.15])
+    obs = np.ones(d.size, bool)
+    r = detect_release(d, obs, 0.03, 3)
+    assert r.first == 4 and r.frames == 5  # back to where it began to leave (> 1 cm)
+    obs2 = obs.copy()
+    obs2[[6, 7]] = False  # two of the far frames unobserved: only 2 observed far frames remain
+    assert detect_release(d, obs2, 0.03, 3).first is None
+    assert detect_release(np.full(6, 0.2), np.ones(6, bool), 0.03, 3).first is None  # never touched
+    assert detect_release(np.array([0.0, 0.0, 0.2, 0.0]), np.ones(4, bool), 0.03, 1).first is None  # not trailing
