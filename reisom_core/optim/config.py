@@ -348,8 +348,10 @@ class AcceptanceConfig:
     contact_gap_tol_m: float = 0.001
     jerk_rel_tol: float = 0.0
     # added to the relative one, in the jerk's own unit (m per frame^3): a stage that removes penetration is not
-    # discarded for a rise below what the JM metric resolves (issue 13: 0 % discarded stages for a 0.9 % rise)
-    jerk_abs_tol: float = 0.0002
+    # discarded for a rise of a few per cent (issue 13: with 0 % a 0.9 % rise discarded it). 1e-5 m/frame^3 =
+    # 0.27 m/s^3 at 30 fps, 0.027 in the JM metric's unit of 10 m/s^3, against stage jerks of 2e-4 - 9e-4
+    # (0.2 mm/frame^3 doubled JM on a mild sequence)
+    jerk_abs_tol: float = 1e-5
     fallback_steps: tuple[float, ...] = (0.75, 0.5, 0.25)
 
 

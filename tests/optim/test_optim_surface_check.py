@@ -91,14 +91,14 @@ def test_jerk_tolerance_in_physical_units(fast):
     base = np.tile([0.0, 0.0, 0.5], (8, 1))
     base[:, 0] = 0.01 * np.arange(8)  # a steady motion: no jerk
     tiny = base.copy()
-    tiny[3, 0] += 2e-5  # a jerk rise far below a millimetre per frame^3
+    tiny[3, 0] += 2e-6  # a jerk rise of a few micrometres per frame^3
     _, _, dec = accept_stage("grasping", fast, pose, base, pose, tiny, T, None, False, AcceptanceConfig())
     assert dec.decision == "optimized"
     _, _, dec0 = accept_stage("grasping", fast, pose, base, pose, tiny, T, None, False,
                               AcceptanceConfig(jerk_abs_tol=0.0))
     assert dec0.decision != "optimized" and "jerk" in dec0.worse
     big = base.copy()
-    big[3, 0] += 0.003
+    big[3, 0] += 1e-4
     _, _, dec1 = accept_stage("grasping", fast, pose, base, pose, big, T, None, False, AcceptanceConfig())
     assert "jerk" in dec1.worse
 
