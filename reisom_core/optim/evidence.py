@@ -12,7 +12,11 @@ sigma_pairs = the robust scatter of the per-frame offsets (with a per-frame floo
 distance between the raw and the processed object positions over the interaction frames (the track's noise and
 lag move every contact point with it), floor = the contact model's resolution; w = 0 with fewer than
 ``min_frames_with_contacts`` frames. A shrinkage estimator: a clear offset (|d| >> z sigma) passes whole, one
-inside its noise is mostly withheld. ``EvidenceDecision.as_dict`` is summary.json's ``evidence_gate`` block.
+inside its noise is mostly withheld. The interaction objective holds no translation, so its L_con would close
+a withheld offset anyway: the stage's own global translation is kept to the same fraction w (as far as taking it
+back adds no penetration; ``EvidenceGateConfig.limit_optimized_offset``) and L_con weighed by w. The record also
+carries the surface check's and the release check's outcomes (``optim.surface_check``).
+``EvidenceDecision.as_dict`` is summary.json's ``evidence_gate`` block.
 """
 
 from __future__ import annotations
@@ -46,6 +50,10 @@ class EvidenceDecision:
     surface: dict | None = None
     gate_weight: float | None = None
     release: dict | None = None  # the release check's outcome (optim.surface_check.Release.as_dict)
+    # the interaction stage's own global translation beyond its start (|mean over observed frames|) and how much of
+    # it was kept (EvidenceGateConfig.limit_optimized_offset: the gate's fraction, unless taking it back penetrates)
+    optimized_offset_m: float | None = None
+    optimized_offset_applied_m: float | None = None
 
     @property
     def surface_limited(self) -> bool:
@@ -54,7 +62,10 @@ class EvidenceDecision:
 
     def as_dict(self) -> dict:
         return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()
-                if v is not None or k not in ("surface", "gate_weight", "release")}
+                if v is not None or k not in _OPTIONAL}
+
+
+_OPTIONAL = ("surface", "gate_weight", "release", "optimized_offset_m", "optimized_offset_applied_m")
 
 
 def _robust_scatter(x: Float[np.ndarray, "N 3"], center: Float[np.ndarray, "3"]) -> float:

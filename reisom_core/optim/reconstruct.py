@@ -503,6 +503,8 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
         res.transl = res.transl - back * drift[None]
         losses["interaction/optimized_offset_m"] = float(np.linalg.norm(drift))
         losses["interaction/optimized_offset_applied_m"] = float((1.0 - back) * np.linalg.norm(drift))
+        gate = dataclasses.replace(gate, optimized_offset_m=losses["interaction/optimized_offset_m"],
+                                   optimized_offset_applied_m=losses["interaction/optimized_offset_applied_m"])
     # kept only as far as the checkable terms are not worse than the estimator's own hand (held through the
     # unobserved frames) on these frames
     p_in, t_in = held_input(hand, I)
