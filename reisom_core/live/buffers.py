@@ -58,6 +58,7 @@ class RunJob:
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     hand_model: HandModelSpec = field(default_factory=HandModelSpec)
     label: str = "run"  # for log lines
+    nice: int | None = None  # the run worker's priority for this job (None: its own; reisom_core.live.run_worker)
 
 
 @dataclass

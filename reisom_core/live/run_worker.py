@@ -3,11 +3,13 @@ one at a time, so that a window's reconstruction (seconds of torch and Python) n
 interpreter (its executor publishes the perceived hand states of every hand-stage frame meanwhile) nor competes
 with the hand stage at the hand stage's priority.
 
-Priority: the worker runs in a session of its own and ``nice`` steps nicer. With the kernel's autogroup scheduling
+Priority: the worker runs in a session of its own, ``nice`` steps nicer. With the kernel's autogroup scheduling
 (Linux's default on desktops and many servers, ``/proc/sys/kernel/sched_autogroup_enabled``), CPU time is shared
-between sessions first and a nice value only counts inside its session, so the worker also sets its session's
-autogroup nice (``/proc/self/autogroup``): without it, ``nice`` would not make it yield to the hand stage's
-process at all.
+between sessions first and a nice value only counts inside its session, so there the worker sets its session's
+autogroup nice (``/proc/self/autogroup``; a process nice would not make it yield to the hand stage's process at
+all), and a job may ask for another one (``nice`` of a RunJob: the final run after the stream's end runs at 0,
+nothing of the graph is left to yield to; an autogroup nice may go back down, a process nice may not). Without
+autogroups the process runs ``nice`` nicer for every job.
 
 Hygiene: the worker dies with the process that started it (PR_SET_PDEATHSIG, checked against the parent's pid
 for the race at start), ``close()`` ends it (SIGTERM, then SIGKILL), and a worker that died is reported as a
@@ -48,6 +50,7 @@ class WarmUp:
 
     hand_model: Any  # reisom_core.live.buffers.HandModelSpec
     sides: tuple[str, ...] = ("right", "left")
+    nice: int | None = None  # as RunJob.nice
 
 
 def _write_frame(stream: IO[bytes], obj: Any) -> None:
@@ -75,6 +78,15 @@ def _read_frame(stream: IO[bytes]) -> Any:
     if data is None:
         raise EOFError
     return pickle.loads(data)
+
+
+def autogroups() -> bool:
+    """Whether the kernel schedules by autogroup (sessions first, then nice values inside each)."""
+    try:
+        enabled = open("/proc/sys/kernel/sched_autogroup_enabled", encoding="ascii").read().strip() == "1"
+    except OSError:
+        return False
+    return enabled and os.path.exists("/proc/self/autogroup")
 
 
 def set_autogroup_nice(nice: int) -> str | None:
@@ -196,11 +208,19 @@ def _warm_sdf() -> None:
 def _serve(parent_pid: int, nice: int, name: str) -> int:
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
-    if nice:
-        failed = set_autogroup_nice(nice)
-        if failed:
-            print(f"[{name}] autogroup nice not set: {failed}", file=sys.stderr, flush=True)
+    by_autogroup = autogroups()
+    current = [0]
+
+    def priority(wanted: int) -> None:
+        if by_autogroup and wanted != current[0]:
+            failed = set_autogroup_nice(wanted)
+            if failed:
+                print(f"[{name}] autogroup nice {wanted} not set: {failed}", file=sys.stderr, flush=True)
+            current[0] = wanted
+
+    if nice and not by_autogroup:
         os.nice(nice)
+    priority(nice)
     stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr  # nothing but replies on the pipe
     import torch
@@ -235,6 +255,8 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
                 last[0] = now
                 print(f"[{name}] {label}: {stage}: {i}/{total}", file=sys.stderr, flush=True)
 
+        job_nice = getattr(job, "nice", None)
+        priority(nice if job_nice is None else max(0, min(19, int(job_nice))))
         try:
             if isinstance(job, warm_up):
                 for side in job.sides:

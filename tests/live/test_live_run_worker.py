@@ -95,17 +95,29 @@ def test_a_job_in_the_worker_is_the_job_here_and_errors_keep_their_class():
         worker.run(job)
 
 
-def test_the_worker_runs_nicer_in_a_session_of_its_own():
+def test_the_worker_runs_nicer_in_a_session_of_its_own_and_a_job_may_ask_for_another_priority():
+    """With autogroups its session's autogroup is nicer (a process nice would not count against other sessions)
+    and a job's ``nice`` sets it for that job (the final run after the stream: 0); without, the process is
+    nicer."""
+    from reisom_core.live.run_worker import autogroups
+
     worker = RunWorker(nice=5, name="test worker")
     try:
-        want = min(os.getpriority(os.PRIO_PROCESS, 0) + 5, 19)
-        deadline = time.monotonic() + 20
-        while os.getpriority(os.PRIO_PROCESS, worker.pid) != want and time.monotonic() < deadline:
-            time.sleep(0.05)  # it sets its priority when it starts
-        assert os.getpriority(os.PRIO_PROCESS, worker.pid) == want
+        mine = os.getpriority(os.PRIO_PROCESS, 0)
+
+        def group_nice() -> str:
+            return open(f"/proc/{worker.pid}/autogroup").read().split()[-1]
+
+        assert worker.run(WarmUp(HandModelSpec(kind="open"), ())) is None  # it has set its priority by now
         assert os.getsid(worker.pid) == worker.pid != os.getsid(0)
-        if os.path.exists("/proc/self/autogroup"):
-            assert open(f"/proc/{worker.pid}/autogroup").read().split()[-1] == "5"
+        if not autogroups():
+            assert os.getpriority(os.PRIO_PROCESS, worker.pid) == min(mine + 5, 19)
+            return
+        assert group_nice() == "5" and os.getpriority(os.PRIO_PROCESS, worker.pid) == mine
+        assert worker.run(WarmUp(HandModelSpec(kind="open"), (), nice=0)) is None
+        assert group_nice() == "0"
+        assert worker.run(WarmUp(HandModelSpec(kind="open"), ())) is None  # the next job: its own again
+        assert group_nice() == "5"
     finally:
         worker.close()
     assert _wait_gone(worker.pid)

@@ -625,7 +625,9 @@ class OptimizerNode(ReisomNode):
 
                 # from scratch (grasp searched again, full budget), in the world frame the stream's states are in
                 world = WindowCarry(T_world_scene=self._carry.T_world_scene)
-            result, details = self._reconstruct(per_frame, once, carry=world, label="final run")
+            # after the stream's end nothing of the graph is left to yield to: the run worker's priority back to 0
+            result, details = self._reconstruct(per_frame, once, carry=world, label="final run",
+                                                nice=0 if eos is not None else None)
             if self._partial is not None:  # an accepted partial run says so in its report (-> summary.json)
                 details["completeness"] = dict(self._partial, accepted_partial=True)
                 details["warnings"] = list(details.get("warnings", [])) + [
@@ -693,7 +695,7 @@ class OptimizerNode(ReisomNode):
             self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
 
     def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
-                     config=None, carry=None, label: str = "run"):
+                     config=None, carry=None, label: str = "run", nice: int | None = None):
         """``reisom_core.live.buffers.reconstruct_buffers`` of the buffers (live: on one timeline first), in the run
         worker when there is one (live), else here. Returns (result, details); ``self.obj`` is the sequence's
         object (the markers' mesh)."""
@@ -701,7 +703,7 @@ class OptimizerNode(ReisomNode):
 
         job = RunJob(per_frame, once, config or self.config, side=self.side or None, carry=carry,
                      carried_side=self._hand_side, timeline=None if self.offline else self.timeline,
-                     alignment=self.alignment, label=label,
+                     alignment=self.alignment, label=label, nice=nice,
                      hand_model=HandModelSpec(self.hand_model_kind, self.mano_dir or None, self.config.dtype))
         if self._run_worker is not None:
             outcome = self._run_worker.run(job)

@@ -433,11 +433,15 @@ def _print(f: dict[str, Any]) -> None:
     print(f"\nreisom bench live: {f['bag']} ({live['frames']} frames) at rate {live['rate']}; "
           f"load average {live['load_average_before_after'][0]} -> {live['load_average_before_after'][1]} "
           f"(2 cores: other work on the machine makes these figures pessimistic)")
-    print("| stage | processed frames/s | frames processed | frames | coverage of frames | coverage of duration |")
-    print("|---|---|---|---|---|---|")
+    cpu = (live.get("cpu_during_stream") or {}).get("nodes", {})
+    node_of = {"hand": "reisom_hand", "scene": "reisom_scene", "pose": "reisom_object_pose", "mask": "reisom_mask"}
+    print("| stage | frames/s over the stream | frames processed | frames | coverage of frames | coverage of duration "
+          "| CPU while the stream ran (cores) |")
+    print("|---|---|---|---|---|---|---|")
     for stage, s in live["stages"].items():
-        print(f"| {stage} | {_fmt(s.get('processed_hz'))} | {s['processed']} | {s['frames']} | "
-              f"{100 * s['frame_fraction']:.0f} % | {100 * s['duration_fraction']:.0f} % |")
+        used = cpu.get(node_of.get(stage, ""), {}).get("cores_used")
+        print(f"| {stage} | {s['processed'] / max(live['bag_s'], 1e-3):.1f} | {s['processed']} | {s['frames']} | "
+              f"{100 * s['frame_fraction']:.0f} % | {100 * s['duration_fraction']:.0f} % | {_fmt(used, '.2f')} |")
     rc = live.get("reconstruction_coverage") or {}
     if rc:
         print(f"reconstruction: {live['result_frames']} frames, {100 * rc['duration_fraction']:.0f} % of the "
