@@ -98,7 +98,8 @@ def test_rgb_only_plan_takes_depth_from_the_scene_stage():
 
 def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
     """``nice`` of a node in a graph file: its process (processes mode) runs that much nicer than the launcher;
-    the live graph makes the stages it interpolates nicer than the hand stage."""
+    the live graph makes the stages it interpolates nicer than the hand stage (not the object model: it comes
+    once, and the object pose, the world frame and every window wait for it)."""
     import os
 
     from reisom_nodes.cli.bench.live import GRAPH
@@ -106,8 +107,9 @@ def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
 
     specs, _, _ = load_graph_file(GRAPH)
     nice = {s.kind: s.nice for s in specs}
-    assert nice["hand"] == 0 and nice["optimizer"] == 0
-    assert min(nice[k] for k in ("mask", "scene", "object_model", "object_pose")) > 0
+    assert nice["hand"] == 0 and nice["optimizer"] == 0  # (its windows: the run worker, window_nice)
+    assert nice["object_model"] == 0  # a burst at the start that every object output waits for
+    assert min(nice[k] for k in ("mask", "scene", "object_pose")) > 0
     mine = os.getpriority(os.PRIO_PROCESS, 0)
     proc = subprocess.Popen([sys.executable, "-c", "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"],
                             stdout=subprocess.PIPE, text=True, preexec_fn=_niced(None, 5))

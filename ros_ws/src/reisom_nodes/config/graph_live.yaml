@@ -7,8 +7,8 @@
 # a window every window_s of stream and the whole stream at its end (or on `~/reconstruct`), interpolating what a
 # stage skipped. The stages whose outputs are interpolated (mask, scene, object pose; the object model needs a
 # few views) are capped at max_rate_hz so that the hand stage, the one every frame's state comes from, gets the
-# cores (2 cores: five greedy stages would each get 0.4 of one); they also run nicer (`nice`, processes mode),
-# so that when the machine is busy the hand stage is served first.
+# cores (2 cores: five greedy stages would each get 0.4 of one); they also run nicer (`nice`, processes mode:
+# the node's session's autogroup nice too), so that when the machine is busy the hand stage is served first.
 mode: processes
 nodes:
   - kind: mask
@@ -19,9 +19,10 @@ nodes:
     nice: 5
     parameters: {max_rate_hz: 5.0}  # camera poses interpolated in between (gaps up to 0.5 s)
   - kind: object_model
-    nice: 5
     parameters: {overrides: ["object_model.fusion.frames=3"], max_rate_hz: 2.0}  # a model after 3 masked views
-    # (live: the pose stage tracks once it has one; fusing a view took a whole core-second under load)
+    # (live: the pose stage tracks once it has one; fusing a view took a whole core-second under load). Not nicer:
+    # a burst at the start that the object pose, the world frame and every window wait for (5 nicer, on a loaded
+    # machine it came after the 5 s stream had ended and no window ran)
   - kind: object_pose
     nice: 5
     parameters: {max_rate_hz: 5.0}
