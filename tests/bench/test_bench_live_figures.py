@@ -36,3 +36,27 @@ def test_states_are_counted_by_when_they_first_arrived_and_in_which_frame():
     during = f["latency_during_stream_s"]
     assert during["count"] == 24 and during["max"] == pytest.approx(0.5, abs=1e-3)
     assert f["latency_s"]["count"] == 30 and f["latency_s"]["max"] == pytest.approx(20.0 - info[frames[25]], abs=1e-3)
+
+
+def test_a_nodes_cpu_counts_its_descendants():
+    """The bench's CPU per node (``_cpu_s``) counts the process and its children (the optimizer's run worker)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from reisom_nodes.cli.bench.live import _cpu_s
+
+    busy = "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.6: pass\ntime.sleep(30)"
+    script = f"import subprocess, sys, time\nsubprocess.Popen([sys.executable, '-c', {busy!r}])\ntime.sleep(30)"
+    parent = subprocess.Popen([sys.executable, "-c", script], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 30
+        while _cpu_s(parent.pid) < 0.6 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _cpu_s(parent.pid) >= 0.6  # the parent itself only sleeps: the rest is its child's
+    finally:
+        os.killpg(parent.pid, signal.SIGKILL)
+        parent.wait()
+    assert _cpu_s(parent.pid) == 0.0  # gone
