@@ -45,6 +45,9 @@ class RealBenchConfig:
     hand_images: bool = True
     dexycb: bool = True
     hand_stage_only: bool = False  # DexYCB: the CPU hand stage alone per view (no object stages, no reconstruct)
+    hand_oracle: str = ""  # hand stage only, a diagnosis: each scored detection refitted (cold) with ground truth
+    #   in place of MediaPipe's "keypoints" (GT joints projected), "relative3d" (GT joints about their palm) or both
+    #   ("keypoints,relative3d"); what is left is the fit's and the depth's share of the error
     perception_overrides: list[str] = field(default_factory=list)  # PerceptionConfig dotted overrides
     reconstruct_overrides: list[str] = field(default_factory=list)  # ReconstructConfig dotted overrides
     num_threads: int = 1
@@ -237,13 +240,19 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     rows, per_joint = [], []
     t0 = time.perf_counter()
     est.keep_history = True
+    oracle = {o.strip() for o in config.hand_oracle.split(",") if o.strip()}
+    if oracle - {"keypoints", "relative3d"}:
+        raise ValueError(f"hand_oracle: {sorted(oracle)} not among 'keypoints', 'relative3d'")
     try:
         per_frame = [est.update_all(f) for f in frames]
         est.relabel_tracks(frames, per_frame)  # as the offline driver does once every frame is seen
+        dets = {(i, d.side): d for i, d, _ in est._history}  # (after the relabel: its refits keep their det)
         for f, hands in zip(frames, per_frame):
             if not hands or not vis[f.index]:
                 continue
             h = max(hands, key=lambda h: h.confidence)
+            if oracle and (f.index, h.side) in dets:
+                h = _oracle_refit(est, dets[(f.index, h.side)], f, gt.joints_world[f.index], oracle)
             j = np.asarray(h.joints_cam, np.float64)
             g = gt.joints_world[f.index]
             rr = np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1) * 1000
@@ -268,6 +277,23 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     out["seconds"] = round(time.perf_counter() - t0, 1)
     out["hand_shape"] = shapes  # per side: the betas used and each candidate's evidence check
     return out
+
+
+def _oracle_refit(est, det, frame, g: np.ndarray, oracle: set):
+    """``det`` refitted cold (est._refit) with the ground truth joints ``g`` (MANO21, camera frame) in place of
+    its keypoints (projected) and/or its relative 3D (about the palm centre)."""
+    import dataclasses
+
+    from reisom_core.hand.joints import MANO21_TO_MEDIAPIPE
+    from reisom_core.perception.hand_fit import MANO21_PALM
+
+    d = dataclasses.replace(det)
+    if "keypoints" in oracle:
+        uvz = g @ frame.intrinsics.K.T
+        d.keypoints_px = (uvz[:, :2] / uvz[:, 2:])[MANO21_TO_MEDIAPIPE]
+    if "relative3d" in oracle:
+        d.world_m = (g - g[MANO21_PALM].mean(0))[MANO21_TO_MEDIAPIPE]
+    return est._refit(d, frame)
 
 
 HAND_STAGE_KEYS = ("detection_rate", "mpjpe_mm", "mpjpe_median_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm",
@@ -300,13 +326,23 @@ def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ hand images
-def bench_hand_images(log=print) -> dict:
-    """Fitted vs raw MediaPipe on the real hand images (InterHand 3D, FreiHAND 2D) and the stage's frames/s."""
+def _hand_config(overrides: list[str] | tuple = ()):
+    """The MediaPipeHandConfig of the CPU hand stage with ``hand.mediapipe.*`` PerceptionConfig overrides applied."""
+    from reisom_core.configio import load_yaml
+    from reisom_core.perception import PerceptionConfig
+
+    return load_yaml(PerceptionConfig, None, list(overrides)).hand.mediapipe
+
+
+def bench_hand_images(log=print, overrides: list[str] | tuple = ()) -> dict:
+    """Fitted vs raw MediaPipe on the real hand images (InterHand 3D, FreiHAND 2D): the stage's configuration with
+    ``overrides`` (e.g. hand.mediapipe.model_complexity=0), in static-image mode, up to 2 hands, confidence 0.3."""
+    import dataclasses
+
     import cv2
 
     from reisom_core.bench.perception import MP_TO_INTERHAND, _coco_items
     from reisom_core.hand.joints import MEDIAPIPE_TO_MANO21
-    from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
     from reisom_core.types import Frame
     from reisom_core.types import CameraIntrinsics
@@ -315,8 +351,8 @@ def bench_hand_images(log=print) -> dict:
     if not root.is_dir():
         log(f"  hand images: {root} absent, skipped")
         return {}
-    est = MediaPipeHandEstimator(MediaPipeHandConfig(static_image_mode=True, max_num_hands=2,
-                                                     min_detection_confidence=0.3))
+    est = MediaPipeHandEstimator(dataclasses.replace(_hand_config(overrides), static_image_mode=True,
+                                                     max_num_hands=2, min_detection_confidence=0.3))
     rec = {"raw": {"pa": [], "e2d": []}, "fit": {"pa": [], "e2d": []}}
     hands, side_ok, lat_fit = 0, [], []
 
@@ -397,10 +433,10 @@ def bench_hand_images(log=print) -> dict:
     return out
 
 
-def bench_hand_fps(frames: int = 60, log=print) -> dict:
-    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D) on the 640x480 DexYCB frames of one view."""
+def bench_hand_fps(frames: int = 60, log=print, overrides: list[str] | tuple = ()) -> dict:
+    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D; its configuration with ``overrides``) on the
+    640x480 DexYCB frames of one view."""
     from reisom_core.io.importers.dexycb import camera_serials
-    from reisom_core.perception.config import MediaPipeHandConfig
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
 
     seq_dir = dexycb_root() / "20200709_141754"
@@ -417,7 +453,7 @@ def bench_hand_fps(frames: int = 60, log=print) -> dict:
             break
         fr.append(Frame(sf.index, sf.index / 30.0, sf.rgb, np.asarray(sf.depth_raw, np.float32) / 1000.0,
                         source.color.intrinsics))
-    est = MediaPipeHandEstimator(MediaPipeHandConfig())
+    est = MediaPipeHandEstimator(_hand_config(overrides))
     est.warm_up(fr[0].width, fr[0].height)
     lat, cpu, found = [], [], 0
     for f in fr:
@@ -451,8 +487,8 @@ def run_real_benchmark(config: RealBenchConfig, log=print) -> dict:
     out: dict = {"paper_dexycb": PAPER}
     if config.hand_images:
         log("real hand images (fitted hand vs raw MediaPipe):")
-        out["hand_images"] = bench_hand_images(log=log)
-        out["hand_fps"] = bench_hand_fps(log=log)
+        out["hand_images"] = bench_hand_images(log=log, overrides=config.perception_overrides)
+        out["hand_fps"] = bench_hand_fps(log=log, overrides=config.perception_overrides)
     if config.dexycb and config.hand_stage_only:
         log("DexYCB, the CPU hand stage alone:")
         out["dexycb_hand_stage"] = bench_dexycb_hand_stage(config, log=log)

@@ -242,11 +242,16 @@ class MediaPipeHandConfig:
     joint_depth_offset_m: float = 0.015  # joints lie this far behind the skin seen at their pixels (half a palm)
     fit_mano: bool = True
     fit_max_iterations: int = 40  # Levenberg-Marquardt iterations at most, cold start (per stage)
-    fit_warm_start: bool = False  # start the articulation and orientation from the previous frame's fit (its
-    #   position always from this frame's lifted palm; off: every frame cold from its own lifted joints)
+    fit_warm_start: bool = True  # start the articulation and orientation from the previous frame's fit (its
+    #   position always from this frame's lifted palm; redone cold when its residual rises or it turned, below;
+    #   off: every frame cold from its own lifted joints). ~30 % less fit work at the same accuracy (DexYCB and
+    #   synthetic seeds, docs/real_benchmark.md)
     fit_max_iterations_warm: int = 8  # ... warm-started from the previous frame
     fit_warm_restart_ratio: float = 1.5  # a warm fit whose evidence residual exceeds this x the previous frame's
     #   is redone cold, the better kept (0: never)
+    fit_warm_max_turn_deg: float = 45.0  # a warm fit whose global orientation is more than this from the frame's
+    #   own cold start (the flat hand's palm aligned to the lifted palm) is redone cold, and the cold fit kept unless
+    #   its evidence residual is fit_warm_restart_ratio x worse: a wrong (flipped) frame is not carried (0: never)
     fit_analytic_jacobian: bool = True  # the fit's Jacobian in closed form (hand_fit.PointSkeleton.jacobian; a
     #   model with pose correctives, MANO, always uses forward differences)
     fit_tolerance: float = 1e-3  # stop when an iteration lowers the cost by less than this fraction
@@ -266,6 +271,14 @@ class MediaPipeHandConfig:
     fit_depth_max_m: float = 0.02  # and none farther than this from the model
     fit_min_depth_points: int = 30  # fewer hand depth points than this: fit without the surface term
     depth_band_m: float = 0.08  # hand depth points within this of the lifted palm depth
+    w_wrist_depth: float = 3.0  # per cm^2 of the fitted wrist joint from the sensor's wrist point (its keypoint's
+    #   ray at the depth seen there + joint_depth_offset_m), RGB-D only (0: off). MediaPipe's
+    #   relative depth puts the wrist 14-32 mm too deep on real DexYCB views, tilting the whole hand; gated below
+    wrist_depth_gate_m: float = 0.04  # it fits stage 1, then stays only if the rigid surface fit without it
+    #   (stage 2's first round) keeps the wrist within this of it: farther, the pixel sees what is in front of the
+    #   wrist (its forearm end-on, the held object; hand_fit.HandFitter._fit)
+    wrist_depth_tol_m: float = 0.06  # the wrist's sensor depth is used only within this of the palm keypoints'
+    #   median sensor depth (farther: the pixel sees the background or the object, not the wrist)
     betas_frames: int = 5  # fit a candidate hand shape (betas) to the bone lengths of this many detections of a
     #   side (0: betas 0); it is used only if it passes the check below (perception/hand_shape.py)
     betas_check_frames: int = 5  # the candidate checked on this many later detections: cold fits with betas 0,

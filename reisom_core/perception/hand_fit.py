@@ -10,6 +10,10 @@ Evidence, each an optional residual block (units in the names of the weights, Me
   makes the wrist depth and the palm's out-of-plane orientation observable; without depth (RGB-only input) the
   absolute depth comes from the 2D fit alone, with the hand model's own size (perspective, not MediaPipe's
   relative depths);
+- the wrist's sensor point (cm): the wrist joint on its keypoint's ray at the depth the sensor sees there (+ the
+  skin-to-joint offset), in stage 1, then kept only if the surface fit without it agrees (a gate). MediaPipe's relative depth of the wrist against the knuckles is its
+  weakest output (on real DexYCB views the fit's wrist sat 14-32 mm too deep, the hand tilted 10-30 deg), and the
+  wrist is seldom hidden by a held object;
 - priors: finger pose toward the flat hand, joint limits (hinge on each joint's axis-angle components in MANO's
   rest frame: flexion about z, spread about y, twist about x, mirrored for a left hand), a temporal term to the
   previous frame's solution (warm start).
@@ -165,6 +169,7 @@ class HandEvidence:
     K: Float[np.ndarray, "3 3"]
     depth_points: Float[np.ndarray, "N 3"] | None  # sensor points on the hand's surface (camera frame)
     init_joints: Float[np.ndarray, "21 3"]  # a 3D guess (lifted keypoints) for a cold start
+    wrist_m: Float[np.ndarray, "3"] | None = None  # the wrist joint as the sensor sees it (sensor_wrist_point)
 
 
 @dataclass
@@ -179,6 +184,18 @@ class FitResult:
     evidence_cost: float  # the observations' residual alone, at the fit's weights: w_reproj x mean px^2 of the
     #   keypoints + w_depth x mean cm^2 of the kept depth points (no MediaPipe relative 3D, no priors); comparable
     #   between fits of one evidence with different shapes (hand_shape.py)
+
+
+def sensor_wrist_point(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, patch_half: int,
+                       joint_depth_offset_m: float, tol_m: float) -> np.ndarray | None:
+    """The wrist joint (3,) as an RGB-D sensor sees it: on its keypoint's ray (MANO21 keypoint 0) at the depth seen
+    in a patch there + ``joint_depth_offset_m`` (the joint lies behind the skin). None when that pixel has no valid
+    depth or its depth is more than ``tol_m`` from the palm keypoints' median depth (it sees past the hand)."""
+    d = patch_median_depth(depth_m, keypoints_px[MANO21_PALM], patch_half)
+    if not np.isfinite(d[0]) or np.isfinite(d[1:]).sum() < 2 or abs(d[0] - np.nanmedian(d[1:])) > tol_m:
+        return None
+    z = float(d[0]) + joint_depth_offset_m
+    return np.array([(keypoints_px[0, 0] - K[0, 2]) / K[0, 0] * z, (keypoints_px[0, 1] - K[1, 2]) / K[1, 1] * z, z])
 
 
 def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarray, z_guess: float,
@@ -309,7 +326,6 @@ class PointSkeleton:
         J = len(self.parents)
         rows = None if sel is None else np.concatenate([np.arange(5), 5 + np.asarray(sel, np.int64)])
         pts_rest = self.pts_rest if rows is None else self.pts_rest[rows]
-        Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
         R = rodrigues(X[:, :48].reshape(B, J, 3))
         pts = np.broadcast_to(pts_rest, (B, *pts_rest.shape))
         if self.posedirs is not None:
@@ -326,11 +342,11 @@ class PointSkeleton:
                 Rg[:, lvl] = Rp @ R[:, lvl]
                 Pg[:, lvl] = Pg[:, par] + (Rp @ (self.J_rest[lvl] - self.J_rest[par])[None, :, :, None])[..., 0]
         t_all = Pg - (Rg @ self.J_rest[None, :, :, None])[..., 0]
-        n = Wk.shape[0]
-        # blend over each point's few joints (no BLAS call: its threads contend on a busy machine)
-        Rb = (Wk[None, :, :, None] * Rg.reshape(B, J, 9)[:, Jk]).sum(2).reshape(B, n, 3, 3)
-        tb = (Wk[None, :, :, None] * t_all[:, Jk]).sum(2)
-        v = (Rb * pts[:, :, None, :]).sum(-1) + tb  # (B, n, 3)
+        W = self.W if rows is None else self.W[rows]
+        # blend the bones' [rotation | translation] over each point's weights in one einsum (no BLAS call: its
+        # threads contend on a busy machine; 2.6x faster than gathering each point's bones)
+        Mb = np.einsum("pj,bjc->bpc", W, np.concatenate([Rg.reshape(B, J, 9), t_all], -1))
+        v = np.einsum("bpij,bpj->bpi", Mb[..., :9].reshape(B, -1, 3, 3), pts) + Mb[..., 9:]  # (B, n, 3)
         return np.concatenate([Pg, v], 1) + X[:, None, 48:]
 
 
@@ -369,9 +385,8 @@ class PointSkeleton:
         D = np.zeros((J + len(pts_rest), 3, 51))
         D[:, :, 48:] = np.eye(3)
         if rigid_only:  # every point turns about the root joint
-            Wk, Jk = (self.Wk, self.Jk) if rows is None else (self.Wk[rows], self.Jk[rows])
-            Rb = (Wk[:, :, None] * Rg.reshape(J, 9)[Jk]).sum(1).reshape(-1, 3, 3)
-            v = (Rb * pts_rest[:, None, :]).sum(-1) + (Wk[:, :, None] * t_all[Jk]).sum(1)
+            Mb = np.einsum("pj,jc->pc", W, np.concatenate([Rg.reshape(J, 9), t_all], -1))
+            v = np.einsum("pij,pj->pi", Mb[:, :9].reshape(-1, 3, 3), pts_rest) + Mb[:, 9:]
             pts = np.concatenate([Pg, v], 0) + x[48:]
             axes = left_jacobian(aa[0]).T  # row k = the axis of theta_0,k
             cr = _cross(axes[None], (pts - pts[0])[:, None, :])  # (n, k, 3)
@@ -409,7 +424,9 @@ class HandFitter:
         self.lim_lo, self.lim_hi = joint_limits(self.side)
         self.prev: np.ndarray | None = None  # last solution [pose 48, transl 3]
         self.prev_evidence = 0.0  # its evidence residual (FitResult.evidence_cost)
-        self.restarts = 0  # warm fits redone cold (their residual rose)
+        self.restarts = 0  # warm fits redone cold (their residual rose, or they turned from the frame's own start)
+        self.turn_restarts = 0  # ... of which because they turned (fit_warm_max_turn_deg)
+        self.wrist_used = self.wrist_refused = 0  # fits that took / refused the sensor's wrist point (the gate)
         self.set_betas(np.zeros(hand_model.num_betas))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -471,6 +488,8 @@ class HandFitter:
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
+        if ev.get("wrist") is not None:
+            parts.append(np.sqrt(cfg.w_wrist_depth) * (j[:, 0] - ev["wrist"]) / 0.01)
         if ev.get("pts") is not None:
             v = out[:, 21:][:, ev["vpos"]]
             r = ((v - ev["pts"]) * ev["nrm"]).sum(-1) / 0.01
@@ -509,6 +528,10 @@ class HandFitter:
             s = np.sqrt(cfg.w_joint3d) / 0.01
             r.append(s * ((j - ev["abs"]) * w).reshape(-1))
             jac.append(s * (Dj * w[..., None]).reshape(-1, 51))
+        if ev.get("wrist") is not None:
+            s = np.sqrt(cfg.w_wrist_depth) / 0.01
+            r.append(s * (j[0] - ev["wrist"]))
+            jac.append(s * Dj[0])
         if ev.get("pts") is not None:
             v, dv = out[21:][ev["vpos"]], D[21:][ev["vpos"]]
             s = np.sqrt(cfg.w_depth / max(len(ev["vid"]), 1) * 21) / 0.01
@@ -592,15 +615,29 @@ class HandFitter:
         cfg = self.config
         warm = warm and self.prev is not None
         res = self._fit(ev, warm)
-        if warm and cfg.fit_warm_restart_ratio > 0 and res.evidence_cost > cfg.fit_warm_restart_ratio * max(
-                self.prev_evidence, cfg.w_reproj):
+        turned = warm and cfg.fit_warm_max_turn_deg > 0 and self.turn_from_own_start(res, ev) > np.radians(
+            cfg.fit_warm_max_turn_deg)
+        if warm and (turned or cfg.fit_warm_restart_ratio > 0 and res.evidence_cost > cfg.fit_warm_restart_ratio * max(
+                self.prev_evidence, cfg.w_reproj)):
             cold = self._fit(ev, False)
             self.restarts += 1
-            if cold.evidence_cost < res.evidence_cost:
+            self.turn_restarts += int(turned)
+            # a turned warm fit is the suspect one: the cold fit is kept unless it explains the frame clearly worse
+            limit = res.evidence_cost * (max(cfg.fit_warm_restart_ratio, 1.0) if turned else 1.0)
+            if cold.evidence_cost < limit:
                 res = cold
         self.prev = np.concatenate([res.hand_pose, res.transl])
         self.prev_evidence = res.evidence_cost
         return res
+
+    def turn_from_own_start(self, res: FitResult, ev: HandEvidence) -> float:
+        """The angle (rad) between a fit's global orientation and this frame's own cold start (the flat hand's palm
+        aligned to the lifted palm joints): how far a warm start carried the hand from what the frame shows."""
+        ok = np.isfinite(ev.init_joints[MANO21_PALM]).all(-1)
+        if ok.sum() < 3:
+            return 0.0
+        R = rodrigues(res.hand_pose[:3]) @ rodrigues(self.init_from_joints(ev.init_joints)[:3]).T
+        return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
     def fit_detached(self, ev: HandEvidence) -> FitResult:
         """A cold fit that leaves the warm-start state (the previous frame's solution) as it was: for side and
@@ -618,6 +655,25 @@ class HandFitter:
                 rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
             e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
+        wrist = np.asarray(ev.wrist_m, np.float64) if ev.wrist_m is not None and cfg.w_wrist_depth > 0 else None
+
+        gate_done: list = []
+
+        def gate_wrist(x: np.ndarray) -> bool:
+            """The sensor's wrist point stays in the fit (after stage 1, which used it) if the rigid fit to the
+            hand's surface points without it (stage 2's first round) keeps the wrist within
+            ``wrist_depth_gate_m`` of it: farther, the surface disagrees, and the pixel saw something in front of
+            the wrist (its own forearm seen end-on, the held object), not the wrist."""
+            if wrist is None or gate_done:
+                return False
+            gate_done.append(True)
+            if np.linalg.norm(self.skeleton(x[None], self._none)[0, 0] - wrist) <= cfg.wrist_depth_gate_m:
+                e["wrist"] = wrist
+                self.wrist_used += 1
+                return True
+            self.wrist_refused += 1
+            return False
+
         if warm:
             x = self.prev.copy()
             j = self.skeleton(x[None], self._none)[0, :21]
@@ -635,7 +691,13 @@ class HandFitter:
         palm_w = np.zeros((21, 1))
         palm_w[MANO21_PALM] = 1.0
         e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
+        if wrist is not None:
+            e["wrist"] = wrist  # stage 1 with it; then its gate decides (stage 2's first round runs without it)
         x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
+        e.pop("wrist", None)
+        if not use_depth and gate_wrist(x):
+            x, n, cost = self._lm(x, e, prev, iters)
+            n_total += n
         depth_rmse = float("nan")
         if use_depth:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
@@ -653,6 +715,10 @@ class HandFitter:
                 e.update(pts=pts[pi], vid=vid, nrm=nrm, sel=sel, vpos=vpos)
                 x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                 n_total += n
+                if k == 0 and gate_wrist(x) and rounds == 1:
+                    x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
+                    n_total += n
+            gate_wrist(x)  # (no depth round ran: decided on the joints alone)
             if "vid" in e:
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
                 matched = {k: e[k] for k in ("sel", "vpos", "pts", "nrm")}

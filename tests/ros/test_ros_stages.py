@@ -98,7 +98,8 @@ def test_rgb_only_plan_takes_depth_from_the_scene_stage():
 
 def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
     """``nice`` of a node in a graph file: its process (processes mode) runs that much nicer than the launcher;
-    the live graph makes the stages it interpolates nicer than the hand stage."""
+    the live graph makes the stages it interpolates nicer than the hand stage (not the object model: it comes
+    once, and the object pose, the world frame and every window wait for it)."""
     import os
 
     from reisom_nodes.cli.bench.live import GRAPH
@@ -106,14 +107,23 @@ def test_a_node_runs_as_nice_as_its_graph_file_says(tmp_path):
 
     specs, _, _ = load_graph_file(GRAPH)
     nice = {s.kind: s.nice for s in specs}
-    assert nice["hand"] == 0 and nice["optimizer"] == 0
-    assert min(nice[k] for k in ("mask", "scene", "object_model", "object_pose")) > 0
+    assert nice["hand"] == 0 and nice["optimizer"] == 0  # (its windows: the run worker, window_nice)
+    assert nice["object_model"] == 0  # a burst at the start that every object output waits for
+    assert min(nice[k] for k in ("mask", "scene", "object_pose")) > 0
     mine = os.getpriority(os.PRIO_PROCESS, 0)
     proc = subprocess.Popen([sys.executable, "-c", "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"],
                             stdout=subprocess.PIPE, text=True, preexec_fn=_niced(None, 5))
     out, _ = proc.communicate(timeout=30)
     assert int(out) == min(mine + 5, 19)
     assert _niced(None, 0) is None
+    # in a session of its own (as every node of a graph runs) the session's autogroup is nicer too: with the
+    # kernel's autogroups a nice value alone counts only inside its session, not against the hand stage's
+    if not os.path.exists("/proc/self/autogroup"):
+        pytest.skip("this kernel has no autogroups (/proc/self/autogroup): the process nice is all there is")
+    proc = subprocess.Popen([sys.executable, "-c", "print(open('/proc/self/autogroup').read())"],
+                            stdout=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_niced(None, 5))
+    out, _ = proc.communicate(timeout=30)
+    assert out.split()[-1] == "5" and "nice" in out
 
 
 def test_graph_file_errors(tmp_path):
