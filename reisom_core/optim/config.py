@@ -318,7 +318,7 @@ class EvidenceGateConfig:
     # which L_con makes close the withheld offset anyway: the objective holds no translation) applied to the same
     # fraction w, as far as taking it back adds no penetration (acceptance.penetration_tol_m); false = kept whole
     limit_optimized_offset: bool = True
-    # the release (optim.surface_check.detect_release): trailing interaction frames whose observed hand is farther
+    # the release (optim.release.detect_release): trailing interaction frames whose observed hand is farther
     # than release_gap_m from the object at every depth within release_reach_m along its camera ray (in at least
     # release_min_frames observed frames) get the estimator's hand moved by the held frames' (median) correction;
     # release_gap_m 0 = off

@@ -55,7 +55,8 @@ from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
 from .stage_split import split_stages
-from .surface_check import SurfaceCheck, check_offset, detect_release, ray_surface_distance, surface_distance
+from .release import blend_released, detect_release, trailing_ray_distance
+from .surface_check import SurfaceCheck, check_offset, surface_distance
 from .window_carry import WindowCarry, next_carry
 from .world_frame import support_points, world_from_scene
 
@@ -396,24 +397,6 @@ def _take_back(fast: FastHand, pose: np.ndarray, transl: np.ndarray, drift: np.n
     return float(bs[int(ok[0])])
 
 
-def _trailing_ray_distance(fast: FastHand, pose: np.ndarray, transl: np.ndarray, T_obj_scene: np.ndarray, sdf,
-                           cam_centre: np.ndarray, observed: np.ndarray, ec) -> np.ndarray:
-    """``ray_surface_distance`` on the trailing frames only, in chunks from the end back to the first observed
-    frame that touches (a release is at the end); NaN for the frames not searched."""
-    B = pose.shape[0]
-    out = np.full(B, np.nan)
-    end = B
-    while end > 0:
-        lo = max(0, end - 8)
-        out[lo:end] = ray_surface_distance(fast, pose[lo:end], transl[lo:end], T_obj_scene[lo:end], sdf,
-                                           cam_centre[lo:end], ec.release_reach_m, ec.release_step_m)
-        seen = observed[lo:end]
-        if (out[lo:end][seen] <= ec.release_gap_m).any():
-            break
-        end = lo
-    return out
-
-
 def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Module, fast: FastHand,
                            hand: HandInScene, track: ObjectTrack, sdf, config: ReconstructConfig,
                            progress: ProgressFn | None = None, contact_oracle: ContactOracle | None = None,
@@ -521,24 +504,15 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     if sdf is not None and ic.losses.sdf and ec.enabled and ec.release_gap_m > 0 and I.size > 1:
         t_cam = np.asarray(sequence.T_scene_cam, dtype=np.float64)[I, :3, 3]
         base_in = t_in + (shift[None] if shift is not None else 0.0)
-        release = detect_release(_trailing_ray_distance(fast, p_in, base_in, track.T_obj_scene[I], sdf, t_cam,
-                                                        obs_I, ec), obs_I, ec.release_gap_m, ec.release_min_frames)
+        release = detect_release(trailing_ray_distance(fast, p_in, base_in, track.T_obj_scene[I], sdf, t_cam,
+                                                        obs_I, ec.release_reach_m, ec.release_step_m, ec.release_gap_m),
+                                 obs_I, ec.release_gap_m, ec.release_min_frames)
         if release.first is not None and release.first > 0:
-            k = release.first
-            res.hand_pose = res.hand_pose.copy()
-            res.transl = res.transl.copy()
-            # the correction of the held frames (their median: the last ones are already drawn toward the object
-            # by the smoothness of the stage's frames after them)
-            held = np.flatnonzero(obs_I[:k]) if obs_I[:k].any() else np.arange(k)
-            corr = np.median(res.transl[held] - t_in[held], axis=0)
-            # blended in over the release_blend_frames frames before it (a step there was most of the jerk)
-            beta = np.clip((np.arange(I.size) - (k - ec.release_blend_frames - 1)) / (ec.release_blend_frames + 1),
-                           0.0, 1.0)[:, None]
-            res.transl = (1 - beta) * res.transl + beta * (t_in + corr[None])
-            res.hand_pose = unwrap_hand_pose((1 - beta) * res.hand_pose + beta * p_in)
+            res.hand_pose, res.transl = blend_released(res.hand_pose, res.transl, p_in, t_in, obs_I, release.first,
+                                                       ec.release_blend_frames)
             warnings.append(f"release: the hand is more than {ec.release_gap_m * 1000:.0f} mm from the object at any "
-                            f"depth from frame {int(I[k])} on ({release.frames} frames): the estimator's hand moved by "
-                            "the held frames' correction")
+                            f"depth from frame {int(I[release.first])} on ({release.frames} frames): the estimator's "
+                            "hand moved by the held frames' correction")
         if gate is not None:
             gate = dataclasses.replace(gate, release=release.as_dict())
     # the estimator's own translation at t*+1 (not the initialisation smoothed relative to the object): the approach

@@ -13,10 +13,7 @@ S(a) is within ``tol_m`` of the least S: an input that already touches keeps its
 is moved the whole way. The interaction stage applies min(gate weight, a) of d and weighs L_con by the same
 fraction, so the optimization does not re-apply an offset the evidence does not support.
 
-The same SDF finds a release (``detect_release``): trailing interaction frames where the estimator's hand is far
-from the object at every depth along its camera ray (``ray_surface_distance``; the depth error moves the hand along
-that ray only) has let go of it; the interaction stage then gives those frames the estimator's hand moved by the
-held frames' correction, as the approach is moved by one correction, instead of holding it to the object.
+The release (the hand letting go at the end) is found in ``release``, with ``ray_surface_distance`` from here.
 """
 
 from __future__ import annotations
@@ -108,37 +105,3 @@ def ray_surface_distance(hand: FastHand, hand_pose: Float[np.ndarray, "B 48"], t
     Ta = np.concatenate([np.asarray(T_obj_scene)] * lam.size)
     s = np.abs(surface_distance(hand, pa, ta, Ta, sdf)).reshape(lam.size, B)
     return s.min(axis=0)
-
-
-@dataclass(frozen=True)
-class Release:
-    """Trailing interaction frames where the hand has let go: from ``first`` (an index into the stage's frames)
-    on, every observed frame is farther than the threshold from the object at any depth."""
-
-    first: int | None  # None: no release
-    frames: int
-    min_distance_m: float  # the least ray-searched distance over the release's observed frames
-
-    def as_dict(self) -> dict:
-        return {"first": self.first, "frames": self.frames, "min_distance_mm": round(self.min_distance_m * 1000, 2)}
-
-
-def detect_release(ray_distance: Float[np.ndarray, "B"], observed: Bool[np.ndarray, "B"], gap_m: float,
-                   min_frames: int) -> Release:
-    """The trailing run of frames whose observed ones all have ``ray_distance`` > ``gap_m`` (at least
-    ``min_frames`` observed ones; unobserved frames at the end join it), extended back over the observed frames
-    farther than ``gap_m`` / 3 (the hand leaving), else no release; NaN distances (frames not searched) count as
-    touching."""
-    obs = np.flatnonzero(np.asarray(observed, bool))
-    far = np.asarray(ray_distance) > gap_m
-    k = obs.size
-    while k > 0 and far[obs[k - 1]]:
-        k -= 1
-    n = obs.size - k
-    if n < max(1, int(min_frames)) or k == 0:  # a hand never near the object is not a release
-        return Release(None, 0, float("nan"))
-    # back to where the hand began to leave: observed frames more than a third of the gap away
-    while k > 1 and np.asarray(ray_distance)[obs[k - 1]] > gap_m / 3.0:
-        k -= 1
-    first = int(obs[k])  # the first observed frame leaving the object
-    return Release(first, int(len(ray_distance) - first), float(np.asarray(ray_distance)[obs[k:]].min()))

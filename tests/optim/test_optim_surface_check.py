@@ -118,7 +118,7 @@ def test_ray_distance_ignores_the_depth_error_but_not_a_hand_moved_away(fast):
 
 
 def test_release_is_the_trailing_run_away_from_the_object():
-    from reisom_core.optim.surface_check import detect_release
+    from reisom_core.optim.release import detect_release
 
     d = np.array([0.0, 0.002, 0.001, 0.0, 0.015, 0.05, 0.09, 0.12, 0.15])
     obs = np.ones(d.size, bool)
@@ -129,3 +129,22 @@ def test_release_is_the_trailing_run_away_from_the_object():
     assert detect_release(d, obs2, 0.03, 3).first is None
     assert detect_release(np.full(6, 0.2), np.ones(6, bool), 0.03, 3).first is None  # never touched
     assert detect_release(np.array([0.0, 0.0, 0.2, 0.0]), np.ones(4, bool), 0.03, 1).first is None  # not trailing
+
+
+def test_released_frames_get_the_estimators_hand_moved_by_the_held_correction():
+    from reisom_core.optim.release import blend_released
+
+    n, first, blend = 12, 8, 3
+    rng = np.random.default_rng(0)
+    pose_in = rng.normal(scale=0.1, size=(n, 48))
+    t_in = rng.normal(scale=0.05, size=(n, 3))
+    corr = np.array([0.01, -0.02, 0.03])
+    t_stage = t_in + corr  # the stage moved every held frame by one correction
+    t_stage[first:] += 0.2  # and held the released frames to the object
+    pose_stage = pose_in + 0.05
+    pose, transl = blend_released(pose_stage, t_stage, pose_in, t_in, np.ones(n, bool), first, blend)
+    np.testing.assert_allclose(transl[first:], t_in[first:] + corr, atol=1e-12)
+    np.testing.assert_allclose(pose[first:], pose_in[first:], atol=1e-12)
+    untouched = first - blend - 1
+    np.testing.assert_allclose(transl[:untouched + 1], t_stage[:untouched + 1], atol=1e-12)
+    assert t_stage is not transl  # new arrays, the inputs unchanged
