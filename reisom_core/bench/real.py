@@ -244,7 +244,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     if oracle - {"keypoints", "relative3d"}:
         raise ValueError(f"hand_oracle: {sorted(oracle)} not among 'keypoints', 'relative3d'")
     try:
-        per_frame = [est.update_all(f) for f in frames]
+        per_frame = est.update_frames(frames)  # the detection a frame ahead in its worker, as the driver runs it
         est.relabel_tracks(frames, per_frame)  # as the offline driver does once every frame is seen
         dets = {(i, d.side): d for i, d, _ in est._history}  # (after the relabel: its refits keep their det)
         for f, hands in zip(frames, per_frame):
@@ -433,11 +433,57 @@ def bench_hand_images(log=print, overrides: list[str] | tuple = ()) -> dict:
     return out
 
 
-def bench_hand_fps(frames: int = 60, log=print, overrides: list[str] | tuple = ()) -> dict:
-    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D; its configuration with ``overrides``) on the
-    640x480 DexYCB frames of one view."""
-    from reisom_core.io.importers.dexycb import camera_serials
+def _hand_fps_run(frames, cfg, pipelined: bool) -> dict:
+    """One pass of the hand stage over ``frames`` as the offline driver runs it: ``pipelined``, each frame's
+    detection prefetched a frame ahead (hand_pipeline); else frame after frame in this process. Frame rate = 1 /
+    the median time between consecutive frames' results (a sequential frame's latency); CPU = this process's and
+    the worker's together."""
+    import dataclasses
+    import resource
+
     from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
+
+    cfg = dataclasses.replace(cfg, pipeline_detection=pipelined and cfg.pipeline_detection)
+    est = MediaPipeHandEstimator(cfg)
+    children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    try:
+        est.start_pipeline()
+        est.warm_up(frames[0].width, frames[0].height)
+        done, joints, cpu, worker_cpu_each = [], [], [], []
+        t_start, c_start = time.perf_counter(), time.process_time()
+        est.prefetch(frames[0])
+        for i, f in enumerate(frames):
+            c0 = time.process_time()
+            if i + 1 < len(frames):
+                est.prefetch(frames[i + 1])
+            hands = est.update_all(f)
+            cpu.append(time.process_time() - c0)
+            if est.pipeline is not None:
+                worker_cpu_each.append(est.pipeline.last_cpu_s)
+            done.append(time.perf_counter())
+            joints.append([(h.side, np.asarray(h.joints_cam)) for h in hands])
+        wall = time.perf_counter() - t_start
+        own_cpu = time.process_time() - c_start
+    finally:
+        est.close()
+    children1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the worker, reaped by close()
+    worker_cpu = (children1.ru_utime + children1.ru_stime) - (children0.ru_utime + children0.ru_stime)
+    gaps = np.diff(np.r_[t_start, done])
+    return {"pipelined": bool(cfg.pipeline_detection), "ms_median": float(np.median(gaps) * 1000),
+            "fps": float(1.0 / np.median(gaps)), "fps_mean": float(len(frames) / wall),
+            "cpu_ms_median": float(np.median(cpu) * 1000), "cpu_ms_per_frame": float((own_cpu + worker_cpu)
+                                                                                      / len(frames) * 1000),
+            "worker_cpu_ms_per_frame": float(worker_cpu / len(frames) * 1000),
+            "worker_cpu_ms_median": float(np.median(worker_cpu_each) * 1000) if worker_cpu_each else 0.0,
+            "frames_with_hand": int(sum(bool(j) for j in joints)), "_joints": joints}
+
+
+def bench_hand_fps(frames: int = 60, log=print, overrides: list[str] | tuple = (), passes: int = 2) -> dict:
+    """Frames/s of the hand stage (MediaPipe video mode + fit, RGB-D; its configuration with ``overrides``) on the
+    640x480 DexYCB frames of one view, as the offline driver runs it (``pipeline_detection``: detection a frame
+    ahead in its worker process) and frame after frame in one process, alternated ``passes`` times; the two
+    passes' outputs compared frame by frame (``identical``: the same sides and fitted joints)."""
+    from reisom_core.io.importers.dexycb import camera_serials
 
     seq_dir = dexycb_root() / "20200709_141754"
     if not seq_dir.is_dir():
@@ -453,29 +499,39 @@ def bench_hand_fps(frames: int = 60, log=print, overrides: list[str] | tuple = (
             break
         fr.append(Frame(sf.index, sf.index / 30.0, sf.rgb, np.asarray(sf.depth_raw, np.float32) / 1000.0,
                         source.color.intrinsics))
-    est = MediaPipeHandEstimator(_hand_config(overrides))
-    est.warm_up(fr[0].width, fr[0].height)
-    lat, cpu, found = [], [], 0
-    for f in fr:
-        t0, c0 = time.perf_counter(), time.process_time()
-        hands = est.update_all(f)
-        lat.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-        found += bool(hands)
-    est.close()
-    # wall time depends on what else runs; the process's CPU time per frame (all its threads) much less so:
-    # 1 / CPU time is the frame rate one free core would give (MediaPipe's threads may spread over more)
-    out = {"frames": len(fr), "resolution": f"{fr[0].width}x{fr[0].height}",
-           "frames_with_hand": found, "ms_median": float(np.median(lat) * 1000),
-           "fps": float(1.0 / np.median(lat)), "fps_mean": float(len(lat) / np.sum(lat)),
-           "cpu_ms_median": float(np.median(cpu) * 1000), "fps_per_cpu": float(1.0 / np.median(cpu))}
+    cfg = _hand_config(overrides)
+    runs: dict[str, list[dict]] = {"sequential": [], "pipelined": []}
+    for _ in range(passes):
+        for name in ("sequential", "pipelined"):
+            runs[name].append(_hand_fps_run(fr, cfg, name == "pipelined"))
+    ref = runs["sequential"][0].pop("_joints")
+    identical = True
+    for r in runs["sequential"][1:] + runs["pipelined"]:
+        got = r.pop("_joints")
+        identical &= all(len(a) == len(b) and all(sa == sb and np.array_equal(ja, jb) for (sa, ja), (sb, jb)
+                                                  in zip(a, b)) for a, b in zip(ref, got))
+    keys = ("ms_median", "fps", "fps_mean", "cpu_ms_median", "cpu_ms_per_frame", "worker_cpu_ms_per_frame",
+            "worker_cpu_ms_median")
+    out = {"frames": len(fr), "resolution": f"{fr[0].width}x{fr[0].height}", "passes": passes,
+           "identical": bool(identical), "frames_with_hand": runs["sequential"][0]["frames_with_hand"]}
+    for name, rs in runs.items():
+        out[name] = {k: float(np.median([r[k] for r in rs])) for k in keys} | {
+            "fps_each": [round(r["fps"], 2) for r in rs], "pipelined": rs[0]["pipelined"]}
+    best = "pipelined" if cfg.pipeline_detection else "sequential"  # the configured stage
+    out.update({k: out[best][k] for k in ("fps", "fps_mean", "ms_median", "cpu_ms_per_frame")})
+    out["fps_per_cpu"] = 1000.0 / out["cpu_ms_per_frame"]
     try:
         out["load_average_1min"] = float(__import__("os").getloadavg()[0])
     except OSError:
         pass
-    log(f"  hand stage on {out['resolution']}: {out['fps']:.1f} frames/s (median {out['ms_median']:.0f} ms, "
-        f"{found}/{len(fr)} frames with a hand; load average {out.get('load_average_1min', float('nan')):.1f}); "
-        f"CPU time {out['cpu_ms_median']:.0f} ms/frame ({out['fps_per_cpu']:.1f} frames/s per CPU second)")
+    for name in ("sequential", "pipelined"):
+        r = out[name]
+        log(f"  hand stage on {out['resolution']}, {name}: {r['fps']:.1f} frames/s (median {r['ms_median']:.0f} ms "
+            f"between results; passes {r['fps_each']}), {r['fps_mean']:.1f} over the stream; CPU per frame, "
+            f"median: this process {r['cpu_ms_median']:.0f} ms + the worker {r['worker_cpu_ms_median']:.0f} ms; "
+            f"mean with start-up and warm-up: {r['cpu_ms_per_frame']:.0f} ms")
+    log(f"  {out['frames_with_hand']}/{len(fr)} frames with a hand; outputs identical across passes: "
+        f"{out['identical']}; load average {out.get('load_average_1min', float('nan')):.1f}")
     return out
 
 
@@ -553,7 +609,11 @@ def format_report(rep: dict) -> str:
                   f"handedness correct {_f(hi['handedness_correct_interhand'])}"]
     fps = rep.get("hand_fps") or {}
     if fps:
-        lines.append(f"hand stage {fps['resolution']}: {_f(fps['fps'])} frames/s (median), "
-                     f"{_f(fps['fps_mean'])} mean; CPU {_f(fps.get('cpu_ms_median'))} ms/frame "
+        for name in ("sequential", "pipelined"):
+            r = fps.get(name) or {}
+            if r:
+                lines.append(f"hand stage {fps['resolution']}, {name}: {_f(r['fps'])} frames/s (median), "
+                             f"{_f(r['fps_mean'])} over the stream; CPU {_f(r.get('cpu_ms_per_frame'))} ms/frame")
+        lines.append(f"hand stage outputs identical across passes: {fps.get('identical')} "
                      f"(load average {_f(fps.get('load_average_1min'))})")
     return "\n".join(lines)

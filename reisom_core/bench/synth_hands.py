@@ -53,11 +53,10 @@ def run_hand_stage(seq, config=None) -> tuple[list, int]:
     gt = seq.gt
     est = MediaPipeHandEstimator(config or MediaPipeHandConfig())
     est.keep_history = True
-    out, frames = [], []
     try:
-        for i in range(gt.num_frames):
-            frames.append(Frame(i, float(gt.stamps_s[i]), seq.rgb[i], seq.depth_m[i], gt.intrinsics))
-            out.append(est.update_all(frames[-1]))
+        frames = [Frame(i, float(gt.stamps_s[i]), seq.rgb[i], seq.depth_m[i], gt.intrinsics)
+                  for i in range(gt.num_frames)]
+        out = est.update_frames(frames)  # the detection a frame ahead in its worker, as the driver runs it
         est.relabel_tracks(frames, out)  # as the offline driver does once every frame is seen
         return out, est.frames_redetected
     finally:

@@ -239,6 +239,10 @@ class MediaPipeHandConfig:
     min_detection_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     static_image_mode: bool = False  # False: video tracking between frames
+    pipeline_detection: bool = True  # where the caller announces the next frame (``prefetch``: the offline
+    #   driver, bench real, bench synth-hands), MediaPipe's video-mode detection runs in a worker process a frame
+    #   ahead of the fit, on the other core (perception/hand_pipeline.py); the same frames through the same graph
+    #   in the same order, so the same outputs. False: both halves in this process, one after the other
     mirror_handedness: bool = True  # MediaPipe labels handedness for a mirrored (selfie) image: swap for a
     #                                 normal camera image (checked on the real samples, see hands_mediapipe.py)
     depth_patch_px: int = 5  # half-size of the depth patch around a keypoint (median)

@@ -184,41 +184,52 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
     model: ObjectModel | None = None
     if with_hands and hasattr(backends.hand, "keep_history"):
         backends.hand.keep_history = True  # offline: relabel_tracks revisits a track's early frames at the end
-    for i, frame in enumerate(frames):
-        t0 = time.perf_counter()
-        per_hands: list[HandEstimate] = []
-        if with_hands:
-            if hasattr(backends.hand, "search_box"):  # where to look again when no hand is found: the object
-                last = next((m for m in reversed(masks) if not m.lost and m.mask.any()), None)
-                backends.hand.search_box = (_mask_box(last.mask) if last is not None else prompt_box)
-            per_hands = backends.hand.update_all(frame)
-            timings["hand"].append(time.perf_counter() - t0)
-        hand_px = hand_exclusion_mask(per_hands, (H, W))
-        t1 = time.perf_counter()
-        if i < start:
-            m = MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0)
-        elif i == start:
-            m = exclude_hand(backends.mask.reset(frame, prompt), hand_px)
-        else:
-            m = exclude_hand(backends.mask.update(frame, exclude_mask=hand_px if hand_px.any() else None), hand_px)
-        t2 = time.perf_counter()
-        timings["mask"].append(t2 - t1)
-        exclude = m.mask | hand_px
-        cam = backends.scene.update(frame, exclude_mask=exclude)
-        t3 = time.perf_counter()
-        timings["scene"].append(t3 - t2)
-        if model is None and i >= start and not m.lost:
-            model = backends.object_model.update(frame, m, cam)
-        timings["object_model"].append(time.perf_counter() - t3)
-        if hand_px.any() and not m.lost:
-            import dataclasses
+    # the hand detection runs a frame ahead in its worker process (hand_pipeline) while this frame is fitted and
+    # its other stages run
+    prefetch = getattr(backends.hand, "prefetch", None) if with_hands else None
+    try:
+        if prefetch is not None:
+            prefetch(frames[0])
+        for i, frame in enumerate(frames):
+            t0 = time.perf_counter()
+            per_hands: list[HandEstimate] = []
+            if with_hands:
+                if hasattr(backends.hand, "search_box"):  # where to look again when no hand is found: the object
+                    last = next((m for m in reversed(masks) if not m.lost and m.mask.any()), None)
+                    backends.hand.search_box = (_mask_box(last.mask) if last is not None else prompt_box)
+                if prefetch is not None and i + 1 < T:
+                    prefetch(frames[i + 1])  # detected in the worker while this frame is fitted and staged
+                per_hands = backends.hand.update_all(frame)
+                timings["hand"].append(time.perf_counter() - t0)
+            hand_px = hand_exclusion_mask(per_hands, (H, W))
+            t1 = time.perf_counter()
+            if i < start:
+                m = MaskEstimate(frame.index, np.zeros((H, W), bool), lost=True, score=0.0)
+            elif i == start:
+                m = exclude_hand(backends.mask.reset(frame, prompt), hand_px)
+            else:
+                m = exclude_hand(backends.mask.update(frame, exclude_mask=hand_px if hand_px.any() else None), hand_px)
+            t2 = time.perf_counter()
+            timings["mask"].append(t2 - t1)
+            exclude = m.mask | hand_px
+            cam = backends.scene.update(frame, exclude_mask=exclude)
+            t3 = time.perf_counter()
+            timings["scene"].append(t3 - t2)
+            if model is None and i >= start and not m.lost:
+                model = backends.object_model.update(frame, m, cam)
+            timings["object_model"].append(time.perf_counter() - t3)
+            if hand_px.any() and not m.lost:
+                import dataclasses
 
-            m = dataclasses.replace(m, occluded=hand_px)
-        masks.append(m)
-        cameras.append(cam)
-        hands.append(per_hands)
-        if progress:
-            progress("frames", i + 1, T)
+                m = dataclasses.replace(m, occluded=hand_px)
+            masks.append(m)
+            cameras.append(cam)
+            hands.append(per_hands)
+            if progress:
+                progress("frames", i + 1, T)
+    finally:
+        if prefetch is not None:
+            backends.hand.stop_pipeline()
     backward = relabelled = 0
     if with_hands and hasattr(backends.hand, "relabel_tracks"):
         relabelled = backends.hand.relabel_tracks(frames, hands)
