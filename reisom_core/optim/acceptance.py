@@ -31,6 +31,7 @@ import torch
 from jaxtyping import Float
 
 from .config import AcceptanceConfig
+from .continuity import slerp_hand_pose, unwrap_hand_pose
 from .fast_hand import FastHand
 from .losses import to_object_frame
 from .objectives import SdfFn
@@ -131,7 +132,7 @@ def accept_stage(stage: str, hand: FastHand,
     out_p, out_t = p_in, t_in
     for t_base, line_steps, is_base in lines:
         for a in line_steps:
-            cp, ct = p_in + a * (p_op - p_in), t_base + a * (t_op - t_base)
+            cp, ct = unwrap_hand_pose(slerp_hand_pose(p_in, p_op, a)), t_base + a * (t_op - t_base)
             cand = stage_terms(hand, cp, ct, T_obj_scene, sdf, contact)
             if not _worse(cand, ref, config):
                 alpha, chosen, out_p, out_t, from_base = a, cand, cp, ct, is_base

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
+from reisom_core.geometry import so3
+
 
 def unwrap_axis_angle(aa: Float[np.ndarray, "T 3"]) -> Float[np.ndarray, "T 3"]:
     """Per frame, the representative u (theta + 2 pi k), k in {-1, 0, 1}, closest to the previous frame's vector.
@@ -29,3 +31,24 @@ def unwrap_hand_pose(hand_pose: Float[np.ndarray, "T 48"]) -> Float[np.ndarray, 
     for j in range(16):
         hp[:, 3 * j : 3 * j + 3] = unwrap_axis_angle(hp[:, 3 * j : 3 * j + 3])
     return hp
+
+
+def slerp_hand_pose(pose_a: Float[np.ndarray, "... 48"], pose_b: Float[np.ndarray, "... 48"],
+                    t: Float[np.ndarray, "..."] | float) -> Float[np.ndarray, "... 48"]:
+    """Per-joint geodesic interpolation of MANO poses: t = 0 gives ``pose_a``'s rotations, t = 1 ``pose_b``'s, along
+    the shorter arc; ``pose_a``, ``pose_b`` and ``t`` broadcast over the leading dimensions.
+
+    A blend of the axis-angle vectors themselves is not a rotation between the two: the same rotation has the vectors
+    u (theta + 2 pi k) (``unwrap_axis_angle``), and two trajectories unwrapped from different frames differ by
+    2 pi u, so a quarter of their difference is a quarter turn. Angles come back in [0, pi]; unwrap a trajectory
+    afterwards (``unwrap_hand_pose``).
+    """
+    a = np.asarray(pose_a, dtype=np.float64)
+    b = np.asarray(pose_b, dtype=np.float64)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    lead = shape[:-1]
+    tt = np.broadcast_to(np.asarray(t, dtype=np.float64), lead)[..., None].repeat(16, axis=-1)
+    qa = so3.axis_angle_to_quaternion(np.broadcast_to(a, shape).reshape(*lead, 16, 3).copy())
+    qb = so3.axis_angle_to_quaternion(np.broadcast_to(b, shape).reshape(*lead, 16, 3).copy())
+    q = so3.quaternion_slerp(qa, qb, tt)
+    return np.asarray(so3.quaternion_to_axis_angle(q)).reshape(shape)

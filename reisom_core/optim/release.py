@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from jaxtyping import Bool, Float
 
-from .continuity import unwrap_hand_pose
+from .continuity import slerp_hand_pose, unwrap_hand_pose
 from .fast_hand import FastHand
 from .objectives import SdfFn
 from .surface_check import ray_surface_distance
@@ -90,5 +90,5 @@ def blend_released(hand_pose: Float[np.ndarray, "B 48"], transl: Float[np.ndarra
     # blended in over the blend_frames frames before it (a step there was most of the jerk)
     beta = np.clip((np.arange(len(transl)) - (k - blend_frames - 1)) / (blend_frames + 1), 0.0, 1.0)[:, None]
     transl_out = (1 - beta) * transl + beta * (transl_in + corr[None])
-    pose_out = unwrap_hand_pose((1 - beta) * hand_pose + beta * pose_in)
+    pose_out = unwrap_hand_pose(slerp_hand_pose(hand_pose, pose_in, beta[:, 0]))
     return pose_out, transl_out

@@ -112,3 +112,27 @@ def test_jerkier_result_falls_back_to_the_input_moved_by_the_global_offset(fast)
     _, t0, dec0 = accept_stage("interaction", fast, pose, far, pose, jerky, T, _ball(0.05), True, AcceptanceConfig())
     assert dec0.decision == "input"
     np.testing.assert_allclose(t0, far)
+
+
+def test_fallback_blends_rotations_not_axis_angle_vectors(fast):
+    """The optimized pose may hold the input's rotations in another axis-angle representative (a trajectory unwrapped
+    from another frame: u (theta - 2 pi)); a fallback step between the two must keep those rotations, where a blend
+    of the vectors would turn the hand by a fraction of 2 pi."""
+    rng = np.random.default_rng(3)
+    axis = np.array([0.3, -0.8, 0.5]) / np.linalg.norm([0.3, -0.8, 0.5])
+    pose_in = np.zeros((B, 48))
+    pose_in[:, 3:] = rng.normal(scale=0.2, size=(B, 45))
+    pose_in[:, :3] = axis * 2.5  # a global orientation of 2.5 rad
+    pose_op = pose_in.copy()
+    pose_op[:, :3] = axis * (2.5 - 2 * np.pi)  # the same rotation, the other representative
+    T = np.tile(np.eye(4), (B, 1, 1))
+    start = np.tile([0.0, 0.0, 0.5], (B, 1))
+    deep = start.copy()
+    deep[:, 2] = 0.0  # the optimized hand around the ball's centre: penetration worse, so the fallback runs
+    p, t, dec = accept_stage("interaction", fast, pose_in, start, pose_op, deep, T, _ball(0.05), True,
+                             AcceptanceConfig())
+    assert dec.decision in ("blended", "input") and "penetration" in dec.worse
+    with torch.no_grad():
+        j_out = fast(torch.as_tensor(p, dtype=fast.dtype), torch.zeros(B, 3, dtype=fast.dtype)).joints
+        j_in = fast(torch.as_tensor(pose_in, dtype=fast.dtype), torch.zeros(B, 3, dtype=fast.dtype)).joints
+    np.testing.assert_allclose(j_out.numpy(), j_in.numpy(), atol=1e-6)  # the same hand, whatever the alpha

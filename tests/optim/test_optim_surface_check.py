@@ -148,3 +148,20 @@ def test_released_frames_get_the_estimators_hand_moved_by_the_held_correction():
     untouched = first - blend - 1
     np.testing.assert_allclose(transl[:untouched + 1], t_stage[:untouched + 1], atol=1e-12)
     assert t_stage is not transl  # new arrays, the inputs unchanged
+
+
+def test_released_frames_blend_rotations_not_axis_angle_vectors():
+    from reisom_core.geometry import so3
+    from reisom_core.optim.release import blend_released
+
+    n, first, blend = 10, 6, 3
+    u = np.array([0.0, 0.6, 0.8])
+    pose_in = np.zeros((n, 48))
+    pose_in[:, :3] = u * 2.6
+    pose_stage = pose_in.copy()
+    pose_stage[:, :3] = u * (2.6 - 2 * np.pi)  # the same rotation, another representative
+    t = np.zeros((n, 3))
+    pose, _ = blend_released(pose_stage, t, pose_in, t, np.ones(n, bool), first, blend)
+    R = np.asarray(so3.axis_angle_to_matrix(pose[:, :3]))
+    np.testing.assert_allclose(R, np.broadcast_to(np.asarray(so3.axis_angle_to_matrix(pose_in[0, :3])), R.shape),
+                               atol=1e-9)  # every frame, the blended ones too
