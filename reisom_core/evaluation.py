@@ -16,6 +16,12 @@ Frames and alignment (documented choices):
   dagger rows use only the frames where the estimator gave an estimate (``valid``): its rows are undefined
   elsewhere (JM over windows of 4 consecutive such frames). The input row
   has no object (IV/ID NaN, the paper's "-"), the dagger row's MRPE is NaN (aligned to zero by construction).
+- The ``reisom`` row is the paper's: every visible frame, MRPE aligned at the first visible frame, which may be a
+  frame the estimator missed and the motion prior filled in. The input row starts at its own first estimate. The
+  two rows are then not on the same frames and, for MRPE, not aligned at the same frame, so their ratio does not
+  say whether the optimizer improved its input. ``reisom_common`` scores the reconstruction on the input's frames
+  (visible and estimated; interaction frames that are estimated for IV/ID/JM), MRPE aligned at the input's first
+  frame: the row to compare with ``input`` (and ``dagger``). Both are reported; neither replaces the other.
 """
 
 from __future__ import annotations
@@ -34,8 +40,9 @@ from reisom_core.synth.sequence import GroundTruth, load_gt
 from reisom_core.io.results import load_result
 from reisom_core.types import HandObservations, ReconstructionResult
 
-ROWS = ("input", "dagger", "reisom")
-ROW_LABELS = {"input": "HaPTIC-like input", "dagger": "HaPTIC-like input, GT wrist (dagger)", "reisom": "reisom"}
+ROWS = ("input", "dagger", "reisom", "reisom_common")
+ROW_LABELS = {"input": "HaPTIC-like input", "dagger": "HaPTIC-like input, GT wrist (dagger)", "reisom": "reisom",
+              "reisom_common": "reisom, on the input's frames"}
 
 
 def _closed(hand_model, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -66,7 +73,8 @@ def alignment(gt: GroundTruth, result: ReconstructionResult, align: str = "objec
 def evaluate_against_gt(gt: GroundTruth, input_hand: HandObservations | None = None,
                         result: ReconstructionResult | None = None, hand_model=None, align: str = "object",
                         frame_stride: int = 1) -> dict[str, dict[str, float]]:
-    """Rows ``input``, ``dagger`` and (with ``result``) ``reisom``, each a dict with exactly METRIC_KEYS."""
+    """Rows ``input``, ``dagger`` and (with ``result``) ``reisom`` and ``reisom_common`` (the reconstruction on the
+    input's frames, see the module docstring), each a dict with exactly METRIC_KEYS."""
     T = gt.num_frames
     if input_hand is None:
         input_hand = HandObservations(side=gt.side, hand_pose=gt.input_hand_pose_cam, betas=gt.input_betas,
@@ -101,6 +109,8 @@ def evaluate_against_gt(gt: GroundTruth, input_hand: HandObservations | None = N
         cv, cf = _closed(res_model, v_r)
         rows["reisom"] = compute_metrics(j_r, gt.joints_world, visible, inter, fps, cv, cf, *obj,
                                          frame_stride=frame_stride)
+        rows["reisom_common"] = compute_metrics(j_r, gt.joints_world, visible & valid, inter & valid, fps, cv, cf,
+                                                *obj, frame_stride=frame_stride)
     return {k: {m: float(v[m]) for m in METRIC_KEYS} for k, v in rows.items()}
 
 

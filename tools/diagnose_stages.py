@@ -44,14 +44,15 @@ def variants(names: list[str]):
             c.interaction.steps = 0
         elif n == "no_grasping_opt":
             c.grasping.steps = 0
-        elif n.startswith("set:"):  # set:a.b=value
-            key, val = n[4:].split("=")
-            obj = c
-            parts = key.split(".")
-            for p in parts[:-1]:
-                obj = getattr(obj, p)
-            cur = getattr(obj, parts[-1])
-            setattr(obj, parts[-1], type(cur)(val) if not isinstance(cur, bool) else val.lower() == "true")
+        elif n.startswith("set:"):  # set:a.b=value, several joined by '&'
+            for item in n[4:].split("&"):
+                key, val = item.split("=")
+                obj = c
+                parts = key.split(".")
+                for p in parts[:-1]:
+                    obj = getattr(obj, p)
+                cur = getattr(obj, parts[-1])
+                setattr(obj, parts[-1], type(cur)(val) if not isinstance(cur, bool) else val.lower() == "true")
         else:
             raise SystemExit(f"unknown variant {n}")
         out[n] = c
@@ -105,6 +106,8 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", default="default,no_acceptance,no_offset,full_offset,correction,"
                                           "oracle:gt_object_poses,oracle:gt_camera_poses,oracle:gt_contacts")
     ap.add_argument("--size", default="160x120")
+    ap.add_argument("--only-missed-first", action="store_true",
+                    help="run only the (sequence, profile) pairs whose estimator missed the first visible frame")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     import torch
@@ -133,6 +136,10 @@ def main(argv=None) -> int:
             for profile in a.profiles.split(","):
                 variant = a.preset if profile == "paper" else f"{a.preset}-mild"
                 seq = base if profile == "paper" else with_hand_profile(base, variant, hand_model)
+                vis = np.asarray(seq.gt.visible, bool)
+                if a.only_missed_first and (vis & np.asarray(seq.perception.hand.valid, bool)).argmax() == vis.argmax():
+                    print(f"{seed} {variant}: first visible frame estimated, skipped", flush=True)
+                    continue
                 for n in names:
                     per, oracle = seq.perception, None
                     if n.startswith("oracle:"):

@@ -6,6 +6,13 @@ distributions (mean, median, p90), the fraction of sequences the optimizer made 
 issue-13 targets met or missed, an error budget (oracle inputs swapped in one at a time, ``oracles``) and Table
 1's loss ablation on dexycb. Writes ``results.json`` (every sequence's rows) and ``tables.md``.
 
+Input vs reisom: the reconstruction is scored twice (reisom_core.evaluation): ``reisom``, the paper's row (every
+visible frame, MRPE aligned at the first visible frame), and ``reisom_common``, on the input's own frames (visible
+and estimated) with MRPE aligned at the input's first estimate. Whether reisom made its input worse (the
+worse-than-input counts, the MRPE ratios and the issue-13 MRPE target) is decided on ``reisom_common``: the input
+row is undefined on the frames its estimator missed, and the paper's row, aligned at a frame the motion prior may
+have filled, is a different quantity. The paper's row and its ratio are reported beside it.
+
 Seeds: sequence i of a preset uses seed ``seed_base + i`` (hoi4d: ``seed_base + 500_000 + i``); ``seed_base`` is
 drawn fresh from SEED_RANGE for every run unless given (it is printed and recorded, so a run can be repeated),
 so no constant is tuned to named seeds. The object of a seed is drawn from the whole YCB set by that seed; a
@@ -113,6 +120,7 @@ MILD_MRPE_WORSE_RATIO = 1.1
 MILD_MRPE_WORSE_FRACTION = 1 / 20
 WORSE_MRPE_RATIO = 1.05  # "worse than the input": MRPE > 1.05x, IV > the GT-wrist input, MPJPE > input + 0.5 mm
 WORSE_MPJPE_MM = 0.5
+SCORED_ROWS = ("input", "dagger", "reisom", "reisom_common")  # see the module docstring for reisom_common
 
 
 @dataclass
@@ -160,8 +168,8 @@ def distribution(values) -> dict[str, float]:
 
 def worse_than_input(rows: dict[str, dict[str, float]]) -> dict[str, bool]:
     """Per sequence: where the reconstruction is worse than its input (see WORSE_*; IV against the GT-wrist
-    input, as the input's own IV is undefined without a wrist)."""
-    i, d, r = rows["input"], rows["dagger"], rows["reisom"]
+    input, as the input's own IV is undefined without a wrist), on the input's frames (``reisom_common``)."""
+    i, d, r = rows["input"], rows["dagger"], rows["reisom_common"]
     return {"mrpe": bool(r["mrpe_mm"] > WORSE_MRPE_RATIO * i["mrpe_mm"]),
             "mrpe_1.1": bool(r["mrpe_mm"] > MILD_MRPE_WORSE_RATIO * i["mrpe_mm"]),
             "iv": bool(r["iv_mean_cm3"] > d["iv_mean_cm3"]),
@@ -181,12 +189,16 @@ def summarize(entries: list[dict]) -> dict:
     if not done:
         return out
     dist = {}
-    for row in ("input", "dagger", "reisom"):
+    for row in SCORED_ROWS:
         dist[row] = {m: distribution([e["rows"][row][m] for e in done]) for m in METRIC_KEYS}
     out["distribution"] = dist
-    out["mrpe_ratio_of_means"] = dist["reisom"]["mrpe_mm"]["mean"] / dist["input"]["mrpe_mm"]["mean"]
-    out["mrpe_ratio_per_sequence"] = distribution([e["rows"]["reisom"]["mrpe_mm"] / e["rows"]["input"]["mrpe_mm"]
-                                                   for e in done])
+    # on the input's frames (the comparison) and, beside it, the paper's row over the input's
+    out["mrpe_ratio_of_means"] = dist["reisom_common"]["mrpe_mm"]["mean"] / dist["input"]["mrpe_mm"]["mean"]
+    out["mrpe_ratio_per_sequence"] = distribution([e["rows"]["reisom_common"]["mrpe_mm"]
+                                                   / e["rows"]["input"]["mrpe_mm"] for e in done])
+    out["mrpe_ratio_of_means_all_visible"] = dist["reisom"]["mrpe_mm"]["mean"] / dist["input"]["mrpe_mm"]["mean"]
+    out["mrpe_ratio_per_sequence_all_visible"] = distribution([e["rows"]["reisom"]["mrpe_mm"]
+                                                               / e["rows"]["input"]["mrpe_mm"] for e in done])
     flags = [worse_than_input(e["rows"]) for e in done]
     out["worse_fraction"] = {k: float(np.mean([f[k] for f in flags])) for k in flags[0]}
     out["worse_count"] = {k: int(np.sum([f[k] for f in flags])) for k in flags[0]}
@@ -222,15 +234,16 @@ def targets(summary: dict) -> list[dict]:
         base, _, prof = variant.partition("-")
         dist = s["distribution"]
         if not prof:
-            rows.append({"name": f"{variant}: MRPE reisom / input (means)", "value": s["mrpe_ratio_of_means"],
+            rows.append({"name": f"{variant}: MRPE reisom / input (means, the input's frames)",
+                         "value": s["mrpe_ratio_of_means"],
                          "threshold": f"<= {TARGET_MRPE_RATIO[base]}",
                          "met": s["mrpe_ratio_of_means"] <= TARGET_MRPE_RATIO[base]})
             for name, m, thr in (("IV-mean cm3", "iv_mean_cm3", TARGET_IV_MEAN_CM3),
                                  ("ID-mean mm", "id_mean_mm", TARGET_ID_MEAN_MM)):
-                v = dist["reisom"][m]["mean"]
+                v = dist["reisom_common"][m]["mean"]
                 rows.append({"name": f"{variant}: {name}", "value": v, "threshold": f"<= {thr}", "met": v <= thr})
             for name, m in (("MPJPE mm", "mpjpe_mm"), ("JM", "jm")):
-                v, ref = dist["reisom"][m]["mean"], dist["input"][m]["mean"]
+                v, ref = dist["reisom_common"][m]["mean"], dist["input"][m]["mean"]
                 rows.append({"name": f"{variant}: {name} reisom vs input (means)", "value": v,
                              "threshold": f"<= {ref:.2f}", "met": v <= ref})
         else:
@@ -316,7 +329,8 @@ def _sequence_entries(task: tuple) -> tuple[list[dict], list[str]]:
                  "evidence_gate": dict(result.evidence_gate), "camera_track": dict(result.camera_track),
                  "losses": dict(result.losses), "warnings": list(result.warnings), "skipped": skipped}
         log(f"  {variant} #{i} seed {seed} {gt.object_name} ({gt.task}, {gt.num_frames} frames): "
-            f"{t_rec:.1f} s, MRPE {rows['input']['mrpe_mm']:.1f} -> {rows['reisom']['mrpe_mm']:.1f} mm, "
+            f"{t_rec:.1f} s, MRPE {rows['input']['mrpe_mm']:.1f} -> {rows['reisom_common']['mrpe_mm']:.1f} mm "
+            f"(all visible {rows['reisom']['mrpe_mm']:.1f}), "
             f"IV {rows['dagger']['iv_mean_cm3']:.2f} -> {rows['reisom']['iv_mean_cm3']:.2f}, "
             f"gate {result.evidence_gate.get('decision', '-')} w={result.evidence_gate.get('weight', 1):.2f}, "
             f"camera {result.camera_track.get('action', '-')}")
@@ -410,7 +424,7 @@ def assemble_results(config: AccuracyConfig, spec: SuiteSpec, seed_base: int, ha
     done = [s for s in sequences if "rows" in s]
     variants = [variant_name(p, q) for p in config.presets for q in config.profiles]
     comparison = {v: {r: _mean_rows([s["rows"][r] for s in done if s["variant"] == v])
-                      for r in ("input", "dagger", "reisom")}
+                      for r in SCORED_ROWS}
                   for v in variants if any(s["variant"] == v for s in done)}
     summary = {v: summarize([s for s in done if s["variant"] == v]) for v in variants}
     budget_entries = [s for s in done if "budget" in s]
@@ -441,7 +455,8 @@ def _cell(ours: float | None, paper: float | None) -> str:
     return f"{o} ({p})"
 
 
-_LABELS = {"input": "HaPTIC-like input", "dagger": "input, GT wrist (HaPTIC†)", "reisom": "reisom"}
+_LABELS = {"input": "HaPTIC-like input", "dagger": "input, GT wrist (HaPTIC†)", "reisom": "reisom",
+           "reisom_common": "reisom, on the input's frames"}
 _HEAD = "MPJPE ↓ | MRPE ↓ | IV-mean ↓ | IV-max ↓ | ID-mean ↓ | ID-max ↓ | JM ↓"
 
 
@@ -474,8 +489,11 @@ def tables_markdown(results: dict) -> str:
     summary = results.get("summary", {})
     if summary:
         lines += ["", "## Distributions over sequences (mean / median / p90)", "",
-                  "| Variant | MRPE input | MRPE reisom | MRPE ratio (of means; per-seq median) | IV GT-wrist input | "
-                  "IV reisom | ID reisom | MPJPE input → reisom | JM input → reisom |", "|---|" + "---|" * 8]
+                  "reisom on the input's frames (MRPE aligned at the input's first estimate) except MRPE all visible "
+                  "(the paper's row, aligned at the first visible frame) and its ratio.", "",
+                  "| Variant | MRPE input | MRPE reisom | MRPE ratio (of means; per-seq median) | MRPE reisom all visible "
+                  "| ratio all visible | IV GT-wrist input | IV reisom | ID reisom | MPJPE input → reisom | "
+                  "JM input → reisom |", "|---|" + "---|" * 10]
         for variant, s in summary.items():
             if not s.get("sequences"):
                 continue
@@ -484,13 +502,16 @@ def tables_markdown(results: dict) -> str:
             def mmp(row, m):
                 x = d[row][m]
                 return f"{_f(x['mean'])} / {_f(x['median'])} / {_f(x['p90'])}"
-            lines.append(f"| {variant} | {mmp('input', 'mrpe_mm')} | {mmp('reisom', 'mrpe_mm')} | "
+            lines.append(f"| {variant} | {mmp('input', 'mrpe_mm')} | {mmp('reisom_common', 'mrpe_mm')} | "
                          f"x{_f(s['mrpe_ratio_of_means'])}; x{_f(s['mrpe_ratio_per_sequence']['median'])} | "
-                         f"{mmp('dagger', 'iv_mean_cm3')} | {mmp('reisom', 'iv_mean_cm3')} | "
-                         f"{mmp('reisom', 'id_mean_mm')} | {_f(d['input']['mpjpe_mm']['mean'])} → "
-                         f"{_f(d['reisom']['mpjpe_mm']['mean'])} | {_f(d['input']['jm']['mean'])} → "
-                         f"{_f(d['reisom']['jm']['mean'])} |")
+                         f"{mmp('reisom', 'mrpe_mm')} | x{_f(s['mrpe_ratio_of_means_all_visible'])}; "
+                         f"x{_f(s['mrpe_ratio_per_sequence_all_visible']['median'])} | "
+                         f"{mmp('dagger', 'iv_mean_cm3')} | {mmp('reisom_common', 'iv_mean_cm3')} | "
+                         f"{mmp('reisom_common', 'id_mean_mm')} | {_f(d['input']['mpjpe_mm']['mean'])} → "
+                         f"{_f(d['reisom_common']['mpjpe_mm']['mean'])} | {_f(d['input']['jm']['mean'])} → "
+                         f"{_f(d['reisom_common']['jm']['mean'])} |")
         lines += ["", "## Sequences worse than their input", "",
+                  "reisom on the input's frames: "
                   f"MRPE > {WORSE_MRPE_RATIO}x input (and > {MILD_MRPE_WORSE_RATIO}x); IV > the GT-wrist input's; "
                   f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > input. Evidence-gate decisions and per-stage acceptance "
                   "(optimized kept / blended toward the input / the input) per variant.", "",
@@ -529,17 +550,22 @@ def tables_markdown(results: dict) -> str:
     seqs = [s for s in results["sequences"] if "rows" in s]
     if seqs:
         lines += ["", "## Per sequence", "",
-                  "| Variant | Seed | Object | Task | MRPE in → out (ratio) | IV GT-wrist in → out | "
-                  "MPJPE in → out | JM in → out | Gate (w) | Accepted (i/g) |", "|---|" + "---|" * 9]
+                  "out = reisom on the input's frames; all vis. = the paper's row (every visible frame).", "",
+                  "| Variant | Seed | Object | Task | MRPE in → out (ratio) | MRPE all vis. (ratio) | "
+                  "IV GT-wrist in → out | MPJPE in → out | JM in → out | Gate (w) | Accepted (i/g) |",
+                  "|---|" + "---|" * 10]
         for s in seqs:
             r = s["rows"]
+            rc = r["reisom_common"]
             g = s.get("evidence_gate", {})
-            ratio = r["reisom"]["mrpe_mm"] / r["input"]["mrpe_mm"] if r["input"]["mrpe_mm"] else float("nan")
+            ratio = rc["mrpe_mm"] / r["input"]["mrpe_mm"] if r["input"]["mrpe_mm"] else float("nan")
+            ratio_all = r["reisom"]["mrpe_mm"] / r["input"]["mrpe_mm"] if r["input"]["mrpe_mm"] else float("nan")
             lines.append(f"| {s['variant']} | {s['seed']} | {s['object'].replace('ycb:', '')} | {s['task']} | "
-                         f"{_f(r['input']['mrpe_mm'], '.1f')} → {_f(r['reisom']['mrpe_mm'], '.1f')} (x{_f(ratio)}) | "
-                         f"{_f(r['dagger']['iv_mean_cm3'])} → {_f(r['reisom']['iv_mean_cm3'])} | "
-                         f"{_f(r['input']['mpjpe_mm'], '.1f')} → {_f(r['reisom']['mpjpe_mm'], '.1f')} | "
-                         f"{_f(r['input']['jm'])} → {_f(r['reisom']['jm'])} | "
+                         f"{_f(r['input']['mrpe_mm'], '.1f')} → {_f(rc['mrpe_mm'], '.1f')} (x{_f(ratio)}) | "
+                         f"{_f(r['reisom']['mrpe_mm'], '.1f')} (x{_f(ratio_all)}) | "
+                         f"{_f(r['dagger']['iv_mean_cm3'])} → {_f(rc['iv_mean_cm3'])} | "
+                         f"{_f(r['input']['mpjpe_mm'], '.1f')} → {_f(rc['mpjpe_mm'], '.1f')} | "
+                         f"{_f(r['input']['jm'])} → {_f(rc['jm'])} | "
                          f"{g.get('decision', '-')} ({_f(g.get('weight'))}) | {_stage_cell(g)} |")
     return "\n".join(lines) + "\n"
 

@@ -8,7 +8,10 @@ DexYCB (per view, then the mean over views; nothing here is tuned on this sequen
   ``reconstruct`` with its defaults. The result is mapped back into the (static) camera frame with the inverse of
   its own ``T_world_cam``; ground truth is in that camera frame.
 - Rows: ``input`` = the hand the optimizer receives (the CPU estimator's fitted MANO, forward-kinematics joints),
-  scored on the frames where it gave a hand; ``reisom`` = the reconstruction, on every frame.
+  scored on the frames where it gave a hand; ``reisom`` = the reconstruction, on every visible frame (the paper's
+  row; MRPE aligned at the first visible frame, which may be one the estimator missed and the motion prior
+  filled); ``reisom_common`` = the reconstruction on the input's frames, MRPE aligned at the input's first frame:
+  the row comparable with ``input`` (same frames, same alignment frame; reisom_core.evaluation).
 - MPJPE: root (wrist) aligned, mm, frames where the hand is visible (annotated and >= 300 hand pixels in the
   segmentation; ground truth from reisom_core.synth.real_gt). MRPE: wrist error after a translation aligning the first scored frame, mm; beside it the median
   of the same per-frame errors and the unaligned wrist error (mean / median). IV (cm^3) / ID (mm): the closed hand
@@ -164,6 +167,8 @@ def bench_view(source, frames, gt, mesh_path: Path, config: RealBenchConfig, log
     j_r = np.einsum("tij,tvj->tvi", T_cam_world[:, :3, :3], j_w) + T_cam_world[:, None, :3, 3]
     rows["reisom"] = score_row(j_r, gj, visible, held, fps, res_model, v_r, obj)
     rows["reisom"]["detection_rate"] = rows["input"]["detection_rate"]
+    rows["reisom_common"] = score_row(j_r, gj, visible & valid, held, fps, res_model, v_r, obj)
+    rows["reisom_common"]["detection_rate"] = rows["input"]["detection_rate"]
 
     vis_idx = np.flatnonzero(visible)
     det_idx = np.flatnonzero(visible & valid)
@@ -211,7 +216,7 @@ def bench_dexycb(config: RealBenchConfig, log=print) -> dict:
         out["views"].append(bench_view(source, frames, gt, ycb_mesh_path(source.object_name), config, log=log))
     out["mean"] = {row: {k: float(np.nanmean([v["rows"][row][k] for v in out["views"]]))
                          if any(np.isfinite(v["rows"][row][k]) for v in out["views"]) else float("nan")
-                         for k in ROW_KEYS} for row in ("input", "reisom")}
+                         for k in ROW_KEYS} for row in ("input", "reisom", "reisom_common")}
     return out
 
 
@@ -533,7 +538,7 @@ def format_report(rep: dict) -> str:
         lines += [f"DexYCB {Path(d['sequence']).name}, {d['object']} (mm, cm^3; JM in 10 m/s^3)", "", head,
                   "|" + "---|" * 12]
         for v in d["views"] + [{"serial": "mean", "rows": d["mean"]}]:
-            for row in ("input", "reisom"):
+            for row in ("input", "reisom", "reisom_common"):
                 r = v["rows"][row]
                 lines.append(f"| {v['serial']} | {row} | {_f(100 * r['detection_rate'])} | " +
                              " | ".join(_f(r[k]) for k in ROW_KEYS[1:]) + " |")

@@ -261,6 +261,13 @@ class MotionPriorConfig:
     # approach_distance_m (a hand detected a frame late was a few mm back, not 10 cm; frames the hand is visible
     # in are completed from what the images say, not from a prior); false = always approach_distance_m
     extrapolate_speed: bool = True
+    # the velocity at a gap's keyframe (where the completion meets the observations, its end velocity): the
+    # least-squares slope over the observed frames among the keyframe and the next ``velocity_frames`` frames
+    # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity)
+    velocity_frames: int = 1
+    # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
+    # translation held (the pose still goes from the relaxed fingers to the first observation)
+    leading: Literal["approach", "hold"] = "approach"
     egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
 
 

@@ -62,6 +62,20 @@ class MotionPrior(Protocol):
     ) -> tuple[Float[np.ndarray, "T 48"], Float[np.ndarray, "T 3"]]: ...
 
 
+def keyframe_velocity(transl: np.ndarray, observed: np.ndarray, t: int, side: int, frames: int) -> np.ndarray:
+    """The velocity per frame at keyframe ``t`` from the observations on ``side`` of it (-1 before, +1 after): the
+    least-squares slope of the translations over the observed frames among t, t + side, ..., t + side * frames
+    (t itself included; ``frames`` 1 = the difference to the adjacent frame). Zero with no observed frame there."""
+    n = observed.shape[0]
+    idx = [t] + [u for u in range(t + side, t + side * (frames + 1), side) if 0 <= u < n and observed[u]]
+    if len(idx) < 2:
+        return np.zeros(3)
+    x = np.asarray(idx, dtype=np.float64)
+    x = x - x.mean()
+    y = transl[idx] - transl[idx].mean(0)
+    return (x[:, None] * y).sum(0) / float((x * x).sum())
+
+
 def _quintic(p0, v0, p1, v1, s, duration):
     """Minimum-jerk (quintic Hermite, zero end accelerations) from (p0, v0) to (p1, v1); v per frame, s in [0, 1]."""
     s = np.asarray(s, dtype=np.float64)[:, None]
@@ -144,11 +158,7 @@ class KinematicCompletion:
             raise InputError("motion completion: the hand is not observed in any frame of the segment")
 
         def vel(t: int, side: int) -> np.ndarray:
-            # velocity per frame at keyframe t from its observed neighbour on `side` (-1 before, +1 after)
-            u = t + side
-            if 0 <= u < n and observed_mask[u]:
-                return side * (transl[u] - transl[t])
-            return np.zeros(3)
+            return keyframe_velocity(transl, observed_mask, t, side, int(self.config.velocity_frames))
 
         # interior gaps
         for a, b in zip(obs[:-1], obs[1:]):
@@ -166,8 +176,11 @@ class KinematicCompletion:
             s = ts / f
             hand_pose[ts] = _slerp_pose(np.asarray(init.hand_pose, dtype=np.float64), hand_pose[f],
                                         _min_jerk_profile(s))
-            transl[ts] = _quintic(np.asarray(init.transl, dtype=np.float64), np.zeros(3), transl[f], vel(f, +1),
-                                  s, float(f))
+            if self.config.leading == "hold":
+                transl[ts] = transl[f]
+            else:
+                transl[ts] = _quintic(np.asarray(init.transl, dtype=np.float64), np.zeros(3), transl[f],
+                                      vel(f, +1), s, float(f))
         # trailing frames: hold the last observation
         last = int(obs[-1])
         if last < n - 1:

@@ -7,12 +7,17 @@ from reisom_core.bench.accuracy import (SEED_RANGE, SUITES, AccuracyConfig, asse
 from reisom_core.metrics import METRIC_KEYS
 
 
-def _rows(mrpe_in, mrpe_out, iv_dagger, iv_out, mpjpe_in=8.0, mpjpe_out=8.0, jm_in=1.0, jm_out=0.9):
+def _rows(mrpe_in, mrpe_out, iv_dagger, iv_out, mpjpe_in=8.0, mpjpe_out=8.0, jm_in=1.0, jm_out=0.9,
+          mrpe_all_visible=None):
+    """Rows with reisom_common (the input's frames) = the given figures; the paper's row (all visible frames)
+    differs only in MRPE, ``mrpe_all_visible`` (default: the same)."""
     base = {m: float("nan") for m in METRIC_KEYS}
+    common = {**base, "mpjpe_mm": mpjpe_out, "mrpe_mm": mrpe_out, "iv_mean_cm3": iv_out, "id_mean_mm": 1.0,
+              "jm": jm_out}
     return {"input": {**base, "mpjpe_mm": mpjpe_in, "mrpe_mm": mrpe_in, "jm": jm_in},
             "dagger": {**base, "mpjpe_mm": mpjpe_in, "iv_mean_cm3": iv_dagger, "id_mean_mm": 5.0, "jm": jm_in},
-            "reisom": {**base, "mpjpe_mm": mpjpe_out, "mrpe_mm": mrpe_out, "iv_mean_cm3": iv_out, "id_mean_mm": 1.0,
-                       "jm": jm_out}}
+            "reisom": {**common, "mrpe_mm": mrpe_out if mrpe_all_visible is None else mrpe_all_visible},
+            "reisom_common": common}
 
 
 def _entry(variant, seed, rows, decision="contacts", grasping_alpha=1.0):
@@ -28,23 +33,28 @@ def test_distribution_and_worse_flags():
     assert math.isnan(distribution([])["mean"])
     w = worse_than_input(_rows(100.0, 106.0, 0.5, 0.6, mpjpe_out=8.6))
     assert w == {"mrpe": True, "mrpe_1.1": False, "iv": True, "mpjpe": True, "jm": False}
+    # decided on the input's frames: a filled first visible frame (the paper's row) does not flag it, nor hide it
+    assert not worse_than_input(_rows(100.0, 90.0, 0.5, 0.4, mrpe_all_visible=300.0))["mrpe"]
+    assert worse_than_input(_rows(100.0, 120.0, 0.5, 0.4, mrpe_all_visible=50.0))["mrpe"]
     assert variant_name("hoi4d", "mild") == "hoi4d-mild" and variant_name("dexycb", "paper") == "dexycb"
     assert SUITES["standard"].sequences >= 24 and SEED_RANGE[0] >= 1_000_000
 
 
 def test_summary_targets_and_tables():
-    entries = [_entry("dexycb", 1_000_000 + i, _rows(150.0, 30.0 + i, 1.0, 0.1)) for i in range(4)]
+    entries = [_entry("dexycb", 1_000_000 + i, _rows(150.0, 30.0 + i, 1.0, 0.1, mrpe_all_visible=60.0 + i))
+               for i in range(4)]
     entries += [_entry("dexycb-mild", 1_000_000 + i, _rows(40.0, 30.0 if i else 50.0, 0.3, 0.05), "partial",
                        0.5 if i == 0 else 1.0) for i in range(4)]
     summary = {v: summarize([e for e in entries if e["variant"] == v]) for v in ("dexycb", "dexycb-mild")}
     s = summary["dexycb"]
     assert s["sequences"] == 4 and abs(s["mrpe_ratio_of_means"] - 31.5 / 150.0) < 1e-9
+    assert abs(s["mrpe_ratio_of_means_all_visible"] - 61.5 / 150.0) < 1e-9
     assert s["worse_count"]["mrpe"] == 0 and s["gate_decisions"] == {"contacts": 4}
     assert summary["dexycb-mild"]["worse_count"]["mrpe_1.1"] == 1
     assert summary["dexycb-mild"]["acceptance_decisions"] == {"interaction optimized": 4, "grasping blended": 1,
                                                               "grasping optimized": 3}
     t = {r["name"]: r for r in targets(summary)}
-    assert t["dexycb: MRPE reisom / input (means)"]["met"]
+    assert t["dexycb: MRPE reisom / input (means, the input's frames)"]["met"]
     assert t["dexycb: IV-mean cm3"]["met"] and t["dexycb: JM reisom vs input (means)"]["met"]
     assert not t["dexycb-mild: fraction with MRPE > 1.1x input"]["met"]  # 1 in 4 > 1 in 20
     assert t["dexycb-mild: sequences with IV above the GT-wrist input"]["met"]

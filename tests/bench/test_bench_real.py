@@ -32,10 +32,12 @@ def test_report_lists_views_mean_and_paper_rows():
     rep = {"paper_dexycb": {"mpjpe_mm": 7.67, "mrpe_mm": 45.71, "iv_mean_cm3": 0.14, "id_mean_mm": 7.72,
                             "jm": 1.96, "input_mrpe_mm": 150.72, "input_mpjpe_mm": 7.88},
            "dexycb": {"sequence": "/x/20200709_141754", "object": "002_master_chef_can",
-                      "views": [{"serial": "836212060125", "rows": {"input": row, "reisom": row}}],
-                      "mean": {"input": row, "reisom": row}}}
+                      "views": [{"serial": "836212060125",
+                                 "rows": {"input": row, "reisom": row, "reisom_common": row}}],
+                      "mean": {"input": row, "reisom": row, "reisom_common": row}}}
     text = format_report(rep)
     assert "| 836212060125 | input |" in text and "| mean | reisom |" in text and "45.71" in text
+    assert "| mean | reisom_common |" in text  # the reconstruction on the input's frames, beside the paper's row
     assert json_ready({"a": float("nan"), "b": np.float32(2.0)}) == {"a": None, "b": 2.0}
 
 

@@ -16,7 +16,7 @@ from reisom_core.geometry import se3
 from reisom_core.optim import motion_prior_egoallo as egoallo
 from reisom_core.optim.config import EgoAlloConfig, MotionPriorConfig
 from reisom_core.optim.motion_prior import (KinematicCompletion, MotionContext, MotionPrior, build_motion_prior,
-                                            require_motion_prior)
+                                            keyframe_velocity, require_motion_prior)
 
 
 def test_interior_gap_slerp_and_min_jerk():
@@ -56,6 +56,59 @@ def test_leading_frames_start_back_along_the_approach():
     assert np.allclose(t_c[0], transl[4] + [0, 0, 0.02], atol=1e-9)
     assert np.allclose(p[4:], pose[4:])
     assert np.all(np.diff(t[:5, 2]) <= 1e-12)
+
+
+def test_keyframe_velocity_is_the_least_squares_slope_of_the_observations_beside_it():
+    rng = np.random.default_rng(4)
+    n = 12
+    transl = np.zeros((n, 3))
+    transl[:, 0] = 0.02 * np.arange(n)  # 2 cm/frame
+    obs = np.ones(n, bool)
+    obs[7] = False
+    # one frame: the difference to the adjacent observed frame (the old rule), either side
+    assert np.allclose(keyframe_velocity(transl, obs, 3, +1, 1), [0.02, 0, 0])
+    assert np.allclose(keyframe_velocity(transl, obs, 3, -1, 1), [0.02, 0, 0])
+    assert np.allclose(keyframe_velocity(transl, obs, 6, +1, 1), 0.0)  # frame 7 unobserved
+    noisy = transl + rng.normal(0, 0.01, transl.shape)
+    e1 = np.linalg.norm(keyframe_velocity(noisy, obs, 2, +1, 1) - [0.02, 0, 0])
+    e5 = np.linalg.norm(keyframe_velocity(noisy, obs, 2, +1, 5) - [0.02, 0, 0])
+    assert e5 < 0.5 * e1, (e1, e5)
+    assert np.allclose(keyframe_velocity(transl, obs, 9, -1, 5), [0.02, 0, 0])  # skips the unobserved frame 7
+    assert np.allclose(keyframe_velocity(transl, obs, n - 1, +1, 5), 0.0)  # nothing after the last frame
+
+
+def test_leading_frames_do_not_follow_one_noisy_step():
+    """The hand is missed in the frames before its first estimate while it moves at 2 cm/frame; the estimate
+    after the first one jumps 4 cm off the line (issue 13, real DexYCB view 840). The frame just before the first
+    estimate, filled from the slope of the first five estimates, stays near the line; filled from the one jump, it
+    lands several centimetres away (that frame is what MRPE aligns when the hand is visible there)."""
+    n = 20
+    f = 8
+    transl = np.zeros((n, 3))
+    transl[:, 0] = 0.02 * np.arange(n)
+    transl[f + 1, 1] += 0.04
+    pose = np.zeros((n, 48))
+    obs = np.arange(n) >= f
+    truth = 0.02 * (f - 1)
+    _, t5 = KinematicCompletion(MotionPriorConfig(velocity_frames=5, approach_distance_m=0.5)).complete(
+        obs, pose, transl)
+    _, t1 = KinematicCompletion(MotionPriorConfig(velocity_frames=1, approach_distance_m=0.5)).complete(
+        obs, pose, transl)
+    e5 = np.linalg.norm(t5[f - 1] - [truth, 0, 0])
+    e1 = np.linalg.norm(t1[f - 1] - [truth, 0, 0])
+    assert e5 < 0.015 and e1 > 2 * e5, (e1, e5)
+    assert np.allclose(t5[obs], transl[obs])
+
+
+def test_leading_hold_keeps_the_first_estimate():
+    n = 10
+    transl = np.zeros((n, 3))
+    transl[:, 2] = 0.5 - 0.01 * np.arange(n)
+    pose = np.full((n, 48), 0.4)
+    obs = np.arange(n) >= 4
+    p, t = KinematicCompletion(MotionPriorConfig(leading="hold", relax_fingers=0.5)).complete(obs, pose, transl)
+    assert np.allclose(t[:4], transl[4])
+    assert np.allclose(p[0, 3:], 0.2) and np.allclose(p[4:], pose[4:])  # the fingers still start relaxed
 
 
 def test_trailing_hold_and_errors():

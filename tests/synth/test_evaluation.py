@@ -40,7 +40,7 @@ def test_perfect_reconstruction_scores_zero(hand_model, small_seq, T_res_gt, ali
     gt = small_seq.gt
     rows = evaluate_against_gt(gt, small_seq.perception.hand, _perfect_result(hand_model, gt, T_res_gt),
                                hand_model=hand_model, align=align)
-    assert set(rows) == {"input", "dagger", "reisom"}
+    assert set(rows) == {"input", "dagger", "reisom", "reisom_common"}
     r = rows["reisom"]
     assert set(r) == set(METRIC_KEYS)
     assert r["mpjpe_mm"] < 0.05 and r["mrpe_mm"] < 0.05
@@ -50,6 +50,32 @@ def test_perfect_reconstruction_scores_zero(hand_model, small_seq, T_res_gt, ali
     assert rows["input"]["mpjpe_mm"] > 2.0 and rows["input"]["mrpe_mm"] > 1.0
     assert np.isnan(rows["input"]["iv_mean_cm3"]) and np.isnan(rows["dagger"]["mrpe_mm"])
     assert rows["dagger"]["mpjpe_mm"] == pytest.approx(rows["input"]["mpjpe_mm"])
+
+
+def test_reisom_common_scores_the_input_frames_aligned_at_the_input_first_frame(hand_model, small_seq, T_res_gt):
+    """A reconstruction equal to the ground truth except in the first visible frames, which the estimator missed:
+    the paper's row (aligned at the first visible frame) carries that frame's error into every frame; the row on
+    the input's frames (aligned at its first estimate) does not, and is the one comparable with the input row."""
+    import dataclasses
+
+    gt = small_seq.gt
+    vis = np.asarray(gt.visible, bool)
+    t0 = int(np.flatnonzero(vis)[0])
+    hand = small_seq.perception.hand
+    valid = np.asarray(hand.valid, bool).copy()
+    valid[: t0 + 2] = False  # the estimator missed the first two visible frames
+    assert (vis & valid).any()
+    hand = dataclasses.replace(hand, valid=valid)
+    res = _perfect_result(hand_model, gt, T_res_gt)
+    tr = res.hand.transl.copy()
+    tr[t0:t0 + 2] += T_res_gt[:3, :3] @ np.array([0.05, 0.0, 0.0])  # 5 cm off where nothing was estimated
+    res = dataclasses.replace(res, hand=dataclasses.replace(res.hand, transl=tr))
+    rows = evaluate_against_gt(gt, hand, res, hand_model=hand_model)
+    n_vis = int(vis.sum())
+    # aligned at t0, every visible frame but the two shifted ones is 50 mm off
+    assert rows["reisom"]["mrpe_mm"] == pytest.approx(50.0 * (n_vis - 2) / n_vis, rel=1e-3)
+    assert rows["reisom_common"]["mrpe_mm"] < 0.05
+    assert rows["reisom_common"]["mpjpe_mm"] < 0.05 and rows["reisom"]["mpjpe_mm"] < 0.05  # root-aligned
 
 
 def test_cli_evaluate_json(tmp_path, hand_model, small_seq, T_res_gt):
