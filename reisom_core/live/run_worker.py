@@ -15,27 +15,27 @@ Hygiene: the worker dies with the process that started it (PR_SET_PDEATHSIG, che
 for the race at start), ``close()`` ends it (SIGTERM, then SIGKILL), and a worker that died is reported as a
 ``RunWorkerError`` naming its exit status, never as a hang.
 
-Protocol (private): pickled ``RunJob`` on the child's stdin, pickled ``("ok", RunOutcome)`` or
-``("error", class name, message, traceback)`` on its stdout, each a length-prefixed frame; the child's stderr
-(its log lines) is the parent's.
+Protocol (private): a ``multiprocessing.connection.Connection`` over a socket pair (the child's end passed as a
+file descriptor: ``Connection.send``/``recv`` frame and pickle), a ``RunJob`` (or ``WarmUp``) one way, ``("ok",
+RunOutcome)`` or ``("error", class name, message, traceback)`` the other; the parent closing its end is the
+child's EOF (it ends). The child's stdout and stderr (its log lines) are the parent's.
 """
 
 from __future__ import annotations
 
 import os
-import pickle
 import signal
-import struct
 import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import IO, Any
+from multiprocessing import Pipe
+from multiprocessing.connection import Connection
+from typing import Any
 
 from reisom_core.errors import InputError, ReisomError
 
-_HEADER = struct.Struct("<Q")
 _PR_SET_PDEATHSIG = 1
 
 
@@ -51,33 +51,6 @@ class WarmUp:
     hand_model: Any  # reisom_core.live.buffers.HandModelSpec
     sides: tuple[str, ...] = ("right", "left")
     nice: int | None = None  # as RunJob.nice
-
-
-def _write_frame(stream: IO[bytes], obj: Any) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    stream.write(_HEADER.pack(len(data)) + data)
-    stream.flush()
-
-
-def _read_exact(stream: IO[bytes], n: int) -> bytes | None:
-    chunks, left = [], n
-    while left:
-        chunk = stream.read(left)
-        if not chunk:
-            return None
-        chunks.append(chunk)
-        left -= len(chunk)
-    return b"".join(chunks)
-
-
-def _read_frame(stream: IO[bytes]) -> Any:
-    head = _read_exact(stream, _HEADER.size)
-    if head is None:
-        raise EOFError
-    data = _read_exact(stream, _HEADER.unpack(head)[0])
-    if data is None:
-        raise EOFError
-    return pickle.loads(data)
 
 
 def autogroups() -> bool:
@@ -111,10 +84,18 @@ class RunWorker:
         self.name = name
         self._lock = threading.Lock()
         self._closed = False
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "reisom_core.live.run_worker", str(os.getpid()), str(int(nice)), name],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=None, start_new_session=True,
-            env=dict(os.environ if env is None else env), close_fds=True)
+        self._conn, child = Pipe(duplex=True)  # a socket pair
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "reisom_core.live.run_worker", str(os.getpid()), str(int(nice)), name,
+                 str(child.fileno())],
+                stdin=subprocess.DEVNULL, stdout=None, stderr=None, start_new_session=True,
+                env=dict(os.environ if env is None else env), close_fds=True, pass_fds=(child.fileno(),))
+        except OSError as exc:
+            self._conn.close()
+            raise RunWorkerError(f"{name} could not be started: {exc}") from None
+        finally:
+            child.close()  # the child's end lives in the child only: its death is EOF here
 
     @property
     def pid(self) -> int:
@@ -131,11 +112,15 @@ class RunWorker:
             if self._closed or not self.alive():
                 raise RunWorkerError(f"{self.name} is not running ({self._exit_status()})")
             try:
-                assert self.proc.stdin is not None and self.proc.stdout is not None
-                _write_frame(self.proc.stdin, job)
-                reply = _read_frame(self.proc.stdout)
-            except (BrokenPipeError, EOFError, OSError) as exc:
-                raise RunWorkerError(f"{self.name} died during a job ({self._exit_status()}): {exc}") from None
+                self._conn.send(job)
+                reply = self._conn.recv()
+            except (EOFError, OSError) as exc:  # OSError: BrokenPipeError, ConnectionResetError
+                self._wait_exit(1.0)  # its exit status, for the message
+                raise RunWorkerError(f"{self.name} died during a job ({self._exit_status()}): "
+                                     f"{type(exc).__name__}: {exc}") from None
+            finally:
+                if self._closed:  # close() ended it meanwhile: the connection is ours to close
+                    self._conn.close()
         if reply[0] == "ok":
             return reply[1]
         _, cls_name, message, trace = reply
@@ -156,30 +141,33 @@ class RunWorker:
             return f"killed by {signal.Signals(-code).name}"
         return f"exit status {code}"
 
+    def _wait_exit(self, timeout_s: float) -> None:
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            pass
+
     def close(self, timeout_s: float = 3.0) -> None:
-        """End the worker (a job in progress is abandoned): EOF on its stdin, SIGTERM, then SIGKILL."""
+        """End the worker (a job in progress is abandoned: its ``run`` raises RunWorkerError): EOF on its
+        connection when no job is in progress, then SIGTERM, then SIGKILL."""
         self._closed = True
-        if self.proc.poll() is None:
-            try:
-                if self.proc.stdin is not None:
-                    self.proc.stdin.close()
-            except OSError:
-                pass
-            try:
-                self.proc.wait(timeout=0.2)
-            except subprocess.TimeoutExpired:
-                self.proc.terminate()
+        idle = self._lock.acquire(blocking=False)  # no job in progress: the connection is free to close
+        try:
+            if idle:
+                self._conn.close()
+            if self.proc.poll() is None:
                 try:
-                    self.proc.wait(timeout=timeout_s)
+                    self.proc.wait(timeout=0.2 if idle else 0.0)
                 except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait()
-        for stream in (self.proc.stdin, self.proc.stdout):
-            try:
-                if stream is not None:
-                    stream.close()
-            except OSError:
-                pass
+                    self.proc.terminate()
+                    try:
+                        self.proc.wait(timeout=timeout_s)
+                    except subprocess.TimeoutExpired:
+                        self.proc.kill()
+                        self.proc.wait()
+        finally:
+            if idle:
+                self._lock.release()
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -187,7 +175,7 @@ def _die_with_parent(parent_pid: int) -> None:
         import ctypes
 
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: close() and EOF on stdin still end it
+    except (OSError, AttributeError):  # not Linux: close() and EOF on its connection still end it
         pass
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         os._exit(1)
@@ -205,7 +193,7 @@ def _warm_sdf() -> None:
     SdfGrid.from_mesh(np.asarray(box.vertices), np.asarray(box.faces), resolution=16)
 
 
-def _serve(parent_pid: int, nice: int, name: str) -> int:
+def _serve(parent_pid: int, nice: int, name: str, fd: int) -> int:
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
     by_autogroup = autogroups()
@@ -221,8 +209,7 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
     if nice and not by_autogroup:
         os.nice(nice)
     priority(nice)
-    stdin, stdout = sys.stdin.buffer, sys.stdout.buffer
-    sys.stdout = sys.stderr  # nothing but replies on the pipe
+    conn = Connection(fd)
     import torch
 
     import reisom_core.optim.reconstruct  # noqa: F401  (imported before the first job: it takes seconds)
@@ -244,8 +231,8 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
 
     while True:
         try:
-            job = _read_frame(stdin)
-        except EOFError:
+            job = conn.recv()
+        except (EOFError, OSError):  # the parent closed its end (or is gone)
             return 0
         last = [0.0]
 
@@ -272,10 +259,10 @@ def _serve(parent_pid: int, nice: int, name: str) -> int:
 
             reply = ("error", None, f"{type(exc).__name__}: {exc}", traceback.format_exc())
         try:
-            _write_frame(stdout, reply)
-        except (BrokenPipeError, OSError):
+            conn.send(reply)
+        except OSError:  # BrokenPipeError, ConnectionResetError: the parent is gone
             return 0
 
 
 if __name__ == "__main__":
-    sys.exit(_serve(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3] if len(sys.argv) > 3 else "run worker"))
+    sys.exit(_serve(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])))

@@ -5,6 +5,7 @@ with the process that started it, and close() ends it."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -144,3 +145,39 @@ def test_the_worker_dies_with_the_process_that_started_it(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_a_worker_killed_or_closed_during_a_job_is_a_run_worker_error_naming_its_exit_not_a_hang():
+    """The worker dies in the middle of a job (SIGKILL, as the kernel's OOM killer would), or close() ends it
+    while another thread waits for a job: that run() raises RunWorkerError with the exit status."""
+    import threading
+
+    job = _job()
+    for how in ("kill", "close"):
+        worker = RunWorker(nice=0, name="test worker")
+        outcome: list[BaseException | object] = []
+
+        def run(worker=worker, outcome=outcome) -> None:
+            try:
+                outcome.append(worker.run(job))
+            except BaseException as exc:  # noqa: BLE001 (the test looks at it)
+                outcome.append(exc)
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        time.sleep(1.0)  # the job is sent; the worker is importing or reconstructing
+        t0 = time.monotonic()
+        if how == "kill":
+            os.kill(worker.pid, signal.SIGKILL)
+        else:
+            worker.close()
+        thread.join(timeout=15.0)
+        assert not thread.is_alive(), f"run() hung after the worker was ended ({how})"
+        assert time.monotonic() - t0 < 10.0
+        assert len(outcome) == 1 and isinstance(outcome[0], RunWorkerError), outcome
+        expected = "killed by SIGKILL" if how == "kill" else "killed by SIG(TERM|KILL)"
+        assert re.search(f"died during a job \\({expected}\\)", str(outcome[0])), str(outcome[0])
+        worker.close()
+        assert _wait_gone(worker.pid)
+        with pytest.raises(RunWorkerError, match="not running"):
+            worker.run(job)
