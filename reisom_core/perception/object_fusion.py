@@ -95,24 +95,31 @@ class TsdfFusionModeler:
         import open3d as o3d
         import open3d.core as o3c
 
+        # the views of this fusion, fixed now: a fusion that ended meanwhile (model() from another thread, as the
+        # live node's end of sequence during its first fusion) clears self._views (this used to end in an
+        # IndexError or ValueError on the emptied list)
+        views = list(self._views)
+        if not views:
+            raise InputError("object model (tsdf_fusion): no view to fuse (no frame with a valid object mask and a "
+                             "camera pose was taken before the model was asked for)")
         cfg = self.config
         pts_all = []
-        for frame, m, cam in self._views:
+        for frame, m, cam in views:
             p, _, _ = depth_to_points(cam.depth_m, cam.intrinsics, cam.T_scene_cam, mask=m)
             pts_all.append(p)
         pts = np.concatenate(pts_all) if pts_all else np.zeros((0, 3))
         if len(pts) < cfg.min_points:
             raise InputError(f"object model (tsdf_fusion): only {len(pts)} masked depth points in "
-                             f"{len(self._views)} frames (need {cfg.min_points}); check the prompt and depth")
+                             f"{len(views)} frames (need {cfg.min_points}); check the prompt and depth")
         # robust centre/extent: drop the 1 % outliers on each axis
         lo, hi = np.percentile(pts, 1, axis=0), np.percentile(pts, 99, axis=0)
         centre = 0.5 * (lo + hi)
-        depth_max = float(max(np.nanmax(cam.depth_m[m]) for _, m, cam in self._views if m.any())) + 0.1
+        depth_max = float(max(np.nanmax(cam.depth_m[m]) for _, m, cam in views if m.any())) + 0.1
         vbg = o3d.t.geometry.VoxelBlockGrid(
             attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3c.float32, o3c.float32, o3c.float32),
             attr_channels=((1), (1), (3)), voxel_size=cfg.voxel_m, block_resolution=8, block_count=20000,
             device=o3c.Device("CPU:0"))
-        for frame, m, cam in self._views:
+        for frame, m, cam in views:
             depth = np.where(m, cam.depth_m, 0.0).astype(np.float32)
             depth = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
             d_img = o3d.t.geometry.Image(o3c.Tensor(depth))
@@ -142,7 +149,7 @@ class TsdfFusionModeler:
             if trimesh.Trimesh(verts, faces, process=True).is_watertight:  # seen from all around
                 ok = True
             else:  # one side seen: extrude the observed surface away from the cameras
-                view = np.mean([c.T_scene_cam[:3, 3] for _, _, c in self._views], 0)
+                view = np.mean([c.T_scene_cam[:3, 3] for _, _, c in views], 0)
                 view_dir = centre - view
                 ext = np.sort(hi - lo)
                 closed = close_sheet(verts, faces, view_dir, thickness=float(np.clip(ext[1], 0.01, 0.3)))
@@ -168,7 +175,7 @@ class TsdfFusionModeler:
                             "hull of the fused points")
         T_scene_obj = np.eye(4)
         T_scene_obj[:3, 3] = centre
-        ref = self._views[0]
+        ref = views[0]
         return ObjectModel(verts - centre, faces, source="tsdf_fusion", vertex_colors=colors, watertight=True,
                            T_cam_obj_ref=np.linalg.inv(ref[2].T_scene_cam) @ T_scene_obj,
                            ref_frame_index=ref[0].index, warnings=warnings)

@@ -3,6 +3,7 @@ fusion of masked depth, or Hi3DGen/Amodal3R) and publishes it once, latched, on 
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 from reisom_core import topics as T
@@ -30,6 +31,9 @@ class ObjectModelNode(PerceptionNode):
         self.published = False
         self.last_stamp = -1
         self.eos_stamp: int | None = None
+        # the modeler is used by the frames thread (update) and the executor's (end of sequence: model); one at a
+        # time: an end of sequence during the first fusion otherwise fused the same views a second time
+        self._model_lock = threading.Lock()
         if self.offline:
             self.sync = self.frame_sync([T.RGB, self.depth_input, T.CAMERA_INFO, T.OBJECT_MASK, T.TF], self._on_frame,
                                         "object model")
@@ -70,26 +74,32 @@ class ObjectModelNode(PerceptionNode):
         return CameraEstimate(index=frame.index, T_scene_cam=T_sc[0], depth_m=depth, intrinsics=frame.intrinsics)
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
-        self.last_stamp = stamp_ns
-        if self.published:
-            return True
-        frame = self.frame_of(stamp_ns, parts)
-        camera = self.camera_of(frame, parts) if self.offline else self._live_camera(frame, stamp_ns)
-        if camera is None:
-            if self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
+        with self._model_lock:
+            self.last_stamp = stamp_ns
+            if self.published:
+                return True
+            frame = self.frame_of(stamp_ns, parts)
+            camera = self.camera_of(frame, parts) if self.offline else self._live_camera(frame, stamp_ns)
+            if camera is None:
+                if self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
+                    self._publish(self.modeler.model(), stamp_ns)
+                return False  # no camera pose near this frame (yet): skipped
+            model = self.modeler.update(frame, self.mask_of(frame.index, parts), camera)
+            if model is not None:
+                self._publish(model, stamp_ns)
+            elif self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
                 self._publish(self.modeler.model(), stamp_ns)
-            return False  # no camera pose near this frame (yet): skipped
-        model = self.modeler.update(frame, self.mask_of(frame.index, parts), camera)
-        if model is not None:
-            self._publish(model, stamp_ns)
-        elif self.eos_stamp is not None and stamp_ns >= self.eos_stamp:
-            self._publish(self.modeler.model(), stamp_ns)
-        return True
+            return True
 
     def on_end_of_sequence(self, stamp_ns: int) -> None:
         self.eos_stamp = stamp_ns
-        if not self.published and self.last_stamp >= stamp_ns:
-            self.guarded(lambda: self._publish(self.modeler.model(), stamp_ns), "object model")()
+        if not self._model_lock.acquire(blocking=False):
+            return  # the frames thread is on a frame (fusing, maybe): it sees eos_stamp when done and publishes
+        try:
+            if not self.published and self.last_stamp >= stamp_ns:
+                self.guarded(lambda: self._publish(self.modeler.model(), stamp_ns), "object model")()
+        finally:
+            self._model_lock.release()
 
     def _publish(self, model, stamp_ns: int) -> None:
         self.pub.publish_msg(convert.object_model_to_msg(object_mesh(model), stamp_ns))
