@@ -41,7 +41,12 @@ def _thinned_bag(tmp_path):
     return dst, seq.gt.num_frames
 
 
-def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_path, ros_domain_id):
+def _live_run(tmp_path, ros_domain_id, **parameters):
+    """The thinned bag at rate 1.0 into a live optimizer (window_s 0.3): (its final report, the hand states
+    that came, in order: (stamp, frame_id, hand_pose), frames, hand-stage frames, timeline frames)."""
+    from reisom_core import topics as T
+    from reisom_core.io.cdr import deserialize
+
     from reisom_nodes.cli.bench.live import _Probe
     from reisom_nodes.graph import Graph, NodeSpec
 
@@ -49,10 +54,19 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
     hand_frames = len(range(0, frames, SKIPPED["/reisom/hand/estimates"]))
     timeline = max(range(0, frames, SKIPPED["/reisom/hand/estimates"])) + 1  # camera frames, first..last hand frame
     probe = _Probe(ros_domain_id)
+    states: list[tuple[int, str, np.ndarray]] = []
+
+    def on_state(raw: bytes) -> None:
+        msg = deserialize(bytes(raw), T.HAND_STATE.msgtype)
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        with probe.lock:
+            states.append((stamp, str(msg.header.frame_id), np.array(msg.hand_pose, np.float64)))
+
+    probe.node.raw_subscription(T.HAND_STATE, on_state)
     graph = Graph([NodeSpec("optimizer", parameters={"window_s": 0.3, "eos_idle_timeout_s": 3.0,
                                                      "publish_markers": False, "overrides": list(FAST),
-                                                     "window_overrides": list(FAST)})], "processes", ros_domain_id,
-                  log_dir=tmp_path / "logs")
+                                                     "window_overrides": list(FAST), **parameters})],
+                  "processes", ros_domain_id, log_dir=tmp_path / "logs")
     try:
         graph.start()
         # a live graph warmed up (a camera's stream starts after it): the run worker has its models loaded
@@ -74,6 +88,13 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
         graph.stop()
         probe.close()
     assert report["status"] == "ok", report["message"] + graph.log_tail("reisom_optimizer")
+    assert len(probe.state_at) == timeline  # a hand state for every frame of the timeline
+    with probe.lock:
+        return report, list(states), frames, hand_frames, timeline, graph.log_tail("reisom_optimizer", 200)
+
+
+def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_path, ros_domain_id):
+    report, _, frames, hand_frames, timeline, _ = _live_run(tmp_path, ros_domain_id, final_run="all")
     assert report["num_frames"] == timeline, report["details"]["warnings"]  # camera frames, first..last hand frame
     live = report["details"]["live"]
     cov = live["coverage"]
@@ -85,9 +106,33 @@ def test_live_optimizer_at_real_rate_reconstructs_what_the_stages_processed(tmp_
     assert "object pose interpolated" in warnings and "camera pose interpolated" in warnings
     assert f"hand stage skipped {timeline - hand_frames} of {timeline} frames" in warnings
     assert live["latency_s"]["count"] == timeline and live["latency_s"]["median"] > 0
-    assert len(probe.state_at) == timeline  # a hand state for every frame of the timeline
     assert live["windows"] >= 1 and live["frames_stated_before_final"] > 0  # states while the stream ran
     assert report["details"]["losses"]["interaction/steps"] > 0
+
+
+def test_the_final_run_refines_only_the_frames_no_window_reached_and_keeps_the_windows_frames(tmp_path,
+                                                                                             ros_domain_id):
+    """final_run: unrefined (the default): the trajectory at the end of the stream has every frame; those a window
+    published are as the window published them (its state again, same pose), and only the others went through
+    the final run (final_only counts them)."""
+    from reisom_core import topics as T
+
+    report, states, _, _, timeline, log = _live_run(tmp_path, ros_domain_id)
+    assert report["num_frames"] == timeline, report["details"]["warnings"]
+    details, live = report["details"], report["details"]["live"]
+    assert details["final_run"]["mode"] == "unrefined", log
+    kept = details["final_run"]["frames_from_windows"]
+    assert kept == live["frames_refined_by_windows"] > 0 and live["windows"] >= 1
+    assert live.get("final_only", {}).get("frames", 0) == timeline - kept  # the rest: the final run's
+    by_stamp: dict[int, list[np.ndarray]] = {}
+    for stamp, frame, pose in states:
+        if frame == T.FRAME_WORLD:
+            by_stamp.setdefault(stamp, []).append(pose)
+    # the final run's state of a frame (its last) is the window's (an earlier one) exactly where a window reached it
+    same = sum(1 for poses in by_stamp.values() if len(poses) >= 2 and
+               any(np.array_equal(poses[-1], p) for p in poses[:-1]))
+    assert same >= kept, (same, kept, log)
+    assert live["reconstruction_coverage"]["duration_fraction"] > 0.9
 
 
 def test_perceived_states_go_out_in_the_scene_frame_before_the_object_is_known(tmp_path, ros_domain_id):

@@ -43,6 +43,7 @@ MAX_PENDING_PERCEIVED = 100
 # with 40 + 20; the rest of a window is the fixed part: contacts, object trajectory, acceptance, assembly).
 WINDOW_OVERRIDES = ("interaction.steps=15", "grasping.steps=10", "sdf_resolution=32", "sdf_hand_vertices=778")
 TIMELINES = ("camera", "hand")
+FINAL_RUNS = ("unrefined", "all")
 OUTPUTS = (T.TF_STATIC, T.TF, T.MARKERS, T.HAND_STATE, T.GRASP_EVENT, T.HAND_TRAJECTORY, T.RUN_REPORT)
 
 
@@ -93,6 +94,13 @@ class OptimizerNode(ReisomNode):
             "window_max_s", 1.0, "live: a window run takes at most this much of the newest stream no run published "
             "yet (when runs cannot keep up with the stream, older frames wait for the final run instead of making "
             "every later window longer: the latency after a window closes stays bounded), s"))
+        self.final_run = self.declare(
+            "final_run", "unrefined", "live: what the run at the end of the stream (or on ~/reconstruct) "
+            "reconstructs once windows ran: unrefined (only the frames no window refined, with the full budget and "
+            "what the windows found; the trajectory keeps the windows' frames as they published them) or all (the "
+            "whole stream from scratch)")
+        if self.final_run not in FINAL_RUNS:
+            raise InputError(f"{node_name}: final_run must be one of {', '.join(FINAL_RUNS)}, got {self.final_run!r}")
         self.window_overrides = self.declare("window_overrides", list(WINDOW_OVERRIDES),
                                              "ReconstructConfig overrides of window runs (lighter than the final "
                                              "run: bounded latency), key.sub=value")
@@ -133,6 +141,9 @@ class OptimizerNode(ReisomNode):
 
         self._carry = WindowCarry()  # what each live window hands to the next (grasp, world frame, hand)
         self._refined_ns: set[int] = set()  # frames whose window-refined state went out
+        from reisom_core.live.refined import RefinedFrames
+
+        self._refined_rows = RefinedFrames()  # their rows, which the final run keeps (final_run: unrefined)
         self._hand_side: str | None = None  # the side the windows reconstruct (perceived states follow it)
         self._perceived = 0  # perceived (and interpolated) hand states published
         self._side_choice = None  # the side the perceived states follow, and why (LiveHandStream.choose_side)
@@ -147,6 +158,7 @@ class OptimizerNode(ReisomNode):
         self._eos_at: float | None = None  # monotonic time the end-of-sequence marker arrived (live)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
+        self._hand_seen_ns: set[int] = set()  # hand-stage frames with a hand (live windows wait for one)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
         self._last_window_wall = time.monotonic()
         self._last_hand_at = -float("inf")  # monotonic time the newest hand-stage frame arrived
@@ -266,6 +278,9 @@ class OptimizerNode(ReisomNode):
         window refines each of them later."""
         hands = self.stream.add_hands(stamp, convert.msg_to_hand_estimates(
             deserialize(raw, T.HAND_ESTIMATES.msgtype), T.HAND_ESTIMATES.name))
+        if hands:
+            with self._lock:
+                self._hand_seen_ns.add(stamp)  # a window runs once it has a frame with a hand (window_span)
         self._pending_perceived.append((stamp, hands))
         del self._pending_perceived[:-MAX_PENDING_PERCEIVED]
         self._flush_perceived()
@@ -473,16 +488,24 @@ class OptimizerNode(ReisomNode):
             per_frame = {k: dict(v) for k, v in self._per_frame.items()}
             once = dict(self._once)
             if window_end is not None:  # a live window: its frames and the context before them; keep buffering
+                from reisom_core.live.windows import window_span
+
                 context_s = self.window_context_s if self._carry.grasp_stamp_s is None else \
                     min(self.window_context_s, self.window_context_carried_s)
                 # every unpublished frame (at most window_max_s of the newest: older ones wait for the final
-                # run), and the context before them
-                new_from = max(min(window_end - int(self.window_s * 1e9), self._published_ns + 1),
-                               window_end - int(max(self.window_max_s, self.window_s) * 1e9))
+                # run) as far as the object pose stage reached, once the hand stage saw a hand in them; and the
+                # context before them. Not yet: the window stays pending (the timer asks again)
+                span = window_span(window_end, self._published_ns, self.window_s, self.window_max_s,
+                                   max(self._per_frame[T.OBJECT_POSE.name], default=None), self.alignment.hold_s,
+                                   sorted(self._hand_seen_ns) if self.perceived_states else None)
+                if span is None or T.OBJECT_MODEL.name not in once:
+                    self._running = False
+                    return
+                new_from, last = span
                 start = new_from - int(context_s * 1e9)
-                per_frame = {k: {s: r for s, r in v.items() if start <= s <= window_end} for k, v in per_frame.items()}
+                per_frame = {k: {s: r for s, r in v.items() if start <= s <= last} for k, v in per_frame.items()}
                 self._windows.started(window_end)
-                self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, window_end),
+                self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, last),
                                                 name="reisom_optimizer_window", daemon=True)
                 self._worker.start()
                 return
@@ -549,6 +572,8 @@ class OptimizerNode(ReisomNode):
         for topic, msg, stamp in result_messages(result):
             if topic.name in (T.HAND_STATE.name, T.TF.name) and stamp in new:
                 self.pubs[topic.name].publish_msg(msg)
+        with self._lock:
+            self._refined_rows.add(result, new)
         now = time.monotonic()
         with self._lock:
             for stamp in sorted(new):
@@ -626,8 +651,16 @@ class OptimizerNode(ReisomNode):
                 # from scratch (grasp searched again, full budget), in the world frame the stream's states are in
                 world = WindowCarry(T_world_scene=self._carry.T_world_scene)
             # after the stream's end nothing of the graph is left to yield to: the run worker's priority back to 0
-            result, details = self._reconstruct(per_frame, once, carry=world, label="final run",
-                                                nice=0 if eos is not None else None)
+            nice = 0 if eos is not None else None
+            done = None
+            if not self.offline and self.final_run == "unrefined" and len(self._refined_rows):
+                try:
+                    done = self._final_unrefined(per_frame, once, nice)
+                except ReisomError as exc:  # e.g. a segment without a hand: the whole stream from scratch
+                    self.get_logger().warning(f"final run on the frames no window refined failed ({exc}); "
+                                              "reconstructing the whole stream instead")
+            result, details = done if done is not None else \
+                self._reconstruct(per_frame, once, carry=world, label="final run", nice=nice)
             if self._partial is not None:  # an accepted partial run says so in its report (-> summary.json)
                 details["completeness"] = dict(self._partial, accepted_partial=True)
                 details["warnings"] = list(details.get("warnings", [])) + [
@@ -645,6 +678,8 @@ class OptimizerNode(ReisomNode):
                 from reisom_core.live.windows import WindowSchedule
 
                 self._carry, self._hand_side = WindowCarry(), None
+                with self._lock:
+                    self._refined_rows.clear()
                 self._windows = WindowSchedule(self.window_s)
                 self.stream.end_of_stream()
             self._report("ok", "", result.num_frames, last_stamp, details)
@@ -666,6 +701,42 @@ class OptimizerNode(ReisomNode):
         finally:
             self.runs += 1
             self._running = False
+
+    def _final_unrefined(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
+                         nice: int | None) -> tuple[Any, dict[str, Any]]:
+        """The final run of ``final_run: unrefined``: each run of frames no window refined (with context on both
+        sides; runs closer than ``window_max_s`` are one) reconstructed with the full budget and the windows'
+        carry, merged with the windows' rows (reisom_core.live.refined). Returns (result, details)."""
+        from reisom_core.live.refined import merge_refined, unrefined_segments
+
+        hands = per_frame[T.HAND_ESTIMATES.name]
+        if not hands:
+            raise InputError(f"no frames on {T.HAND_ESTIMATES.name}")
+        lo, hi = min(hands), max(hands)
+        frames = sorted(hands) if self.timeline == "hand" else \
+            sorted(s for s in per_frame[T.CAMERA_INFO.name] if lo <= s <= hi)
+        with self._lock:
+            refined = self._refined_rows
+            segments = unrefined_segments(frames, refined, int(self.window_max_s * 1e9))
+        context = int(max(self.window_context_s, self.alignment.max_gap_s) * 1e9)
+        self.get_logger().info(f"final run: {sum(1 for s in frames if s in refined)} of {len(frames)} frames "
+                               f"refined by windows (kept); {len(segments)} run(s) of the others")
+        finals, details = [], {}
+        for a, b in segments:
+            part = {k: {s: r for s, r in v.items() if a - context <= s <= b + context} for k, v in per_frame.items()}
+            result, details = self._reconstruct(part, once, carry=self._carry, nice=nice,
+                                                label=f"final run on {a / 1e9:.3f}..{b / 1e9:.3f} s")
+            if result.hand.side != refined.side:
+                raise InputError(f"the frames {a / 1e9:.3f}..{b / 1e9:.3f} s are a {result.hand.side} hand, the "
+                                 f"windows' a {refined.side} one")
+            finals.append((result, (a, b)))
+        merged = merge_refined(refined, finals, self._carry.grasp_stamp_s)
+        details = {**{k: v for k, v in details.items() if k != "timings_s"}, "timings_s": merged.timings_s,
+                   "warnings": list(details.get("warnings", [])) + merged.warnings,
+                   "final_run": {"mode": "unrefined",
+                                 "frames_from_windows": int(sum(1 for s in frames if s in refined)),
+                                 "segments_s": [[a / 1e9, b / 1e9] for a, b in segments]}}
+        return merged, details
 
     def _publish_status(self, per_frame: dict[str, dict[int, bytes]], result, live: dict | None = None) -> None:
         """The optimizer's StageStatus after a window or run: frames reconstructed, coverage, latency so far."""
