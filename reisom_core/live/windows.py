@@ -8,9 +8,10 @@ that frame. A window that closes while a run is in progress is pending: the next
 running one ends and takes every frame no run published yet, so its frames' latency includes that wait.
 
 ``window_span`` says which frames a window run takes: every frame no run published yet (at most ``window_max_s``
-of the newest), but only as far as the object pose stage reached (its newest frame + ``hold_s``: a frame past it
-has no object pose, and a window whose frames all lack one fails), and only once the hand stage saw a hand in
-them (a window without one fails as well); otherwise the run waits (None) and costs nothing.
+of the newest), but only as far as the object pose stage reached (its newest pose + ``hold_s``: a frame past it
+has no object pose, and a window whose frames all lack one fails), only with a pose in reach of them, and only
+once the hand stage saw a hand in them (a window without one fails as well); otherwise the run waits (None) and
+costs nothing.
 """
 
 from __future__ import annotations
@@ -59,18 +60,22 @@ class WindowSchedule:
 
 
 def window_span(window_end_ns: int, published_ns: int, window_s: float, window_max_s: float,
-                newest_pose_ns: int | None, hold_s: float, hand_seen_ns: Sequence[int] | None = None
+                pose_ns: Sequence[int], hold_s: float, hand_seen_ns: Sequence[int] | None = None
                 ) -> tuple[int, int] | None:
     """The new frames ``(first, last)`` (stamps, ns, inclusive) of a window run on the window that ends at
     ``window_end_ns``, or None when it cannot run yet (see the module docstring). ``published_ns``: the newest
-    frame a run published; ``newest_pose_ns``: the object pose stage's newest frame (None: none yet);
+    frame a run published; ``pose_ns``: sorted stamps of the object pose stage's frames with a pose (not lost);
     ``hand_seen_ns``: sorted stamps of the hand-stage frames with a hand (None: not known, no check)."""
     first = max(min(window_end_ns - int(window_s * 1e9), published_ns + 1),
                 window_end_ns - int(max(window_max_s, window_s) * 1e9))
-    if newest_pose_ns is None:
+    if not len(pose_ns):
         return None
-    last = min(int(window_end_ns), int(newest_pose_ns) + int(hold_s * 1e9))
+    hold = int(hold_s * 1e9)
+    last = min(int(window_end_ns), int(pose_ns[-1]) + hold)
     if last < first:
+        return None
+    i = bisect.bisect_left(pose_ns, first - hold)  # a pose in reach of the new frames
+    if i >= len(pose_ns) or pose_ns[i] > last + hold:
         return None
     if hand_seen_ns is not None:
         i = bisect.bisect_left(hand_seen_ns, first)

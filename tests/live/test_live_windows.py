@@ -48,18 +48,22 @@ def test_a_window_run_takes_the_unpublished_frames_only_as_far_as_the_object_pos
     from reisom_core.live.windows import window_span
 
     ms = 1_000_000
+    poses = [2400 * ms, 2900 * ms]
     # nothing published: the newest window_max_s (1 s) of frames up to the window's end (3 s) ...
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2900 * ms, 0.2) == (2000 * ms, 3000 * ms)
+    assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2) == (2000 * ms, 3000 * ms)
     # ... after a run published up to 2.2 s: from there on; the window is window_s (0.5 s) long at least
-    assert window_span(3000 * ms, 2200 * ms, 0.5, 1.0, 2900 * ms, 0.2) == (2200 * ms + 1, 3000 * ms)
-    assert window_span(3000 * ms, 2600 * ms, 0.5, 1.0, 2900 * ms, 0.2) == (2500 * ms, 3000 * ms)
-    # the object pose stage lags: the window ends at its newest frame + hold_s (later frames: the next window)
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2500 * ms, 0.2) == (2000 * ms, 2700 * ms)
-    # no pose yet, or none within reach of the new frames: it waits (the run would fail: object lost throughout)
-    assert window_span(3000 * ms, -1, 0.5, 1.0, None, 0.2) is None
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 1500 * ms, 0.2) is None
+    assert window_span(3000 * ms, 2200 * ms, 0.5, 1.0, poses, 0.2) == (2200 * ms + 1, 3000 * ms)
+    assert window_span(3000 * ms, 2600 * ms, 0.5, 1.0, poses, 0.2) == (2500 * ms, 3000 * ms)
+    # the object pose stage lags: the window ends at its newest pose + hold_s (later frames: the next window)
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [2500 * ms], 0.2) == (2000 * ms, 2700 * ms)
+    # no pose yet, none within reach of the new frames, or only after them: it waits (the run would fail: the
+    # object lost in all its frames)
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [], 0.2) is None
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [1500 * ms], 0.2) is None
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [1500 * ms, 3500 * ms], 0.2) is None
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [1850 * ms, 3500 * ms], 0.2) == (2000 * ms, 3000 * ms)
     # the hand stage saw a hand in the new frames: it runs; only before them (or none): it waits
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2900 * ms, 0.2, [2100 * ms]) == (2000 * ms, 3000 * ms)
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2900 * ms, 0.2, [1900 * ms]) is None
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2900 * ms, 0.2, []) is None
-    assert window_span(3000 * ms, -1, 0.5, 1.0, 2500 * ms, 0.2, [2800 * ms]) is None  # past the pose's reach
+    assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2, [2100 * ms]) == (2000 * ms, 3000 * ms)
+    assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2, [1900 * ms]) is None
+    assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2, []) is None
+    assert window_span(3000 * ms, -1, 0.5, 1.0, [2500 * ms], 0.2, [2800 * ms]) is None  # past the pose's reach

@@ -21,6 +21,8 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from reisom_core import topics as T
 from reisom_core.errors import InputError, ReisomError
 from reisom_core.io import convert, new_msg
@@ -159,6 +161,7 @@ class OptimizerNode(ReisomNode):
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
         self._mask_stamps: set[int] = set()  # frames the mask stage processed (live coverage)
         self._hand_seen_ns: set[int] = set()  # hand-stage frames with a hand (live windows wait for one)
+        self._pose_valid_ns: set[int] = set()  # object pose frames with a pose, not lost (live windows need one)
         self._published_ns = -1  # newest frame whose hand state went out (live windows)
         self._last_window_wall = time.monotonic()
         self._last_hand_at = -float("inf")  # monotonic time the newest hand-stage frame arrived
@@ -236,8 +239,12 @@ class OptimizerNode(ReisomNode):
         stamp = header_stamp_ns(raw, typename)
         if stamp is None:
             raise InputError(f"{topic}: message without a header stamp")
+        valid_pose = topic == T.OBJECT_POSE.name and not self.offline and bool(np.isfinite(convert.pose_stamped_to_T(
+            deserialize(raw, T.OBJECT_POSE.msgtype), T.OBJECT_POSE.name)).all())  # NaN: lost
         with self._lock:
             self._last_input = time.monotonic()
+            if valid_pose:
+                self._pose_valid_ns.add(stamp)
             if topic == T.HAND_ESTIMATES.name:
                 self._last_hand_at = self._last_input
             if topic in self._per_frame:
@@ -496,7 +503,7 @@ class OptimizerNode(ReisomNode):
                 # run) as far as the object pose stage reached, once the hand stage saw a hand in them; and the
                 # context before them. Not yet: the window stays pending (the timer asks again)
                 span = window_span(window_end, self._published_ns, self.window_s, self.window_max_s,
-                                   max(self._per_frame[T.OBJECT_POSE.name], default=None), self.alignment.hold_s,
+                                   sorted(self._pose_valid_ns), self.alignment.hold_s,
                                    sorted(self._hand_seen_ns) if self.perceived_states else None)
                 if span is None or T.OBJECT_MODEL.name not in once:
                     self._running = False
