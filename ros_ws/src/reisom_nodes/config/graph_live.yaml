@@ -19,13 +19,19 @@ nodes:
     nice: 5
     parameters: {max_rate_hz: 5.0}  # camera poses interpolated in between (gaps up to 0.5 s)
   - kind: object_model
-    parameters: {overrides: ["object_model.fusion.frames=3"], max_rate_hz: 2.0}  # a model after 3 masked views
-    # (live: the pose stage tracks once it has one; fusing a view took a whole core-second under load). Not nicer:
-    # a burst at the start that the object pose, the world frame and every window wait for (5 nicer, on a loaded
-    # machine it came after the 5 s stream had ended and no window ran)
+    parameters: {overrides: ["object_model.fusion.frames=3"], max_rate_hz: 5.0}  # a model after 3 masked views
+    # (live: the pose stage tracks once it has one; fusing took a whole core-second under load). A view costs
+    # next to nothing until the fusion, so at the mask stage's rate (5): the model ~1 s after the prompt instead
+    # of ~2 s at 2 Hz. Not nicer: a burst at the start that the object pose, the world frame and every window
+    # wait for (5 nicer, on a loaded machine it came after the 5 s stream had ended and no window ran)
   - kind: object_pose
     nice: 5
-    parameters: {max_rate_hz: 5.0}
+    parameters: {max_rate_hz: 2.0, live_backlog_tracked: 3}  # ~270 ms of CPU a frame (ICP): 2 Hz is ~0.5 core
+    # (uncapped it took what the hand stage needed); when the model comes it tracks 3 of the frames that waited
+    # for it (8 took ~3 s, and the stream's own frames came after the stream had ended)
   - kind: hand
+    parameters: {overrides: ["hand.mediapipe.max_num_hands=1"]}  # live only: palm detection is skipped while the
+    # one hand is tracked (DexYCB: 50 vs 62 ms CPU a frame, hand-stage MPJPE 27.7 vs 28.0 mm; docs/live.md); it
+    # can never find a second hand (the live graph follows one hand anyway)
   - kind: optimizer
     parameters: {window_frames: 0, window_s: 0.5, eos_idle_timeout_s: 5.0}

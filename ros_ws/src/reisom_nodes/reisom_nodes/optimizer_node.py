@@ -510,7 +510,11 @@ class OptimizerNode(ReisomNode):
                     return
                 new_from, last = span
                 start = new_from - int(context_s * 1e9)
-                per_frame = {k: {s: r for s, r in v.items() if start <= s <= last} for k, v in per_frame.items()}
+                # the camera and object poses in reach of its frames too (held or interpolated onto them)
+                reach = {T.TF.name: int(self.alignment.max_gap_s * 1e9),
+                         T.OBJECT_POSE.name: int(self.alignment.max_gap_s * 1e9)}
+                per_frame = {k: {s: r for s, r in v.items() if start - reach.get(k, 0) <= s <= last + reach.get(k, 0)}
+                             for k, v in per_frame.items()}
                 self._windows.started(window_end)
                 self._worker = threading.Thread(target=self._run_window, args=(per_frame, once, last),
                                                 name="reisom_optimizer_window", daemon=True)
