@@ -550,7 +550,12 @@ class OptimizerNode(ReisomNode):
         try:
             if T.OBJECT_MODEL.name not in once or not per_frame[T.HAND_ESTIMATES.name]:
                 return  # nothing to reconstruct yet (no model, no hand frames): the next window tries again
-            result, details = self._reconstruct(per_frame, once, self.window_config, carry=self._carry,
+            # the side: configured; else, once the object had a pose, the hand that came near it over the stream
+            # so far (the perceived states' choice); else the window's own: its few frames alone may hold one
+            # mislabelled detection (bench: a "left" hand at 1 s; the right one manipulating)
+            choice = self._side_choice
+            side = self.side or (choice.side if choice is not None and choice.basis == "manipulating" else None)
+            result, details = self._reconstruct(per_frame, once, self.window_config, carry=self._carry, side=side,
                                                 label=f"window up to {window_end} ns")
             self._carry = result.carry
             self._hand_side = result.hand.side
@@ -735,7 +740,7 @@ class OptimizerNode(ReisomNode):
         finals, details = [], {}
         for a, b in segments:
             part = {k: {s: r for s, r in v.items() if a - context <= s <= b + context} for k, v in per_frame.items()}
-            result, details = self._reconstruct(part, once, carry=self._carry, nice=nice,
+            result, details = self._reconstruct(part, once, carry=self._carry, nice=nice, side=refined.side,
                                                 label=f"final run on {a / 1e9:.3f}..{b / 1e9:.3f} s")
             if result.hand.side != refined.side:
                 raise InputError(f"the frames {a / 1e9:.3f}..{b / 1e9:.3f} s are a {result.hand.side} hand, the "
@@ -777,13 +782,14 @@ class OptimizerNode(ReisomNode):
             self._published_ns = max([self._published_ns, *(convert.seconds_to_ns(s) for s in result.stamps_s)])
 
     def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
-                     config=None, carry=None, label: str = "run", nice: int | None = None):
+                     config=None, carry=None, label: str = "run", nice: int | None = None,
+                     side: str | None = None):
         """``reisom_core.live.buffers.reconstruct_buffers`` of the buffers (live: on one timeline first), in the run
         worker when there is one (live), else here. Returns (result, details); ``self.obj`` is the sequence's
         object (the markers' mesh)."""
         from reisom_core.live.buffers import HandModelSpec, RunJob, reconstruct_buffers
 
-        job = RunJob(per_frame, once, config or self.config, side=self.side or None, carry=carry,
+        job = RunJob(per_frame, once, config or self.config, side=side or self.side or None, carry=carry,
                      carried_side=self._hand_side, timeline=None if self.offline else self.timeline,
                      alignment=self.alignment, label=label, nice=nice,
                      hand_model=HandModelSpec(self.hand_model_kind, self.mano_dir or None, self.config.dtype))
