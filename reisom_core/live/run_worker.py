@@ -37,6 +37,18 @@ from typing import Any
 from reisom_core.errors import InputError, ReisomError
 
 _PR_SET_PDEATHSIG = 1
+# The child's first lines: die with the parent before anything is imported (importing reisom_core.live, which
+# ``-m reisom_core.live.run_worker`` does first, took 10-20 s on a loaded machine, and a parent killed meanwhile
+# left the worker running that long), then the module as __main__. argv: parent pid, nice, name, fd.
+_BOOT = ("import ctypes, os, signal, sys\n"
+         "try:\n"
+         f"    ctypes.CDLL(None, use_errno=True).prctl({_PR_SET_PDEATHSIG}, int(signal.SIGKILL), 0, 0, 0)\n"
+         "except (OSError, AttributeError):\n"
+         "    pass\n"
+         "if os.getppid() != int(sys.argv[1]):\n"
+         "    os._exit(1)\n"
+         "import runpy\n"
+         "runpy.run_module('reisom_core.live.run_worker', run_name='__main__')\n")
 
 
 class RunWorkerError(ReisomError):
@@ -87,8 +99,7 @@ class RunWorker:
         self._conn, child = Pipe(duplex=True)  # a socket pair
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "reisom_core.live.run_worker", str(os.getpid()), str(int(nice)), name,
-                 str(child.fileno())],
+                [sys.executable, "-c", _BOOT, str(os.getpid()), str(int(nice)), name, str(child.fileno())],
                 stdin=subprocess.DEVNULL, stdout=None, stderr=None, start_new_session=True,
                 env=dict(os.environ if env is None else env), close_fds=True, pass_fds=(child.fileno(),))
         except OSError as exc:
