@@ -36,7 +36,8 @@ def unwrap_hand_pose(hand_pose: Float[np.ndarray, "T 48"]) -> Float[np.ndarray, 
 def slerp_hand_pose(pose_a: Float[np.ndarray, "... 48"], pose_b: Float[np.ndarray, "... 48"],
                     t: Float[np.ndarray, "..."] | float) -> Float[np.ndarray, "... 48"]:
     """Per-joint geodesic interpolation of MANO poses: t = 0 gives ``pose_a``'s rotations, t = 1 ``pose_b``'s, along
-    the shorter arc; ``pose_a``, ``pose_b`` and ``t`` broadcast over the leading dimensions.
+    the shorter arc; ``pose_a``, ``pose_b`` and ``t`` broadcast over the leading dimensions (one pair of poses at
+    N fractions: ``t`` of shape (N,)).
 
     A blend of the axis-angle vectors themselves is not a rotation between the two: the same rotation has the vectors
     u (theta + 2 pi k) (``unwrap_axis_angle``), and two trajectories unwrapped from different frames differ by
@@ -45,8 +46,8 @@ def slerp_hand_pose(pose_a: Float[np.ndarray, "... 48"], pose_b: Float[np.ndarra
     """
     a = np.asarray(pose_a, dtype=np.float64)
     b = np.asarray(pose_b, dtype=np.float64)
-    shape = np.broadcast_shapes(a.shape, b.shape)
-    lead = shape[:-1]
+    lead = np.broadcast_shapes(a.shape[:-1], b.shape[:-1], np.shape(t))
+    shape = (*lead, 48)
     tt = np.broadcast_to(np.asarray(t, dtype=np.float64), lead)[..., None].repeat(16, axis=-1)
     qa = so3.axis_angle_to_quaternion(np.broadcast_to(a, shape).reshape(*lead, 16, 3).copy())
     qb = so3.axis_angle_to_quaternion(np.broadcast_to(b, shape).reshape(*lead, 16, 3).copy())

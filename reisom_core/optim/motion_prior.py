@@ -20,9 +20,9 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from reisom_core.errors import InputError, ModelUnavailableError
-from reisom_core.geometry import so3
 
 from .config import MotionPriorConfig
+from .continuity import slerp_hand_pose
 from .motion_prior_egoallo import EgoAlloMotionPrior, load_egoallo  # imports EgoAllo itself only when built
 
 
@@ -92,16 +92,6 @@ def _min_jerk_profile(s):
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
-def _slerp_pose(pose_a: np.ndarray, pose_b: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Per-joint quaternion slerp of two (48,) axis-angle poses at fractions s (N,) -> (N, 48)."""
-    qa = so3.axis_angle_to_quaternion(pose_a.reshape(16, 3))
-    qb = so3.axis_angle_to_quaternion(pose_b.reshape(16, 3))
-    n = s.shape[0]
-    q = so3.quaternion_slerp(np.broadcast_to(qa, (n, 16, 4)).copy(), np.broadcast_to(qb, (n, 16, 4)).copy(),
-                             np.repeat(s[:, None], 16, axis=1))
-    return so3.quaternion_to_axis_angle(q).reshape(n, 48)
-
-
 class KinematicCompletion:
     """Slerp + minimum-jerk completion (the default prior; frames are uniformly spaced in time)."""
 
@@ -166,7 +156,7 @@ class KinematicCompletion:
                 continue
             ts = np.arange(a + 1, b)
             s = (ts - a) / (b - a)
-            hand_pose[ts] = _slerp_pose(hand_pose[a], hand_pose[b], s)
+            hand_pose[ts] = slerp_hand_pose(hand_pose[a], hand_pose[b], s)
             transl[ts] = _quintic(transl[a], vel(a, -1), transl[b], vel(b, +1), s, float(b - a))
         # leading frames: from the prescribed initial pose at frame 0 to the first observation
         f = int(obs[0])
@@ -174,7 +164,7 @@ class KinematicCompletion:
             init = initial_pose or self.initial_pose(observed_mask, hand_pose, transl, approach_dir)
             ts = np.arange(0, f)
             s = ts / f
-            hand_pose[ts] = _slerp_pose(np.asarray(init.hand_pose, dtype=np.float64), hand_pose[f],
+            hand_pose[ts] = slerp_hand_pose(np.asarray(init.hand_pose, dtype=np.float64), hand_pose[f],
                                         _min_jerk_profile(s))
             if self.config.leading == "hold":
                 transl[ts] = transl[f]
