@@ -26,9 +26,9 @@ nodes:
     # wait for (5 nicer, on a loaded machine it came after the 5 s stream had ended and no window ran)
   - kind: object_pose
     nice: 5
-    parameters: {max_rate_hz: 2.0, live_backlog_tracked: 3}  # ~270 ms of CPU a frame (ICP): 2 Hz is ~0.5 core
-    # (uncapped it took what the hand stage needed); when the model comes it tracks 3 of the frames that waited
-    # for it (8 took ~3 s, and the stream's own frames came after the stream had ended)
+    parameters: {max_rate_hz: 2.0}  # ~270 ms of CPU a frame (ICP): at 2 Hz at most ~0.5 core on an idle machine
+    # (5 Hz did not bind: the stage then took a whole core from the hand stage). live_backlog_tracked 3 instead
+    # of 8 was tried and dropped: the pose covered 3-27 % of the stream instead of 27-51 % (docs/live.md)
   - kind: hand
     parameters: {overrides: ["hand.mediapipe.max_num_hands=1"]}  # live only: palm detection is skipped while the
     # one hand is tracked (DexYCB: 50 vs 62 ms CPU a frame, hand-stage MPJPE 27.7 vs 28.0 mm; docs/live.md); it
