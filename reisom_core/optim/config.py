@@ -41,6 +41,12 @@ class StageSplitConfig:
     onset_window: int = 5
     onset_eps_o_m: float = 0.002
     onset_eps_r_rad: float = math.radians(1.5)
+    # rotations measured by what they do to the object's surface (not in the paper; stage_split.SurfaceRotation):
+    # "surface" = the angle times the share of its points' motion that leaves the surface (0 about a symmetry
+    # axis, which no image shows and a tracker's estimate jitters about), "angle" = the paper's rotation angle;
+    # applies to every rotation test here (the per-frame rule, the onset refinement, the lost-pose gap rule)
+    rotation_change: Literal["angle", "surface"] = "surface"
+    surface_points: int = 300  # farthest-point samples of the object's vertices for "surface"
 
 
 @dataclass
@@ -263,8 +269,11 @@ class MotionPriorConfig:
     extrapolate_speed: bool = True
     # the velocity at a gap's keyframe (where the completion meets the observations, its end velocity): the
     # least-squares slope over the observed frames among the keyframe and the next ``velocity_frames`` frames
-    # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity)
-    velocity_frames: int = 1
+    # beyond it (1 = the difference to the adjacent frame, before 2026-12-17; motion_prior.keyframe_velocity).
+    # One noisy estimate next to a gap no longer sets the fill's end velocity, which the minimum-jerk curve
+    # multiplies by the gap's length (real DexYCB view 840: a 45 mm step after the first estimate put the filled
+    # first visible frame 157 mm off; 5 frames: MRPE over the visible frames 153 -> 99 mm)
+    velocity_frames: int = 5
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
     leading: Literal["approach", "hold"] = "approach"

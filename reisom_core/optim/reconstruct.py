@@ -205,7 +205,8 @@ def object_trajectory_step(sequence: PerceptionSequence, config: ReconstructConf
     obj_valid = np.asarray(o.valid, dtype=bool)
     T_cam_obj_in = np.where(obj_valid[:, None, None], np.asarray(o.T_cam_obj, dtype=np.float64), np.eye(4))
     T_scene_obj_raw = fill_invalid_poses(T_scene_cam @ T_cam_obj_in, obj_valid)
-    split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split)  # warns about lost poses itself
+    split = split_stages(T_scene_obj_raw, obj_valid, config.stage_split,  # warns about lost poses itself
+                         (np.asarray(o.vertices_obj, dtype=np.float64), np.asarray(o.faces, dtype=np.int64)))
     t_star = split.grasp_frame if grasp_frame is None or grasp_frame < 0 else int(grasp_frame)
     T_scene_obj = smooth_object_trajectory(T_scene_obj_raw, t_star, config.one_euro, sequence.stamps_s)
     return ObjectTrack(T_scene_obj_raw, T_scene_obj, se3.invert_T(T_scene_obj),

@@ -88,3 +88,51 @@ def test_m_consecutive(m):
     tr[10:, 0] = 0.01 * np.arange(1, n - 9)
     split = split_stages(_poses(tr), None, StageSplitConfig(m=m))
     assert split.grasp_frame == 9
+
+
+def _mesh(kind):
+    import trimesh
+
+    m = trimesh.creation.cylinder(radius=0.05, height=0.12, sections=64) if kind == "cylinder" else \
+        trimesh.creation.box(extents=(0.16, 0.08, 0.04))
+    return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
+
+
+def test_surface_rotation_ignores_a_symmetry_axis_and_keeps_other_rotations():
+    from reisom_core.optim.stage_split import SurfaceRotation
+
+    surf = SurfaceRotation(*_mesh("cylinder"), points=300)
+    I = np.eye(3)[None]
+    about_axis = so3.axis_angle_to_matrix(np.array([[0.0, 0.0, math.radians(25.0)]]))  # trimesh's axis is z
+    tilt = so3.axis_angle_to_matrix(np.array([[math.radians(10.0), 0.0, 0.0]]))
+    assert surf(I, about_axis)[0] < math.radians(0.5)
+    assert surf(I, tilt)[0] > math.radians(3.0)
+    box = SurfaceRotation(*_mesh("box"), points=300)
+    yaw = so3.axis_angle_to_matrix(np.array([[0.0, 0.0, math.radians(10.0)]]))
+    assert box(I, yaw)[0] > math.radians(3.0)  # no symmetry there: most of it shows
+
+
+def test_a_symmetric_objects_rotation_jitter_at_rest_is_not_a_grasp():
+    """A can at rest whose tracked rotation about its axis jitters by up to 30 deg per frame (real DexYCB), lifted
+    from frame 30: measured by its surface, the grasp is the lift; by the angle, the jitter fires the rule early."""
+    rng = np.random.default_rng(5)
+    n = 45
+    tr = np.zeros((n, 3)) + [0.0, 0.0, 0.6]
+    tr[31:, 2] += 0.01 * np.arange(1, n - 30)
+    rv = np.zeros((n, 3))
+    rv[:, 2] = rng.uniform(-0.5, 0.5, n)  # about the can's axis
+    rv[:, :2] = rng.normal(0, math.radians(0.2), (n, 2))  # a little tilt jitter
+    T = _poses(tr, rv)
+    cfg = StageSplitConfig(rotation_change="surface")
+    assert split_stages(T, None, cfg, _mesh("cylinder")).grasp_frame == 30
+    assert split_stages(T, None, StageSplitConfig(rotation_change="angle"), _mesh("cylinder")).grasp_frame < 20
+    assert split_stages(T, None, cfg).grasp_frame < 20  # no mesh: the angle, as the paper
+
+
+def test_surface_rotation_still_detects_an_in_place_turn_of_an_asymmetric_object():
+    n = 20
+    rv = np.zeros((n, 3))
+    rv[8:, 2] = math.radians(5.0) * np.arange(1, n - 7)
+    T = _poses(np.zeros((n, 3)) + [0, 0, 0.6], rv)
+    split = split_stages(T, None, StageSplitConfig(rotation_change="surface"), _mesh("box"))
+    assert split.t_o is None and split.grasp_frame in (7, 8)
