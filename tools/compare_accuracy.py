@@ -42,26 +42,29 @@ def compare_markdown(runs: list[dict], labels: list[str]) -> str:
     variants = [v for v in per[0] if all(v in p for p in per)]
     bases = ", ".join(f"{lab} {r.get('seed_base')}" for lab, r in zip(labels, runs))
     lines = [f"Seed bases: {bases}. "
-             "Cells: mean / median / worst over the sequences. Worse than input: MRPE > 1.05x input, IV > the "
-             "GT-wrist input's, MPJPE > input + 0.5 mm, JM > input.", "",
-             "| Variant | run | n | MRPE ratio | IV reisom cm³ | MPJPE in → out | JM in → out | worse: MRPE / IV / MPJPE / JM |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Cells: mean / median / worst over the sequences; reisom on the input's frames (reisom_common), except "
+             "the all-visible MRPE ratio (the paper's row). Worse than input: MRPE > 1.05x input (and > 1.1x), IV > "
+             "the GT-wrist input's, MPJPE > input + 0.5 mm, JM > input.", "",
+             "| Variant | run | n | MRPE ratio | MRPE ratio all visible | IV reisom cm³ | MPJPE in → out | JM in → out | "
+             "worse: MRPE 1.05x / 1.1x / IV / MPJPE / JM |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for v in variants:
         if len({tuple(_seeds(p[v])) for p in per}) != 1:
             lines.append(f"| {v} | - | - | the runs did not use the same seeds | | | | |")
             continue
         for lab, p in zip(labels, per):
             es = p[v]
-            ratio = distribution([e["rows"]["reisom"]["mrpe_mm"] / e["rows"]["input"]["mrpe_mm"] for e in es])
-            iv = distribution([e["rows"]["reisom"]["iv_mean_cm3"] for e in es])
+            ratio = distribution([e["rows"]["reisom_common"]["mrpe_mm"] / e["rows"]["input"]["mrpe_mm"] for e in es])
+            ratio_all = distribution([e["rows"]["reisom"]["mrpe_mm"] / e["rows"]["input"]["mrpe_mm"] for e in es])
+            iv = distribution([e["rows"]["reisom_common"]["iv_mean_cm3"] for e in es])
             mi = distribution([e["rows"]["input"]["mpjpe_mm"] for e in es])
-            mo = distribution([e["rows"]["reisom"]["mpjpe_mm"] for e in es])
+            mo = distribution([e["rows"]["reisom_common"]["mpjpe_mm"] for e in es])
             ji = distribution([e["rows"]["input"]["jm"] for e in es])
-            jo = distribution([e["rows"]["reisom"]["jm"] for e in es])
+            jo = distribution([e["rows"]["reisom_common"]["jm"] for e in es])
             w = [worse_than_input(e["rows"]) for e in es]
-            cnt = " / ".join(str(int(np.sum([f[k] for f in w]))) for k in ("mrpe", "iv", "mpjpe", "jm"))
-            lines.append(f"| {v} | {lab} | {len(es)} | {_fmt(ratio)} | {_fmt(iv)} | {mi['mean']:.2f} → {_fmt(mo)} | "
-                         f"{ji['mean']:.2f} → {_fmt(jo)} | {cnt} of {len(es)} |")
+            cnt = " / ".join(str(int(np.sum([f[k] for f in w]))) for k in ("mrpe", "mrpe_1.1", "iv", "mpjpe", "jm"))
+            lines.append(f"| {v} | {lab} | {len(es)} | {_fmt(ratio)} | {_fmt(ratio_all)} | {_fmt(iv)} | "
+                         f"{mi['mean']:.2f} → {_fmt(mo)} | {ji['mean']:.2f} → {_fmt(jo)} | {cnt} of {len(es)} |")
     return "\n".join(lines) + "\n"
 
 

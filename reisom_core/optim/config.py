@@ -269,11 +269,12 @@ class MotionPriorConfig:
     extrapolate_speed: bool = True
     # the velocity at a gap's keyframe (where the completion meets the observations, its end velocity): the
     # least-squares slope over the observed frames among the keyframe and the next ``velocity_frames`` frames
-    # beyond it (1 = the difference to the adjacent frame, before 2026-12-17; motion_prior.keyframe_velocity).
-    # One noisy estimate next to a gap no longer sets the fill's end velocity, which the minimum-jerk curve
-    # multiplies by the gap's length (real DexYCB view 840: a 45 mm step after the first estimate put the filled
-    # first visible frame 157 mm off; 5 frames: MRPE over the visible frames 153 -> 99 mm)
-    velocity_frames: int = 5
+    # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity). Measured, not the
+    # default: 5 frames keep one noisy estimate next to a gap from setting the fill's end velocity, which the
+    # minimum-jerk curve multiplies by the gap's length (real DexYCB, MRPE over the visible frames: 840 147 -> 78,
+    # 836 534 -> 267 mm), but on a smooth, slowing synthetic approach the one-sided slope lags the velocity at
+    # the first estimate (seed 697318972: 42.9 -> 48.7 mm mild, 33.1 -> 41.9 paper; docs/accuracy.md)
+    velocity_frames: int = 1
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
     leading: Literal["approach", "hold"] = "approach"
