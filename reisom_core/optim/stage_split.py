@@ -68,28 +68,44 @@ class SurfaceRotation:
     """Rotation angles as far as the object's surface shows them: angle(R_a^T R_b) times the mean distance from
     the surface of ``points`` (farthest-point samples of the vertices) turned by R_a^T R_b about the vertices'
     centroid, over the mean distance they moved. 0 for a rotation about a symmetry axis; about the angle for one
-    that moves points off the surface; in between where they partly slide along it."""
+    that moves points off the surface; in between where they partly slide along it. The share is computed only
+    for angles above ``floor`` (it can only lower an angle, and every test here compares with a threshold at or
+    above it); smaller ones are returned as they are."""
 
-    def __init__(self, vertices_obj: np.ndarray, faces: np.ndarray, points: int):
+    def __init__(self, vertices_obj: np.ndarray, faces: np.ndarray, points: int, floor: float = 0.0):
+        self._vertices = np.asarray(vertices_obj, dtype=np.float64)
+        self._faces = np.asarray(faces, dtype=np.int64)
+        self._count = int(points)
+        self.floor = float(floor)
+        self._mesh = None
+
+    def _setup(self) -> None:
         from reisom_core.geometry.sdf import MeshDistance
 
         from .fast_hand import farthest_point_subset
 
-        v = np.asarray(vertices_obj, dtype=np.float64)
-        self.mesh = MeshDistance(v, np.asarray(faces, dtype=np.int64))
+        v = self._vertices
+        self._mesh = MeshDistance(v, self._faces)
         self.centre = v.mean(axis=0)
-        self.points = v[farthest_point_subset(torch.as_tensor(v), int(points)).numpy()] - self.centre
+        self.points = v[farthest_point_subset(torch.as_tensor(v), self._count).numpy()] - self.centre
 
     def __call__(self, R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
         """Effective angles (radians) of the rotations R_a -> R_b, (K, 3, 3) each."""
         R_a, R_b = np.asarray(R_a).reshape(-1, 3, 3), np.asarray(R_b).reshape(-1, 3, 3)
         angle = np.atleast_1d(so3.geodesic_angle(R_a, R_b)).astype(np.float64)
-        R_rel = np.einsum("kji,kjl->kil", R_a, R_b)  # R_a^T R_b
+        k = np.flatnonzero(angle > self.floor)
+        if k.size == 0:
+            return angle
+        if self._mesh is None:
+            self._setup()
+        R_rel = np.einsum("kji,kjl->kil", R_a[k], R_b[k])  # R_a^T R_b
         q = np.einsum("kij,nj->kni", R_rel, self.points)
         moved = np.linalg.norm(q - self.points[None], axis=-1).mean(axis=1)
-        off = self.mesh.unsigned((q + self.centre).reshape(-1, 3)).reshape(q.shape[:2]).mean(axis=1)
+        off = self._mesh.unsigned((q + self.centre).reshape(-1, 3)).reshape(q.shape[:2]).mean(axis=1)
         share = np.where(moved > 1e-12, np.minimum(off / np.maximum(moved, 1e-12), 1.0), 0.0)
-        return angle * share
+        out = angle.copy()
+        out[k] = angle[k] * share
+        return out
 
 
 def _backtrack_onset(T: np.ndarray, grasp: int, config: StageSplitConfig,
@@ -156,7 +172,8 @@ def split_stages(
     if not valid.all():
         warnings.append(f"object pose lost in {int((~valid).sum())} of {n} frames; interpolated for the stage split")
     T = fill_invalid_poses(T_scene_obj, valid)
-    surface = SurfaceRotation(*mesh, config.surface_points) \
+    surface = SurfaceRotation(*mesh, config.surface_points,
+                              floor=min(config.eps_r_rad, config.onset_eps_r_rad, config.m * config.eps_r_rad)) \
         if mesh is not None and config.rotation_change == "surface" else None
     d_o = np.zeros(n)
     d_r = np.zeros(n)
