@@ -28,7 +28,7 @@ nodes:
     nice: 5
     parameters: {max_rate_hz: 2.0}  # ~270 ms of CPU a frame (ICP): at 2 Hz at most ~0.5 core on an idle machine
     # (5 Hz did not bind: the stage then took a whole core from the hand stage). live_backlog_tracked 3 instead
-    # of 8 was tried and dropped: the pose covered 3-27 % of the stream instead of 27-51 % (docs/live.md)
+    # of 8 was tried and dropped: the pose covered 3-27 % of the stream instead of 27-55 % (docs/live.md)
   - kind: hand
     parameters: {overrides: ["hand.mediapipe.max_num_hands=1"]}  # live only: palm detection is skipped while the
     # one hand is tracked (DexYCB: 50 vs 62 ms CPU a frame, hand-stage MPJPE 27.7 vs 28.0 mm; docs/live.md); it
