@@ -41,6 +41,12 @@ class StageSplitConfig:
     onset_window: int = 5
     onset_eps_o_m: float = 0.002
     onset_eps_r_rad: float = math.radians(1.5)
+    # rotations measured by what they do to the object's surface (not in the paper; stage_split.SurfaceRotation):
+    # "surface" = the angle times the share of its points' motion that leaves the surface (0 about a symmetry
+    # axis, which no image shows and a tracker's estimate jitters about), "angle" = the paper's rotation angle;
+    # applies to every rotation test here (the per-frame rule, the onset refinement, the lost-pose gap rule)
+    rotation_change: Literal["angle", "surface"] = "surface"
+    surface_points: int = 300  # farthest-point samples of the object's vertices for "surface"
 
 
 @dataclass
@@ -263,7 +269,11 @@ class MotionPriorConfig:
     extrapolate_speed: bool = True
     # the velocity at a gap's keyframe (where the completion meets the observations, its end velocity): the
     # least-squares slope over the observed frames among the keyframe and the next ``velocity_frames`` frames
-    # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity)
+    # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity). Measured, not the
+    # default: 5 frames keep one noisy estimate next to a gap from setting the fill's end velocity, which the
+    # minimum-jerk curve multiplies by the gap's length (real DexYCB, MRPE over the visible frames: 840 147 -> 78,
+    # 836 534 -> 267 mm), but on a smooth, slowing synthetic approach the one-sided slope lags the velocity at
+    # the first estimate (seed 697318972: 42.9 -> 48.7 mm mild, 33.1 -> 41.9 paper; docs/accuracy.md)
     velocity_frames: int = 1
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
