@@ -79,6 +79,11 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for arg in a.results:
         parts = [json.loads(Path(p).read_text(encoding="utf-8")) for p in arg.split("+")]
+        for p, r in zip(arg.split("+"), parts):
+            if any("rows" in e and "reisom_common" not in e["rows"] for e in r.get("sequences", [])):
+                ap.error(f"{p}: its sequences have no 'reisom_common' row (the reconstruction on the input's frames; "
+                         "results written before that row existed): rerun `reisom bench accuracy` on those seeds "
+                         "with this code to compare them")
         runs.append({"seed_base": "+".join(str(r.get("seed_base")) for r in parts),
                      "sequences": [e for r in parts for e in r["sequences"]]})
     sys.stdout.write(compare_markdown(runs, labels))
