@@ -271,9 +271,9 @@ class MotionPriorConfig:
     # least-squares slope over the observed frames among the keyframe and the next ``velocity_frames`` frames
     # beyond it (1 = the difference to the adjacent frame; motion_prior.keyframe_velocity). Measured, not the
     # default: 5 frames keep one noisy estimate next to a gap from setting the fill's end velocity, which the
-    # minimum-jerk curve multiplies by the gap's length (real DexYCB, MRPE over the visible frames: 840 147 -> 78,
-    # 836 534 -> 267 mm), but on a smooth, slowing synthetic approach the one-sided slope lags the velocity at
-    # the first estimate (seed 697318972: 42.9 -> 48.7 mm mild, 33.1 -> 41.9 paper; docs/accuracy.md)
+    # minimum-jerk curve multiplies by the gap's length, but on a smooth, slowing approach the one-sided slope
+    # lags the velocity at the first estimate; neither choice was better on every sequence measured
+    # (docs/accuracy.md)
     velocity_frames: int = 1
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
