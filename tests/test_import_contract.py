@@ -21,7 +21,7 @@ CORE = Path(__file__).resolve().parents[1] / "reisom_core"
 # Bottom first. A module or package of reisom_core may import from a lower layer only.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors",),
-    ("types", "topics", "configio", "shared_data", "upstream", "determinism"),
+    ("types", "topics", "configio", "shared_data", "upstream", "determinism", "child_process"),
     ("geometry",),
     ("hand",),
     ("metrics",),
