@@ -2,9 +2,11 @@
 landmarker in a process of its own, so that it detects the next frame while the parent fits the current one (two
 cores; MediaPipe's Python callbacks need the parent's GIL, which the fit holds, so a thread did not overlap).
 
-Run as a script, ``python -P <this file> <socket fd> <parent pid> <settings json>``: the child imports only the
-standard library, numpy and MediaPipe (importing ``reisom_core.perception`` costs seconds and torch). It dies with
-its parent (PR_SET_PDEATHSIG, checked against the parent's pid for the race at start).
+Run as a file by ``reisom_core.child_process`` (``ChildProcess(path=<this file>, args=(<settings json>,))``:
+``sys.argv[1:] == [<socket fd>, <settings json>]``, its death signal armed by the boot lines before this file is
+run): the child imports only the standard library, numpy and MediaPipe (importing ``reisom_core.perception`` costs
+seconds and torch). It dies with its parent (PR_SET_PDEATHSIG, checked against the parent's pid for the race at
+start).
 
 Protocol (``multiprocessing.connection.Connection`` on a socket pair, pickled tuples), in order:
 child -> ``("ready", pid)`` once the graph is built; then per ``("frame", rgb uint8 (H, W, 3))`` from the parent one
@@ -20,8 +22,6 @@ import sys
 import time
 
 import numpy as np
-
-_PR_SET_PDEATHSIG = 1
 
 
 def landmarks_to_arrays(res, width: int, height: int) -> list[tuple[np.ndarray, np.ndarray, str, float]]:
@@ -64,23 +64,10 @@ def serve(conn, settings: dict) -> None:
         hands.close()
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
-    except (OSError, AttributeError):  # not Linux: the parent's close() (and its finalizer) end the worker
-        pass
-    if os.getppid() != parent_pid:  # the parent died before the signal was armed
-        sys.exit(1)
-
-
 def main(argv: list[str]) -> None:
     from multiprocessing.connection import Connection
 
-    fd, parent_pid, settings = int(argv[1]), int(argv[2]), json.loads(argv[3])
-    _die_with_parent(parent_pid)
+    fd, settings = int(argv[1]), json.loads(argv[2])
     conn = Connection(fd)
     try:
         serve(conn, settings)

@@ -7,24 +7,21 @@ fit of frame t + 1 needs the fit of frame t (the warm start). So the caller anno
 comes: the worker detects the next frame meanwhile. Every frame goes through the one worker graph in the order it
 was submitted, as the in-process graph would see it, so the detections (and so the fits) are the sequential ones.
 
-Hygiene: the worker dies with its parent (PR_SET_PDEATHSIG), ``close()`` ends it (a stop message, then SIGTERM,
-then SIGKILL) and so does the pipeline's finalizer if it is dropped unclosed; a worker that died, failed or went
-silent is a ``HandPipelineError`` naming its pid, exit status and frame, never a hang.
+Hygiene (``reisom_core.child_process``): the worker dies with its parent (PR_SET_PDEATHSIG), ``close()`` ends it (a
+stop message, then SIGTERM, then SIGKILL) and so does the pipeline's finalizer if it is dropped unclosed; a worker
+that died, failed or went silent is a ``HandPipelineError`` naming its pid, exit status and frame, never a hang.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import socket
-import subprocess
 import sys
 import weakref
 from collections import deque
-from multiprocessing.connection import Connection
 
 import numpy as np
 
+from ..child_process import ChildProcess
 from ..errors import ReisomError
 from . import hand_detect_worker
 
@@ -33,24 +30,9 @@ class HandPipelineError(ReisomError):
     """The hand detection worker died, failed on a frame, or frames were taken out of the order they were given."""
 
 
-def _end(proc: subprocess.Popen, conn: Connection, timeout_s: float = 5.0) -> None:
+def _end(child: ChildProcess, timeout_s: float = 5.0) -> None:
     """Stop the worker: a stop message, then SIGTERM, then SIGKILL; its socket closed, its exit status reaped."""
-    try:
-        conn.send(("stop",))
-    except (OSError, ValueError):
-        pass
-    try:
-        conn.close()
-    except OSError:
-        pass
-    for signal_it in (None, proc.terminate, proc.kill):
-        if signal_it is not None:
-            signal_it()
-        try:
-            proc.wait(timeout=timeout_s)
-            return
-        except subprocess.TimeoutExpired:
-            continue
+    child.end(stop_message=("stop",), grace_s=timeout_s, term_s=timeout_s, kill_s=timeout_s)
 
 
 class DetectionPipeline:
@@ -58,18 +40,13 @@ class DetectionPipeline:
 
     def __init__(self, settings: dict, start_timeout_s: float = 120.0, frame_timeout_s: float = 60.0) -> None:
         self.frame_timeout_s = frame_timeout_s
-        ours, theirs = socket.socketpair()
-        try:
-            self._proc = subprocess.Popen(
-                [sys.executable, "-P", hand_detect_worker.__file__, str(theirs.fileno()), str(os.getpid()),
-                 json.dumps(settings)], pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+        try:  # the file, not the module: the child imports no reisom_core (torch, seconds), only MediaPipe
+            self._child = ChildProcess(path=hand_detect_worker.__file__, args=(json.dumps(settings),), isolated=True)
         except OSError as exc:
-            ours.close()
             raise HandPipelineError(f"could not start the hand detection worker ({sys.executable}): {exc}") from exc
-        finally:
-            theirs.close()
-        self._conn = Connection(ours.detach())
-        self._finalizer = weakref.finalize(self, _end, self._proc, self._conn)
+        self._proc = self._child.proc
+        self._conn = self._child.conn
+        self._finalizer = weakref.finalize(self, _end, self._child)
         self._pending: deque = deque()  # keys of the frames submitted, not yet taken, in order
         self.last_cpu_s = float("nan")  # the worker's CPU time (all its threads) on the frame taken last
         self._recv("starting", start_timeout_s)
@@ -134,10 +111,8 @@ class DetectionPipeline:
             raise self._died(what) from exc
 
     def _died(self, what: str) -> HandPipelineError:
-        try:
-            status = self._proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            status = None
+        status = self._child.wait_exit(5.0)
         self.close()
         return HandPipelineError(f"the hand detection worker (pid {self.pid}) died while {what} "
-                                 f"(exit status {status}; its stderr is this process's)")
+                                 f"(exit status {status}: {self._child.exit_status()}; its stderr is this "
+                                 "process's)")
