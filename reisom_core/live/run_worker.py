@@ -11,9 +11,10 @@ all), and a job may ask for another one (``nice`` of a RunJob: the final run aft
 nothing of the graph is left to yield to; an autogroup nice may go back down, a process nice may not). Without
 autogroups the process runs ``nice`` nicer for every job.
 
-Hygiene: the worker dies with the process that started it (PR_SET_PDEATHSIG, checked against the parent's pid
-for the race at start), ``close()`` ends it (SIGTERM, then SIGKILL), and a worker that died is reported as a
-``RunWorkerError`` naming its exit status, never as a hang.
+Hygiene (``reisom_core.child_process``): the worker dies with the process that started it (PR_SET_PDEATHSIG, armed
+before it imports anything and checked against the parent's pid for the race at start), ``close()`` ends it
+(SIGTERM, then SIGKILL), and a worker that died is reported as a ``RunWorkerError`` naming its exit status, never
+as a hang.
 
 Protocol (private): a ``multiprocessing.connection.Connection`` over a socket pair (the child's end passed as a
 file descriptor: ``Connection.send``/``recv`` frame and pickle), a ``RunJob`` (or ``WarmUp``) one way, ``("ok",
@@ -25,31 +26,15 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
 from dataclasses import dataclass
-from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from typing import Any
 
+from reisom_core.child_process import ChildProcess
 from reisom_core.errors import InputError, ReisomError
-
-_PR_SET_PDEATHSIG = 1
-# The child's first lines: die with the parent before anything is imported (importing reisom_core.live, which
-# ``-m reisom_core.live.run_worker`` does first, took 10-20 s on a loaded machine, and a parent killed meanwhile
-# left the worker running that long), then the module as __main__. argv: parent pid, nice, name, fd.
-_BOOT = ("import ctypes, os, signal, sys\n"
-         "try:\n"
-         f"    ctypes.CDLL(None, use_errno=True).prctl({_PR_SET_PDEATHSIG}, int(signal.SIGKILL), 0, 0, 0)\n"
-         "except (OSError, AttributeError):\n"
-         "    pass\n"
-         "if os.getppid() != int(sys.argv[1]):\n"
-         "    os._exit(1)\n"
-         "import runpy\n"
-         "runpy.run_module('reisom_core.live.run_worker', run_name='__main__')\n")
-
 
 class RunWorkerError(ReisomError):
     """The run worker died or could not be started."""
@@ -96,17 +81,13 @@ class RunWorker:
         self.name = name
         self._lock = threading.Lock()
         self._closed = False
-        self._conn, child = Pipe(duplex=True)  # a socket pair
-        try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-c", _BOOT, str(os.getpid()), str(int(nice)), name, str(child.fileno())],
-                stdin=subprocess.DEVNULL, stdout=None, stderr=None, start_new_session=True,
-                env=dict(os.environ if env is None else env), close_fds=True, pass_fds=(child.fileno(),))
+        try:  # its death signal is armed before it imports anything (reisom_core.child_process)
+            self._child = ChildProcess(module="reisom_core.live.run_worker", args=(str(int(nice)), name),
+                                       new_session=True, env=dict(os.environ if env is None else env))
         except OSError as exc:
-            self._conn.close()
             raise RunWorkerError(f"{name} could not be started: {exc}") from None
-        finally:
-            child.close()  # the child's end lives in the child only: its death is EOF here
+        self.proc = self._child.proc
+        self._conn = self._child.conn
 
     @property
     def pid(self) -> int:
@@ -145,18 +126,10 @@ class RunWorker:
         raise ReisomError(message)
 
     def _exit_status(self) -> str:
-        code = self.proc.poll()
-        if code is None:
-            return "still running"
-        if code < 0:
-            return f"killed by {signal.Signals(-code).name}"
-        return f"exit status {code}"
+        return self._child.exit_status()
 
     def _wait_exit(self, timeout_s: float) -> None:
-        try:
-            self.proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            pass
+        self._child.wait_exit(timeout_s)
 
     def close(self, timeout_s: float = 3.0) -> None:
         """End the worker (a job in progress is abandoned: its ``run`` raises RunWorkerError): EOF on its
@@ -164,32 +137,10 @@ class RunWorker:
         self._closed = True
         idle = self._lock.acquire(blocking=False)  # no job in progress: the connection is free to close
         try:
-            if idle:
-                self._conn.close()
-            if self.proc.poll() is None:
-                try:
-                    self.proc.wait(timeout=0.2 if idle else 0.0)
-                except subprocess.TimeoutExpired:
-                    self.proc.terminate()
-                    try:
-                        self.proc.wait(timeout=timeout_s)
-                    except subprocess.TimeoutExpired:
-                        self.proc.kill()
-                        self.proc.wait()
+            self._child.end(close_connection=idle, grace_s=0.2 if idle else 0.0, term_s=timeout_s, kill_s=None)
         finally:
             if idle:
                 self._lock.release()
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux: close() and EOF on its connection still end it
-        pass
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
-        os._exit(1)
 
 
 def _warm_sdf() -> None:
@@ -204,8 +155,7 @@ def _warm_sdf() -> None:
     SdfGrid.from_mesh(np.asarray(box.vertices), np.asarray(box.faces), resolution=16)
 
 
-def _serve(parent_pid: int, nice: int, name: str, fd: int) -> int:
-    _die_with_parent(parent_pid)
+def _serve(fd: int, nice: int, name: str) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
     by_autogroup = autogroups()
     current = [0]
@@ -276,4 +226,4 @@ def _serve(parent_pid: int, nice: int, name: str, fd: int) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(_serve(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])))
+    sys.exit(_serve(int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]))  # started by RunWorker: fd, nice, name
