@@ -94,3 +94,49 @@ def test_a_frame_the_stage_cannot_use_counts_as_skipped():
     finally:
         sync.stop()
     assert sync.stats.processed == 0 and sync.stats.skipped == 1
+
+
+def test_a_two_half_stage_gets_the_next_frame_announced_while_it_works_on_one():
+    """With ``prefetch`` (the hand stage: detection in its worker a frame ahead of the fit), the newest frame that
+    came meanwhile is announced before the stage works on the one before; both see the frames in stamp order,
+    each once, at most one ahead, and the stream's last frame is still processed (no backlog, nothing lost)."""
+    from reisom_core import topics as T
+
+    from reisom_nodes.perception_base import LatestFrameSync
+
+    events: list[tuple[str, int]] = []
+    lock = threading.Lock()
+
+    def prefetch(stamp, parts):
+        with lock:
+            events.append(("prefetch", stamp))
+
+    def on_frame(stamp, parts):
+        with lock:
+            events.append(("frame", stamp))
+        time.sleep(0.08)  # a stage slower than the 30 fps stream
+
+    sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], on_frame, prefetch=prefetch)
+    try:
+        stamps = []
+        for i in range(20):
+            ns, rgb, info = _frame_messages(i)
+            stamps.append(ns)
+            sync._on_raw(T.RGB, rgb)
+            sync._on_raw(T.CAMERA_INFO, info)
+            time.sleep(1 / 30)
+        wait_for(lambda: ("frame", stamps[-1]) in events, 10, "the last frame to be processed")
+        wait_for(lambda: sync.stats.processed == sum(e == "frame" for e, _ in events), 5, "its count")
+        report = sync.take_report()
+    finally:
+        sync.stop()
+    announced = [s for e, s in events if e == "prefetch"]
+    done = [s for e, s in events if e == "frame"]
+    assert announced == sorted(set(announced)) and done == announced  # in order, each once, all processed
+    assert 2 <= len(done) < 20 and report["frames_processed"] + report["frames_skipped"] == 20
+    for k, (event, stamp) in enumerate(events):
+        if event == "frame":  # announced before it is worked on, and at most one other frame announced ahead
+            ahead = [s for e, s in events[:k] if e == "prefetch" and s > stamp]
+            assert ("prefetch", stamp) in events[:k] and len(ahead) <= 1
+    overlapped = [s for k, (e, s) in enumerate(events) if e == "prefetch" and k and events[k - 1][0] == "frame"]
+    assert len(overlapped) >= len(done) // 2, f"few frames announced while the one before was worked on: {events}"

@@ -111,15 +111,27 @@ class LatestFrameSync:
     ``on_frame(stamp_ns, {topic: decoded})`` on the newest stamp that has every topic, skipping every older one.
 
     At most ``max_pending`` stamps are kept (the oldest incomplete ones go first, counted as skipped): enough for
-    a topic that comes later than the images (a mask after its stage worked on the frame)."""
+    a topic that comes later than the images (a mask after its stage worked on the frame).
+
+    ``prefetch(stamp_ns, decoded)``: a stage in two halves, the first of which can run elsewhere a frame ahead
+    (the hand stage's detection in its worker process while this process fits the frame before). With it, a frame
+    is announced to ``prefetch`` before ``on_frame`` gets it, and while ``on_frame`` works on a frame, the first
+    complete frame to arrive (the newest; older ones skipped) is taken at once by a second thread and announced,
+    so that its first half runs meanwhile; it is the next frame ``on_frame`` gets. Frames still go to ``prefetch``
+    and ``on_frame`` in stamp order, each once, and none waits in a backlog (at most one frame is announced
+    ahead, and it is at most one ``on_frame`` old when its turn comes). Not with ``max_rate_hz`` (a capped stage
+    takes its frames only when its period is over). The frame announced ahead when the sync stops is dropped
+    (neither processed nor skipped)."""
 
     def __init__(self, node: ReisomNode, topics: list[T.Topic], on_frame: Callable[[int, dict[str, Any]], None],
-                 max_pending: int = MAX_PENDING, history: tuple[str, ...] = (), max_rate_hz: float = 0.0) -> None:
+                 max_pending: int = MAX_PENDING, history: tuple[str, ...] = (), max_rate_hz: float = 0.0,
+                 prefetch: Callable[[int, dict[str, Any]], Any] | None = None) -> None:
         self.node = node
         self.min_period_s = 1.0 / max_rate_hz if max_rate_hz > 0 else 0.0
         self.topics = topics
         self.names = {t.name for t in topics}
         self.on_frame = on_frame
+        self.prefetch = prefetch
         self.max_pending = max_pending
         self.stats = FrameStats()
         self._history: dict[str, dict[int, bytes]] = {name: {} for name in history}  # last max_pending per topic
@@ -128,8 +140,15 @@ class LatestFrameSync:
         self._stop = threading.Event()
         for topic in topics:
             node.raw_subscription(topic, lambda raw, t=topic: self._on_raw(t, bytes(raw)))
+        self._ahead: tuple[int, dict[str, Any], float] | None = None  # announced to prefetch, not yet processed
+        self._working = False  # on_frame is working on a frame
+        self._announcing = False  # a frame is being announced to prefetch
         self._thread = threading.Thread(target=self._work, name=f"{node.get_name()}_frames", daemon=True)
         self._thread.start()
+        self._announcer = None
+        if prefetch is not None and self.min_period_s <= 0:
+            self._announcer = threading.Thread(target=self._announce, name=f"{node.get_name()}_ahead", daemon=True)
+            self._announcer.start()
 
     def _on_raw(self, topic: T.Topic, raw: bytes) -> None:
         stamp = header_stamp_ns(raw, topic.msgtype)
@@ -156,26 +175,58 @@ class LatestFrameSync:
         complete = [s for s, p in self._parts.items() if set(p) >= self.names]
         return max(complete) if complete else None
 
+    def _take_newest(self) -> tuple[int, dict[str, bytes]] | None:
+        """The newest complete frame's stamp and messages, every older stamp skipped (None: none complete).
+        Called with ``_cond`` held."""
+        stamp = self._newest_complete()
+        if stamp is None:
+            return None
+        parts = self._parts.pop(stamp)
+        for older in [s for s in self._parts if s < stamp]:
+            self._skip(older)
+        self.stats.last_processed_ns = stamp
+        return stamp, parts
+
+    @staticmethod
+    def _decoded(parts: dict[str, bytes]) -> dict[str, Any]:
+        return {name: deserialize(data, T.by_name(name).msgtype, where=f"topic {name}") for name, data in parts.items()}
+
     def _work(self) -> None:
         started = -float("inf")
+        last_end = -float("inf")  # when the previous frame was done (a frame announced ahead is busy from then on)
         while not self._stop.is_set():
-            wait = started + self.min_period_s - time.monotonic()
-            if wait > 0:  # rate cap: the frames arriving meanwhile wait (only the newest is taken)
-                self._stop.wait(wait)
-                continue
             with self._cond:
-                stamp = self._newest_complete()
-                if stamp is None:
+                while self._announcing and not self._stop.is_set():  # a frame is being announced: it is next
                     self._cond.wait(timeout=0.2)
+                ahead, self._ahead = self._ahead, None
+            if ahead is not None:
+                stamp, decoded, t_taken = ahead
+            else:
+                wait = started + self.min_period_s - time.monotonic()
+                if wait > 0:  # rate cap: the frames arriving meanwhile wait (only the newest is taken)
+                    self._stop.wait(wait)
                     continue
-                parts = self._parts.pop(stamp)
-                for older in [s for s in self._parts if s < stamp]:
-                    self._skip(older)
-                self.stats.last_processed_ns = stamp
-            t0 = started = time.monotonic()
-            decoded = {name: deserialize(data, T.by_name(name).msgtype, where=f"topic {name}")
-                       for name, data in parts.items()}
-            used = self.on_frame(stamp, decoded)  # guarded by the node: a failure ends the node, not this thread
+                with self._cond:
+                    taken = self._take_newest()
+                    if taken is None:
+                        self._cond.wait(timeout=0.2)
+                        continue
+                stamp, parts = taken
+                t_taken = time.monotonic()
+                decoded = self._decoded(parts)
+                if self.prefetch is not None:
+                    self.prefetch(stamp, decoded)  # guarded by the node, as on_frame
+            started = t_taken
+            t0 = max(t_taken, last_end)
+            with self._cond:
+                self._working = True  # the announcer may take the next frame meanwhile
+                self._cond.notify_all()
+            try:
+                used = self.on_frame(stamp, decoded)  # guarded by the node: a failure ends the node, not this thread
+            finally:
+                with self._cond:
+                    self._working = False
+            last_end = time.monotonic()
             with self._cond:
                 if used is False:  # the node could not use the frame yet (e.g. no object model): skipped
                     self.stats.skipped += 1
@@ -189,6 +240,29 @@ class LatestFrameSync:
                 self.stats.busy_s += time.monotonic() - t0
                 self.stats.recent_done.append(time.monotonic())
                 self.stats.new_processed.append(stamp)
+            if self.node.fatal_error is not None:
+                return
+
+    def _announce(self) -> None:
+        """With ``prefetch``: while ``on_frame`` works on a frame and none is announced ahead yet, the newest
+        complete frame (older ones skipped) is announced as soon as it is there; it is the worker's next frame."""
+        while not self._stop.is_set():
+            with self._cond:
+                if not (self._working and self._ahead is None and self._newest_complete() is not None):
+                    self._cond.wait(timeout=0.2)
+                    continue
+                stamp, parts = self._take_newest()
+                self._announcing = True
+            try:
+                decoded = self._decoded(parts)
+                if self.node.fatal_error is None:
+                    self.prefetch(stamp, decoded)  # guarded by the node
+                    with self._cond:
+                        self._ahead = (stamp, decoded, time.monotonic())
+            finally:
+                with self._cond:
+                    self._announcing = False
+                    self._cond.notify_all()
             if self.node.fatal_error is not None:
                 return
 
@@ -214,8 +288,9 @@ class LatestFrameSync:
         self._stop.set()
         with self._cond:
             self._cond.notify_all()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout=5.0)
+        for thread in (self._thread, self._announcer):
+            if thread is not None and thread.is_alive() and threading.current_thread() is not thread:
+                thread.join(timeout=5.0)
 
 
 class PerceptionNode(ReisomNode):
@@ -265,10 +340,13 @@ class PerceptionNode(ReisomNode):
         self.subscribe_end_of_sequence()
 
     def frame_sync(self, topics: list[T.Topic | None], on_frame: Callable[[int, dict[str, Any]], Any],
-                   where: str, history: tuple[str, ...] = ()) -> StampSync | LatestFrameSync:
+                   where: str, history: tuple[str, ...] = (),
+                   prefetch: Callable[[int, dict[str, Any]], Any] | None = None) -> StampSync | LatestFrameSync:
         """The synchronizer of this node's per-frame inputs: every frame offline, the newest frame live (``history``:
         topics whose recent messages stay available through ``sync.recent``). ``on_frame`` returning False
-        means the frame could not be used yet (counted as skipped). ``None`` topics (no depth) are left out."""
+        means the frame could not be used yet (counted as skipped). ``None`` topics (no depth) are left out.
+        ``prefetch``: live only, each frame announced before ``on_frame`` gets it, the next one while ``on_frame``
+        works on the one before (``LatestFrameSync``)."""
         topics = [t for t in topics if t is not None]
         guarded = self.guarded(on_frame, where)
         if self.offline:
@@ -278,7 +356,8 @@ class PerceptionNode(ReisomNode):
                 return guarded(stamp_ns, parts)
 
             return StampSync(self, topics, first_matched)
-        sync = LatestFrameSync(self, topics, guarded, history=history, max_rate_hz=self.max_rate_hz)
+        sync = LatestFrameSync(self, topics, guarded, history=history, max_rate_hz=self.max_rate_hz,
+                               prefetch=None if prefetch is None else self.guarded(prefetch, f"{where} (prefetch)"))
         if self.status_period_s > 0:
             from reisom_nodes.stage_status import StatusPublisher
 
@@ -327,9 +406,10 @@ class PerceptionNode(ReisomNode):
             self.sync.stop()
         super().destroy_node()
 
-    def build_backend(self, stage: str) -> Any:
+    def build_backend(self, stage: str, before_warm_up: Callable[[Any], Any] | None = None) -> Any:
         """The stage's backend; live, with its library threads limited (``threads``) and warmed up (models
-        loaded before the first frame, where the backend can: ``warm_up()``)."""
+        loaded before the first frame, where the backend can: ``warm_up()``; ``before_warm_up(backend)`` runs
+        just before it)."""
         import sys
 
         from reisom_core.perception import build_backends
@@ -343,6 +423,8 @@ class PerceptionNode(ReisomNode):
             cv2.setNumThreads(self.threads)
             if "torch" in sys.modules:
                 sys.modules["torch"].set_num_threads(self.threads)
+        if not self.offline and before_warm_up is not None:
+            before_warm_up(backend)
         warm_up = getattr(backend, "warm_up", None)
         if not self.offline and callable(warm_up):
             t0 = time.monotonic()
