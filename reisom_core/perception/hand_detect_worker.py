@@ -65,8 +65,12 @@ def serve(conn, settings: dict) -> None:
 
 
 def main(argv: list[str]) -> None:
+    import signal
     from multiprocessing.connection import Connection
 
+    # Ctrl-C (SIGINT to the terminal's or the launcher's process group) is for the parent, which ends this worker
+    # (a stop message, EOF, SIGTERM); here it only printed a KeyboardInterrupt traceback on every stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     fd, settings = int(argv[1]), json.loads(argv[2])
     conn = Connection(fd)
     try:

@@ -162,3 +162,21 @@ def test_the_driver_ends_the_pipeline_when_a_frame_fails():
     with pytest.raises(RuntimeError, match="frame 1"):
         run_perception_detailed(frames, ObjectPrompt(box_xyxy=[60, 40, 100, 80]), cfg, backends=backends)
     assert backends.hand.prefetched == [0, 1, 2] and backends.hand.stopped == 1
+
+
+def test_ctrl_c_is_left_to_the_parent_and_the_worker_keeps_answering_until_closed():
+    """SIGINT (Ctrl-C, or the launcher's stop to a node's process group) reaches the worker too: it ignores it
+    (it printed a KeyboardInterrupt traceback and died under the parent's feet), and close() ends it."""
+    pipe = DetectionPipeline(_settings())
+    blank = np.zeros((120, 160, 3), np.uint8)
+    try:
+        pipe.submit(0, blank)
+        assert pipe.take(0) == []
+        os.kill(pipe.pid, signal.SIGINT)
+        time.sleep(0.5)
+        pipe.submit(1, blank)
+        assert pipe.take(1) == [] and pipe.alive()
+    finally:
+        pid = pipe.pid
+        pipe.close()
+    assert _gone(pid)
