@@ -55,8 +55,13 @@ class ObjectPoseNode(PerceptionNode):
                 keep = np.unique(np.linspace(0, len(backlog) - 1, self.live_backlog_tracked).round().astype(int))
                 backlog = [backlog[i] for i in keep]
             self.model = model
+            tracked = []
             for stamp_ns, parts in sorted(backlog, key=lambda b: b[0]):
                 self._track(stamp_ns, parts)
+                tracked.append(stamp_ns)
+            if not self.offline and hasattr(self.sync, "processed_late"):
+                # live: they were counted as skipped when they came (no model yet); they are processed now
+                self.sync.processed_late(tracked)
 
     def _on_frame(self, stamp_ns: int, parts: dict[str, Any]) -> bool:
         with self._track_lock:

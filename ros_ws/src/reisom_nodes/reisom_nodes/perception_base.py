@@ -266,6 +266,22 @@ class LatestFrameSync:
             if self.node.fatal_error is not None:
                 return
 
+    def processed_late(self, stamps_ns: list[int]) -> None:
+        """Frames that ``on_frame`` could not use when it got them (counted as skipped: the object pose's frames
+        before the object model) and that the node processed later: counted as processed instead (a skip already
+        reported stays in that report)."""
+        with self._cond:
+            for stamp in stamps_ns:
+                self.stats.skipped = max(0, self.stats.skipped - 1)
+                if stamp in self.stats.new_skipped:
+                    self.stats.new_skipped.remove(stamp)
+                self.stats.processed += 1
+                self.stats.new_processed.append(stamp)
+                if self.stats.first_processed_ns < 0 or stamp < self.stats.first_processed_ns:
+                    self.stats.first_processed_ns = stamp
+            if stamps_ns:
+                self.stats.recent_done.append(time.monotonic())
+
     def recent(self, topic: str, stamp_ns: int) -> Any | None:
         """The decoded message of ``topic`` (one named in ``history``) at ``stamp_ns``, if still kept."""
         with self._cond:
