@@ -19,7 +19,12 @@ Tensor = torch.Tensor
 @numpy_compatible
 def make_T(R: Float[Tensor, "... 3 3"], t: Float[Tensor, "... 3"]) -> Float[Tensor, "... 4 4"]:
     """[[R, t], [0, 1]]; R and t broadcast against each other."""
-    shape = torch.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    # numpy's broadcasting rule on the shape tuples (the same rule as torch.broadcast_shapes, whose first call in
+    # a process imports torch.fx's symbolic shapes and sympy: ~480 modules, ~0.8 s of CPU in the first live window)
+    try:
+        shape = torch.Size(np.broadcast_shapes(tuple(R.shape[:-2]), tuple(t.shape[:-1])))
+    except ValueError as exc:  # the error torch.broadcast_shapes raised
+        raise RuntimeError(f"make_T: R {tuple(R.shape)} and t {tuple(t.shape)} do not broadcast: {exc}") from None
     R = R.expand(shape + (3, 3))
     t = t.to(R.dtype).expand(shape + (3,))
     top = torch.cat([R, t[..., None]], -1)

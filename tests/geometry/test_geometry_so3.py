@@ -187,3 +187,26 @@ def test_mixed_numpy_and_torch_inputs_stay_torch():
     out.sum().backward()
     np.testing.assert_allclose(out.detach().numpy(), se3.transform_points(T, p.detach().numpy()), atol=1e-5)
     assert isinstance(so3.axis_angle_to_matrix([0.0, 0.0, 1.0]), np.ndarray)
+
+
+def test_a_process_first_rigid_transform_does_not_import_sympy():
+    """se3.make_T broadcasts with numpy's rule: torch.broadcast_shapes' first call imports torch.fx's symbolic
+    shapes and sympy (about 480 modules, 0.8 s of CPU), which the live optimizer's first window paid."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\nfrom reisom_core.geometry import se3\n"
+            "T = se3.invert_T(np.eye(4)[None].repeat(3, 0))\nassert T.shape == (3, 4, 4)\n"
+            "print('sympy' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+
+
+def test_make_T_broadcasts_and_refuses_shapes_that_do_not():
+    import pytest
+
+    T = se3.make_T(torch.eye(3).expand(5, 3, 3), torch.zeros(3))
+    assert T.shape == (5, 4, 4) and torch.equal(T[:, 3], torch.tensor([0.0, 0, 0, 1]).expand(5, 4))
+    with pytest.raises(RuntimeError, match="do not broadcast"):
+        se3.make_T(torch.eye(3).expand(2, 3, 3), torch.zeros(3, 3))
