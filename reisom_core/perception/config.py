@@ -266,6 +266,12 @@ class MediaPipeHandConfig:
     w_joint3d: float = 1.0  # per cm^2 of 3D joint error to the depth-lifted keypoints (first stage, RGB-D only)
     w_reproj: float = 0.01  # per px^2 of 2D reprojection error
     w_relative3d: float = 0.3  # per cm^2 of MediaPipe's hand-centred 3D landmarks vs the model's (about the palm)
+    relative3d_free_rotation: str = "depth"  # "depth": where the fit has the hand's sensor depth points, MediaPipe's
+    #   hand-centred 3D is compared with the model's joints after its own best rotation onto them (hand_fit
+    #   _rel_target): it shapes the articulation only, the global orientation comes from the 2D keypoints, the
+    #   depth points and the wrist point, and a turned MediaPipe frame no longer bends the fingers to make up the
+    #   turn. "always": also without depth (RGB only: the orientation from the keypoints alone). "off": as given
+    #   (it also sets the orientation). Measured in docs/real_benchmark.md (fifth session)
     relative3d_ray_correction: bool = False  # rotate MediaPipe's hand-centred 3D from the crop's axes (a camera
     #   looking straight at the hand) into the camera's (hand_fit.ray_rotation)
     w_depth: float = 1.0  # per cm^2 of point-to-plane distance of the hand's depth points (x 21 / points)

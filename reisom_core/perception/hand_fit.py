@@ -3,7 +3,11 @@
 Evidence, each an optional residual block (units in the names of the weights, MediaPipeHandConfig):
 - 2D keypoints (px): the 21 detected keypoints against the projected model joints;
 - relative 3D (cm): MediaPipe's metric hand-centred landmarks against the model's joints about their palm centre
-  (orientation and finger articulation; carries no absolute depth);
+  (finger articulation, and orientation unless ``relative3d_free_rotation``; carries no absolute depth). Its frame
+  is often tens of degrees off on real views; held as given, it both turns the hand and bends the fingers to make up the turn.
+  Where the sensor's hand surface is in the fit (``relative3d_free_rotation`` "depth"), it is compared after its
+  own best rotation onto the model's joints (Kabsch, each evaluation), so it shapes the articulation only and the
+  orientation comes from the keypoints, the surface and the wrist point;
 - sensor depth points (cm, point-to-plane): back-projected depth pixels of the hand itself (near its 2D skeleton,
   in a depth band about the hand) against the nearest camera-facing model surface point, correspondences refound
   each outer iteration, the worst ones trimmed (they are the object, the background, the other hand). This is what
@@ -238,6 +242,28 @@ def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarr
     z = d[ys, xs].astype(np.float64)
     u, v = xs + x0, ys + y0
     return np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], -1)
+
+
+def kabsch_rotations(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(B, 3, 3) the rotations R minimising sum_i |R src_i - dst[b, i]|^2 for centred point sets src (N, 3) and
+    dst (B, N, 3) (SVD, reflections excluded)."""
+    H = np.einsum("ni,bnj->bij", src, dst)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)))
+    Vt = Vt.copy()
+    Vt[:, 2] *= np.where(d == 0, 1.0, d)[:, None]
+    return np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)
+
+
+def _rel_target(ev: dict, jc: np.ndarray) -> np.ndarray:
+    """The relative-3D targets (B, 21, 3) for the model's palm-centred joints ``jc`` (B, 21, 3): MediaPipe's
+    palm-centred landmarks ``ev["rel"]`` as given, or (``ev["rel_free"]``) turned by their best rotation onto the model's joints, so
+    that they constrain the articulation only and not the hand's global orientation."""
+    rel = ev["rel"]
+    if not ev.get("rel_free"):
+        return np.broadcast_to(rel, jc.shape)
+    R = kabsch_rotations(rel, jc)
+    return np.einsum("bij,nj->bni", R, rel)
 
 
 def rodrigues(aa: np.ndarray) -> np.ndarray:
@@ -484,7 +510,7 @@ class HandFitter:
         parts.append(np.sqrt(cfg.w_reproj) * ((uv - ev["px"]) * ev["px_ok"]).reshape(B, -1))
         if ev.get("rel") is not None:
             jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
-            parts.append(np.sqrt(cfg.w_relative3d) * ((jc - ev["rel"]) / 0.01).reshape(B, -1))
+            parts.append(np.sqrt(cfg.w_relative3d) * ((jc - _rel_target(ev, jc)) / 0.01).reshape(B, -1))
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
@@ -521,7 +547,10 @@ class HandFitter:
         jac.append(s * (duv * ev["px_ok"][..., None]).reshape(-1, 51))
         if ev.get("rel") is not None:
             s = np.sqrt(cfg.w_relative3d) / 0.01
-            r.append(s * (j - j[MANO21_PALM].mean(0) - ev["rel"]).reshape(-1))
+            jc = j - j[MANO21_PALM].mean(0)
+            # with rel_free the target's rotation is the cost's minimiser over rotations, so its own derivative
+            # drops out of the cost's gradient (envelope theorem): the Jacobian holds it fixed
+            r.append(s * (jc - _rel_target(ev, jc[None])[0]).reshape(-1))
             jac.append(s * (Dj - Dj[MANO21_PALM].mean(0)).reshape(-1, 51))
         if ev.get("abs") is not None:
             w = np.broadcast_to(np.asarray(ev.get("abs_w", 1.0), np.float64), (21, 1))
@@ -655,6 +684,12 @@ class HandFitter:
                 rel = rel @ ray_rotation(ev.keypoints_px[MANO21_PALM].mean(0), ev.K).T
             e["rel"] = rel
         use_depth = ev.depth_points is not None and len(ev.depth_points) >= cfg.fit_min_depth_points
+        mode = cfg.relative3d_free_rotation
+        if mode not in ("off", "depth", "always"):
+            raise ValueError(f"hand.mediapipe.relative3d_free_rotation: {mode!r} is not one of 'off', 'depth', "
+                             "'always'")
+        # MediaPipe's relative 3D for the articulation only, where the sensor's surface can give the orientation
+        e["rel_free"] = mode == "always" or (mode == "depth" and use_depth)
         wrist = np.asarray(ev.wrist_m, np.float64) if ev.wrist_m is not None and cfg.w_wrist_depth > 0 else None
 
         gate_done: list = []

@@ -425,3 +425,65 @@ def test_a_sensor_wrist_point_the_hand_surface_contradicts_is_refused():
         r = f.fit(HandEvidence(px, gt - gt.mean(0), K_TEST, pts, gt + [0, 0, 0.01], wrist), warm=False)
         assert (f.wrist_used, f.wrist_refused) == (int(used), int(not used))
         assert np.linalg.norm(r.joints[0] - gt[0]) < 0.008, (used, r.joints[0] - gt[0])
+
+
+@pytest.mark.parametrize("axis", [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+def test_with_depth_points_a_turned_relative_3d_no_longer_bends_the_fingers(axis):
+    """MediaPipe's hand-centred 3D with the right articulation but turned 30 deg (its frame is 20-40 deg off on
+    real views), the lifted joints turned with it, and the sensor's points on the hand's visible surface: the
+    relative 3D compared after its own best rotation (``relative3d_free_rotation`` "depth") leaves the orientation
+    to the keypoints and the surface, and the fingers as MediaPipe put them (measured: root-relative error
+    0.4-1.8 mm); compared as given ("off", the old fit) the fingers bend to make up the turn (17-22 mm)."""
+    from scipy.spatial.transform import Rotation
+
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=11)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    c = gt[[0, 1, 4, 10, 7]].mean(0)
+    rel = (gt - c) @ Rotation.from_rotvec(np.radians(30) * np.array(axis)).as_matrix().T
+    ev = HandEvidence(px, rel, K_TEST, V[(n * V).sum(-1) < 0][::3], rel + c)
+    default = HandFitter(model, MediaPipeHandConfig()).fit(ev, warm=False).joints  # the default is "depth"
+    assert np.linalg.norm((default - default[0]) - (gt - gt[0]), axis=1).mean() < 0.004
+    err = {}
+    for mode in ("depth", "off"):
+        r = HandFitter(model, MediaPipeHandConfig(relative3d_free_rotation=mode)).fit(ev, warm=False)
+        err[mode] = np.linalg.norm((r.joints - r.joints[0]) - (gt - gt[0]), axis=1).mean()
+    assert err["depth"] < 0.004 and err["off"] > 2 * err["depth"], err
+
+
+def test_without_depth_points_the_relative_3d_keeps_its_orientation_unless_always():
+    """RGB only (no depth points): "depth" compares the relative 3D as given (the same fit as "off"), "always"
+    after its best rotation; an unknown mode is refused with its name."""
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model, seed=12)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    from scipy.spatial.transform import Rotation
+
+    rel = (gt - gt.mean(0)) @ Rotation.from_rotvec([0.0, 0.5, 0.0]).as_matrix().T
+    ev = HandEvidence(px, rel, K_TEST, None, rel + gt.mean(0))
+    fit = {m: HandFitter(model, MediaPipeHandConfig(relative3d_free_rotation=m)).fit(ev, warm=False).joints
+           for m in ("off", "depth", "always")}
+    np.testing.assert_array_equal(fit["off"], fit["depth"])
+    assert np.abs(fit["always"] - fit["off"]).max() > 1e-4
+    with pytest.raises(ValueError, match="relative3d_free_rotation"):
+        HandFitter(model, MediaPipeHandConfig(relative3d_free_rotation="sometimes")).fit(ev, warm=False)
+
+
+def test_the_free_rotation_relative_3d_gradient_matches_finite_differences():
+    """The free-rotation relative-3D block's Jacobian leaves out the rotation's own derivative (it is at its
+    optimum): the cost's gradient J^T r must still match finite differences of the cost."""
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model, seed=13)
+    f = HandFitter(model, MediaPipeHandConfig())
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.normal(0, 0.4, 48), [0.03, -0.02, 0.5]]
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    ev = {"K": K_TEST, "px": px, "px_ok": np.ones((21, 1)), "rel": gt - gt[[0, 1, 4, 10, 7]].mean(0),
+          "rel_free": True}
+    r, Jt = f._residuals_jacobian(x, ev, None)
+    np.testing.assert_allclose(r, f._residuals(x[None], ev, None)[0], atol=1e-12)
+    eps = 1e-6
+    c0 = (r ** 2).sum()
+    fd = np.array([((f._residuals((x + eps * e)[None], ev, None)[0] ** 2).sum() - c0) / eps for e in np.eye(51)])
+    g = 2 * Jt @ r
+    assert np.abs(fd - g).max() < 1e-3 * max(1.0, np.abs(g).max()), np.abs(fd - g).max()
