@@ -247,23 +247,38 @@ def hand_depth_points(depth_m: np.ndarray, keypoints_px: np.ndarray, K: np.ndarr
 def kabsch_rotations(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """(B, 3, 3) the rotations R minimising sum_i |R src_i - dst[b, i]|^2 for centred point sets src (N, 3) and
     dst (B, N, 3) (SVD, reflections excluded)."""
-    H = np.einsum("ni,bnj->bij", src, dst)
+    H = np.swapaxes(dst, 1, 2) @ src  # (B, 3, 3): sum_i dst_i src_i^T
     U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)))
-    Vt = Vt.copy()
-    Vt[:, 2] *= np.where(d == 0, 1.0, d)[:, None]
-    return np.swapaxes(Vt, 1, 2) @ np.swapaxes(U, 1, 2)
+    R = U @ Vt
+    flip = np.linalg.det(R) < 0
+    if flip.any():
+        U = U.copy()
+        U[flip, :, 2] *= -1.0
+        R = U @ Vt
+    return R
 
 
 def _rel_target(ev: dict, jc: np.ndarray) -> np.ndarray:
     """The relative-3D targets (B, 21, 3) for the model's palm-centred joints ``jc`` (B, 21, 3): MediaPipe's
-    palm-centred landmarks ``ev["rel"]`` as given, or (``ev["rel_free"]``) turned by their best rotation onto the model's joints, so
-    that they constrain the articulation only and not the hand's global orientation."""
+    palm-centred landmarks ``ev["rel"]`` as given, or (``ev["rel_free"]``) turned by their best rotation onto the
+    model's joints, so that they constrain the articulation only and not the hand's global orientation."""
     rel = ev["rel"]
     if not ev.get("rel_free"):
         return np.broadcast_to(rel, jc.shape)
-    R = kabsch_rotations(rel, jc)
-    return np.einsum("bij,nj->bni", R, rel)
+    return np.swapaxes(kabsch_rotations(rel, jc) @ rel.T, 1, 2)
+
+
+def _without_rotation(D: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The Jacobian D (N x 3, n) of palm-centred joints with its rigid-rotation part removed (projected off the
+    span of the infinitesimal rotations of the points q (N, 3)): the Jacobian of the free-rotation residual
+    jc - R* rel, whose rotation R* follows the joints. Its residual is orthogonal to that span at R*'s optimum, so
+    the cost's gradient is unchanged; the Gauss-Newton curvature no longer counts the relative 3D against a turn."""
+    A = np.zeros((len(q), 3, 3))  # A[i, :, k] = e_k x q_i
+    A[:, 1, 0], A[:, 2, 0] = q[:, 2], -q[:, 1]
+    A[:, 0, 1], A[:, 2, 1] = -q[:, 2], q[:, 0]
+    A[:, 0, 2], A[:, 1, 2] = q[:, 1], -q[:, 0]
+    A = A.reshape(-1, 3)
+    return D - A @ np.linalg.solve(A.T @ A + 1e-12 * np.eye(3), A.T @ D)
 
 
 def rodrigues(aa: np.ndarray) -> np.ndarray:
@@ -548,10 +563,12 @@ class HandFitter:
         if ev.get("rel") is not None:
             s = np.sqrt(cfg.w_relative3d) / 0.01
             jc = j - j[MANO21_PALM].mean(0)
-            # with rel_free the target's rotation is the cost's minimiser over rotations, so its own derivative
-            # drops out of the cost's gradient (envelope theorem): the Jacobian holds it fixed
-            r.append(s * (jc - _rel_target(ev, jc[None])[0]).reshape(-1))
-            jac.append(s * (Dj - Dj[MANO21_PALM].mean(0)).reshape(-1, 51))
+            # with rel_free the target turns with the joints (the cost's minimiser over rotations): the Jacobian
+            # is the joints' without its rotation part (_without_rotation)
+            q = _rel_target(ev, jc[None])[0]
+            r.append(s * (jc - q).reshape(-1))
+            Dc = (Dj - Dj[MANO21_PALM].mean(0)).reshape(-1, 51)
+            jac.append(s * (_without_rotation(Dc, q) if ev.get("rel_free") else Dc))
         if ev.get("abs") is not None:
             w = np.broadcast_to(np.asarray(ev.get("abs_w", 1.0), np.float64), (21, 1))
             s = np.sqrt(cfg.w_joint3d) / 0.01
