@@ -272,6 +272,12 @@ class MediaPipeHandConfig:
     #   depth points and the wrist point, and a turned MediaPipe frame no longer bends the fingers to make up the
     #   turn. "always": also without depth (RGB only: the orientation from the keypoints alone). "off": as given
     #   (it also sets the orientation). Measured in docs/real_benchmark.md (fifth session)
+    fit_anchor_palm_only: bool = True  # RGB-D: the first stage's anchor to the depth-lifted joints (w_joint3d) on the
+    #   palm joints only (wrist + 4 MCPs); the lifted finger joints are MediaPipe's relative depths at the palm's
+    #   depth (its out-of-plane frame, its guesses for hidden fingers). False: all 21 (the old fit)
+    fit_rigid_palm_keypoints: bool = True  # the second stage (the hand's rigid pose on the sensor's surface points)
+    #   with the palm's 2D keypoints only (wrist + MCPs): the finger keypoints, MediaPipe's least reliable under
+    #   occlusion, set the articulation (stages 1 and 3), not the hand's turn. False: all 21 (the old fit)
     relative3d_ray_correction: bool = False  # rotate MediaPipe's hand-centred 3D from the crop's axes (a camera
     #   looking straight at the hand) into the camera's (hand_fit.ray_rotation)
     w_depth: float = 1.0  # per cm^2 of point-to-plane distance of the hand's depth points (x 21 / points)

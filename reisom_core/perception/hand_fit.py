@@ -743,6 +743,10 @@ class HandFitter:
         palm_w = np.zeros((21, 1))
         palm_w[MANO21_PALM] = 1.0
         e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
+        if e["abs"] is not None and cfg.fit_anchor_palm_only:
+            # the lifted finger joints are MediaPipe's relative depths (its out-of-plane frame, its guesses where the
+            # fingers are hidden) placed at the palm's depth: only the palm's anchor the pose
+            e["abs_w"] = palm_w
         if wrist is not None:
             e["wrist"] = wrist  # stage 1 with it; then its gate decides (stage 2's first round runs without it)
         x, n_total, cost = self._lm(x, e, prev, iters if not use_depth else max(3, iters // 2))
@@ -755,6 +759,12 @@ class HandFitter:
             # stage 2, the hand's rigid pose (global orientation + translation) on the sensor's hand surface points
             # as well: fingers stay as the keypoints put them; correspondences refound each round
             e["abs"] = None
+            e.pop("abs_w", None)
+            px_ok_all = e["px_ok"]
+            if cfg.fit_rigid_palm_keypoints:
+                # the global pose from the palm's keypoints and the surface; the finger keypoints (MediaPipe's worst,
+                # under occlusion) set the articulation in stages 1 and 3, not the hand's turn
+                e["px_ok"] = px_ok_all * palm_w
             rigid = np.r_[0:3, 48:51]
             pts = np.asarray(ev.depth_points, np.float64)
             rounds = cfg.fit_depth_rounds if prev is None else cfg.fit_depth_rounds_warm
@@ -771,6 +781,7 @@ class HandFitter:
                     x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                     n_total += n
             gate_wrist(x)  # (no depth round ran: decided on the joints alone)
+            e["px_ok"] = px_ok_all
             if "vid" in e:
                 # stage 3, the fingers again on the joints alone, the palm held where the surface put it
                 matched = {k: e[k] for k in ("sel", "vpos", "pts", "nrm")}

@@ -487,3 +487,30 @@ def test_the_free_rotation_relative_3d_gradient_matches_finite_differences():
     fd = np.array([((f._residuals((x + eps * e)[None], ev, None)[0] ** 2).sum() - c0) / eps for e in np.eye(51)])
     g = 2 * Jt @ r
     assert np.abs(fd - g).max() < 1e-3 * max(1.0, np.abs(g).max()), np.abs(fd - g).max()
+
+
+def test_guessed_finger_keypoints_and_depths_do_not_set_the_hands_pose():
+    """The fingers hidden (as behind a held object): MediaPipe's finger keypoints shifted 27 px and their lifted
+    depths 3 cm too deep, the sensor seeing only the palm's surface. The palm's keypoints and lifted joints anchor
+    the pose (``fit_anchor_palm_only``, ``fit_rigid_palm_keypoints``, the defaults), so the guesses move the fingers
+    but not the hand (measured: joints 16.7 mm off, palm normal 2.3 deg) as they did with every keypoint and lifted
+    joint in those stages (22.2 mm, 3.0 deg)."""
+    from reisom_core.perception.hand_fit import MANO21_PALM
+
+    model = load_hand_model("right", kind="open")
+    gt, V, n = _posed(model, seed=14)
+    fingers = np.setdiff1d(np.arange(21), MANO21_PALM)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    px[fingers] += [25.0, 10.0]
+    lifted = gt.copy()
+    lifted[fingers, 2] += 0.03
+    c = gt[MANO21_PALM].mean(0)
+    palm_surface = V[((n * V).sum(-1) < 0) & (np.linalg.norm(V - c, axis=1) < 0.045)][::2]
+    ev = HandEvidence(px, gt - c, K_TEST, palm_surface, lifted)
+    default = HandFitter(model, MediaPipeHandConfig()).fit(ev, warm=False).joints
+    assert np.linalg.norm(default - gt, axis=1).mean() < 0.019
+    err = {}
+    for key, kw in (("new", {}), ("old", dict(fit_anchor_palm_only=False, fit_rigid_palm_keypoints=False))):
+        err[key] = np.linalg.norm(HandFitter(model, MediaPipeHandConfig(**kw)).fit(ev, warm=False).joints - gt,
+                                  axis=1).mean()
+    assert err["new"] < 0.85 * err["old"], err
