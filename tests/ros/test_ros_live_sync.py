@@ -140,3 +140,42 @@ def test_a_two_half_stage_gets_the_next_frame_announced_while_it_works_on_one():
             assert ("prefetch", stamp) in events[:k] and len(ahead) <= 1
     overlapped = [s for k, (e, s) in enumerate(events) if e == "prefetch" and k and events[k - 1][0] == "frame"]
     assert len(overlapped) >= len(done) // 2, f"few frames announced while the one before was worked on: {events}"
+
+
+def test_a_complete_frame_wakes_every_thread_that_waits_for_one():
+    """With prefetch two threads wait on the sync's condition (the worker and the announcer); a frame that
+    becomes complete must wake both (notify_all): woken alone, the announcer went back to sleep and the idle
+    worker took the frame only at its 0.2 s poll, so a stage faster than the camera lost frames."""
+    from reisom_core import topics as T
+
+    from reisom_nodes.perception_base import LatestFrameSync
+
+    calls: list[str] = []
+    sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], lambda stamp, parts: None,
+                           prefetch=lambda stamp, parts: None)
+    real = sync._cond
+
+    class Counting:
+        def __enter__(self):
+            return real.__enter__()
+
+        def __exit__(self, *exc):
+            return real.__exit__(*exc)
+
+        def notify(self, n=1):
+            calls.append("notify")
+            real.notify(n)
+
+        def notify_all(self):
+            calls.append("notify_all")
+            real.notify_all()
+
+    try:
+        sync._cond = Counting()
+        ns, rgb, info = _frame_messages(0)
+        sync._on_raw(T.RGB, rgb)
+        sync._on_raw(T.CAMERA_INFO, info)  # the frame is complete now
+    finally:
+        sync._cond = real
+        sync.stop()
+    assert calls and set(calls) == {"notify_all"}, calls

@@ -164,7 +164,7 @@ class LatestFrameSync:
             while len(self._parts) > self.max_pending:
                 self._skip(min(self._parts))
             if set(self._parts[stamp]) >= self.names:
-                self._cond.notify()
+                self._cond.notify_all()  # the worker and, with prefetch, the announcer wait on it
 
     def _skip(self, stamp: int) -> None:
         del self._parts[stamp]
