@@ -4,8 +4,8 @@ Evidence, each an optional residual block (units in the names of the weights, Me
 - 2D keypoints (px): the 21 detected keypoints against the projected model joints;
 - relative 3D (cm): MediaPipe's metric hand-centred landmarks against the model's joints about their palm centre
   (finger articulation, and orientation unless ``relative3d_free_rotation``; carries no absolute depth). Its frame
-  is often tens of degrees off on real views; held as given, it both turns the hand and bends the fingers to make up the turn.
-  Where the sensor's hand surface is in the fit (``relative3d_free_rotation`` "depth"), it is compared after its
+  is often tens of degrees off on real views; held as given, it both turns the hand and bends the fingers to make
+  up the turn. Where the sensor's hand surface is in the fit (``relative3d_free_rotation`` "depth"), it is compared after its
   own best rotation onto the model's joints (Kabsch, each evaluation), so it shapes the articulation only and the
   orientation comes from the keypoints, the surface and the wrist point;
 - sensor depth points (cm, point-to-plane): back-projected depth pixels of the hand itself (near its 2D skeleton,
@@ -739,7 +739,7 @@ class HandFitter:
             x = self.init_from_joints(ev.init_joints)
             prev, iters = None, cfg.fit_max_iterations
         # stage 1, every parameter on the joints alone (cheap): keypoints + relative 3D (+ with depth, this frame's
-        # depth-lifted joints as an anchor, warm or cold)
+        # depth-lifted joints as an anchor, warm or cold; the palm's only with fit_anchor_palm_only)
         palm_w = np.zeros((21, 1))
         palm_w[MANO21_PALM] = 1.0
         e["abs"] = np.nan_to_num(ev.init_joints) if ev.depth_points is not None else None
