@@ -278,7 +278,41 @@ class MotionPriorConfig:
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
     leading: Literal["approach", "hold"] = "approach"
+    # the fastest a hand is taken to move (m/s): every keyframe velocity of the completion is shortened to it (a
+    # one-frame depth jump of a monocular estimate reads as metres per second, which the minimum-jerk curve would
+    # multiply by the gap's length); a reaching hand peaks near 1-2 m/s. Needs the frames' stamps; <= 0 = no cap
+    max_hand_speed_m_s: float = 2.0
+    # the leading fill never farther from the first observation than its prescribed start (its end velocity is
+    # shortened until it is): what the observations support is the approach from the start, not the excursion an
+    # end velocity times the fill's length adds; false = the unbounded minimum-jerk curve
+    bound_leading: bool = True
     egoallo: EgoAlloConfig = field(default_factory=EgoAlloConfig)
+
+
+@dataclass
+class HandOutlierConfig:
+    """Hand observations whose translation the observations around them contradict (not in the paper;
+    reisom_core.optim.hand_outliers): completed like missed frames instead of used as observed.
+
+    Each observed frame's translation is compared with the Theil-Sen line of up to ``neighbour_frames`` observed
+    frames on each side within ``window_frames`` frames (one side at the ends of the track); it is rejected when
+    the distance exceeds max(``floor_m``, ``z`` x the sequence's robust scatter of those distances, what an
+    acceleration of ``max_acceleration_m_s2`` puts between the frame and that line: optim.hand_outliers).
+    ``max_acceleration_m_s2``: a reaching hand peaks at a few m/s^2 (0.3 m in 0.5 s, minimum jerk: 7 m/s^2; a
+    fast 0.5 m in 0.5 s: 12), so a real reach is never rejected, its first frame extrapolated from one side included; ``floor_m``: the least
+    departure counted (a bad frame is centimetres off, jitter millimetres); ``z``: the estimator's own jitter
+    scales the test, so a jittery track needs a larger departure. At most ``max_fraction`` of the observed frames are rejected (the largest
+    first), none with fewer than ``min_observed`` observed frames. ``enabled: false`` uses every estimate.
+    """
+
+    enabled: bool = True
+    neighbour_frames: int = 3
+    window_frames: int = 6
+    floor_m: float = 0.05
+    max_acceleration_m_s2: float = 15.0
+    z: float = 5.0
+    max_fraction: float = 0.2
+    min_observed: int = 6
 
 
 @dataclass
@@ -386,6 +420,9 @@ class ReconstructConfig:
     grasping: GraspingConfig = field(default_factory=GraspingConfig)
     loss_shape: LossShapeConfig = field(default_factory=LossShapeConfig)
     motion_prior: MotionPriorConfig = field(default_factory=MotionPriorConfig)
+    # hand estimates whose translation the observations around them contradict, completed like missed frames (not
+    # in the paper; reisom_core.optim.hand_outliers)
+    hand_outliers: HandOutlierConfig = field(default_factory=HandOutlierConfig)
     world: WorldFrameConfig = field(default_factory=WorldFrameConfig)
     evidence: EvidenceGateConfig = field(default_factory=EvidenceGateConfig)
     acceptance: AcceptanceConfig = field(default_factory=AcceptanceConfig)

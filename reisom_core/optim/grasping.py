@@ -62,6 +62,7 @@ def align_and_complete(
     anchor_transl: Float[np.ndarray, "3"] | None = None,
     approach_dir: Float[np.ndarray, "3"] | None = None,
     anchor_estimate_transl: Float[np.ndarray, "3"] | None = None,
+    stamps_s: Float[np.ndarray, "G"] | None = None,
 ) -> tuple[Float[np.ndarray, "G 48"], Float[np.ndarray, "G 3"], list[str]]:
     """Steps (1) and (2) of the module docstring for frames 0..t* (G = t* + 1 frames), scene frame.
 
@@ -69,6 +70,7 @@ def align_and_complete(
     observed frame before it (its offset is then carried to all approach frames, a warning says so). With
     ``anchor_estimate_transl`` (the estimator's translation at t*+1; GraspingConfig.alignment "correction") the
     shift is tau*[t*+1] - that estimate instead. Without an anchor (no grasp) only the completion runs.
+    ``stamps_s``: the frames' times (G, or G + 1 with frame t*+1), passed to the prior (its speed cap).
     Returns (hand_pose, transl, warnings).
     """
     warnings: list[str] = []
@@ -89,12 +91,25 @@ def align_and_complete(
         pose_ext = np.concatenate([pose, np.asarray(anchor_pose, dtype=np.float64)[None]], 0)
         tr_ext = np.concatenate([tr, np.asarray(anchor_transl, dtype=np.float64)[None]], 0)
         obs_ext = np.concatenate([observed, [True]])
-        pose_c, tr_c = prior.complete(obs_ext, pose_ext, tr_ext, approach_dir=approach_dir)
+        pose_c, tr_c = prior.complete(obs_ext, pose_ext, tr_ext, stamps_s=_stamps(stamps_s, G + 1),
+                                      approach_dir=approach_dir)
         return pose_c[:G], tr_c[:G], warnings
     if obs.size == 0:
         raise ValueError("align_and_complete: no observed frame and no anchor")
-    pose_c, tr_c = prior.complete(observed, pose, tr, approach_dir=approach_dir)
+    pose_c, tr_c = prior.complete(observed, pose, tr, stamps_s=_stamps(stamps_s, G), approach_dir=approach_dir)
     return pose_c, tr_c, warnings
+
+
+def _stamps(stamps_s, n: int):
+    """``stamps_s`` on n frames (one more frame extrapolated by the last period when one short), or None."""
+    if stamps_s is None:
+        return None
+    st = np.asarray(stamps_s, dtype=np.float64)
+    if st.size >= n:
+        return st[:n]
+    if st.size >= 2 and st.size == n - 1:
+        return np.concatenate([st, [st[-1] + (st[-1] - st[-2])]])
+    return None
 
 
 def optimize_grasping(

@@ -76,6 +76,48 @@ def keyframe_velocity(transl: np.ndarray, observed: np.ndarray, t: int, side: in
     return (x[:, None] * y).sum(0) / float((x * x).sum())
 
 
+def speed_cap_per_frame(stamps_s, n: int, max_speed_m_s: float) -> float:
+    """The largest plausible hand speed in metres per frame: ``max_speed_m_s`` times the median frame period of
+    ``stamps_s`` (inf without stamps or with ``max_speed_m_s`` <= 0)."""
+    if stamps_s is None or max_speed_m_s <= 0 or n < 2:
+        return float("inf")
+    st = np.asarray(stamps_s, dtype=np.float64)[:n]
+    dt = float(np.median(np.diff(st))) if st.size > 1 else 0.0
+    return max_speed_m_s * dt if dt > 0 and np.isfinite(dt) else float("inf")
+
+
+def cap_speed(v: np.ndarray, vmax: float) -> np.ndarray:
+    """``v`` (per frame) shortened to at most ``vmax``, its direction kept."""
+    sp = float(np.linalg.norm(v))
+    return v * (vmax / sp) if sp > vmax else v
+
+
+def bounded_leading_fill(p0: np.ndarray, p1: np.ndarray, v1: np.ndarray, f: int, radius: float,
+                         iterations: int = 20) -> np.ndarray:
+    """Frames 0..f-1 of the leading fill: the minimum-jerk curve from ``p0`` (at rest, frame 0) to ``p1`` (frame
+    f) with end velocity ``v1`` (per frame), that velocity shortened (bisection on its length) until no frame is
+    farther than ``radius`` from ``p1``: the fill stays within the distance of its own start from the first
+    observation (the excursion an end velocity times the fill's length would add is what the observations do not
+    support). At ``v1`` = 0 the curve is a straight segment from p0 to p1, inside the bound."""
+    ts = np.arange(0, f)
+    s = ts / f
+
+    def curve(c: float) -> np.ndarray:
+        return _quintic(p0, np.zeros(3), p1, c * v1, s, float(f))
+
+    out = curve(1.0)
+    if not np.isfinite(radius) or np.linalg.norm(out - p1, axis=1).max(initial=0.0) <= radius + 1e-9:
+        return out
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if np.linalg.norm(curve(mid) - p1, axis=1).max(initial=0.0) <= radius + 1e-9:
+            lo = mid
+        else:
+            hi = mid
+    return curve(lo)
+
+
 def _quintic(p0, v0, p1, v1, s, duration):
     """Minimum-jerk (quintic Hermite, zero end accelerations) from (p0, v0) to (p1, v1); v per frame, s in [0, 1]."""
     s = np.asarray(s, dtype=np.float64)[:, None]
@@ -147,8 +189,11 @@ class KinematicCompletion:
         if obs.size == 0:
             raise InputError("motion completion: the hand is not observed in any frame of the segment")
 
+        vmax = speed_cap_per_frame(stamps_s, n, float(self.config.max_hand_speed_m_s))
+
         def vel(t: int, side: int) -> np.ndarray:
-            return keyframe_velocity(transl, observed_mask, t, side, int(self.config.velocity_frames))
+            return cap_speed(keyframe_velocity(transl, observed_mask, t, side, int(self.config.velocity_frames)),
+                             vmax)
 
         # interior gaps
         for a, b in zip(obs[:-1], obs[1:]):
@@ -169,8 +214,10 @@ class KinematicCompletion:
             if self.config.leading == "hold":
                 transl[ts] = transl[f]
             else:
-                transl[ts] = _quintic(np.asarray(init.transl, dtype=np.float64), np.zeros(3), transl[f],
-                                      vel(f, +1), s, float(f))
+                p0 = np.asarray(init.transl, dtype=np.float64)
+                transl[ts] = bounded_leading_fill(p0, transl[f], vel(f, +1), f,
+                                                  float(np.linalg.norm(p0 - transl[f])) if
+                                                  self.config.bound_leading else float("inf"))
         # trailing frames: hold the last observation
         last = int(obs[-1])
         if last < n - 1:

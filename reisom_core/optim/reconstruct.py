@@ -49,6 +49,7 @@ from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, optimize_grasping
+from .hand_outliers import translation_outliers
 from .evidence import EvidenceDecision, gate_contact_offset
 from .interaction import StageResult, contact_offsets_scene, geometric_median, optimize_interaction
 from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
@@ -234,6 +235,18 @@ def hand_in_scene_step(sequence: PerceptionSequence, hand_model: torch.nn.Module
     transl_sc = np.asarray(transl_sc, dtype=np.float64)
     if (~observed).any():
         warnings.append(f"hand not observed in {int((~observed).sum())} of {T} frames: completed")
+    st = np.asarray(sequence.stamps_s, dtype=np.float64)
+    period = float(np.median(np.diff(st))) if T > 1 else 0.0
+    outliers, thr, res = translation_outliers(transl_sc, observed, config.hand_outliers, period)
+    if outliers.any():
+        # the estimates the observations around them contradict are completed like missed frames
+        bad = np.flatnonzero(outliers)
+        warnings.append(f"hand estimate rejected in {bad.size} frame(s) ({', '.join(str(int(b)) for b in bad)}): "
+                        f"its translation departs {', '.join(f'{res[b] * 1000:.0f}' for b in bad)} mm from the "
+                        f"line of the observations around it (threshold {', '.join(f'{thr[b] * 1000:.0f}' for b in bad)} "
+                        "mm): completed")
+        observed = observed & ~outliers
+        obs_idx = np.flatnonzero(observed)
     if config.object_relative_hand:
         # hand and object come from the same image: relative to the raw object pose the camera-pose estimate's
         # error cancels; carried by the processed object trajectory instead of the camera trajectory
@@ -560,8 +573,9 @@ def grasping_stage_step(fast: FastHand, hand: HandInScene, track: ObjectTrack, s
         return G, None, warnings, losses, None
     first = int(np.flatnonzero(observed)[0])
     approach_dir = hand.transl[first] - T_scene_cam[first, :3, 3]
+    stamps = np.asarray(sequence.stamps_s, dtype=np.float64)
     gp, gt, w = align_and_complete(hand.hand_pose[G], hand.transl[G], obs_G, prior, anchor_pose, anchor_transl,
-                                   approach_dir, anchor_estimate)
+                                   approach_dir, anchor_estimate, stamps[:min(T, G.size + 1)])
     warnings.extend(w)
     # continuity towards the fixed anchor: unwrap backwards from frame t*+1
     gp = unwrap_hand_pose(np.concatenate([anchor_pose[None], gp[::-1]]))[1:][::-1].copy() \

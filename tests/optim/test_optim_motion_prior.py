@@ -304,3 +304,30 @@ def test_reconstruct_gives_egoallo_the_camera_trajectory(fake_egoallo, hand_mode
     assert n == res.grasp_frame + 2  # frames 0..t* and the interaction stage's first frame as the anchor
     T_world_scene = egoallo.scene_world_frame(s.T_scene_cam[0], s.scene_points)
     np.testing.assert_allclose(Ts[1:, 4:], se3.transform_points(T_world_scene, s.T_scene_cam[:n, :3, 3]), atol=1e-4)
+
+
+def test_leading_fill_stays_within_its_start_distance_of_the_first_estimate():
+    """11 leading frames before the first estimate, whose next estimate jumps 25 cm (a depth jump of a monocular
+    estimator): the minimum-jerk curve multiplied that end velocity by the fill's length and swung the fill about
+    half a metre. Bounded, no leading frame is farther from the first estimate than the prescribed start, and
+    with the frames' stamps the end velocity is at most the plausible hand speed."""
+    n, f = 30, 11
+    transl = np.zeros((n, 3))
+    transl[:, 0] = 0.01 * np.arange(n)
+    transl[f + 1:, 2] += 0.25  # every estimate after the first 25 cm deeper
+    pose = np.zeros((n, 48))
+    obs = np.arange(n) >= f
+    stamps = np.arange(n) / 30.0
+    cfg = MotionPriorConfig(approach_distance_m=0.1)
+    _, t = KinematicCompletion(cfg).complete(obs, pose, transl, stamps_s=stamps)
+    start = float(np.linalg.norm(t[0] - transl[f]))
+    assert start <= 0.1 + 1e-9
+    assert np.linalg.norm(t[:f] - transl[f], axis=1).max() <= start + 1e-6
+    assert np.allclose(t[obs], transl[obs])
+    # unbounded and uncapped: the old fill's excursion
+    _, t_old = KinematicCompletion(replace(cfg, bound_leading=False, max_hand_speed_m_s=0.0)).complete(
+        obs, pose, transl, stamps_s=stamps)
+    assert np.linalg.norm(t_old[:f] - transl[f], axis=1).max() > 0.3
+    # the speed cap alone: the fill's last step is at most 2 m/s at 30 fps
+    _, t_cap = KinematicCompletion(replace(cfg, bound_leading=False)).complete(obs, pose, transl, stamps_s=stamps)
+    assert np.linalg.norm(t_cap[f] - t_cap[f - 1]) <= 2.0 / 30.0 * 1.05
