@@ -261,7 +261,10 @@ class MotionPriorConfig:
     """
 
     kind: Literal["kinematic", "egoallo"] = "kinematic"
-    approach_distance_m: float = 0.10
+    # the farthest the prescribed start is set back (m): with extrapolate_speed the first observed speed times
+    # the leading frames, at most this. A hand entering the view has come from outside it, tens of centimetres
+    # away; the leading fill stays within the start's distance of the first estimate (bound_leading)
+    approach_distance_m: float = 0.30
     relax_fingers: float = 0.3
     # the leading frames start back along the approach at the first observed speed times their count, capped by
     # approach_distance_m (a hand detected a frame late was a few mm back, not 10 cm; frames the hand is visible
@@ -275,6 +278,12 @@ class MotionPriorConfig:
     # lags the velocity at the first estimate; neither choice was better on every sequence measured
     # (docs/accuracy.md)
     velocity_frames: int = 1
+    # the same for the leading fill's end velocity (the first estimate's): the slope over it and the next
+    # ``leading_velocity_frames`` observed frames. The fill is bounded by its start's distance (bound_leading),
+    # so a slope that lags a slowing approach shortens the fill a little, while one noisy estimate next to the
+    # first (the adjacent difference) swung it; the estimates the observations around them contradict are
+    # rejected before (ReconstructConfig.hand_outliers)
+    leading_velocity_frames: int = 5
     # leading frames: "approach" = from the prescribed initial pose (above), "hold" = the first observed
     # translation held (the pose still goes from the relaxed fingers to the first observation)
     leading: Literal["approach", "hold"] = "approach"

@@ -215,7 +215,9 @@ class KinematicCompletion:
                 transl[ts] = transl[f]
             else:
                 p0 = np.asarray(init.transl, dtype=np.float64)
-                transl[ts] = bounded_leading_fill(p0, transl[f], vel(f, +1), f,
+                v_lead = cap_speed(keyframe_velocity(transl, observed_mask, f, +1,
+                                                     int(self.config.leading_velocity_frames)), vmax)
+                transl[ts] = bounded_leading_fill(p0, transl[f], v_lead, f,
                                                   float(np.linalg.norm(p0 - transl[f])) if
                                                   self.config.bound_leading else float("inf"))
         # trailing frames: hold the last observation
