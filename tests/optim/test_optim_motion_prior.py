@@ -80,8 +80,9 @@ def test_keyframe_velocity_is_the_least_squares_slope_of_the_observations_beside
 def test_leading_frames_do_not_follow_one_noisy_step():
     """The hand is missed in the frames before its first estimate while it moves at 2 cm/frame; the estimate
     after the first one jumps 4 cm off the line (issue 13, real DexYCB view 840). The frame just before the first
-    estimate, filled from the slope of the first five estimates, stays near the line; filled from the one jump, it
-    lands several centimetres away (that frame is what MRPE aligns when the hand is visible there)."""
+    estimate, filled from the slope of the first five estimates (leading_velocity_frames, the default), stays near
+    the line; filled from the one jump, it lands several centimetres away (that frame is what MRPE aligns when the
+    hand is visible there)."""
     n = 20
     f = 8
     transl = np.zeros((n, 3))
@@ -90,9 +91,9 @@ def test_leading_frames_do_not_follow_one_noisy_step():
     pose = np.zeros((n, 48))
     obs = np.arange(n) >= f
     truth = 0.02 * (f - 1)
-    _, t5 = KinematicCompletion(MotionPriorConfig(velocity_frames=5, approach_distance_m=0.5)).complete(
+    _, t5 = KinematicCompletion(MotionPriorConfig(leading_velocity_frames=5, approach_distance_m=0.5)).complete(
         obs, pose, transl)
-    _, t1 = KinematicCompletion(MotionPriorConfig(velocity_frames=1, approach_distance_m=0.5)).complete(
+    _, t1 = KinematicCompletion(MotionPriorConfig(leading_velocity_frames=1, approach_distance_m=0.5)).complete(
         obs, pose, transl)
     e5 = np.linalg.norm(t5[f - 1] - [truth, 0, 0])
     e1 = np.linalg.norm(t1[f - 1] - [truth, 0, 0])
@@ -324,10 +325,10 @@ def test_leading_fill_stays_within_its_start_distance_of_the_first_estimate():
     assert start <= 0.1 + 1e-9
     assert np.linalg.norm(t[:f] - transl[f], axis=1).max() <= start + 1e-6
     assert np.allclose(t[obs], transl[obs])
-    # unbounded and uncapped: the old fill's excursion
-    _, t_old = KinematicCompletion(replace(cfg, bound_leading=False, max_hand_speed_m_s=0.0)).complete(
-        obs, pose, transl, stamps_s=stamps)
+    # unbounded, uncapped, from the adjacent difference: the old fill's excursion
+    old = replace(cfg, bound_leading=False, max_hand_speed_m_s=0.0, leading_velocity_frames=1)
+    _, t_old = KinematicCompletion(old).complete(obs, pose, transl, stamps_s=stamps)
     assert np.linalg.norm(t_old[:f] - transl[f], axis=1).max() > 0.3
     # the speed cap alone: the fill's last step is at most 2 m/s at 30 fps
-    _, t_cap = KinematicCompletion(replace(cfg, bound_leading=False)).complete(obs, pose, transl, stamps_s=stamps)
+    _, t_cap = KinematicCompletion(replace(old, max_hand_speed_m_s=2.0)).complete(obs, pose, transl, stamps_s=stamps)
     assert np.linalg.norm(t_cap[f] - t_cap[f - 1]) <= 2.0 / 30.0 * 1.05
