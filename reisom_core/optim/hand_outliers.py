@@ -79,8 +79,9 @@ def trend_residuals(transl: Float[np.ndarray, "T 3"], observed: Bool[np.ndarray,
 def translation_outliers(transl: Float[np.ndarray, "T 3"], observed: Bool[np.ndarray, "T"],
                          config: HandOutlierConfig, frame_period_s: float
                          ) -> tuple[Bool[np.ndarray, "T"], Float[np.ndarray, "T"], Float[np.ndarray, "T"]]:
-    """(outlier mask, the per-frame threshold in m, the per-frame residuals of the first pass) of the observed
-    frames (module docstring), ``frame_period_s`` the time between frames. Rejected one at a time, the largest residual first, the residuals recomputed without it
+    """(outlier mask, the per-frame threshold in m, the per-frame residuals) of the observed frames (module
+    docstring), ``frame_period_s`` the time between frames. Threshold and residual are those of the first pass,
+    except on a rejected frame: there, the ones it was rejected on. Rejected one at a time, the largest residual first, the residuals recomputed without it
     (an outlier next to a frame bends that frame's line), until none exceeds the threshold or ``max_fraction`` of
     the observed frames are rejected. Nothing is rejected when ``config.enabled`` is false or fewer than
     ``min_observed`` frames are observed."""
@@ -101,13 +102,14 @@ def translation_outliers(transl: Float[np.ndarray, "T 3"], observed: Bool[np.nda
 
     cap = int(np.floor(config.max_fraction * observed.sum()))
     res, thr = res0, threshold(reach)
-    thr0 = thr
+    thr_out, res_out = thr.copy(), res0.copy()
     while bad.sum() < cap:
-        excess = np.where(np.isfinite(res), res - thr, -np.inf)
+        excess = np.where(np.isfinite(res) & ~bad, res - thr, -np.inf)
         worst = int(np.argmax(excess))
         if not excess[worst] > 0:
             break
         bad[worst] = True
+        thr_out[worst], res_out[worst] = thr[worst], res[worst]
         res, reach = trend_residuals(transl, observed & ~bad, config, with_reach=True)
         thr = threshold(reach)
-    return bad, thr0, res0
+    return bad, thr_out, res_out
