@@ -80,8 +80,9 @@ def test_keyframe_velocity_is_the_least_squares_slope_of_the_observations_beside
 def test_leading_frames_do_not_follow_one_noisy_step():
     """The hand is missed in the frames before its first estimate while it moves at 2 cm/frame; the estimate
     after the first one jumps 4 cm off the line (issue 13, real DexYCB view 840). The frame just before the first
-    estimate, filled from the slope of the first five estimates, stays near the line; filled from the one jump, it
-    lands several centimetres away (that frame is what MRPE aligns when the hand is visible there)."""
+    estimate, filled from the slope of the first five estimates (leading_velocity_frames, the default), stays near
+    the line; filled from the one jump, it lands several centimetres away (that frame is what MRPE aligns when the
+    hand is visible there)."""
     n = 20
     f = 8
     transl = np.zeros((n, 3))
@@ -90,9 +91,9 @@ def test_leading_frames_do_not_follow_one_noisy_step():
     pose = np.zeros((n, 48))
     obs = np.arange(n) >= f
     truth = 0.02 * (f - 1)
-    _, t5 = KinematicCompletion(MotionPriorConfig(velocity_frames=5, approach_distance_m=0.5)).complete(
+    _, t5 = KinematicCompletion(MotionPriorConfig(leading_velocity_frames=5, approach_distance_m=0.5)).complete(
         obs, pose, transl)
-    _, t1 = KinematicCompletion(MotionPriorConfig(velocity_frames=1, approach_distance_m=0.5)).complete(
+    _, t1 = KinematicCompletion(MotionPriorConfig(leading_velocity_frames=1, approach_distance_m=0.5)).complete(
         obs, pose, transl)
     e5 = np.linalg.norm(t5[f - 1] - [truth, 0, 0])
     e1 = np.linalg.norm(t1[f - 1] - [truth, 0, 0])
@@ -304,3 +305,30 @@ def test_reconstruct_gives_egoallo_the_camera_trajectory(fake_egoallo, hand_mode
     assert n == res.grasp_frame + 2  # frames 0..t* and the interaction stage's first frame as the anchor
     T_world_scene = egoallo.scene_world_frame(s.T_scene_cam[0], s.scene_points)
     np.testing.assert_allclose(Ts[1:, 4:], se3.transform_points(T_world_scene, s.T_scene_cam[:n, :3, 3]), atol=1e-4)
+
+
+def test_leading_fill_stays_within_its_start_distance_of_the_first_estimate():
+    """11 leading frames before the first estimate, whose next estimate jumps 25 cm (a depth jump of a monocular
+    estimator): the minimum-jerk curve multiplied that end velocity by the fill's length and swung the fill about
+    half a metre. Bounded, no leading frame is farther from the first estimate than the prescribed start, and
+    with the frames' stamps the end velocity is at most the plausible hand speed."""
+    n, f = 30, 11
+    transl = np.zeros((n, 3))
+    transl[:, 0] = 0.01 * np.arange(n)
+    transl[f + 1:, 2] += 0.25  # every estimate after the first 25 cm deeper
+    pose = np.zeros((n, 48))
+    obs = np.arange(n) >= f
+    stamps = np.arange(n) / 30.0
+    cfg = MotionPriorConfig(approach_distance_m=0.1)
+    _, t = KinematicCompletion(cfg).complete(obs, pose, transl, stamps_s=stamps)
+    start = float(np.linalg.norm(t[0] - transl[f]))
+    assert start <= 0.1 + 1e-9
+    assert np.linalg.norm(t[:f] - transl[f], axis=1).max() <= start + 1e-6
+    assert np.allclose(t[obs], transl[obs])
+    # unbounded, uncapped, from the adjacent difference: the old fill's excursion
+    old = replace(cfg, bound_leading=False, max_hand_speed_m_s=0.0, leading_velocity_frames=1)
+    _, t_old = KinematicCompletion(old).complete(obs, pose, transl, stamps_s=stamps)
+    assert np.linalg.norm(t_old[:f] - transl[f], axis=1).max() > 0.3
+    # the speed cap alone: the fill's last step is at most 2 m/s at 30 fps
+    _, t_cap = KinematicCompletion(replace(old, max_hand_speed_m_s=2.0)).complete(obs, pose, transl, stamps_s=stamps)
+    assert np.linalg.norm(t_cap[f] - t_cap[f - 1]) <= 2.0 / 30.0 * 1.05
