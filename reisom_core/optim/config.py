@@ -307,8 +307,10 @@ class HandOutlierConfig:
     frames on each side within ``window_frames`` frames (one side at the ends of the track); it is rejected when
     the distance exceeds max(``floor_m``, ``z`` x the sequence's robust scatter of those distances, what an
     acceleration of ``max_acceleration_m_s2`` puts between the frame and that line: optim.hand_outliers).
-    ``max_acceleration_m_s2``: a reaching hand peaks at a few m/s^2 (0.3 m in 0.5 s, minimum jerk: 7 m/s^2; a
-    fast 0.5 m in 0.5 s: 12), so a real reach is never rejected, its first frame extrapolated from one side included; ``floor_m``: the least
+    ``max_acceleration_m_s2``: an upper bound on a hand's acceleration, not a typical one: a reach 0.3 m in
+    0.5 s (minimum jerk) peaks at 7 m/s^2, a fast 0.5 m in 0.35 s at 24, and a hand entering the view at 2 m/s stops
+    at 10-16 m/s^2 (the synthetic presets' entries); a bound at a typical peak (15) rejected such first frames as
+    outliers. ``floor_m``: the least
     departure counted (a bad frame is centimetres off, jitter millimetres); ``z``: the estimator's own jitter
     scales the test, so a jittery track needs a larger departure. At most ``max_fraction`` of the observed frames are rejected (the largest
     first), none with fewer than ``min_observed`` observed frames. ``enabled: false`` uses every estimate.
@@ -318,7 +320,7 @@ class HandOutlierConfig:
     neighbour_frames: int = 3
     window_frames: int = 6
     floor_m: float = 0.05
-    max_acceleration_m_s2: float = 15.0
+    max_acceleration_m_s2: float = 30.0
     z: float = 5.0
     max_fraction: float = 0.2
     min_observed: int = 6

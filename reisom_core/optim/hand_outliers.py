@@ -13,7 +13,7 @@ distance from the line's prediction exceeds max(``floor_m``, ``z`` sigma, a_max 
 scatter (1.4826 x median) of those distances over the sequence (the estimator's own jitter sets the scale), e the
 distance a unit acceleration puts between the frame and the line of those neighbours (the line fitted to x^2 at
 the neighbours' frame offsets x, evaluated at 0: about 4.7 frames^2 between three frames on each side, 9.3 when
-six on one side are extrapolated), so that a hand accelerating at up to ``max_acceleration_m_s2`` is never
+six on one side are extrapolated), so that a hand accelerating at up to ``max_acceleration_m_s2`` (an upper bound, not a typical peak) is never
 rejected, the first estimate of a fast entry included. What is rejected is a frame, not an axis, and only the translation's evidence
 decides: the optimizer then completes that frame like a missed one.
 """

@@ -53,9 +53,10 @@ def test_depth_jumps_are_rejected_at_the_first_estimate_and_in_pairs():
     assert np.flatnonzero(bad).tolist() == [5, 20, 21], (np.flatnonzero(bad), thr)
     assert (thr[obs] >= HandOutlierConfig().floor_m).all()
     assert not translation_outliers(jumped, obs, HandOutlierConfig(enabled=False), 1 / 30)[0].any()
-    # a cap on how many frames may go
+    # a cap on how many frames may go: the one whose residual exceeds its threshold most
     few = translation_outliers(jumped, obs, HandOutlierConfig(max_fraction=1.5 / obs.sum()), 1 / 30)[0]
-    assert np.flatnonzero(few).tolist() == [5]
+    assert np.flatnonzero(few).size == 1
+    assert int(np.flatnonzero(few)[0]) == int(np.nanargmax(np.where(bad, res - thr, -np.inf)))
 
 
 def test_the_optimizer_completes_a_rejected_first_estimate(hand_model, gt_sequence):
@@ -80,3 +81,14 @@ def test_the_optimizer_completes_a_rejected_first_estimate(hand_model, gt_sequen
     assert hand_in_scene_step(replace(seq, stamps_s=slow.stamps_s), hand_model, None, ReconstructConfig()).observed[f]
     # the unmodified sequence keeps every estimate
     assert (hand_in_scene_step(s, hand_model, None, ReconstructConfig()).observed == valid).all()
+
+
+def test_a_fast_entry_is_not_rejected():
+    """A fast reach (0.5 m in 0.35 s: 2.7 m/s peak, 24 m/s^2 peak acceleration) seen from any frame of its
+    deceleration on (a hand entering the view while it slows down): its first observation is real motion. A bound
+    at a typical reach's peak acceleration (15 m/s^2) rejected it."""
+    transl = _reach(dist=0.5, dur_s=0.35, seed=3)
+    for start in range(5, 11):
+        obs = np.arange(len(transl)) >= start
+        bad, thr, res = translation_outliers(transl, obs, HandOutlierConfig(), 1 / 30)
+        assert not bad.any(), (start, np.flatnonzero(bad), res[bad], thr[bad])
