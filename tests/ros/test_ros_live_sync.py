@@ -43,6 +43,20 @@ def _frame_messages(i: int):
     return ns, rgb, info
 
 
+def _stream_at_30fps(sync, n: int) -> list[int]:
+    """Feed ``n`` frames (RGB + camera_info) into ``sync`` at 30 frames/s; their stamps (ns)."""
+    from reisom_core import topics as T
+
+    stamps = []
+    for i in range(n):
+        ns, rgb, info = _frame_messages(i)
+        stamps.append(ns)
+        sync._on_raw(T.RGB, rgb)
+        sync._on_raw(T.CAMERA_INFO, info)
+        time.sleep(1 / 30)
+    return stamps
+
+
 def test_newest_frame_is_processed_and_older_ones_skipped():
     from reisom_core import topics as T
 
@@ -58,13 +72,7 @@ def test_newest_frame_is_processed_and_older_ones_skipped():
 
     sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], on_frame, history=(T.RGB.name,))
     try:
-        stamps = []
-        for i in range(20):
-            ns, rgb, info = _frame_messages(i)
-            stamps.append(ns)
-            sync._on_raw(T.RGB, rgb)
-            sync._on_raw(T.CAMERA_INFO, info)
-            time.sleep(1 / 30)
+        stamps = _stream_at_30fps(sync, 20)
         wait_for(lambda: bool(done) and done[-1] == stamps[-1], 10, "the last frame to be processed")
         wait_for(lambda: sync.stats.processed == len(done), 5, "its count")
         report = sync.take_report()
@@ -118,13 +126,7 @@ def test_a_two_half_stage_gets_the_next_frame_announced_while_it_works_on_one():
 
     sync = LatestFrameSync(_StubNode(), [T.RGB, T.CAMERA_INFO], on_frame, prefetch=prefetch)
     try:
-        stamps = []
-        for i in range(20):
-            ns, rgb, info = _frame_messages(i)
-            stamps.append(ns)
-            sync._on_raw(T.RGB, rgb)
-            sync._on_raw(T.CAMERA_INFO, info)
-            time.sleep(1 / 30)
+        stamps = _stream_at_30fps(sync, 20)
         wait_for(lambda: ("frame", stamps[-1]) in events, 10, "the last frame to be processed")
         wait_for(lambda: sync.stats.processed == sum(e == "frame" for e, _ in events), 5, "its count")
         report = sync.take_report()
