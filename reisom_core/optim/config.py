@@ -174,6 +174,15 @@ class InteractionConfig:
     # trajectory over the interaction frames with a Gaussian of this sigma (frames) before optimizing: the
     # grasped hand moves rigidly with the object (not in the paper; 0 = off)
     object_frame_sigma_frames: float = 3.0
+    # L_sdf moves the hand's translation (true: the paper's L_sdf) or only its pose (false:
+    # losses.sdf_loss_pose_led: the pose removes penetration, the translation may only not add any against the
+    # stage's start). The objective prices no translation (L_reg is on the pose), so with true every penetration
+    # is removed by moving the whole hand, the cheapest change, also where it comes from the fingers'
+    # articulation or the hand's shape: the hand's position moved by what no evidence supports (issue 13: real
+    # views whose estimated wrist was within a few mm came out 20-25 mm off). With false the translation follows
+    # the contacts (the evidence gate's share of them), the smoothness and the start (input + gated offset); a
+    # hand estimated too deep is moved out by its contacts, which pair penetrating vertices with the surface
+    sdf_moves_translation: bool = False
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 

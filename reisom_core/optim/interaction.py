@@ -184,6 +184,7 @@ def optimize_interaction(
             transl += torch.as_tensor(contact_offset_weight * off, dtype=dtype, device=device)
     K = min(int(config.temporal_basis), B)
     base = torch.cat([pose, transl], 1)  # (B, 51): the initialisation the corrections are added to
+    transl_start = transl.detach().clone()  # L_sdf's reference (InteractionConfig.sdf_moves_translation)
     free = slice(48, 51) if config.translation_only else slice(0, 51)
     if K > 0:
         phi = dct_basis(B, K).to(dtype=dtype, device=device)
@@ -210,7 +211,8 @@ def optimize_interaction(
     def terms_of() -> dict[str, torch.Tensor]:
         pose, transl = params_now()
         r = config.residual_step_scale * resid * mask if with_residual else None
-        return interaction_objective(hand, pose, transl, T_os, state["pt"], sdf, ref, obs, terms, shape, r, config)
+        return interaction_objective(hand, pose, transl, T_os, state["pt"], sdf, ref, obs, terms, shape, r, config,
+                                     transl_start)
 
     def total() -> torch.Tensor:
         t = terms_of()

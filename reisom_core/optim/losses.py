@@ -81,6 +81,36 @@ def sdf_loss(
     return per_frame.mean()
 
 
+def sdf_loss_pose_led(
+    verts_scene: Float[Tensor, "B V 3"],
+    transl: Float[Tensor, "B 3"],
+    transl_start: Float[Tensor, "B 3"],
+    T_obj_scene: Float[Tensor, "B 4 4"],
+    sdf: Callable[[Tensor], Tensor],
+    vertex_normaliser: float = 778.0,
+) -> Tensor:
+    """L_sdf whose penetration the pose removes and the translation may only not add to (not in the paper).
+
+    ``verts_scene`` = the hand's vertices at (pose, ``transl``) in the scene frame, i.e. the posed vertices
+    v(theta) plus the translation. Two terms, each ``sdf_loss``'s per-frame sum over vertices:
+    - pose: relu(-d(v(theta) + tau)) with no gradient into tau: the paper's penetration, removed by the fingers'
+      articulation and the global rotation (which L_reg prices);
+    - translation: relu(p(v(theta) + tau) - p(v(theta) + tau_start)) with no gradient into theta, p = relu(-d): the
+      penetration a vertex gains by the translation's departure from ``transl_start`` at the current pose. It is 0
+      at the start and wherever the translation moves a vertex out of the object, so a translation is never
+      pulled to remove the input's penetration (what the contacts, the evidence of where the hand is, do), and is
+      held back where another term (L_con, L_sm) would move the hand into the object.
+    The value equals the paper's L_sdf at the start translation."""
+    tr = transl[:, None].to(verts_scene.dtype)
+    posed = verts_scene - tr  # v(theta)
+    d_pose = sdf(to_object_frame(posed + tr.detach(), T_obj_scene))
+    d_tr = sdf(to_object_frame(posed.detach() + tr, T_obj_scene))
+    with torch.no_grad():
+        d_ref = sdf(to_object_frame(posed + transl_start[:, None].to(verts_scene.dtype), T_obj_scene))
+    pen = torch.relu(-d_pose).sum(-1) + torch.relu(torch.relu(-d_tr) - torch.relu(-d_ref)).sum(-1)
+    return (pen * (vertex_normaliser / verts_scene.shape[1])).mean()
+
+
 def smoothness_loss(
     hand_pose: Float[Tensor, "B 48"],
     joints: Float[Tensor, "B 21 3"],

@@ -21,7 +21,8 @@ from torch import Tensor
 from .config import GraspingConfig, InteractionConfig, LossShapeConfig, LossTermsConfig
 from .contacts import ContactPairs
 from .fast_hand import FastHand
-from .losses import contact_loss, regularization_loss, residual_loss, sdf_loss, smoothness_loss, to_object_frame
+from .losses import (contact_loss, regularization_loss, residual_loss, sdf_loss, sdf_loss_pose_led, smoothness_loss,
+                     to_object_frame)
 
 SdfFn = Callable[[Tensor], Tensor]
 
@@ -63,12 +64,15 @@ def interaction_objective(
     shape: LossShapeConfig,
     residual: Float[Tensor, "B 51"] | None = None,
     config: InteractionConfig | None = None,
+    transl_start: Float[Tensor, "B 3"] | None = None,
 ) -> dict[str, Tensor]:
     """The interaction stage's terms on B frames (scene-frame parameters, the object moving with T_obj_scene).
 
     ``pairs``: tensor contact pairs with vertices indexed into ``hand``'s subset (ContactPairs.to_torch with
     local_index). L_sm is measured in the scene frame or the object frame (LossShapeConfig.sm_frame).
     ``residual`` (scaled, masked; None = none): adds ``res`` with ``config``'s L_res weights when B >= 3.
+    ``transl_start``: the stage's starting translation; with ``config.sdf_moves_translation`` false, L_sdf is
+    ``losses.sdf_loss_pose_led`` against it (None: the paper's L_sdf).
     """
     out = hand(hand_pose, transl)
     verts_obj = to_object_frame(out.vertices, T_obj_scene)
@@ -76,7 +80,11 @@ def interaction_objective(
     if terms.con:
         t["con"] = contact_loss(verts_obj, pairs.frame, pairs.vertex, pairs.point_obj, pairs.front, eps=shape.eps)
     if terms.sdf and sdf is not None:
-        t["sdf"] = sdf_loss(verts_obj, sdf, shape.sdf_vertex_normaliser)
+        if config is not None and not config.sdf_moves_translation and transl_start is not None:
+            t["sdf"] = sdf_loss_pose_led(out.vertices, transl, transl_start, T_obj_scene, sdf,
+                                         shape.sdf_vertex_normaliser)
+        else:
+            t["sdf"] = sdf_loss(verts_obj, sdf, shape.sdf_vertex_normaliser)
     if terms.sm:
         t["sm"] = smoothness_loss(hand_pose, out.joints, shape.eps, T_obj_scene if shape.sm_frame == "object" else None,
                                   shape.sm_order)
