@@ -176,13 +176,21 @@ class InteractionConfig:
     object_frame_sigma_frames: float = 3.0
     # L_sdf moves the hand's translation (true: the paper's L_sdf) or only its pose (false:
     # losses.sdf_loss_pose_led: the pose removes penetration, the translation may only not add any against the
-    # stage's start). The objective prices no translation (L_reg is on the pose), so with true every penetration
-    # is removed by moving the whole hand, the cheapest change, also where it comes from the fingers'
-    # articulation or the hand's shape: the hand's position moved by what no evidence supports (issue 13: real
-    # views whose estimated wrist was within a few mm came out 20-25 mm off). With false the translation follows
-    # the contacts (the evidence gate's share of them), the smoothness and the start (input + gated offset); a
-    # hand estimated too deep is moved out by its contacts, which pair penetrating vertices with the surface
-    sdf_moves_translation: bool = False
+    # stage's start). Measured, not the default (docs/accuracy.md, issue 13 sixth wave): on the real DexYCB views
+    # false moved the hand less, but with reg_translation_weight it bent the fingers (MPJPE +3 to +5 mm on two of
+    # four views) where the penetration came from the object's pose or the hand's shape
+    sdf_moves_translation: bool = True
+    # L_reg also holds the translation to the stage's start (the estimate moved by the evidence gate's share of
+    # the contact offset), weight per metre against a radian of pose, as the grasping stage's
+    # ``reg_translation_weight`` (0 = the paper's L_reg, on the pose alone). Without it the translation is the
+    # objective's one unpriced change: any penetration, also one the fingers' articulation or the hand's shape
+    # causes, is removed by moving the whole hand (a pose change costs lambda4 per radian, a translation nothing),
+    # and Adam moves every parameter about lr per step whatever the size of its gradient, so weak pulls (L_sm,
+    # a few contact pairs) move it too. Issue 13: on real views whose estimated wrist was within a few mm of the
+    # truth in the interaction frames, the stage moved it 20-25 mm. With the weight, the unsquared norm makes the
+    # translation move only where the other terms pull a frame harder than lambda4 x this weight (the SDF: about
+    # this many vertices' worth of penetration, sdf_vertex_normaliser)
+    reg_translation_weight: float = 10.0
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 

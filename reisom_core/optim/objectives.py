@@ -89,7 +89,8 @@ def interaction_objective(
         t["sm"] = smoothness_loss(hand_pose, out.joints, shape.eps, T_obj_scene if shape.sm_frame == "object" else None,
                                   shape.sm_order)
     if terms.reg:
-        t["reg"] = regularization_loss(hand_pose, ref_pose, observed, eps=shape.eps)
+        tw = config.reg_translation_weight if config is not None and transl_start is not None else 0.0
+        t["reg"] = regularization_loss(hand_pose, ref_pose, observed, transl, transl_start, tw, eps=shape.eps)
     if residual is not None and residual.shape[0] >= 3:
         cfg = config or InteractionConfig()
         t["res"] = residual_loss(residual, cfg.residual_curvature_weight, cfg.residual_magnitude_weight)
