@@ -208,9 +208,14 @@ class GraspingConfig:
     # tau[0:t*] += tau*[t*+1] - tau^[t*] (the printed equation; it also adds the hand's motion between t* and
     # t*+1); "correction" carries the interaction stage's correction at t*+1 to the approach,
     # tau[0:t*] += tau*[t*+1] - tau^[t*+1] (the estimator's depth error at the grasp, without that motion)
-    # default "correction" (issue 13): with "paper" an early t* (the object track's noise read as the lift, the
-    # hand still approaching) carried one frame of the approach's motion, a few cm, into every approach frame
-    alignment: Literal["paper", "correction"] = "correction"
+    # (issue 13: with "paper" an early t* carried one frame of the approach's motion, a few cm, into every
+    # approach frame); "median" (default) carries the stage's sequence-level correction, the median over the
+    # observed interaction frames of tau* - tau^ (grasping.alignment_reference): the evidence gate's offset is
+    # one translation of the whole stage (an estimator's depth error drifts slowly), while the change at t*+1
+    # alone is that frame's, the end of the object-relative smoothing window and of the stage's temporal basis
+    # (issue 13: on real DexYCB views it differed from the rest of the stage by 9-23 mm and moved every approach
+    # frame, MRPE's alignment frame among them, by it)
+    alignment: Literal["paper", "correction", "median"] = "median"
     lambda_sdf: float = 2.0  # lambda5
     lambda_sm: float = 1.0  # lambda6
     lambda_reg: float = 5.0  # lambda7

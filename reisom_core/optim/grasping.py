@@ -53,6 +53,26 @@ def start_is_stationary(pose: torch.Tensor, transl: torch.Tensor, terms_of, weig
     return ok
 
 
+def alignment_reference(
+    transl_opt: Float[np.ndarray, "B 3"],
+    transl_est: Float[np.ndarray, "B 3"],
+    observed: Bool[np.ndarray, "B"],
+    alignment: str,
+) -> Float[np.ndarray, "3"] | None:
+    """``align_and_complete``'s ``anchor_estimate_transl`` for the interaction frames t*+1.. (optimized and
+    estimated translations, scene frame; GraspingConfig.alignment): the approach is then shifted by
+    ``transl_opt[0]`` - the result. "correction": the estimate at t*+1 (the stage's change at that one frame);
+    "median": ``transl_opt[0]`` - the median over the observed frames of optimized - estimated (the stage's
+    sequence-level correction); "paper", or no estimate to use: None (the paper's shift to frame t*)."""
+    obs = np.asarray(observed, dtype=bool)
+    if alignment == "correction" and obs.size and obs[0]:
+        return np.asarray(transl_est[0], dtype=np.float64).copy()
+    if alignment == "median" and obs.any():
+        corr = np.median(np.asarray(transl_opt)[obs] - np.asarray(transl_est)[obs], axis=0)
+        return np.asarray(transl_opt[0], dtype=np.float64) - corr
+    return None
+
+
 def align_and_complete(
     hand_pose: Float[np.ndarray, "G 48"],
     transl: Float[np.ndarray, "G 3"],
@@ -68,7 +88,7 @@ def align_and_complete(
 
     With an anchor (the optimized frame t*+1): the shift uses frame t* when it is observed, else the last
     observed frame before it (its offset is then carried to all approach frames, a warning says so). With
-    ``anchor_estimate_transl`` (the estimator's translation at t*+1; GraspingConfig.alignment "correction") the
+    ``anchor_estimate_transl`` (alignment_reference: GraspingConfig.alignment "correction" or "median") the
     shift is tau*[t*+1] - that estimate instead. Without an anchor (no grasp) only the completion runs.
     ``stamps_s``: the frames' times (G, or G + 1 with frame t*+1), passed to the prior (its speed cap).
     Returns (hand_pose, transl, warnings).

@@ -48,7 +48,7 @@ from .config import MotionPriorConfig, ReconstructConfig
 from .continuity import unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
-from .grasping import align_and_complete, optimize_grasping
+from .grasping import align_and_complete, alignment_reference, optimize_grasping
 from .hand_outliers import translation_outliers
 from .evidence import EvidenceDecision, gate_contact_offset
 from .interaction import StageResult, contact_offsets_scene, geometric_median, optimize_interaction
@@ -185,7 +185,7 @@ class InteractionOutcome:
     result: StageResult
     anchor_pose: Float[np.ndarray, "48"]
     anchor_transl: Float[np.ndarray, "3"]
-    anchor_estimate: Float[np.ndarray, "3"] | None  # the estimator's translation at t*+1 ("correction" alignment)
+    anchor_estimate: Float[np.ndarray, "3"] | None  # grasping.alignment_reference (None: the paper's alignment)
     losses: dict[str, float] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -531,7 +531,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
             gate = dataclasses.replace(gate, release=release.as_dict())
     # the estimator's own translation at t*+1 (not the initialisation smoothed relative to the object): the approach
     # then joins the interaction stage with the estimator's velocity, no step at the junction
-    anchor_estimate = transl_sc[I[0]].copy() if (config.grasping.alignment == "correction" and obs_I[0]) else None
+    anchor_estimate = alignment_reference(res.transl, transl_sc[I], obs_I, config.grasping.alignment)
     for k, val in res.losses.items():
         losses[f"interaction/{k}"] = val
     for k, val in res.initial_losses.items():
