@@ -189,8 +189,10 @@ class InteractionConfig:
     # a few contact pairs) move it too. Issue 13: on real views whose estimated wrist was within a few mm of the
     # truth in the interaction frames, the stage moved it 20-25 mm. With the weight, the unsquared norm makes the
     # translation move only where the other terms pull a frame harder than lambda4 x this weight (the SDF: about
-    # this many vertices' worth of penetration, sdf_vertex_normaliser)
-    reg_translation_weight: float = 10.0
+    # this many vertices' worth of penetration, sdf_vertex_normaliser). Measured, not the default (docs/accuracy.md,
+    # issue 13 sixth wave): 10 helped every real view's MRPE but left synthetic hands estimated too deep inside the
+    # object (the optimizer bench's 133 frames: IV 0.57 -> 1.84 cm^3; a 12-frame box lift's IV above its input's)
+    reg_translation_weight: float = 0.0
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
 
@@ -223,7 +225,7 @@ class GraspingConfig:
     lr: float = 1e-2
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
-    reg_translation_weight: float = 10.0
+    reg_translation_weight: float = 0.0
     # skip Adam when the start is already a minimum to first order (grasping.start_is_stationary: in every frame
     # the gradient of lambda5 L_sdf + lambda6 L_sm is within L_reg's slope at the start); the result is the start,
     # as Adam's would be (not in the paper; false = always run)
