@@ -1,5 +1,6 @@
-"""The interaction stage's translation: priced by L_reg (InteractionConfig.reg_translation_weight), so penetration
-the pose can remove does not move the whole hand; and L_sdf's pose-led variant (sdf_moves_translation false)."""
+"""The interaction stage's translation options (measured, not the defaults): L_reg pricing the translation
+(InteractionConfig.reg_translation_weight > 0), so penetration the pose can remove does not move the whole hand; and
+L_sdf's pose-led variant (sdf_moves_translation false)."""
 
 import numpy as np
 import torch
@@ -20,8 +21,8 @@ def _ball(centre, radius):
 
 def test_penetration_of_one_finger_does_not_translate_the_hand(hand_model):
     """A flat hand whose index finger dips into a 2 cm ball (tens of vertices, about 1 cm deep), no contacts, the
-    wrist where the estimate put it: the paper's objective (no price on the translation) moves the whole hand out
-    of the ball, centimetres; with the translation held by L_reg it stays within a few millimetres (Adam's steps about the kink of the
+    wrist where the estimate put it: the paper's objective (no price on the translation, the default) moves the
+    whole hand out of the ball, centimetres; with the translation held by L_reg (weight 10) it stays within a few millimetres (Adam's steps about the kink of the
     unsquared norm) and the
     finger's pose changes instead."""
     dt = hand_model.v_template.dtype
@@ -33,7 +34,8 @@ def test_penetration_of_one_finger_does_not_translate_the_hand(hand_model):
     sdf = _ball(tip + np.array([0.0, 0.0, -0.016]), 0.02)
     T = np.repeat(np.eye(4)[None], B, 0)
     moved = {}
-    for w in (0.0, InteractionConfig().reg_translation_weight):
+    assert InteractionConfig().reg_translation_weight == 0.0  # the paper's L_reg by default
+    for w in (0.0, 10.0):
         cfg = InteractionConfig(steps=80, reg_translation_weight=w)
         res = optimize_interaction(fast, pose, transl, pose, np.ones(B, bool), T, sdf, ContactPairs.empty(), cfg,
                                    dtype=dt)
@@ -41,7 +43,7 @@ def test_penetration_of_one_finger_does_not_translate_the_hand(hand_model):
         if w > 0:
             assert float(np.linalg.norm(res.hand_pose - pose, axis=1).min()) > 0.01  # the finger moved instead
     assert moved[0.0] > 0.02, moved  # the paper's L_reg: the whole hand leaves the ball
-    assert moved[InteractionConfig().reg_translation_weight] < 0.003, moved
+    assert moved[10.0] < 0.003, moved
 
 
 def test_pose_led_sdf_loss_moves_the_translation_only_against_added_penetration():
