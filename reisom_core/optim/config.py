@@ -225,7 +225,7 @@ class GraspingConfig:
     lr: float = 1e-2
     losses: LossTermsConfig = field(default_factory=lambda: LossTermsConfig(con=False))
     reg_translation: bool = True
-    reg_translation_weight: float = 0.0
+    reg_translation_weight: float = 10.0
     # skip Adam when the start is already a minimum to first order (grasping.start_is_stationary: in every frame
     # the gradient of lambda5 L_sdf + lambda6 L_sm is within L_reg's slope at the start); the result is the start,
     # as Adam's would be (not in the paper; false = always run)
