@@ -210,14 +210,15 @@ class GraspingConfig:
     # tau[0:t*] += tau*[t*+1] - tau^[t*] (the printed equation; it also adds the hand's motion between t* and
     # t*+1); "correction" carries the interaction stage's correction at t*+1 to the approach,
     # tau[0:t*] += tau*[t*+1] - tau^[t*+1] (the estimator's depth error at the grasp, without that motion)
-    # (issue 13: with "paper" an early t* carried one frame of the approach's motion, a few cm, into every
-    # approach frame); "median" (default) carries the stage's sequence-level correction, the median over the
-    # observed interaction frames of tau* - tau^ (grasping.alignment_reference): the evidence gate's offset is
-    # one translation of the whole stage (an estimator's depth error drifts slowly), while the change at t*+1
-    # alone is that frame's, the end of the object-relative smoothing window and of the stage's temporal basis
-    # (issue 13: on real DexYCB views it differed from the rest of the stage by 9-23 mm and moved every approach
-    # frame, MRPE's alignment frame among them, by it)
-    alignment: Literal["paper", "correction", "median"] = "median"
+    # (the default, issue 13: with "paper" an early t* carried one frame of the approach's motion, a few cm, into
+    # every approach frame); "median" carries the stage's sequence-level correction, the median over the observed
+    # interaction frames of tau* - tau^ (grasping.alignment_reference). Measured, not the default (docs/accuracy.md,
+    # issue 13 sixth wave): on the real DexYCB views the stage's change at t*+1 differed from the rest of the stage
+    # by 6-32 mm (the end of the object-relative smoothing window and of the temporal basis) and "median" made
+    # two views that came out worse than their input better (x1.73 / x1.51 -> x1.19 / x0.97); on the synthetic
+    # suite, whose estimator error drifts along the ray, the correction at the grasp is the better estimate of
+    # the approach's error near it, and "median" made 8 of the first 14 sequences worse
+    alignment: Literal["paper", "correction", "median"] = "correction"
     lambda_sdf: float = 2.0  # lambda5
     lambda_sm: float = 1.0  # lambda6
     lambda_reg: float = 5.0  # lambda7

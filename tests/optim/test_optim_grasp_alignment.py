@@ -19,12 +19,12 @@ def _stage(first_change):
     return opt, est, observed
 
 
-def test_the_default_alignment_carries_the_stage_correction_not_its_first_frame():
+def test_median_alignment_carries_the_stage_correction_not_its_first_frame():
     """The stage's change at t*+1 alone is 25 mm along z (the end of its smoothing window), the rest -3 mm in x:
-    the approach (shifted by opt[0] - reference) gets the -3 mm of the stage with "median" (the default), the
-    25 mm of one frame with "correction" (the default before)."""
+    the approach (shifted by opt[0] - reference) gets the -3 mm of the stage with "median", the 25 mm of one frame
+    with "correction" (the default)."""
     opt, est, observed = _stage([0.0, 0.0, 0.025])
-    assert ReconstructConfig().grasping.alignment == "median"
+    assert ReconstructConfig().grasping.alignment == "correction"
     shift_median = opt[0] - alignment_reference(opt, est, observed, "median")
     np.testing.assert_allclose(shift_median, [-0.003, 0.0, 0.0], atol=1e-12)
     shift_first = opt[0] - alignment_reference(opt, est, observed, "correction")
