@@ -176,9 +176,9 @@ class InteractionConfig:
     object_frame_sigma_frames: float = 3.0
     # L_sdf moves the hand's translation (true: the paper's L_sdf) or only its pose (false:
     # losses.sdf_loss_pose_led: the pose removes penetration, the translation may only not add any against the
-    # stage's start). Measured, not the default (docs/accuracy.md, issue 13 sixth wave): on the real DexYCB views
-    # false moved the hand less, but with reg_translation_weight it bent the fingers (MPJPE +3 to +5 mm on two of
-    # four views) where the penetration came from the object's pose or the hand's shape
+    # stage's start). Measured, not the default (docs/accuracy.md, issue 13 sixth wave): on real DexYCB views false
+    # moved the hand less, but with reg_translation_weight it bent the fingers (MPJPE up by millimetres) where the
+    # penetration came from the object's pose or the hand's shape
     sdf_moves_translation: bool = True
     # L_reg also holds the translation to the stage's start (the estimate moved by the evidence gate's share of
     # the contact offset), weight per metre against a radian of pose, as the grasping stage's
@@ -186,12 +186,12 @@ class InteractionConfig:
     # objective's one unpriced change: any penetration, also one the fingers' articulation or the hand's shape
     # causes, is removed by moving the whole hand (a pose change costs lambda4 per radian, a translation nothing),
     # and Adam moves every parameter about lr per step whatever the size of its gradient, so weak pulls (L_sm,
-    # a few contact pairs) move it too. Issue 13: on real views whose estimated wrist was within a few mm of the
-    # truth in the interaction frames, the stage moved it 20-25 mm. With the weight, the unsquared norm makes the
+    # a few contact pairs) move it too (issue 13: on real views whose estimated wrist was within millimetres of the
+    # truth in the interaction frames, the stage moved it by centimetres). With the weight, the unsquared norm makes the
     # translation move only where the other terms pull a frame harder than lambda4 x this weight (the SDF: about
     # this many vertices' worth of penetration, sdf_vertex_normaliser). Measured, not the default (docs/accuracy.md,
-    # issue 13 sixth wave): 10 helped every real view's MRPE but left synthetic hands estimated too deep inside the
-    # object (the optimizer bench's 133 frames: IV 0.57 -> 1.84 cm^3; a 12-frame box lift's IV above its input's)
+    # issue 13 sixth wave): 10 moved the real views' hands less, but left synthetic hands estimated too deep
+    # inside the object (IV above the input's)
     reg_translation_weight: float = 0.0
     early_stop: EarlyStopConfig = field(default_factory=EarlyStopConfig)
 
@@ -213,11 +213,11 @@ class GraspingConfig:
     # (the default, issue 13: with "paper" an early t* carried one frame of the approach's motion, a few cm, into
     # every approach frame); "median" carries the stage's sequence-level correction, the median over the observed
     # interaction frames of tau* - tau^ (grasping.alignment_reference). Measured, not the default (docs/accuracy.md,
-    # issue 13 sixth wave): on the real DexYCB views the stage's change at t*+1 differed from the rest of the stage
-    # by 6-32 mm (the end of the object-relative smoothing window and of the temporal basis) and "median" made
-    # two views that came out worse than their input better (x1.73 / x1.51 -> x1.19 / x0.97); on the synthetic
-    # suite, whose estimator error drifts along the ray, the correction at the grasp is the better estimate of
-    # the approach's error near it, and "median" made 8 of the first 14 sequences worse
+    # issue 13 sixth wave): on real DexYCB views the stage's change at t*+1 differed from the rest of the stage by
+    # centimetres (the end of the object-relative smoothing window and of the temporal basis), and "median" made the
+    # views that came out worse than their input better; on the synthetic suite, whose estimator error drifts along
+    # the ray, the correction at the grasp is the better estimate of the approach's error near it, and "median"
+    # made more than half of the sequences worse
     alignment: Literal["paper", "correction", "median"] = "correction"
     lambda_sdf: float = 2.0  # lambda5
     lambda_sm: float = 1.0  # lambda6

@@ -22,9 +22,8 @@ def _ball(centre, radius):
 def test_penetration_of_one_finger_does_not_translate_the_hand(hand_model):
     """A flat hand whose index finger dips into a 2 cm ball (tens of vertices, about 1 cm deep), no contacts, the
     wrist where the estimate put it: the paper's objective (no price on the translation, the default) moves the
-    whole hand out of the ball, centimetres; with the translation held by L_reg (weight 10) it stays within a few millimetres (Adam's steps about the kink of the
-    unsquared norm) and the
-    finger's pose changes instead."""
+    whole hand out of the ball, centimetres; with the translation held by L_reg (weight 10) it stays within a few
+    millimetres (Adam's steps about the kink of the unsquared norm) and the finger's pose changes instead."""
     dt = hand_model.v_template.dtype
     fast = FastHand(hand_model, torch.zeros(10, dtype=dt))
     B = 3
