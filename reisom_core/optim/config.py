@@ -131,6 +131,11 @@ class ContactConfig:
     # max_pair_distance_m around the moved hand (a hand estimate 20+ cm off in depth kept ~3 pairs per frame
     # under the 0.15 m filter; not in the paper; <= max_pair_distance_m = off)
     init_pair_distance_m: float = 0.4
+    # contacts only on frames whose object pose the tracker gave (not in the paper): on a frame whose pose was
+    # lost, the object is where fill_invalid_poses interpolated it, and a pair there says where that guess is,
+    # not where the hand is (issue 13: contacts pulled a hand onto an object interpolated over most of a
+    # sequence); false = every frame's pairs count
+    tracked_poses_only: bool = True
 
 
 @dataclass

@@ -76,6 +76,11 @@ class ContactPairs:
         """The pairs where ``keep`` (numpy pairs)."""
         return ContactPairs(self.frame[keep], self.vertex[keep], self.point_obj[keep], self.front[keep])
 
+    def on_frames(self, keep_frames: Bool[np.ndarray, "B"]) -> "ContactPairs":
+        """The pairs whose frame is marked in ``keep_frames`` (numpy pairs; B = the batch's frame count)."""
+        keep = np.asarray(keep_frames, dtype=bool)
+        return self.subset(keep[np.asarray(self.frame, dtype=np.int64)]) if self.num_pairs else self
+
     @staticmethod
     def empty() -> "ContactPairs":
         return ContactPairs(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, bool))

@@ -443,6 +443,8 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
                            np.asarray(sequence.obj.faces, np.int64), sequence.intrinsics, config)
     tr_est = tr0
     ic, cc = config.interaction, config.contacts
+    # frames whose pairs count (ContactConfig.tracked_poses_only): the tracker's, not interpolated object poses
+    pose_tracked = np.asarray(sequence.obj.valid, dtype=bool)[I] if cc.tracked_poses_only else np.ones(I.size, bool)
     gate = None
     carried = _warm_rows(I, warm)
     if carried is not None:  # the grasp pose an earlier window optimized (the translation is re-estimated below)
@@ -455,7 +457,8 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
             and cc.init_pair_distance_m > cc.max_pair_distance_m:
         # wide first matching -> one sequence-level offset, applied as far as the evidence supports -> the real
         # matching around the shifted hand
-        wide = contact_oracle(I) if contact_oracle is not None else match(p0, tr0, cc.init_pair_distance_m)
+        wide = contact_oracle(I) if contact_oracle is not None else \
+            match(p0, tr0, cc.init_pair_distance_m).on_frames(pose_tracked)
         with torch.no_grad():
             d = contact_offsets_scene(fast, torch.as_tensor(p0, dtype=dtype, device=dev),
                                       torch.as_tensor(tr0, dtype=dtype, device=dev), track.T_obj_scene[I], wide)
@@ -473,7 +476,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     if contact_oracle is not None:
         pairs = contact_oracle(I)
     else:
-        pairs = match(p0, tr0) if ic.losses.con else ContactPairs.empty()
+        pairs = match(p0, tr0).on_frames(pose_tracked) if ic.losses.con else ContactPairs.empty()
     timings["contacts_s"] = time.perf_counter() - t0
     if ic.losses.con and pairs.num_pairs == 0:
         warnings.append("no hand-object contact candidates fell on the object in the interaction stage")
@@ -484,7 +487,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
     res = optimize_interaction(
         fast, p0, tr0, p0, obs_I, track.T_obj_scene[I], sdf if ic.losses.sdf else None,
         pairs, ic_run, config.loss_shape,
-        rematch=match if cc.rematch_contacts else None,
+        rematch=(lambda p, t: match(p, t).on_frames(pose_tracked)) if cc.rematch_contacts else None,
         rematch_every=cc.rematch_every, progress=progress, dtype=dtype, device=dev,
         contact_offset_weight=0.0 if gate is not None and gate.surface_limited else
         (gate.weight if gate is not None else 1.0))

@@ -58,3 +58,15 @@ def test_pairs_follow_the_object_pose_and_distance_filter():
     assert close.vertex.tolist() == [0]  # vertex 1 is 1 cm from its far-face point
     none = match_contacts(v[:, 2:], n[:, 2:], np.arange(2), box.vertices, box.faces, T, K)
     assert none.num_pairs == 0
+
+
+def test_pairs_on_lost_object_poses_do_not_count_as_evidence():
+    """ContactConfig.tracked_poses_only (default): pairs on frames whose object pose was interpolated are dropped."""
+    from reisom_core.optim import ReconstructConfig
+    from reisom_core.optim.contacts import ContactPairs
+
+    pairs = ContactPairs(np.array([0, 0, 1, 2, 3, 3]), np.arange(6), np.zeros((6, 3)), np.ones(6, bool))
+    kept = pairs.on_frames(np.array([True, False, True, False]))
+    assert kept.frame.tolist() == [0, 0, 2] and kept.vertex.tolist() == [0, 1, 3]
+    assert ContactPairs.empty().on_frames(np.zeros(4, bool)).num_pairs == 0
+    assert ReconstructConfig().contacts.tracked_poses_only
