@@ -71,6 +71,10 @@ class RunOutcome:
     obj: Any  # reisom_core.types ObjectTrack of the sequence (object_id, mesh)
     log_warnings: list[str] = field(default_factory=list)
     seconds: float = 0.0  # the job's wall time where it ran
+    prepare_s: float = 0.0  # of it: the buffers aligned (live) and assembled into a sequence
+    optimize_s: float = 0.0  # of it: reconstruct()
+    cpu_s: float = 0.0  # the CPU seconds of the job where it ran (process time)
+    queue_s: float = 0.0  # the wait for the run worker before the job was sent (set by RunWorker.run)
 
 
 def scene_cam(raw: bytes) -> np.ndarray:
@@ -139,7 +143,7 @@ def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
     from reisom_core.configio import to_dict
     from reisom_core.optim.reconstruct import reconstruct
 
-    t0 = time.monotonic()
+    t0, cpu0 = time.monotonic(), time.process_time()
     per_frame, notes = job.per_frame, []
     if job.timeline is not None:
         per_frame, notes = align_buffers(per_frame, job.timeline, job.alignment)
@@ -151,12 +155,15 @@ def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
         warnings.append(f"the window's hand is a {sequence.hand.side} hand, the earlier windows' a "
                         f"{job.carried_side} one: its grasp and hand are not carried over")
         carry = WindowCarry(T_world_scene=carry.T_world_scene)
-    result = reconstruct(sequence, job.config, hand_model=hand_model(sequence.hand.side), progress=progress,
-                         carry=carry)
+    model = hand_model(sequence.hand.side)
+    t1 = time.monotonic()
+    result = reconstruct(sequence, job.config, hand_model=model, progress=progress, carry=carry)
+    t2 = time.monotonic()
     details = {"losses": result.losses, "timings_s": result.timings_s, "warnings": notes + list(result.warnings),
                "evidence_gate": result.evidence_gate, "camera_track": result.camera_track,
                "hand_model": result.hand_model, "config": to_dict(job.config)}
-    return RunOutcome(result, details, sequence.obj, warnings, time.monotonic() - t0)
+    return RunOutcome(result, details, sequence.obj, warnings, time.monotonic() - t0, prepare_s=t1 - t0,
+                      optimize_s=t2 - t1, cpu_s=time.process_time() - cpu0)
 
 
 __all__ = ["Buffers", "HandModelSpec", "ONCE", "OnceBuffers", "PER_FRAME", "RunJob", "RunOutcome",

@@ -100,7 +100,9 @@ class RunWorker:
         """Run ``job`` (a RunJob) in the worker and return its RunOutcome; blocks (the interpreter is free
         meanwhile). A ReisomError of the job is raised again here as the same class where it can be (else a
         ReisomError with its message); a crash of the worker is a RunWorkerError."""
+        asked = time.monotonic()
         with self._lock:
+            queued = time.monotonic() - asked  # another job (the warm-up, a window) held the worker
             if self._closed or not self.alive():
                 raise RunWorkerError(f"{self.name} is not running ({self._exit_status()})")
             try:
@@ -114,6 +116,8 @@ class RunWorker:
                 if self._closed:  # close() ended it meanwhile: the connection is ours to close
                     self._conn.close()
         if reply[0] == "ok":
+            if hasattr(reply[1], "queue_s"):
+                reply[1].queue_s = queued
             return reply[1]
         _, cls_name, message, trace = reply
         if cls_name is None:  # a bug in the job: its traceback comes along

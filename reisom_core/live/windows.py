@@ -66,22 +66,31 @@ def window_span(window_end_ns: int, published_ns: int, window_s: float, window_m
     ``window_end_ns``, or None when it cannot run yet (see the module docstring). ``published_ns``: the newest
     frame a run published; ``pose_ns``: sorted stamps of the object pose stage's frames with a pose (not lost);
     ``hand_seen_ns``: sorted stamps of the hand-stage frames with a hand (None: not known, no check)."""
+    span = window_span_or_wait(window_end_ns, published_ns, window_s, window_max_s, pose_ns, hold_s, hand_seen_ns)
+    return span if isinstance(span, tuple) else None
+
+
+def window_span_or_wait(window_end_ns: int, published_ns: int, window_s: float, window_max_s: float,
+                        pose_ns: Sequence[int], hold_s: float, hand_seen_ns: Sequence[int] | None = None
+                        ) -> tuple[int, int] | str:
+    """``window_span``, or instead of None what the run waits for: ``object_pose`` (no pose in reach of the new
+    frames yet) or ``hand`` (no hand seen in them yet; ``reisom_core.live.latency``)."""
     first = max(min(window_end_ns - int(window_s * 1e9), published_ns + 1),
                 window_end_ns - int(max(window_max_s, window_s) * 1e9))
     if not len(pose_ns):
-        return None
+        return "object_pose"
     hold = int(hold_s * 1e9)
     last = min(int(window_end_ns), int(pose_ns[-1]) + hold)
     if last < first:
-        return None
+        return "object_pose"
     i = bisect.bisect_left(pose_ns, first - hold)  # a pose in reach of the new frames
     if i >= len(pose_ns) or pose_ns[i] > last + hold:
-        return None
+        return "object_pose"
     if hand_seen_ns is not None:
         i = bisect.bisect_left(hand_seen_ns, first)
         if i >= len(hand_seen_ns) or hand_seen_ns[i] > last:
-            return None
+            return "hand"
     return first, last
 
 
-__all__ = ["WindowSchedule", "window_span"]
+__all__ = ["WindowSchedule", "window_span", "window_span_or_wait"]

@@ -156,6 +156,9 @@ class OptimizerNode(ReisomNode):
 
         self._windows = WindowSchedule(self.window_s)  # when windows close (the latency after a window closes)
         self._window_runs: list[dict[str, Any]] = []  # per window run: frames, new frames, seconds (live details)
+        from reisom_core.live.latency import LatencyLedger
+
+        self._ledger = LatencyLedger()  # where the latency after a window closes goes (live details)
         self._final_only: list[float] = []  # frames only the final run reached: s from the stream's end
         self._eos_at: float | None = None  # monotonic time the end-of-sequence marker arrived (live)
         self._arrival: dict[int, float] = {}  # frame stamp -> monotonic time its first input arrived (live)
@@ -495,19 +498,23 @@ class OptimizerNode(ReisomNode):
             per_frame = {k: dict(v) for k, v in self._per_frame.items()}
             once = dict(self._once)
             if window_end is not None:  # a live window: its frames and the context before them; keep buffering
-                from reisom_core.live.windows import window_span
+                from reisom_core.live.windows import window_span_or_wait
 
                 context_s = self.window_context_s if self._carry.grasp_stamp_s is None else \
                     min(self.window_context_s, self.window_context_carried_s)
                 # every unpublished frame (at most window_max_s of the newest: older ones wait for the final
                 # run) as far as the object pose stage reached, once the hand stage saw a hand in them; and the
                 # context before them. Not yet: the window stays pending (the timer asks again)
-                span = window_span(window_end, self._published_ns, self.window_s, self.window_max_s,
-                                   sorted(self._pose_valid_ns), self.alignment.hold_s,
-                                   sorted(self._hand_seen_ns) if self.perceived_states else None)
-                if span is None or T.OBJECT_MODEL.name not in once:
+                span = window_span_or_wait(window_end, self._published_ns, self.window_s, self.window_max_s,
+                                           sorted(self._pose_valid_ns), self.alignment.hold_s,
+                                           sorted(self._hand_seen_ns) if self.perceived_states else None)
+                if T.OBJECT_MODEL.name not in once:
+                    span = "object_model"
+                if isinstance(span, str):  # what it waits for (reisom_core.live.latency)
+                    self._ledger.blocked(span, time.monotonic())
                     self._running = False
                     return
+                self._ledger.unblocked(time.monotonic())
                 new_from, last = span
                 start = new_from - int(context_s * 1e9)
                 # the camera and object poses in reach of its frames too (held or interpolated onto them)
@@ -559,15 +566,22 @@ class OptimizerNode(ReisomNode):
                                                 label=f"window up to {window_end} ns")
             self._carry = result.carry
             self._hand_side = result.hand.side
-            new = self._publish_states(result, started)
+            from reisom_core.live.latency import RunPhases
+
+            job = details.get("job", {})
+            new = self._publish_states(result, started, RunPhases(
+                start=started, end=started, worker_queue=job.get("queue_s", 0.0), prepare=job.get("prepare_s", 0.0),
+                optimize=job.get("optimize_s", 0.0), cpu_s=job.get("cpu_s")))
             wall = time.monotonic() - started
             with self._lock:
                 self._window_runs.append({"end_ns": int(window_end), "frames": int(result.num_frames),
                                           "new_frames": new, "wall_s": round(wall, 3),
-                                          "reconstruct_s": round(float(details["timings_s"].get("total_s", 0)), 3)})
+                                          "reconstruct_s": round(float(details["timings_s"].get("total_s", 0)), 3),
+                                          "cpu_s": round(float(job.get("cpu_s", 0.0)), 3)})
             self._publish_status(per_frame, result)
             self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames ({new} new) in "
-                                   f"{wall:.2f} s")
+                                   f"{wall:.2f} s (reconstruct() {job.get('optimize_s', 0.0):.2f} s, the job's "
+                                   f"CPU {job.get('cpu_s', 0.0):.2f} s)")
         except ReisomError as exc:
             self.get_logger().warning(f"window up to {window_end} ns not reconstructed: {exc}")
         except Exception:  # a bug: report it, keep the traceback in the log
@@ -577,11 +591,13 @@ class OptimizerNode(ReisomNode):
         finally:
             self._running = False
 
-    def _publish_states(self, result, started: float) -> int:
+    def _publish_states(self, result, started: float, phases=None) -> int:
         """Hand states and world -> object /tf of the result's frames no window refined yet (a window run that
-        started at ``started``); how many."""
+        started at ``started``; ``phases``: its reisom_core.live.latency.RunPhases so far, for the ledger); how
+        many."""
         from reisom_core.io.result_bag import result_messages
 
+        publishing = time.monotonic()
         stamps = [convert.seconds_to_ns(s) for s in result.stamps_s]
         with self._lock:
             new = {s for s in stamps if s not in self._refined_ns}
@@ -592,15 +608,20 @@ class OptimizerNode(ReisomNode):
             self._refined_rows.add(result, new)
         now = time.monotonic()
         with self._lock:
+            closes = []
             for stamp in sorted(new):
                 if stamp in self._arrival:
-                    after = now - self._windows.close_of(stamp, started)
+                    closes.append(self._windows.close_of(stamp, started))
+                    after = now - closes[-1]
                     self._refined.append((stamp, after, now - self._arrival[stamp]))
                     if not self.stream.is_stated(stamp):
                         self._latencies.append((stamp, now - self._arrival[stamp]))
                 self.stream.mark_stated([stamp])
             self._refined_ns |= new
             self._published_ns = max([self._published_ns, *stamps])
+            if phases is not None:
+                phases.publish, phases.end = now - publishing, now
+                self._ledger.ran(phases, closes)
         return len(new)
 
     def _live_details(self, per_frame: dict[str, dict[int, bytes]], sequence_ns: list[int]) -> dict[str, Any]:
@@ -641,6 +662,10 @@ class OptimizerNode(ReisomNode):
             # arrived) -> its refined state went out; and its arrival -> its refined state
             out["latency_after_window_s"] = stats([b for b, _ in refined])
             out["refined_latency_s"] = stats([c for _, c in refined])
+        with self._lock:
+            parts = self._ledger.summary()
+        if parts:  # where the latency after a window closes went (reisom_core.live.latency)
+            out["latency_after_window_parts"] = parts
         if runs:  # what the windows cost: frames per run and wall time (close of the run's window excluded)
             out["window_runs"] = {"count": len(runs), "frames": stats([r["frames"] for r in runs]),
                                   "new_frames": stats([r["new_frames"] for r in runs]),
@@ -808,7 +833,8 @@ class OptimizerNode(ReisomNode):
         for warning in outcome.log_warnings:
             self.get_logger().warning(warning)
         self.obj = outcome.obj
-        return outcome.result, outcome.details
+        job = {k: float(getattr(outcome, k, 0.0)) for k in ("seconds", "prepare_s", "optimize_s", "cpu_s", "queue_s")}
+        return outcome.result, {**outcome.details, "job": job}
 
     def _hand_model(self, side: str):
         with self._model_lock:

@@ -353,7 +353,7 @@ def _live_run(args: argparse.Namespace, bag: Path, tmp: Path) -> dict[str, Any]:
     figures["perceived_side"] = live.get("perceived_side")
     figures["optimizer_latency"] = {k: live.get(k) for k in ("latency_s", "latency_after_window_s",
                                                              "refined_latency_s")}
-    for key in ("window_runs", "frames_refined_by_windows", "final_only"):
+    for key in ("window_runs", "frames_refined_by_windows", "final_only", "latency_after_window_parts"):
         figures[key] = live.get(key)
     from reisom_nodes.stage_status import status_line
 
@@ -472,6 +472,15 @@ def _print(f: dict[str, Any]) -> None:
               f"{_fmt(runs['new_frames']['median'], '.0f')} new), {_fmt(runs['wall_s']['median'], '.2f')} s each "
               f"(median, p95 {_fmt(runs['wall_s']['p95'], '.2f')} s; reconstruct() alone "
               f"{_fmt(runs['reconstruct_s']['median'], '.2f')} s)")
+    parts = (live.get("latency_after_window_parts") or {}).get("parts_s") or {}
+    if parts:  # reisom_core.live.latency: the parts add up to each frame's latency after its window closed
+        print("latency after a window closed, by part (median / p95 / mean over the frames windows refined, s): "
+              + ", ".join(f"{k} {_fmt(v['median'], '.2f')} / {_fmt(v['p95'], '.2f')} / {_fmt(v['mean'], '.2f')}"
+                          for k, v in parts.items()))
+        wr = (live.get("latency_after_window_parts") or {}).get("runs") or {}
+        if wr.get("cpu_s_median") is not None:
+            print(f"a window run: {_fmt(wr['wall_s_median'], '.2f')} s wall, its job's CPU "
+                  f"{_fmt(wr['cpu_s_median'], '.2f')} s (median over {wr['count']} runs)")
     no_window = final_only.get("frames", 0)
     after_end = final_only.get("after_stream_end_s") or {}
     print(f"frames no window reached: {no_window}" + (
