@@ -159,6 +159,30 @@ def _warm_sdf() -> None:
     SdfGrid.from_mesh(np.asarray(box.vertices), np.asarray(box.faces), resolution=16)
 
 
+def _warm_messages() -> None:
+    """The message path of a job: the type store (rosbags' store of every ROS distribution: ~0.25 s of CPU at
+    its first use), each input type's CDR (de)serializer (generated at its first use) and a bag written and read
+    back, as ``buffers.sequence_from_buffers`` does; measured on a live bench window: 0.59 s of CPU for the
+    first job in a process, 0.23 s for the next one."""
+    import tempfile
+    from pathlib import Path
+
+    from reisom_core.io import BagReader, BagWriter, new_msg
+    from reisom_core.io.cdr import deserialize, serialize
+    from reisom_core.live.buffers import ONCE, PER_FRAME
+
+    with tempfile.TemporaryDirectory(prefix="reisom_run_worker_") as tmp:
+        path = Path(tmp) / "warm.mcap"
+        with BagWriter(path, compression="none") as bag:
+            for topic in PER_FRAME + ONCE:
+                raw = serialize(new_msg(topic.msgtype), topic.msgtype)
+                deserialize(raw, topic.msgtype)
+                bag.add(topic.name, topic.msgtype, raw, 1)
+        with BagReader(path) as reader:
+            for _ in reader.messages():
+                pass
+
+
 def _serve(fd: int, nice: int, name: str) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the node; the node ends the worker
     by_autogroup = autogroups()
@@ -214,6 +238,7 @@ def _serve(fd: int, nice: int, name: str) -> int:
                 for side in job.sides:
                     hand_model_of(job.hand_model)(side)
                 _warm_sdf()
+                _warm_messages()
                 reply: tuple = ("ok", None)
             else:
                 reply = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))
