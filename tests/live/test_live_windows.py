@@ -67,3 +67,14 @@ def test_a_window_run_takes_the_unpublished_frames_only_as_far_as_the_object_pos
     assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2, [1900 * ms]) is None
     assert window_span(3000 * ms, -1, 0.5, 1.0, poses, 0.2, []) is None
     assert window_span(3000 * ms, -1, 0.5, 1.0, [2500 * ms], 0.2, [2800 * ms]) is None  # past the pose's reach
+
+
+def test_a_window_run_that_cannot_start_says_what_it_waits_for():
+    from reisom_core.live.windows import window_span_or_wait
+
+    ms = 1_000_000
+    poses = [2400 * ms, 2900 * ms]
+    assert window_span_or_wait(3000 * ms, -1, 0.5, 1.0, poses, 0.2) == (2000 * ms, 3000 * ms)
+    assert window_span_or_wait(3000 * ms, -1, 0.5, 1.0, [], 0.2) == "object_pose"
+    assert window_span_or_wait(3000 * ms, -1, 0.5, 1.0, [1500 * ms], 0.2) == "object_pose"
+    assert window_span_or_wait(3000 * ms, -1, 0.5, 1.0, poses, 0.2, [1900 * ms]) == "hand"
