@@ -224,6 +224,13 @@ class ReisomNode(Node):
 
         return wrapper
 
+    def settle(self, spin_once: Callable[[float], None]) -> None:
+        """Take what was already delivered before the node stops: called once, after the node stopped (``done``,
+        a stop signal the node handles) and before ``finish()``, while its context is still up; ``spin_once(t)``
+        runs at most one ready callback, waiting up to ``t`` s. Default: nothing (the recorder drains its
+        subscriptions here, so messages a publisher already saw acknowledged are not lost)."""
+        return None
+
     def finish(self) -> object:
         """Work to do on a clean shutdown (the recorder writes its bag here); runs before the node is destroyed."""
         return None
@@ -296,6 +303,7 @@ def run_node(node_factory: Callable[..., ReisomNode], args: Sequence[str] | None
     context = Context()
     rclpy.init(args=argv, context=context, **({} if domain_id is None else {"domain_id": domain_id}))
     node: ReisomNode | None = None
+    executor: SingleThreadedExecutor | None = None
     code = 0
     try:
         node = node_factory(context=context)
@@ -316,6 +324,8 @@ def run_node(node_factory: Callable[..., ReisomNode], args: Sequence[str] | None
         if node is not None:
             if not node.fatal_error:
                 try:
+                    if executor is not None and context.ok():
+                        node.settle(lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
                     node.finish()
                 except ReisomError as exc:
                     node.fatal_error = f"node {node.get_name()}: {exc}"

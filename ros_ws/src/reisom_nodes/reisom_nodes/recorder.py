@@ -115,6 +115,12 @@ class RecorderNode(ReisomNode):
         self.discovery_period_s = float(self.declare("discovery_period_s", 0.5,
                                                      "how often to look for new topics when recording all"))
         self.max_messages = int(self.declare("max_messages", 0, "stop after this many messages (0: no limit)"))
+        self.drain_timeout_s = float(self.declare(
+            "drain_timeout_s", 2.0, "on stop (Ctrl-C, SIGTERM, max_messages), keep taking the messages already "
+                                    "delivered to this process until none came for drain_idle_s, at most this "
+                                    "long (s); 0: stop at once"))
+        self.drain_idle_s = float(self.declare("drain_idle_s", 0.25,
+                                               "on stop, the quiet time (s) that ends the drain"))
         if not self.output:
             raise InputError("recorder: parameter 'output' is empty (give the .mcap to write)")
         if self.stamp_source not in ("receive", "header"):
@@ -212,6 +218,23 @@ class RecorderNode(ReisomNode):
                 self._unflushed = 0
                 self._last_flush = time.monotonic()
 
+    def settle(self, spin_once: Callable[[float], None]) -> None:
+        """Drain: a reliable publisher counts a message as delivered once this process's middleware has it, which
+        can be before this node's callback took it (a busy machine, the first message's type lookup); stopping
+        right then would leave it out of the file. Take them until ``drain_idle_s`` passes without one (at most
+        ``drain_timeout_s``)."""
+        if self.drain_timeout_s <= 0 or self.written is not None:
+            return
+        t0 = time.monotonic()
+        quiet_since, seen = t0, self.recording.total
+        while time.monotonic() - t0 < self.drain_timeout_s and time.monotonic() - quiet_since < self.drain_idle_s:
+            spin_once(min(0.05, self.drain_idle_s))
+            if self.recording.total != seen:
+                quiet_since, seen = time.monotonic(), self.recording.total
+        if time.monotonic() - quiet_since < self.drain_idle_s:
+            self.get_logger().warning(f"stopped while messages were still arriving (drained for "
+                                      f"{self.drain_timeout_s:.1f} s): later ones are not in the recording")
+
     def destroy_node(self) -> None:
         if self._bag is not None and self.written is None:
             self.finish()  # a streamed recording is finished even when the node failed
@@ -252,31 +275,37 @@ class RecorderNode(ReisomNode):
 
 
 def run_recorder(factory: Callable[..., RecorderNode], args: list[str] | None = None, **kwargs: Any) -> int:
-    """``run_node`` for a recorder, with SIGTERM (systemd, docker, a supervisor) handled like Ctrl-C: the node
-    stops at its next spin and its file is finished; the exit code is then 0."""
+    """``run_node`` for a recorder, with SIGTERM (systemd, docker, a supervisor) and Ctrl-C (SIGINT) both ending
+    the recording between callbacks, never inside one: the node stops at its next spin, takes what was already
+    delivered (``settle``) and finishes its file. The exit code is then 0 after SIGTERM, 130 after Ctrl-C."""
     holder: list[RecorderNode] = []
-    stopped = threading.Event()
+    stopped_by: list[int] = []
 
-    def on_sigterm(signum: int, frame: Any) -> None:
-        stopped.set()
+    def on_stop_signal(signum: int, frame: Any) -> None:
+        if not stopped_by:
+            stopped_by.append(signum)
         if holder:
             holder[0].done.set()
 
     def make(**kw: Any) -> RecorderNode:
         node = factory(**kw)
         holder.append(node)
-        if stopped.is_set():
+        if stopped_by:
             node.done.set()
         return node
 
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    previous = {sig: signal.signal(sig, on_stop_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         code = run_node(make, args, **kwargs)
     finally:
-        signal.signal(signal.SIGTERM, previous)
-    if stopped.is_set() and holder and holder[0].written is not None:
-        print(f"reisom recorder: SIGTERM: finished {holder[0].written} ({holder[0].recording.total} messages)",
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stopped_by and holder and holder[0].written is not None:
+        name = signal.Signals(stopped_by[0]).name
+        print(f"reisom recorder: {name}: finished {holder[0].written} ({holder[0].recording.total} messages)",
               file=sys.stderr, flush=True)
+    if stopped_by and stopped_by[0] == signal.SIGINT and code == 0:
+        code = 130
     return code
 
 
