@@ -4,7 +4,6 @@ says so), instead of reconstructing what it has as if it were everything."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import pytest
@@ -59,7 +58,9 @@ def _run(full: Path, gap: Path, accept_partial: bool):
         try:
             graph.start()
             graph.start([announcer])
-            time.sleep(0.5)  # the announcement goes out before the frames (as one player does it)
+            # the announcement goes out before the frames (as one player does it): the announcer is done once the
+            # optimizer acknowledged all it sent
+            wait_for(lambda: graph.done("announcer"), 60, "the sequence announcement")
             graph.start([player])
             error: list[str] = []
 
