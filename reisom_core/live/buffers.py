@@ -75,6 +75,7 @@ class RunOutcome:
     optimize_s: float = 0.0  # of it: reconstruct()
     cpu_s: float = 0.0  # the CPU seconds of the job where it ran (process time)
     queue_s: float = 0.0  # the wait for the run worker before the job was sent (set by RunWorker.run)
+    modules_imported: int = 0  # modules the job imported first (a warmed-up run worker: 0; each costs CPU)
 
 
 def scene_cam(raw: bytes) -> np.ndarray:
@@ -138,12 +139,13 @@ def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
                         progress: Callable[[str, int, int], None] | None = None) -> RunOutcome:
     """Run one job: align (live), assemble the sequence, reconstruct with ``hand_model(side)``'s model. A carry
     whose side is not the sequence's hand is dropped (its world frame kept), with a warning."""
+    import sys
     import time
 
     from reisom_core.configio import to_dict
     from reisom_core.optim.reconstruct import reconstruct
 
-    t0, cpu0 = time.monotonic(), time.process_time()
+    t0, cpu0, modules = time.monotonic(), time.process_time(), len(sys.modules)
     per_frame, notes = job.per_frame, []
     if job.timeline is not None:
         per_frame, notes = align_buffers(per_frame, job.timeline, job.alignment)
@@ -163,7 +165,8 @@ def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
                "evidence_gate": result.evidence_gate, "camera_track": result.camera_track,
                "hand_model": result.hand_model, "config": to_dict(job.config)}
     return RunOutcome(result, details, sequence.obj, warnings, time.monotonic() - t0, prepare_s=t1 - t0,
-                      optimize_s=t2 - t1, cpu_s=time.process_time() - cpu0)
+                      optimize_s=t2 - t1, cpu_s=time.process_time() - cpu0,
+                      modules_imported=len(sys.modules) - modules)
 
 
 __all__ = ["Buffers", "HandModelSpec", "ONCE", "OnceBuffers", "PER_FRAME", "RunJob", "RunOutcome",

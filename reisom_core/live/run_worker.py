@@ -167,6 +167,7 @@ def _warm_messages() -> None:
     import tempfile
     from pathlib import Path
 
+    import reisom_core.hand.manipulating  # noqa: F401  (the sequence's side choice, imported at its first use)
     from reisom_core.io import BagReader, BagWriter, new_msg
     from reisom_core.io.cdr import deserialize, serialize
     from reisom_core.live.buffers import ONCE, PER_FRAME
@@ -181,6 +182,19 @@ def _warm_messages() -> None:
         with BagReader(path) as reader:
             for _ in reader.messages():
                 pass
+
+
+def _warm_adam() -> None:
+    """torch.optim.Adam's first construction in a process imports torch._dynamo (with sympy and mpmath: ~800
+    modules, 2.5-3 s of CPU); the windows' optimizations construct one per stage, so without this the first
+    window that runs a step paid it (measured on a replayed bench run: 3.0 s of CPU with 2 steps, 1.2 s with 15
+    once warm)."""
+    import torch
+
+    p = torch.zeros(1, requires_grad=True)
+    opt = torch.optim.Adam([p], lr=1e-3)
+    (p * p).sum().backward()
+    opt.step()
 
 
 def _serve(fd: int, nice: int, name: str) -> int:
@@ -239,6 +253,7 @@ def _serve(fd: int, nice: int, name: str) -> int:
                     hand_model_of(job.hand_model)(side)
                 _warm_sdf()
                 _warm_messages()
+                _warm_adam()
                 reply: tuple = ("ok", None)
             else:
                 reply = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))

@@ -181,3 +181,19 @@ def test_a_worker_killed_or_closed_during_a_job_is_a_run_worker_error_naming_its
         assert _wait_gone(worker.pid)
         with pytest.raises(RunWorkerError, match="not running"):
             worker.run(job)
+
+
+@pytest.mark.slow
+def test_after_its_warm_up_a_window_job_imports_nothing():
+    """Everything a window's job imports at its first use (the message types and the bag, torch.optim.Adam's
+    torch._dynamo with sympy: ~800 modules, seconds of CPU) is imported by the warm-up, before the first window;
+    the job's steps do run (an Adam is constructed: 40 frames of the sample bag have a grasp)."""
+    job = _job(40)
+    worker = RunWorker(nice=0, name="test worker")
+    try:
+        assert worker.run(WarmUp(HandModelSpec(kind="open"), ("right", "left"))) is None
+        outcome = worker.run(job)
+        assert any(k.endswith("/steps") and v > 0 for k, v in outcome.result.losses.items())
+        assert outcome.modules_imported == 0
+    finally:
+        worker.close()

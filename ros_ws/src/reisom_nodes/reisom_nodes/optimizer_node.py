@@ -581,7 +581,10 @@ class OptimizerNode(ReisomNode):
             self._publish_status(per_frame, result)
             self.get_logger().info(f"window up to {window_end} ns: {result.num_frames} frames ({new} new) in "
                                    f"{wall:.2f} s (reconstruct() {job.get('optimize_s', 0.0):.2f} s, the job's "
-                                   f"CPU {job.get('cpu_s', 0.0):.2f} s)")
+                                   f"CPU {job.get('cpu_s', 0.0):.2f} s, {job.get('modules_imported', 0):.0f} "
+                                   "modules imported; "
+                                   + ", ".join(f"{k} {v:.2f}" for k, v in details["timings_s"].items()
+                                               if k != "total_s") + ")")
         except ReisomError as exc:
             self.get_logger().warning(f"window up to {window_end} ns not reconstructed: {exc}")
         except Exception:  # a bug: report it, keep the traceback in the log
@@ -833,7 +836,8 @@ class OptimizerNode(ReisomNode):
         for warning in outcome.log_warnings:
             self.get_logger().warning(warning)
         self.obj = outcome.obj
-        job = {k: float(getattr(outcome, k, 0.0)) for k in ("seconds", "prepare_s", "optimize_s", "cpu_s", "queue_s")}
+        job = {k: float(getattr(outcome, k, 0.0)) for k in ("seconds", "prepare_s", "optimize_s", "cpu_s", "queue_s",
+                                                             "modules_imported")}
         return outcome.result, {**outcome.details, "job": job}
 
     def _hand_model(self, side: str):
