@@ -209,3 +209,15 @@ def test_a_window_thread_runs_nicer_and_the_node_does_not():
     thread.join(10)
     assert seen["error"] is None and seen["nice"] == min(before + 5, 19)
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == before  # the caller's thread as it was
+
+
+def test_a_window_that_fails_unexpectedly_leaves_its_frames_to_the_final_run_and_the_node_goes_on(tmp_path,
+                                                                                                  ros_domain_id):
+    """Every window fails with a RuntimeError (its tensors on torch's meta device: a bug as far as the node can
+    tell); the optimizer logs each, counts them in its report and the final run reconstructs every frame. Before,
+    the first such window ended the optimizer node, and the stream's whole reconstruction with it."""
+    report, _, _, _, timeline, log = _live_run(tmp_path, ros_domain_id, window_overrides=FAST + ["device=meta"])
+    live = report["details"]["live"]
+    assert report["num_frames"] == timeline, report["details"]["warnings"]
+    assert live["window_failures"]["count"] >= 1 and "RuntimeError" in live["window_failures"]["first"]["error"]
+    assert live.get("frames_refined_by_windows", 0) == 0, log

@@ -156,6 +156,7 @@ class OptimizerNode(ReisomNode):
 
         self._windows = WindowSchedule(self.window_s)  # when windows close (the latency after a window closes)
         self._window_runs: list[dict[str, Any]] = []  # per window run: frames, new frames, seconds (live details)
+        self._window_failures: list[dict[str, Any]] = []  # windows that failed unexpectedly (a bug; live details)
         from reisom_core.live.latency import LatencyLedger
 
         self._ledger = LatencyLedger()  # where the latency after a window closes goes (live details)
@@ -587,10 +588,17 @@ class OptimizerNode(ReisomNode):
                                                if k != "total_s") + ")")
         except ReisomError as exc:
             self.get_logger().warning(f"window up to {window_end} ns not reconstructed: {exc}")
-        except Exception:  # a bug: report it, keep the traceback in the log
+        except Exception as exc:  # a bug: its traceback in the log and the report; the stream goes on
             import traceback
 
-            self.fail(f"window reconstruction failed unexpectedly:\n{traceback.format_exc()}")
+            # one window's failure does not end the live optimizer (and the whole live graph's output with it):
+            # its frames stay unrefined, so the final run reconstructs them; the final run's own failure still
+            # ends the node
+            self.get_logger().error(f"window up to {window_end} ns failed unexpectedly (its frames are left to "
+                                    f"the final run):\n{traceback.format_exc()}")
+            with self._lock:
+                self._window_failures.append({"end_ns": int(window_end),
+                                              "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:300]})
         finally:
             self._running = False
 
@@ -667,6 +675,9 @@ class OptimizerNode(ReisomNode):
             out["refined_latency_s"] = stats([c for _, c in refined])
         with self._lock:
             parts = self._ledger.summary()
+            failures = list(self._window_failures)
+        if failures:  # windows that failed unexpectedly (a bug, its traceback in the log): the final run did them
+            out["window_failures"] = {"count": len(failures), "first": failures[0], "last": failures[-1]}
         if parts:  # where the latency after a window closes went (reisom_core.live.latency)
             out["latency_after_window_parts"] = parts
         if runs:  # what the windows cost: frames per run and wall time (close of the run's window excluded)
