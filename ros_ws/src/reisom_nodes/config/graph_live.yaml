@@ -34,4 +34,6 @@ nodes:
     # one hand is tracked (DexYCB: 50 vs 62 ms CPU a frame, hand-stage MPJPE 27.7 vs 28.0 mm; docs/live.md); it
     # can never find a second hand (the live graph follows one hand anyway)
   - kind: optimizer
-    parameters: {window_frames: 0, window_s: 0.5, eos_idle_timeout_s: 5.0}
+    parameters: {window_frames: 0, window_s: 0.5, eos_idle_timeout_s: 5.0, window_nice: 0}  # windows at the hand
+    # stage's priority: a window's job is 0.2-0.9 s of CPU, at 5 nicer it waited for a core 3-7x that long (the
+    # latency after a window closes; docs/live.md); the hand states' rate has the margin (interpolated states)
