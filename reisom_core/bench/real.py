@@ -270,6 +270,8 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
                          float(h.side == gt.side)])
             per_joint.append(rr)
         shapes = {side: shape.summary() for side, shape in est.shapes.items()}
+        gates = {side: {"wrist_used": f.wrist_used, "wrist_refused": f.wrist_refused, "frame_kept": f.frame_used,
+                        "frame_refused": f.frame_refused} for side, f in est._fitters.items()}
     finally:
         est.close()
     a = np.array(rows).reshape(-1, 8)
@@ -281,6 +283,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     out["per_joint_rootrel_mm"] = [round(float(x), 1) for x in np.mean(per_joint, 0)] if per_joint else []
     out["seconds"] = round(time.perf_counter() - t0, 1)
     out["hand_shape"] = shapes  # per side: the betas used and each candidate's evidence check
+    out["fit_gates"] = gates  # per side, over every fit (shape checks too): the wrist point's and MediaPipe's frame's
     return out
 
 
@@ -325,6 +328,9 @@ def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
         for side, sh in r["hand_shape"].items():
             log(f"    {side} hand shape: betas {sh['betas']}; checks " +
                 "; ".join(f"{a['evidence_cost']} -> x{a['chosen_scale']}" for a in sh["attempts"]))
+        for side, g in r["fit_gates"].items():
+            log(f"    {side} fits: wrist point used {g['wrist_used']} / refused {g['wrist_refused']}; MediaPipe's "
+                f"frame kept {g['frame_kept']} / refused {g['frame_refused']}")
     out["mean"] = {k: float(np.nanmean([v[k] for v in out["views"]])) for k in HAND_STAGE_KEYS}
     log("  mean: " + ", ".join(f"{k}={out['mean'][k]:.3g}" for k in HAND_STAGE_KEYS))
     return out

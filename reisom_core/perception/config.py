@@ -272,6 +272,11 @@ class MediaPipeHandConfig:
     #   depth points and the wrist point, and a turned MediaPipe frame no longer bends the fingers to make up the
     #   turn. "always": also without depth (RGB only: the orientation from the keypoints alone). "off": as given
     #   (it also sets the orientation). Measured in docs/real_benchmark.md (fifth session)
+    relative3d_frame_gate_deg: float = 15.0  # with the free rotation in use ("depth" with depth points), MediaPipe's
+    #   frame (the rotation of its palm, wrist + 4 MCPs, onto the model's) is measured after the first round of the
+    #   rigid surface fit, which ran without it: within this angle the two agree and it joins the rest of the fit
+    #   as an orientation term of the old fit's weight (w_relative3d per cm^2 of its landmarks' displacement by that
+    #   rotation) that cannot bend the fingers; farther, it is left out (0: never kept, the free rotation alone)
     fit_anchor_palm_only: bool = True  # RGB-D: the first stage's anchor to the depth-lifted joints (w_joint3d) on the
     #   palm joints only (wrist + 4 MCPs); the lifted finger joints are MediaPipe's relative depths at the palm's
     #   depth (its out-of-plane frame, its guesses for hidden fingers). False: all 21 (the old fit)

@@ -268,16 +268,48 @@ def _rel_target(ev: dict, jc: np.ndarray) -> np.ndarray:
     return np.swapaxes(kabsch_rotations(rel, jc) @ rel.T, 1, 2)
 
 
+def _rotation_span(q: np.ndarray) -> np.ndarray:
+    """(N x 3, 3): column k = the motion of the points q (N, 3) under an infinitesimal rotation about axis e_k
+    (e_k x q_i)."""
+    A = np.zeros((len(q), 3, 3))  # A[i, :, k] = e_k x q_i
+    A[:, 1, 0], A[:, 2, 0] = -q[:, 2], q[:, 1]
+    A[:, 0, 1], A[:, 2, 1] = q[:, 2], -q[:, 0]
+    A[:, 0, 2], A[:, 1, 2] = -q[:, 1], q[:, 0]
+    return A.reshape(-1, 3)
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations -> (...) their angles (rad)."""
+    return np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+
+
+def palm_frame_rotation(rel: np.ndarray, jc: np.ndarray) -> np.ndarray:
+    """(B, 3, 3) the rotation taking MediaPipe's palm (the MANO21_PALM rows of its palm-centred landmarks ``rel``
+    (21, 3)) onto the model's (of the palm-centred joints ``jc`` (B, 21, 3)): how far MediaPipe's frame is from the
+    fitted hand's. The palm joints move with the global rotation alone, so the articulation does not enter."""
+    return kabsch_rotations(rel[MANO21_PALM], jc[:, MANO21_PALM])
+
+
+def _palm_frame_jacobian(rel: np.ndarray, jc: np.ndarray, Dc: np.ndarray) -> np.ndarray:
+    """The derivative (3, n) of the palm frame rotation R = ``palm_frame_rotation(rel, jc)`` as R -> exp([w]) R:
+    w per parameter, from the palm-centred joints ``jc`` (21, 3) and their Jacobian ``Dc`` (21, 3, n). Kabsch's R
+    maximises tr(R^T H), H = sum_i jc_i rel_i^T over the palm; with S = R^T H (symmetric at the optimum), a change
+    dH turns R by w = R (tr(S) I - S)^-1 vee(E - E^T), E = R^T dH."""
+    p = MANO21_PALM
+    R = palm_frame_rotation(rel, jc[None])[0]
+    S = R.T @ np.einsum("ic,id->cd", jc[p], rel[p])
+    E = np.einsum("ca,ick,id->adk", R, Dc[p], rel[p])  # R^T dH, (3, 3, n)
+    v = np.stack([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])  # vee(E - E^T)
+    M = np.trace(S) * np.eye(3) - S
+    return R @ np.linalg.solve(M + 1e-12 * np.eye(3), v)
+
+
 def _without_rotation(D: np.ndarray, q: np.ndarray) -> np.ndarray:
     """The Jacobian D (N x 3, n) of palm-centred joints with its rigid-rotation part removed (projected off the
     span of the infinitesimal rotations of the points q (N, 3)): the Jacobian of the free-rotation residual
     jc - R* rel, whose rotation R* follows the joints. Its residual is orthogonal to that span at R*'s optimum, so
     the cost's gradient is unchanged; the Gauss-Newton curvature no longer counts the relative 3D against a turn."""
-    A = np.zeros((len(q), 3, 3))  # A[i, :, k] = e_k x q_i
-    A[:, 1, 0], A[:, 2, 0] = q[:, 2], -q[:, 1]
-    A[:, 0, 1], A[:, 2, 1] = -q[:, 2], q[:, 0]
-    A[:, 0, 2], A[:, 1, 2] = q[:, 1], -q[:, 0]
-    A = A.reshape(-1, 3)
+    A = _rotation_span(q)
     return D - A @ np.linalg.solve(A.T @ A + 1e-12 * np.eye(3), A.T @ D)
 
 
@@ -468,6 +500,8 @@ class HandFitter:
         self.restarts = 0  # warm fits redone cold (their residual rose, or they turned from the frame's own start)
         self.turn_restarts = 0  # ... of which because they turned (fit_warm_max_turn_deg)
         self.wrist_used = self.wrist_refused = 0  # fits that took / refused the sensor's wrist point (the gate)
+        self.frame_used = self.frame_refused = 0  # fits that kept / refused MediaPipe's frame (its gate)
+        self.last_frame_angle = float("nan")  # the last gated fit's angle (rad) of MediaPipe's frame from the surface's
         self.set_betas(np.zeros(hand_model.num_betas))
 
     def set_betas(self, betas: np.ndarray) -> None:
@@ -526,6 +560,10 @@ class HandFitter:
         if ev.get("rel") is not None:
             jc = j - j[:, MANO21_PALM].mean(1, keepdims=True)
             parts.append(np.sqrt(cfg.w_relative3d) * ((jc - _rel_target(ev, jc)) / 0.01).reshape(B, -1))
+            if ev.get("frame"):
+                Rp = palm_frame_rotation(ev["rel"], jc)
+                parts.append(np.sqrt(cfg.w_relative3d) * ((ev["rel"] @ np.swapaxes(Rp, 1, 2) - ev["rel"]) /
+                                                          0.01).reshape(B, -1))
         if ev.get("abs") is not None:
             w = ev.get("abs_w", 1.0)
             parts.append(np.sqrt(cfg.w_joint3d) * ((j - ev["abs"]) * w / 0.01).reshape(B, -1))
@@ -569,6 +607,14 @@ class HandFitter:
             r.append(s * (jc - q).reshape(-1))
             Dc = (Dj - Dj[MANO21_PALM].mean(0)).reshape(-1, 51)
             jac.append(s * (_without_rotation(Dc, q) if ev.get("rel_free") else Dc))
+            if ev.get("frame"):
+                # MediaPipe's frame (relative3d_frame_gate_deg): its landmarks' displacement by the palm rotation
+                # onto the model, (R - I) rel; R -> exp([w]) R moves them by w x (R rel_i)
+                rel = ev["rel"]
+                Rp = palm_frame_rotation(rel, jc[None])[0]
+                q = rel @ Rp.T
+                r.append(s * (q - rel).reshape(-1))
+                jac.append(s * (_rotation_span(q) @ _palm_frame_jacobian(rel, jc, Dc.reshape(21, 3, -1))))
         if ev.get("abs") is not None:
             w = np.broadcast_to(np.asarray(ev.get("abs_w", 1.0), np.float64), (21, 1))
             s = np.sqrt(cfg.w_joint3d) / 0.01
@@ -710,6 +756,25 @@ class HandFitter:
         wrist = np.asarray(ev.wrist_m, np.float64) if ev.wrist_m is not None and cfg.w_wrist_depth > 0 else None
 
         gate_done: list = []
+        frame_done: list = []
+
+        def gate_frame(x: np.ndarray) -> bool:
+            """MediaPipe's frame (its palm's orientation) joins the fit (stage 2's later rounds and stage 3) if it
+            is within ``relative3d_frame_gate_deg`` of the frame the sensor's surface gave (stage 2's first round,
+            which ran without it): nearer, the two agree within their noise and the frame is worth keeping; farther,
+            MediaPipe's frame is the suspect one (it is 20-40 deg off on hard views) and the free rotation stays."""
+            if not e.get("rel_free") or e.get("rel") is None or cfg.relative3d_frame_gate_deg <= 0 or frame_done:
+                return False
+            frame_done.append(True)
+            j = self.skeleton(x[None], self._none)[0, :21]
+            theta = float(rotation_angle(palm_frame_rotation(e["rel"], (j - j[MANO21_PALM].mean(0))[None])[0]))
+            self.last_frame_angle = theta
+            if theta <= np.radians(cfg.relative3d_frame_gate_deg):
+                e["frame"] = True
+                self.frame_used += 1
+                return True
+            self.frame_refused += 1
+            return False
 
         def gate_wrist(x: np.ndarray) -> bool:
             """The sensor's wrist point stays in the fit (after stage 1, which used it) if the rigid fit to the
@@ -777,7 +842,7 @@ class HandFitter:
                 e.update(pts=pts[pi], vid=vid, nrm=nrm, sel=sel, vpos=vpos)
                 x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                 n_total += n
-                if k == 0 and gate_wrist(x) and rounds == 1:
+                if k == 0 and (gate_wrist(x) | gate_frame(x)) and rounds == 1:
                     x, n, cost = self._lm(x, e, prev, cfg.fit_max_iterations, free=rigid)
                     n_total += n
             gate_wrist(x)  # (no depth round ran: decided on the joints alone)

@@ -514,3 +514,66 @@ def test_guessed_finger_keypoints_and_depths_do_not_set_the_hands_pose():
         err[key] = np.linalg.norm(HandFitter(model, MediaPipeHandConfig(**kw)).fit(ev, warm=False).joints - gt,
                                   axis=1).mean()
     assert err["new"] < 0.85 * err["old"], err
+
+
+def _noisy_palm_view(model, seed: int, turn_deg: float):
+    """A hand seen as on a hard real view: 2D keypoints 6 px noisy, the sensor's points on the palm only (4 mm
+    noise), lifted joints 5 mm noisy, and MediaPipe's hand-centred 3D with the true articulation, its frame turned
+    ``turn_deg`` about the camera's y axis. -> (evidence, true joints)."""
+    from scipy.spatial.transform import Rotation
+
+    from reisom_core.perception.hand_fit import MANO21_PALM
+
+    gt, V, n = _posed(model, seed=seed)
+    rng = np.random.default_rng(seed)
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240] + rng.normal(0, 6.0, (21, 2))
+    c = gt[MANO21_PALM].mean(0)
+    palm = V[((n * V).sum(-1) < 0) & (np.linalg.norm(V - c, axis=1) < 0.045)][::3]
+    pts = palm + rng.normal(0, 0.004, palm.shape)
+    rel = (gt - c) @ Rotation.from_rotvec([0.0, np.radians(turn_deg), 0.0]).as_matrix().T
+    return HandEvidence(px, rel, K_TEST, pts, rel + c + rng.normal(0, 0.005, gt.shape)), gt
+
+
+def test_mediapipes_frame_that_agrees_with_the_surface_is_kept_and_a_turned_one_is_not():
+    """The orientation gate (``relative3d_frame_gate_deg``): noisy keypoints and a palm-only surface leave the free
+    rotation's orientation loose. MediaPipe's frame right: it is within the gate of the surface's frame, kept, and
+    the fit is better than with the free rotation alone (measured: 3.1 against 6.2 mm root-relative; the old code
+    had no gate: 6.2). Turned 30 deg: refused, and the fit is exactly the free rotation's."""
+    model = load_hand_model("right", kind="open")
+    for turn, kept in ((0.0, True), (30.0, False)):
+        ev, gt = _noisy_palm_view(model, seed=18, turn_deg=turn)
+        f = HandFitter(model, MediaPipeHandConfig())
+        r = f.fit(ev, warm=False)
+        err = np.linalg.norm((r.joints - r.joints[0]) - (gt - gt[0]), axis=1).mean()
+        if kept:
+            assert err < 0.004, err
+        assert (f.frame_used, f.frame_refused) == (int(kept), int(not kept))
+        free = HandFitter(model, MediaPipeHandConfig(relative3d_frame_gate_deg=0.0)).fit(ev, warm=False)
+        if kept:
+            assert err < 0.7 * np.linalg.norm((free.joints - free.joints[0]) - (gt - gt[0]), axis=1).mean()
+        else:
+            np.testing.assert_array_equal(r.joints, free.joints)
+
+
+def test_the_frame_terms_jacobian_matches_finite_differences():
+    """MediaPipe's frame as an orientation term (its landmarks' displacement by the palm's Kabsch rotation onto
+    the model, ``palm_frame_rotation``): its closed-form Jacobian (through the Kabsch rotation's derivative) against
+    finite differences of the residuals, on every parameter."""
+    from reisom_core.perception.hand_fit import MANO21_PALM
+
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model, seed=13)
+    f = HandFitter(model, MediaPipeHandConfig())
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.normal(0, 0.4, 48), [0.03, -0.02, 0.5]]
+    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    base = {"K": K_TEST, "px": px, "px_ok": np.ones((21, 1)), "rel": gt - gt[MANO21_PALM].mean(0), "rel_free": True}
+    r0, _ = f._residuals_jacobian(x, base, None)
+    ev = dict(base, frame=True)
+    r, Jt = f._residuals_jacobian(x, ev, None)
+    assert len(r) == len(r0) + 63  # the block is there
+    np.testing.assert_allclose(r, f._residuals(x[None], ev, None)[0], atol=1e-12)
+    blk = slice(42 + 63, 42 + 126)  # after the keypoints (42) and the relative 3D (63)
+    eps = 1e-7
+    fd = np.stack([(f._residuals((x + eps * e)[None], ev, None)[0] - r) / eps for e in np.eye(51)])
+    assert np.abs(fd[:, blk] - Jt[:, blk]).max() < 1e-4 * max(1.0, np.abs(Jt[:, blk]).max())
