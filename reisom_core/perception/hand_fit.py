@@ -7,7 +7,9 @@ Evidence, each an optional residual block (units in the names of the weights, Me
   is often tens of degrees off on real views; held as given, it both turns the hand and bends the fingers to make
   up the turn. Where the sensor's hand surface is in the fit (``relative3d_free_rotation`` "depth"), it is compared after its
   own best rotation onto the model's joints (Kabsch, each evaluation), so it shapes the articulation only and the
-  orientation comes from the keypoints, the surface and the wrist point;
+  orientation comes from the keypoints, the surface and the wrist point; its frame (its palm's rotation onto the
+  model's) comes back as an orientation term only where it agrees with the surface's frame within
+  ``relative3d_frame_gate_deg`` (decided per fit after the first rigid surface round);
 - sensor depth points (cm, point-to-plane): back-projected depth pixels of the hand itself (near its 2D skeleton,
   in a depth band about the hand) against the nearest camera-facing model surface point, correspondences refound
   each outer iteration, the worst ones trimmed (they are the object, the background, the other hand). This is what
