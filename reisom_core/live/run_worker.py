@@ -100,7 +100,9 @@ class RunWorker:
         """Run ``job`` (a RunJob) in the worker and return its RunOutcome; blocks (the interpreter is free
         meanwhile). A ReisomError of the job is raised again here as the same class where it can be (else a
         ReisomError with its message); a crash of the worker is a RunWorkerError."""
+        asked = time.monotonic()
         with self._lock:
+            queued = time.monotonic() - asked  # another job (the warm-up, a window) held the worker
             if self._closed or not self.alive():
                 raise RunWorkerError(f"{self.name} is not running ({self._exit_status()})")
             try:
@@ -114,6 +116,8 @@ class RunWorker:
                 if self._closed:  # close() ended it meanwhile: the connection is ours to close
                     self._conn.close()
         if reply[0] == "ok":
+            if hasattr(reply[1], "queue_s"):
+                reply[1].queue_s = queued
             return reply[1]
         _, cls_name, message, trace = reply
         if cls_name is None:  # a bug in the job: its traceback comes along
@@ -153,6 +157,44 @@ def _warm_sdf() -> None:
 
     box = trimesh.creation.box((0.1, 0.1, 0.1))
     SdfGrid.from_mesh(np.asarray(box.vertices), np.asarray(box.faces), resolution=16)
+
+
+def _warm_messages() -> None:
+    """The message path of a job: the type store (rosbags' store of every ROS distribution: ~0.25 s of CPU at
+    its first use), each input type's CDR (de)serializer (generated at its first use) and a bag written and read
+    back, as ``buffers.sequence_from_buffers`` does; measured on a live bench window: 0.59 s of CPU for the
+    first job in a process, 0.23 s for the next one."""
+    import tempfile
+    from pathlib import Path
+
+    import reisom_core.hand.manipulating  # noqa: F401  (the sequence's side choice, imported at its first use)
+    from reisom_core.io import BagReader, BagWriter, new_msg
+    from reisom_core.io.cdr import deserialize, serialize
+    from reisom_core.live.buffers import ONCE, PER_FRAME
+
+    with tempfile.TemporaryDirectory(prefix="reisom_run_worker_") as tmp:
+        path = Path(tmp) / "warm.mcap"
+        with BagWriter(path, compression="none") as bag:
+            for topic in PER_FRAME + ONCE:
+                raw = serialize(new_msg(topic.msgtype), topic.msgtype)
+                deserialize(raw, topic.msgtype)
+                bag.add(topic.name, topic.msgtype, raw, 1)
+        with BagReader(path) as reader:
+            for _ in reader.messages():
+                pass
+
+
+def _warm_adam() -> None:
+    """torch.optim.Adam's first construction in a process imports torch._dynamo (with sympy and mpmath: ~800
+    modules, 2.5-3 s of CPU); the windows' optimizations construct one per stage, so without this the first
+    window that runs a step paid it (measured on a replayed bench run: 3.0 s of CPU with 2 steps, 1.2 s with 15
+    once warm)."""
+    import torch
+
+    p = torch.zeros(1, requires_grad=True)
+    opt = torch.optim.Adam([p], lr=1e-3)
+    (p * p).sum().backward()
+    opt.step()
 
 
 def _serve(fd: int, nice: int, name: str) -> int:
@@ -210,6 +252,8 @@ def _serve(fd: int, nice: int, name: str) -> int:
                 for side in job.sides:
                     hand_model_of(job.hand_model)(side)
                 _warm_sdf()
+                _warm_messages()
+                _warm_adam()
                 reply: tuple = ("ok", None)
             else:
                 reply = ("ok", reconstruct_buffers(job, hand_model_of(job.hand_model), progress))
