@@ -134,8 +134,10 @@ class ContactConfig:
     # contacts only on frames whose object pose the tracker gave (not in the paper): on a frame whose pose was
     # lost, the object is where fill_invalid_poses interpolated it, and a pair there says where that guess is,
     # not where the hand is (issue 13: contacts pulled a hand onto an object interpolated over most of a
-    # sequence); false = every frame's pairs count
-    tracked_poses_only: bool = True
+    # sequence). Measured, not the default (docs/accuracy.md, issue 13 sixth wave): it fixed that case but made
+    # others with shorter losses worse (the frames left without pairs are then moved by L_sdf and the
+    # smoothness alone); false (default) = every frame's pairs count
+    tracked_poses_only: bool = False
 
 
 @dataclass

@@ -61,7 +61,8 @@ def test_pairs_follow_the_object_pose_and_distance_filter():
 
 
 def test_pairs_on_lost_object_poses_do_not_count_as_evidence():
-    """ContactConfig.tracked_poses_only (default): pairs on frames whose object pose was interpolated are dropped."""
+    """ContactConfig.tracked_poses_only (an option, off by default): pairs on frames whose object pose was
+    interpolated are dropped."""
     from reisom_core.optim import ReconstructConfig
     from reisom_core.optim.contacts import ContactPairs
 
@@ -69,4 +70,4 @@ def test_pairs_on_lost_object_poses_do_not_count_as_evidence():
     kept = pairs.on_frames(np.array([True, False, True, False]))
     assert kept.frame.tolist() == [0, 0, 2] and kept.vertex.tolist() == [0, 1, 3]
     assert ContactPairs.empty().on_frames(np.zeros(4, bool)).num_pairs == 0
-    assert ReconstructConfig().contacts.tracked_poses_only
+    assert not ReconstructConfig().contacts.tracked_poses_only
