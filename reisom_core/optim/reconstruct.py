@@ -736,7 +736,10 @@ def reconstruct(
     with _threads(config.num_threads):
         # 3. interaction stage (3.3.2)
         inter = None
-        if t_star is not None:
+        if t_star is not None and t_star + 1 >= T:  # a live window ending at the grasp: no frame after it yet
+            warnings.append(f"grasp at the last frame ({t_star}): no frame after it for the interaction stage; "
+                            "the grasping stage alone optimizes the hand")
+        elif t_star is not None:
             inter = interaction_stage_step(sequence, hand_model, fast, hand, track, sdf, config, progress,
                                            contact_oracle, warm=warm)
             final_pose[inter.frames] = inter.result.hand_pose

@@ -115,3 +115,19 @@ def test_hands_between_two_perceived_ones_are_interpolated():
     np.testing.assert_allclose(p[1, 3:6], [0.0, 0.0, 0.2], atol=1e-9)  # a quarter of the way, geodesic
     np.testing.assert_allclose(t[1], [0.05, 0.0, 0.0])
     np.testing.assert_allclose(j[1], 0.25)
+
+
+def test_a_window_ending_at_the_carried_grasp_has_no_interaction_frames(hand_model, gt_sequence):
+    """A live window whose last frame is the carried grasp frame (a frame of an earlier window, nothing after it
+    yet) is reconstructed by the grasping stage alone, with a warning; it used to crash in the interaction stage's
+    first contact matching (a reshape of 0 frames), failing the window."""
+    seq = gt_sequence.sequence
+    t_star = gt_sequence.grasp_frame
+    cfg = _config()
+    cfg.grasping.steps = 10
+    window = _frames(seq, 0, t_star + 1)
+    res = reconstruct(window, cfg, hand_model, carry=WindowCarry(grasp_stamp_s=float(seq.stamps_s[t_star])))
+    assert res.grasp_frame == t_star
+    assert any("grasp at the last frame" in w for w in res.warnings), res.warnings
+    assert res.hand.joints.shape[0] == t_star + 1 and np.isfinite(res.hand.joints).all()
+    assert not (res.stage == STAGE_INTERACTION).any()
