@@ -469,15 +469,20 @@ def test_without_depth_points_the_relative_3d_keeps_its_orientation_unless_alway
         HandFitter(model, MediaPipeHandConfig(relative3d_free_rotation="sometimes")).fit(ev, warm=False)
 
 
+def _jacobian_case():
+    """The gradient checks' case: a fitter of the open right hand, a posed hand's joints ``gt``, a parameter
+    vector ``x`` away from it and the joints' exact pixels ``px``."""
+    model = load_hand_model("right", kind="open")
+    gt, _, _ = _posed(model, seed=13)
+    rng = np.random.default_rng(5)
+    x = np.r_[rng.normal(0, 0.4, 48), [0.03, -0.02, 0.5]]
+    return HandFitter(model, MediaPipeHandConfig()), gt, x, gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+
+
 def test_the_free_rotation_relative_3d_gradient_matches_finite_differences():
     """The free-rotation relative-3D block's Jacobian leaves out the rotation's own derivative (it is at its
     optimum): the cost's gradient J^T r must still match finite differences of the cost."""
-    model = load_hand_model("right", kind="open")
-    gt, _, _ = _posed(model, seed=13)
-    f = HandFitter(model, MediaPipeHandConfig())
-    rng = np.random.default_rng(5)
-    x = np.r_[rng.normal(0, 0.4, 48), [0.03, -0.02, 0.5]]
-    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    f, gt, x, px = _jacobian_case()
     ev = {"K": K_TEST, "px": px, "px_ok": np.ones((21, 1)), "rel": gt - gt[[0, 1, 4, 10, 7]].mean(0),
           "rel_free": True}
     r, Jt = f._residuals_jacobian(x, ev, None)
@@ -561,12 +566,7 @@ def test_the_frame_terms_jacobian_matches_finite_differences():
     finite differences of the residuals, on every parameter."""
     from reisom_core.perception.hand_fit import MANO21_PALM
 
-    model = load_hand_model("right", kind="open")
-    gt, _, _ = _posed(model, seed=13)
-    f = HandFitter(model, MediaPipeHandConfig())
-    rng = np.random.default_rng(5)
-    x = np.r_[rng.normal(0, 0.4, 48), [0.03, -0.02, 0.5]]
-    px = gt[:, :2] / gt[:, 2:] * 600 + [320, 240]
+    f, gt, x, px = _jacobian_case()
     base = {"K": K_TEST, "px": px, "px_ok": np.ones((21, 1)), "rel": gt - gt[MANO21_PALM].mean(0), "rel_free": True}
     r0, _ = f._residuals_jacobian(x, base, None)
     ev = dict(base, frame=True)
