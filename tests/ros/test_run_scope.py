@@ -123,6 +123,8 @@ _PRIVATE_RUN = textwrap.dedent("""
     pre_node = rclpy.create_node("already_here", context=pre)
     pre_pub = pre_node.create_publisher(String, "/scope_test", 10)  # a node of this process outside the run
     assert run_scope.process_token() is None  # no partition can be applied here any more
+    everyone = {"mine", "foreign", "same process"}
+    needed = 0.0  # how long the control took until every publisher reached it
     for private in (False, True):
         with run_scope.RunScope.acquire(int(sys.argv[1])) as scope:  # the foreign publisher's domain
             spec = NodeSpec("recorder", parameters={"offline": True, "output": "/dev/null", "stream": False,
@@ -133,14 +135,23 @@ _PRIVATE_RUN = textwrap.dedent("""
             pub = node.create_publisher(String, "/scope_test", 10)
             graph.executor.add_node(node)
             recorder = graph.nodes[spec.name]
+            # the control (shared) listens until every publisher reached it (discovery across processes takes
+            # its time on a busy machine); the private run then listens twice as long as the control needed, and
+            # at least 3 s after its own first message: a publisher that could reach it would have by then
             t0, first = time.time(), None
-            while time.time() - t0 < 60 and (first is None or time.time() - first < 3.0):
+            while time.time() - t0 < 120:
                 pub.publish(String(data="mine")); pre_pub.publish(String(data="same process"))
                 time.sleep(0.05)
-                if first is None and recorder.counts():
-                    first = time.time()  # then 3 s more: a publisher that could reach it would have by then
-            with recorder.recording.lock:
-                got = {deserialize(m[4], "std_msgs/msg/String").data for m in recorder.recording.messages}
+                with recorder.recording.lock:
+                    got = {deserialize(m[4], "std_msgs/msg/String").data for m in recorder.recording.messages}
+                if first is None and got:
+                    first = time.time()
+                if not private and got >= everyone:
+                    break
+                if private and first is not None and time.time() - first >= max(3.0, 2 * needed):
+                    break
+            if not private:
+                needed = time.time() - t0
             graph.executor.remove_node(node)
             node.destroy_node()
             graph.stop()
@@ -164,7 +175,7 @@ def test_an_in_process_run_is_private_per_run_even_after_a_participant_exists():
     try:
         time.sleep(0.5)
         run = subprocess.run([sys.executable, "-c", _PRIVATE_RUN, str(domain)], env=env, capture_output=True,
-                             text=True, timeout=240, stdin=subprocess.DEVNULL)
+                             text=True, timeout=420, stdin=subprocess.DEVNULL)
     finally:
         foreign.kill()
         foreign.wait()
