@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from process_helpers import process_gone
+
 from reisom_core import topics as T
 from reisom_core.errors import InputError
 from reisom_core.live.buffers import ONCE, PER_FRAME, HandModelSpec, RunJob, reconstruct_buffers
@@ -49,22 +51,6 @@ def _job(frames: int = 12) -> RunJob:
                                                  "sdf_hand_vertices=778", "num_threads=1"])
     per_frame, once = _buffers(frames)
     return RunJob(per_frame, once, config, timeline="camera", hand_model=HandModelSpec(kind="open"), label="test")
-
-
-def _wait_gone(pid: int, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return True
-        try:  # a zombie of ours counts as gone
-            if os.waitpid(pid, os.WNOHANG)[0] == pid:
-                return True
-        except ChildProcessError:
-            pass
-        time.sleep(0.05)
-    return False
 
 
 @pytest.mark.slow
@@ -121,7 +107,7 @@ def test_the_worker_runs_nicer_in_a_session_of_its_own_and_a_job_may_ask_for_ano
         assert group_nice() == "5"
     finally:
         worker.close()
-    assert _wait_gone(worker.pid)
+    assert process_gone(worker.pid, 10.0, reap_own=True)
 
 
 def test_the_worker_dies_with_the_process_that_started_it(tmp_path):
@@ -141,7 +127,7 @@ def test_the_worker_dies_with_the_process_that_started_it(tmp_path):
         os.kill(pid, 0)  # running
         parent.send_signal(signal.SIGKILL)
         parent.wait(timeout=10)
-        assert _wait_gone(pid), f"run worker {pid} outlived its parent"
+        assert process_gone(pid, 10.0, reap_own=True), f"run worker {pid} outlived its parent"
     finally:
         if parent.poll() is None:
             parent.kill()
@@ -178,7 +164,7 @@ def test_a_worker_killed_or_closed_during_a_job_is_a_run_worker_error_naming_its
         expected = "killed by SIGKILL" if how == "kill" else "killed by SIG(TERM|KILL)"
         assert re.search(f"died during a job \\({expected}\\)", str(outcome[0])), str(outcome[0])
         worker.close()
-        assert _wait_gone(worker.pid)
+        assert process_gone(worker.pid, 10.0, reap_own=True)
         with pytest.raises(RunWorkerError, match="not running"):
             worker.run(job)
 
