@@ -421,6 +421,9 @@ class EvidenceGateConfig:
     release_reach_m: float = 0.4
     release_step_m: float = 0.01
     release_blend_frames: int = 3  # the change to the released hand is blended in over these frames before it
+    # the blend's weight over those frames: "linear" (a ramp: its two kinks are steps of the velocity, jerk spikes)
+    # or "min_jerk" (10 s^3 - 15 s^4 + 6 s^5: velocity and acceleration continuous at both ends)
+    release_blend_shape: Literal["linear", "min_jerk"] = "min_jerk"
 
 
 @dataclass
@@ -478,6 +481,13 @@ class ReconstructConfig:
     # lag at the grasp moved the anchor of the grasping stage (about 3x the MRPE on a synthetic DexYCB-like case)
     object_relative_hand: bool = False
     object_relative_sigma_frames: float = 1.0
+    # the grasping and the interaction stage are optimized apart and meet at t*/t*+1 with different velocities
+    # and accelerations (the approach the estimator's, the interaction frames the processed object trajectory's);
+    # the third difference turns that step into a jerk spike. This many frames on each side of the junction are
+    # replaced by the quintic that continues both stages' trajectories with their own position, velocity and
+    # acceleration (continuity.quintic_bridge; pose and translation, scene frame). Not in the paper; 0 = off
+    # (docs/accuracy.md, issue 13 seventh wave)
+    junction_bridge_frames: int = 4
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
     sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid
     # L_sdf on all hand vertices (0, the paper) or on this many spread over the surface (farthest-point sampling

@@ -45,7 +45,7 @@ from reisom_core.types import (
 
 from .acceptance import AcceptanceDecision, accept_stage
 from .config import MotionPriorConfig, ReconstructConfig
-from .continuity import unwrap_hand_pose
+from .continuity import quintic_bridge, unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, alignment_reference, optimize_grasping
@@ -526,7 +526,7 @@ def interaction_stage_step(sequence: PerceptionSequence, hand_model: torch.nn.Mo
                                  obs_I, ec.release_gap_m, ec.release_min_frames)
         if release.first is not None and release.first > 0:
             res.hand_pose, res.transl = blend_released(res.hand_pose, res.transl, p_in, t_in, obs_I, release.first,
-                                                       ec.release_blend_frames)
+                                                       ec.release_blend_frames, ec.release_blend_shape)
             warnings.append(f"release: the hand is more than {ec.release_gap_m * 1000:.0f} mm from the object at any "
                             f"depth from frame {int(I[release.first])} on ({release.frames} frames): the estimator's "
                             "hand moved by the held frames' correction")
@@ -760,6 +760,10 @@ def reconstruct(
             final_transl[G] = res_g.transl
             losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
+    if inter is not None and config.junction_bridge_frames > 0:
+        # the stages' junction made C2 (ReconstructConfig.junction_bridge_frames)
+        final_pose = quintic_bridge(unwrap_hand_pose(final_pose), t_star + 1, config.junction_bridge_frames)
+        final_transl = quintic_bridge(final_transl, t_star + 1, config.junction_bridge_frames)
 
     # 5. world frame
     T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(

@@ -77,11 +77,11 @@ def trailing_ray_distance(fast: FastHand, pose: Float[np.ndarray, "B 48"], trans
 
 def blend_released(hand_pose: Float[np.ndarray, "B 48"], transl: Float[np.ndarray, "B 3"],
                    pose_in: Float[np.ndarray, "B 48"], transl_in: Float[np.ndarray, "B 3"],
-                   observed: Bool[np.ndarray, "B"], first: int, blend_frames: int
+                   observed: Bool[np.ndarray, "B"], first: int, blend_frames: int, shape: str = "linear"
                    ) -> tuple[Float[np.ndarray, "B 48"], Float[np.ndarray, "B 3"]]:
     """The stage's hand with the released frames (from ``first`` on) replaced by the estimator's hand
     (``pose_in``, ``transl_in``) moved by the held frames' correction, blended in over the ``blend_frames`` frames
-    before ``first``; new arrays."""
+    before ``first`` with the weight ``shape`` ("linear" ramp or "min_jerk" 10 s^3 - 15 s^4 + 6 s^5); new arrays."""
     k = int(first)
     # the correction of the held frames (their median: the last ones are already drawn toward the object by the
     # smoothness of the stage's frames after them)
@@ -89,6 +89,10 @@ def blend_released(hand_pose: Float[np.ndarray, "B 48"], transl: Float[np.ndarra
     corr = np.median(transl[held] - transl_in[held], axis=0)
     # blended in over the blend_frames frames before it (a step there was most of the jerk)
     beta = np.clip((np.arange(len(transl)) - (k - blend_frames - 1)) / (blend_frames + 1), 0.0, 1.0)[:, None]
+    if shape == "min_jerk":
+        beta = 10 * beta**3 - 15 * beta**4 + 6 * beta**5
+    elif shape != "linear":
+        raise ValueError(f"blend shape must be 'linear' or 'min_jerk', got {shape!r}")
     transl_out = (1 - beta) * transl + beta * (transl_in + corr[None])
     pose_out = unwrap_hand_pose(slerp_hand_pose(hand_pose, pose_in, beta[:, 0]))
     return pose_out, transl_out

@@ -1,0 +1,54 @@
+"""The stages' junction made C2 (optim.continuity.quintic_bridge, ReconstructConfig.junction_bridge_frames) and the
+release blend's min-jerk weight (optim.release.blend_released): neither adds the jerk spike of a velocity step."""
+
+import numpy as np
+import pytest
+
+from reisom_core.optim.continuity import quintic_bridge
+from reisom_core.optim.release import blend_released
+
+
+def _jerk(x):
+    x = np.asarray(x, np.float64)
+    return np.linalg.norm(x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3], axis=-1)
+
+
+def test_a_smooth_trajectory_passes_the_bridge_unchanged():
+    t = np.arange(40.0)[:, None]
+    x = np.hstack([0.3 * t + 0.01 * t**2, -0.2 * t, 0.05 * t**2])  # quadratic: the ends' differences are exact
+    np.testing.assert_allclose(quintic_bridge(x, 20, 4), x, atol=1e-12)
+
+
+@pytest.mark.parametrize("first", [8, 20, 33])
+def test_a_step_between_two_stages_is_bridged_without_a_jerk_spike(first):
+    # two pieces moving at different velocities that meet with a 5 cm step at ``first`` (a late grasp: the
+    # approach at the estimator's speed, the interaction frames carried by the object from rest)
+    t = np.arange(40.0)[:, None]
+    x = np.where(t < first, 0.01 * t, 0.002 * (t - first) + 0.01 * first + 0.05) * np.array([[1.0, 0.5, 0.0]])
+    y = quintic_bridge(x, first, 4)
+    a, b = max(first - 5, 0), min(first + 4, 39)
+    np.testing.assert_array_equal(y[: a + 1], x[: a + 1])  # outside the bridge nothing moves
+    np.testing.assert_array_equal(y[b:], x[b:])
+    assert _jerk(y).max() < 0.2 * _jerk(x).max()
+    # continuous in position, velocity and acceleration: the largest third difference is that of the quintic,
+    # about 60 x the step / the bridge's length^3
+    assert _jerk(y).max() < 60 * 0.06 / 9**3 * 1.5
+
+
+def test_the_min_jerk_release_blend_has_less_jerk_than_the_ramp():
+    n, first, blend = 30, 20, 5
+    t = np.arange(n, dtype=np.float64)
+    # the stage's last held frames drawn 5 mm per frame off the estimator's path (toward the object); the
+    # released frames are the estimator's hand moved by the held frames' median correction, i.e. back on the path
+    drift = np.clip(t - 13, 0, None) * 0.005
+    t_stage = np.stack([0.004 * t, drift, np.zeros(n)], 1)
+    t_in = t_stage - drift[:, None] * np.array([[0.0, 1.0, 0.0]]) + np.array([0.0, 0.03, 0.0])
+    pose = np.zeros((n, 48))
+    obs = np.ones(n, bool)
+    _, lin = blend_released(pose, t_stage, pose, t_in, obs, first, blend, "linear")
+    _, mj = blend_released(pose, t_stage, pose, t_in, obs, first, blend, "min_jerk")
+    np.testing.assert_allclose(mj[first:], lin[first:])  # the released frames are the same
+    np.testing.assert_allclose(mj[: first - blend - 1], t_stage[: first - blend - 1])
+    assert _jerk(mj).max() < 0.9 * _jerk(lin).max()
+    with pytest.raises(ValueError):
+        blend_released(pose, t_stage, pose, t_in, obs, first, blend, "cubic")
