@@ -481,12 +481,12 @@ class ReconstructConfig:
     # lag at the grasp moved the anchor of the grasping stage (about 3x the MRPE on a synthetic DexYCB-like case)
     object_relative_hand: bool = False
     object_relative_sigma_frames: float = 1.0
-    # the grasping and the interaction stage are optimized apart and meet at t*/t*+1 with different velocities
-    # and accelerations (the approach the estimator's, the interaction frames the processed object trajectory's);
-    # the third difference turns that step into a jerk spike. This many frames on each side of the junction are
-    # replaced by the quintic that continues both stages' trajectories with their own position, velocity and
-    # acceleration (continuity.quintic_bridge; pose and translation, scene frame). Not in the paper; 0 = off
-    # (docs/accuracy.md, issue 13 seventh wave)
+    # the grasping and the interaction stage are optimized apart and meet at t*/t*+1 with a step (the approach
+    # the estimator's, shifted by one correction, the interaction frames the processed object trajectory's); the
+    # third difference turns it into a jerk spike. The step (what the two sides' quadratic continuations miss) is
+    # spread over this many frames on each side with a minimum-jerk weight, half on each side
+    # (continuity.close_junction; pose and translation, scene frame): no frame moves by more than half the step.
+    # Not in the paper; 0 = off (docs/accuracy.md, issue 13 seventh wave)
     junction_bridge_frames: int = 4
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
     sdf_padding_m: float = 0.03  # margin around the object's bounding box covered by the grid

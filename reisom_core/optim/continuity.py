@@ -55,48 +55,29 @@ def slerp_hand_pose(pose_a: Float[np.ndarray, "... 48"], pose_b: Float[np.ndarra
     return np.asarray(so3.quaternion_to_axis_angle(q)).reshape(shape)
 
 
-def quintic_bridge(x: Float[np.ndarray, "T D"], first: int, half_width: int) -> Float[np.ndarray, "T D"]:
-    """``x`` with the frames around a junction replaced by the quintic that continues both sides with their own
-    position, velocity and acceleration (C2): the frames ``first - half_width .. first + half_width - 1`` lie
-    between the kept ends a = ``first - half_width - 1`` and b = ``first + half_width``. The ends' velocity and
-    acceleration are one-sided finite differences over the two frames beyond each end (fewer where the
-    trajectory ends; none: 0). Two pieces optimized apart (the grasping and the interaction stage) then join
-    without a step in velocity or acceleration, which the third difference (jerk) turns into a spike. Returns a
-    copy; unchanged when ``half_width`` < 1 or fewer than two frames lie between the ends."""
+def close_junction(x: Float[np.ndarray, "T D"], first: int, half_width: int) -> Float[np.ndarray, "T D"]:
+    """``x`` with the step at a junction spread over ``half_width`` frames on each side: the frames before ``first``
+    (one piece) and from ``first`` on (another, optimized apart) are each continued by a quadratic over their last
+    three frames to the other side's first frame; the step D is the mean of the two continuations' misses (what
+    the pieces disagree on beyond their own position, velocity and acceleration). The earlier piece is moved by
+    + D/2 w(t), the later one by - D/2 w(t), w rising from 0 to 1 at the junction with the minimum-jerk profile
+    10 s^3 - 15 s^4 + 6 s^5 over ``half_width`` frames. No frame moves by more than |D| / 2, so the pieces' own
+    motion (a hand decelerating into the grasp) is kept and only their disagreement is removed; a trajectory
+    that is a quadratic across the junction is unchanged. Returns a copy; unchanged when ``half_width`` < 1 or
+    fewer than 3 frames lie on either side."""
     x = np.asarray(x, dtype=np.float64).copy()
     T = x.shape[0]
-    if half_width < 1:
+    f = int(first)
+    k = int(half_width)
+    if k < 1 or f < 3 or T - f < 3:
         return x
-    a = max(int(first) - int(half_width) - 1, 0)
-    b = min(int(first) + int(half_width), T - 1)
-    if b - a < 3:
-        return x
-
-    def ends(i: int, step: int) -> tuple[np.ndarray, np.ndarray]:
-        # velocity and acceleration at frame i from frames i, i - step, i - 2 step (per frame, pointing forward)
-        n = i if step > 0 else T - 1 - i  # frames beyond the end
-        if n >= 2:
-            v = (3 * x[i] - 4 * x[i - step] + x[i - 2 * step]) / 2.0
-            acc = x[i] - 2 * x[i - step] + x[i - 2 * step]
-        elif n == 1:
-            v, acc = x[i] - x[i - step], np.zeros_like(x[i])
-        else:
-            v, acc = np.zeros_like(x[i]), np.zeros_like(x[i])
-        return v * step, acc
-
-    va, aa = ends(a, 1)
-    vb, ab = ends(b, -1)
-    L = float(b - a)
-    p0, p1 = x[a], x[b]
-    v0, v1 = va * L, vb * L  # derivatives in the unit parameter s = (t - a) / L
-    a0, a1 = aa * L * L, ab * L * L
-    s = (np.arange(a + 1, b) - a) / L
-    s = s[:, None]
-    h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5
-    h1 = s - 6 * s**3 + 8 * s**4 - 3 * s**5
-    h2 = 0.5 * s**2 - 1.5 * s**3 + 1.5 * s**4 - 0.5 * s**5
-    h3 = 0.5 * s**3 - s**4 + 0.5 * s**5
-    h4 = -4 * s**3 + 7 * s**4 - 3 * s**5
-    h5 = 10 * s**3 - 15 * s**4 + 6 * s**5
-    x[a + 1 : b] = h0 * p0 + h1 * v0 + h2 * a0 + h3 * a1 + h4 * v1 + h5 * p1
+    pred_right = 3 * x[f - 1] - 3 * x[f - 2] + x[f - 3]  # the earlier piece continued to frame f
+    pred_left = 3 * x[f] - 3 * x[f + 1] + x[f + 2]  # the later piece continued back to frame f - 1
+    D = 0.5 * ((x[f] - pred_right) - (x[f - 1] - pred_left))
+    s = np.clip(np.arange(1, k + 1) / (k + 0.5), 0.0, 1.0)  # 1/(k+0.5) .. k/(k+0.5): the junction's frames nearest 1
+    w = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    nl = min(k, f)
+    nr = min(k, T - f)
+    x[f - nl : f] += 0.5 * D * w[k - nl :]
+    x[f : f + nr] -= 0.5 * D * w[::-1][:nr]
     return x

@@ -45,7 +45,7 @@ from reisom_core.types import (
 
 from .acceptance import AcceptanceDecision, accept_stage
 from .config import MotionPriorConfig, ReconstructConfig
-from .continuity import quintic_bridge, unwrap_hand_pose
+from .continuity import close_junction, unwrap_hand_pose
 from .contacts import ContactPairs, match_contacts
 from .fast_hand import FastHand, farthest_point_subset
 from .grasping import align_and_complete, alignment_reference, optimize_grasping
@@ -762,8 +762,8 @@ def reconstruct(
         timings["grasping_s"] = time.perf_counter() - t0
     if inter is not None and config.junction_bridge_frames > 0:
         # the stages' junction made C2 (ReconstructConfig.junction_bridge_frames)
-        final_pose = quintic_bridge(unwrap_hand_pose(final_pose), t_star + 1, config.junction_bridge_frames)
-        final_transl = quintic_bridge(final_transl, t_star + 1, config.junction_bridge_frames)
+        final_pose = close_junction(unwrap_hand_pose(final_pose), t_star + 1, config.junction_bridge_frames)
+        final_transl = close_junction(final_transl, t_star + 1, config.junction_bridge_frames)
 
     # 5. world frame
     T_world_scene, pose_w, transl_w, joints_w, w = world_frame_step(

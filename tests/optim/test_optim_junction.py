@@ -1,10 +1,10 @@
-"""The stages' junction made C2 (optim.continuity.quintic_bridge, ReconstructConfig.junction_bridge_frames) and the
+"""The stages' junction closed (optim.continuity.close_junction, ReconstructConfig.junction_bridge_frames) and the
 release blend's min-jerk weight (optim.release.blend_released): neither adds the jerk spike of a velocity step."""
 
 import numpy as np
 import pytest
 
-from reisom_core.optim.continuity import quintic_bridge
+from reisom_core.optim.continuity import close_junction
 from reisom_core.optim.release import blend_released
 
 
@@ -13,26 +13,24 @@ def _jerk(x):
     return np.linalg.norm(x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3], axis=-1)
 
 
-def test_a_smooth_trajectory_passes_the_bridge_unchanged():
+def test_a_smooth_trajectory_passes_the_junction_unchanged():
     t = np.arange(40.0)[:, None]
-    x = np.hstack([0.3 * t + 0.01 * t**2, -0.2 * t, 0.05 * t**2])  # quadratic: the ends' differences are exact
-    np.testing.assert_allclose(quintic_bridge(x, 20, 4), x, atol=1e-12)
+    x = np.hstack([0.3 * t + 0.01 * t**2, -0.2 * t, 0.05 * t**2])  # quadratic: both continuations are exact
+    np.testing.assert_allclose(close_junction(x, 20, 4), x, atol=1e-12)
 
 
-@pytest.mark.parametrize("first", [8, 20, 33])
-def test_a_step_between_two_stages_is_bridged_without_a_jerk_spike(first):
+@pytest.mark.parametrize("first", [3, 20, 36])
+def test_a_step_between_two_stages_is_spread_without_a_jerk_spike(first):
     # two pieces moving at different velocities that meet with a 5 cm step at ``first`` (a late grasp: the
     # approach at the estimator's speed, the interaction frames carried by the object from rest)
     t = np.arange(40.0)[:, None]
     x = np.where(t < first, 0.01 * t, 0.002 * (t - first) + 0.01 * first + 0.05) * np.array([[1.0, 0.5, 0.0]])
-    y = quintic_bridge(x, first, 4)
-    a, b = max(first - 5, 0), min(first + 4, 39)
-    np.testing.assert_array_equal(y[: a + 1], x[: a + 1])  # outside the bridge nothing moves
-    np.testing.assert_array_equal(y[b:], x[b:])
-    assert _jerk(y).max() < 0.2 * _jerk(x).max()
-    # continuous in position, velocity and acceleration: the largest third difference is that of the quintic,
-    # about 60 x the step / the bridge's length^3
-    assert _jerk(y).max() < 60 * 0.06 / 9**3 * 1.5
+    y = close_junction(x, first, 4)
+    np.testing.assert_array_equal(y[: max(first - 4, 0)], x[: max(first - 4, 0)])  # outside, nothing moves
+    np.testing.assert_array_equal(y[first + 4:], x[first + 4:])
+    assert _jerk(y).max() < 0.15 * _jerk(x).max()
+    # no frame moves by more than half the pieces' disagreement (the 5 cm step and the velocity change)
+    assert np.linalg.norm(y - x, axis=1).max() < 0.5 * (0.05 + 0.01) * np.linalg.norm([1.0, 0.5])
 
 
 def test_the_min_jerk_release_blend_has_less_jerk_than_the_ramp():
