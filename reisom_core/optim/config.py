@@ -484,8 +484,9 @@ class ReconstructConfig:
     # the grasping and the interaction stage are optimized apart and meet at t*/t*+1 with a step (the approach
     # the estimator's, shifted by one correction, the interaction frames the processed object trajectory's); the
     # third difference turns it into a jerk spike. The step (what the two sides' quadratic continuations miss) is
-    # spread over this many frames on each side with a minimum-jerk weight, half on each side
-    # (continuity.close_junction; pose and translation, scene frame): no frame moves by more than half the step.
+    # taken out of this many approach frames before t*+1 with a minimum-jerk weight; the interaction frames, which
+    # the contacts placed, are kept (continuity.close_junction; pose and translation, scene frame): no frame moves
+    # by more than the step.
     # Not in the paper; 0 = off (docs/accuracy.md, issue 13 seventh wave)
     junction_bridge_frames: int = 4
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)

@@ -56,15 +56,15 @@ def slerp_hand_pose(pose_a: Float[np.ndarray, "... 48"], pose_b: Float[np.ndarra
 
 
 def close_junction(x: Float[np.ndarray, "T D"], first: int, half_width: int) -> Float[np.ndarray, "T D"]:
-    """``x`` with the step at a junction spread over ``half_width`` frames on each side: the frames before ``first``
-    (one piece) and from ``first`` on (another, optimized apart) are each continued by a quadratic over their last
-    three frames to the other side's first frame; the step D is the mean of the two continuations' misses (what
-    the pieces disagree on beyond their own position, velocity and acceleration). The earlier piece is moved by
-    + D/2 w(t), the later one by - D/2 w(t), w rising from 0 to 1 at the junction with the minimum-jerk profile
-    10 s^3 - 15 s^4 + 6 s^5 over ``half_width`` frames. No frame moves by more than |D| / 2, so the pieces' own
-    motion (a hand decelerating into the grasp) is kept and only their disagreement is removed; a trajectory
-    that is a quadratic across the junction is unchanged. Returns a copy; unchanged when ``half_width`` < 1 or
-    fewer than 3 frames lie on either side."""
+    """``x`` with the step at a junction taken out of the frames before it: the frames before ``first`` (one
+    piece, the grasping stage's) and from ``first`` on (another, optimized apart: the interaction stage's) are
+    each continued by a quadratic over their three frames nearest the junction to the other side's nearest frame;
+    the step D is the mean of the two continuations' misses (what the pieces disagree on beyond their own
+    position, velocity and acceleration). The ``half_width`` frames before ``first`` are moved by D w(t), w rising
+    from 0 to 1 at the junction with the minimum-jerk profile 10 s^3 - 15 s^4 + 6 s^5; the later piece, the one
+    the contacts placed, is kept. No frame moves by more than |D|, the pieces' own motion (a hand decelerating
+    into the grasp) is kept, and a trajectory that is a quadratic across the junction is unchanged. Returns a copy;
+    unchanged when ``half_width`` < 1 or fewer than 3 frames lie on either side."""
     x = np.asarray(x, dtype=np.float64).copy()
     T = x.shape[0]
     f = int(first)
@@ -74,10 +74,8 @@ def close_junction(x: Float[np.ndarray, "T D"], first: int, half_width: int) -> 
     pred_right = 3 * x[f - 1] - 3 * x[f - 2] + x[f - 3]  # the earlier piece continued to frame f
     pred_left = 3 * x[f] - 3 * x[f + 1] + x[f + 2]  # the later piece continued back to frame f - 1
     D = 0.5 * ((x[f] - pred_right) - (x[f - 1] - pred_left))
-    s = np.clip(np.arange(1, k + 1) / (k + 0.5), 0.0, 1.0)  # 1/(k+0.5) .. k/(k+0.5): the junction's frames nearest 1
+    n = min(k, f)
+    s = np.arange(k - n + 1, k + 1) / (k + 1.0)  # the n frames before f: (k - n + 1) / (k + 1) .. k / (k + 1)
     w = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
-    nl = min(k, f)
-    nr = min(k, T - f)
-    x[f - nl : f] += 0.5 * D * w[k - nl :]
-    x[f : f + nr] -= 0.5 * D * w[::-1][:nr]
+    x[f - n : f] += D * w
     return x

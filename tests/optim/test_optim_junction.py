@@ -19,7 +19,7 @@ def test_a_smooth_trajectory_passes_the_junction_unchanged():
     np.testing.assert_allclose(close_junction(x, 20, 4), x, atol=1e-12)
 
 
-@pytest.mark.parametrize("first", [3, 20, 36])
+@pytest.mark.parametrize("first", [4, 20, 36])
 def test_a_step_between_two_stages_is_spread_without_a_jerk_spike(first):
     # two pieces moving at different velocities that meet with a 5 cm step at ``first`` (a late grasp: the
     # approach at the estimator's speed, the interaction frames carried by the object from rest)
@@ -27,10 +27,10 @@ def test_a_step_between_two_stages_is_spread_without_a_jerk_spike(first):
     x = np.where(t < first, 0.01 * t, 0.002 * (t - first) + 0.01 * first + 0.05) * np.array([[1.0, 0.5, 0.0]])
     y = close_junction(x, first, 4)
     np.testing.assert_array_equal(y[: max(first - 4, 0)], x[: max(first - 4, 0)])  # outside, nothing moves
-    np.testing.assert_array_equal(y[first + 4:], x[first + 4:])
-    assert _jerk(y).max() < 0.15 * _jerk(x).max()
-    # no frame moves by more than half the pieces' disagreement (the 5 cm step and the velocity change)
-    assert np.linalg.norm(y - x, axis=1).max() < 0.5 * (0.05 + 0.01) * np.linalg.norm([1.0, 0.5])
+    np.testing.assert_array_equal(y[first:], x[first:])  # the later (contact-placed) piece is kept
+    assert _jerk(y).max() < 0.3 * _jerk(x).max()
+    # no frame moves by more than the pieces' disagreement (the 5 cm step and the velocity change)
+    assert np.linalg.norm(y - x, axis=1).max() < (0.05 + 0.01) * np.linalg.norm([1.0, 0.5])
 
 
 def test_the_min_jerk_release_blend_has_less_jerk_than_the_ramp():
