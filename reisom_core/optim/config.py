@@ -485,8 +485,9 @@ class ReconstructConfig:
     # the estimator's, shifted by one correction, the interaction frames the processed object trajectory's); the
     # third difference turns it into a jerk spike. The step (what the two sides' quadratic continuations miss) is
     # taken out of this many approach frames before t*+1 with a minimum-jerk weight; the interaction frames, which
-    # the contacts placed, are kept (continuity.close_junction; pose and translation, scene frame): no frame moves
-    # by more than the step.
+    # the contacts placed, are kept (continuity.close_junction; the translation, scene frame): no frame moves by
+    # more than the step. The pose is left alone: on real DexYCB views taking its step out too made MPJPE worse
+    # (the fingers close fast into the grasp, so their quadratic continuations miss by more than any step).
     # Not in the paper; 0 = off (docs/accuracy.md, issue 13 seventh wave)
     junction_bridge_frames: int = 4
     sdf_resolution: int = 64  # grid points per axis of the object SDF grid (geometry.sdf.SdfGrid)
