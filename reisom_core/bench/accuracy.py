@@ -118,8 +118,13 @@ TARGET_IV_MEAN_CM3 = 0.14
 TARGET_ID_MEAN_MM = 5.0
 MILD_MRPE_WORSE_RATIO = 1.1
 MILD_MRPE_WORSE_FRACTION = 1 / 20
-WORSE_MRPE_RATIO = 1.05  # "worse than the input": MRPE > 1.05x, IV > the GT-wrist input, MPJPE > input + 0.5 mm
+WORSE_MRPE_RATIO = 1.05  # "worse than the input": MRPE > 1.05x, IV > the GT-wrist input, MPJPE > input + 0.5 mm,
+# JM > 1.001x
 WORSE_MPJPE_MM = 0.5
+# JM counts as worse above the input's by more than the float32 hand model's round-off: a sequence the optimizer
+# returns unchanged (no grasp, or the acceptance's fallback to the input) scores its input's JM to about 1e-5
+# relative, and a strict ">" flagged half of those as worse
+WORSE_JM_RATIO = 1.001
 SCORED_ROWS = ("input", "dagger", "reisom", "reisom_common")  # see the module docstring for reisom_common
 
 
@@ -174,7 +179,7 @@ def worse_than_input(rows: dict[str, dict[str, float]]) -> dict[str, bool]:
             "mrpe_1.1": bool(r["mrpe_mm"] > MILD_MRPE_WORSE_RATIO * i["mrpe_mm"]),
             "iv": bool(r["iv_mean_cm3"] > d["iv_mean_cm3"]),
             "mpjpe": bool(r["mpjpe_mm"] > i["mpjpe_mm"] + WORSE_MPJPE_MM),
-            "jm": bool(r["jm"] > i["jm"])}
+            "jm": bool(r["jm"] > WORSE_JM_RATIO * i["jm"])}
 
 
 def variant_name(preset: str, profile: str) -> str:

@@ -36,6 +36,9 @@ def test_distribution_and_worse_flags():
     # decided on the input's frames: a filled first visible frame (the paper's row) does not flag it, nor hide it
     assert not worse_than_input(_rows(100.0, 90.0, 0.5, 0.4, mrpe_all_visible=300.0))["mrpe"]
     assert worse_than_input(_rows(100.0, 120.0, 0.5, 0.4, mrpe_all_visible=50.0))["mrpe"]
+    # JM: an unchanged result's round-off is not worse, one per cent more is
+    assert not worse_than_input(_rows(100.0, 90.0, 0.5, 0.4, jm_in=0.667222, jm_out=0.667225))["jm"]
+    assert worse_than_input(_rows(100.0, 90.0, 0.5, 0.4, jm_in=1.0, jm_out=1.01))["jm"]
     assert variant_name("hoi4d", "mild") == "hoi4d-mild" and variant_name("dexycb", "paper") == "dexycb"
     assert SUITES["standard"].sequences >= 24 and SEED_RANGE[0] >= 1_000_000
 
