@@ -115,8 +115,9 @@ def smooth_object_trajectory(
 ) -> Float[np.ndarray, "T 4 4"]:
     """The paper's object trajectory: frames 0..t* get the stationary mean pose, t*..T-1 the One-Euro output.
 
-    The filter is initialised at t* with the stationary pose (o^_{t*} = o_{t*}, g^_{t*} = 0 in the paper, here
-    the averaged o_{t*}) so the trajectory is continuous at the grasp. With ``zero_phase`` the filtered segment
+    The filter is initialised at t* with g^_{t*} = 0 and, by ``config.start``, the stationary pose ("stationary":
+    the trajectory is continuous at the grasp) or the tracked o_{t*} ("tracked": the supplementary's
+    o^_{t*} = o_{t*}); frame t* itself keeps the stationary pose either way. With ``zero_phase`` the filtered segment
     is filtered once more in reverse time (offline forward-backward filtering, as scipy's filtfilt does for
     linear filters): a causal low-pass lags a moving object by about (1 - alpha) / alpha frames of motion
     (13 mm at 12 cm/s with the paper's values), the reverse pass cancels that lag. With no grasp (``None``)
@@ -130,13 +131,14 @@ def smooth_object_trajectory(
     rest = stationary_pose(T_scene_obj[: t + 1])
     out = T_scene_obj.copy()
     out[: t + 1] = rest
-    seg = np.concatenate([rest[None], T_scene_obj[t + 1 :]], axis=0)
+    start = rest if config.start == "stationary" else T_scene_obj[t]
+    seg = np.concatenate([start[None], T_scene_obj[t + 1 :]], axis=0)
     st = None if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)[t:]
     if config.zero_phase and seg.shape[0] > 2:
         filt = _zero_phase(seg, config, st)
     else:
         filt = one_euro_filter(seg, config, st)
-    out[t:] = filt
+    out[t + 1 :] = filt[1:]  # frame t* keeps the stationary pose (the grasping stage's object)
     return out
 
 
