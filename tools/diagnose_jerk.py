@@ -125,6 +125,10 @@ def main(argv=None) -> int:
                            "t_grasp_re": res.grasp_frame, "T": T}
                     for name, j in (("in", j_in), ("re", j_r), ("gt", gt.joints_world)):
                         rec[f"jm_{name}"], rec[f"jm_{name}_wrist"], rec[f"jm_{name}_art"] = split_jm(j, fps, reg["used"])
+                    vis = np.asarray(gt.visible, bool) & valid
+                    for name, j in (("in", j_in), ("re", j_r)):  # root-aligned MPJPE on the input's frames, mm
+                        d = (j - j[:, :1]) - (gt.joints_world - gt.joints_world[:, :1])
+                        rec[f"mpjpe_{name}"] = float(1000 * np.linalg.norm(d[vis], axis=-1).mean())
                     nu = max(int(reg["used"].sum()), 1)
                     for r in ("junction", "end", "filled", "interior"):
                         m = reg[r]
@@ -145,7 +149,8 @@ def main(argv=None) -> int:
                           f"gt {rec['jm_gt']:.2f} | re-in by region: "
                           + " ".join(f"{r} {rec[f're_{r}'] - rec[f'in_{r}']:+.2f}({rec[f'n_{r}']})"
                                      for r in ("junction", "end", "filled", "interior"))
-                          + f" worst {rec.get('worst_windows')}", flush=True)
+                          + f" MPJPE {rec['mpjpe_in']:.2f}->{rec['mpjpe_re']:.2f} worst {rec.get('worst_windows')}",
+                          flush=True)
     return 0
 
 

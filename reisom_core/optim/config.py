@@ -187,6 +187,11 @@ class InteractionConfig:
     # trajectory over the interaction frames with a Gaussian of this sigma (frames) before optimizing: the
     # grasped hand moves rigidly with the object (not in the paper; 0 = off)
     object_frame_sigma_frames: float = 3.0
+    # the same smoothing of the initial finger articulation (the 15 finger joints' rotations, Gaussian over the
+    # observed interaction frames, sigma in frames): the grasped hand's fingers hold their grip, and the
+    # optimization's smooth temporal correction cannot take the estimator's frame-to-frame finger noise out of
+    # its start (not in the paper; 0 = the estimator's articulation)
+    finger_sigma_frames: float = 0.0
     # L_sdf moves the hand's translation (true: the paper's L_sdf) or only its pose (false:
     # losses.sdf_loss_pose_led: the pose removes penetration, the translation may only not add any against the
     # stage's start). Measured, not the default (docs/accuracy.md, issue 13 sixth wave): on real DexYCB views false

@@ -322,7 +322,8 @@ def interaction_init(hand: HandInScene, track: ObjectTrack, frames: np.ndarray, 
         # smoothed relative to the processed object trajectory (relative to the raw object poses, which
         # cancels the camera-pose error, moved the grasp anchor with the One-Euro lag)
         p0, tr0 = smooth_hand_in_object_frame(p0, tr0, obs_I, hand.root, track.T_obj_scene[frames],
-                                              track.T_scene_obj[frames], config.interaction.object_frame_sigma_frames)
+                                              track.T_scene_obj[frames], config.interaction.object_frame_sigma_frames,
+                                              config.interaction.finger_sigma_frames)
         p0 = unwrap_hand_pose(p0)
     return p0, tr0, warnings
 

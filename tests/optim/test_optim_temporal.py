@@ -128,3 +128,22 @@ def test_motion_across_lost_poses_bounds_the_grasp_frame():
     valid_rest[5:12] = False
     assert split_stages(T, valid_rest, StageSplitConfig()).grasp_frame == split_stages(
         T, None, StageSplitConfig()).grasp_frame
+
+
+def test_finger_articulation_smoothed_only_when_asked():
+    """InteractionConfig.finger_sigma_frames: the 15 finger joints' rotations Gaussian-smoothed like the global
+    pose (0: unchanged); the held grip's mean articulation is kept."""
+    B = 30
+    rng = np.random.default_rng(3)
+    grip = rng.normal(scale=0.3, size=45)
+    pose = np.zeros((B, 48))
+    pose[:, 3:] = grip + rng.normal(scale=0.03, size=(B, 45))  # about 2 degrees of frame-to-frame finger noise
+    transl = np.zeros((B, 3))
+    eye = np.tile(np.eye(4), (B, 1, 1))
+    obs = np.ones(B, bool)
+    p0, _ = smooth_hand_in_object_frame(pose, transl, obs, np.zeros(3), eye, eye, 3.0, 0.0)
+    np.testing.assert_allclose(p0[:, 3:], pose[:, 3:], atol=1e-9)
+    p3, _ = smooth_hand_in_object_frame(pose, transl, obs, np.zeros(3), eye, eye, 3.0, 3.0)
+    d3 = lambda x: np.abs(np.diff(x, 3, axis=0)).mean()  # noqa: E731
+    assert d3(p3[:, 3:]) < 0.1 * d3(pose[:, 3:])
+    assert np.abs(p3[5:-5, 3:] - grip).mean() < 0.5 * np.abs(pose[5:-5, 3:] - grip).mean()
