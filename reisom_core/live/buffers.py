@@ -59,6 +59,10 @@ class RunJob:
     hand_model: HandModelSpec = field(default_factory=HandModelSpec)
     label: str = "run"  # for log lines
     nice: int | None = None  # the run worker's priority for this job (None: its own; reisom_core.live.run_worker)
+    threads: int | None = None  # torch's intra-op threads for the whole job (None: the process's setting); the
+    # run worker's live windows use 1: the optimization stages already run on ``config.num_threads`` (1), and on
+    # the rest of reconstruct() (camera track, hand model evaluations, world frame) a second thread cost more CPU
+    # than it saved wall time (its spin-wait) while the hand stage needs the other core
 
 
 @dataclass
@@ -138,7 +142,24 @@ def sequence_from_buffers(per_frame: Buffers, once: OnceBuffers, side: str | Non
 def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
                         progress: Callable[[str, int, int], None] | None = None) -> RunOutcome:
     """Run one job: align (live), assemble the sequence, reconstruct with ``hand_model(side)``'s model. A carry
-    whose side is not the sequence's hand is dropped (its world frame kept), with a warning."""
+    whose side is not the sequence's hand is dropped (its world frame kept), with a warning. ``job.threads``:
+    torch's threads while it runs (restored after)."""
+    if job.threads is not None:
+        import torch
+
+        if int(job.threads) < 1:
+            raise InputError(f"run job {job.label!r}: threads must be >= 1, got {job.threads}")
+        previous = torch.get_num_threads()
+        torch.set_num_threads(int(job.threads))
+        try:
+            return _reconstruct_buffers(job, hand_model, progress)
+        finally:
+            torch.set_num_threads(previous)
+    return _reconstruct_buffers(job, hand_model, progress)
+
+
+def _reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
+                         progress: Callable[[str, int, int], None] | None) -> RunOutcome:
     import sys
     import time
 

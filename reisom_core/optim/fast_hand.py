@@ -31,10 +31,18 @@ class FastHandOutput:
 
 def farthest_point_subset(points: Float[Tensor, "V 3"], count: int, include: Tensor | None = None) -> Tensor:
     """Sorted ids of ``count`` points spread over ``points`` by farthest-point sampling (deterministic), plus
-    ``include``. All ids when count <= 0 or count >= V."""
+    ``include``. All ids when count <= 0 or count >= V. Computed once per input in a process (a live run worker
+    asks for the same subset in every window; ``setup_cache``): the result is a fresh tensor each call."""
     V = points.shape[0]
     if count <= 0 or count >= V:
         return torch.arange(V)
+    from .setup_cache import SUBSETS, digest
+
+    key = (digest(points, include), int(count))
+    return SUBSETS.get(key, lambda: _farthest_point_subset(points, count, include)).clone()
+
+
+def _farthest_point_subset(points: Tensor, count: int, include: Tensor | None) -> Tensor:
     pts = points.detach().double()
     chosen = [0]
     d = (pts - pts[0]).norm(dim=1)

@@ -31,7 +31,6 @@ from reisom_core.errors import InputError
 from reisom_core.geometry import se3
 from reisom_core.geometry.camera_track import process_camera_track
 from reisom_core.geometry.raycast import MeshRaycaster
-from reisom_core.geometry.sdf import SdfGrid
 from reisom_core.hand import load_hand_model
 from reisom_core.hand.frames import transform_hand_params
 from reisom_core.types import (
@@ -55,6 +54,7 @@ from .interaction import StageResult, contact_offsets_scene, geometric_median, o
 from .motion_prior import KinematicCompletion, MotionContext, build_motion_prior
 from .object_frame_init import smooth_hand_in_object_frame
 from .object_trajectory import fill_invalid_poses, smooth_object_trajectory
+from .setup_cache import object_sdf_grid
 from .stage_split import split_stages
 from .release import blend_released, detect_release, trailing_ray_distance
 from .surface_check import SurfaceCheck, check_offset, surface_distance
@@ -712,9 +712,8 @@ def reconstruct(
 
     # the object's SDF grid, once (both stages' L_sdf)
     t0 = time.perf_counter()
-    grid = SdfGrid.from_mesh(np.asarray(sequence.obj.vertices_obj, dtype=np.float64),
-                             np.asarray(sequence.obj.faces, dtype=np.int64),
-                             resolution=config.sdf_resolution, padding_m=config.sdf_padding_m)
+    grid = object_sdf_grid(np.asarray(sequence.obj.vertices_obj, dtype=np.float64),  # once per mesh and process
+                           np.asarray(sequence.obj.faces, dtype=np.int64), config.sdf_resolution, config.sdf_padding_m)
     sdf = grid.sample
     timings["sdf_s"] = time.perf_counter() - t0
 

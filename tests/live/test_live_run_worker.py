@@ -183,3 +183,42 @@ def test_after_its_warm_up_a_window_job_imports_nothing():
         assert outcome.modules_imported == 0
     finally:
         worker.close()
+
+
+def test_a_job_runs_on_the_threads_it_asks_for_and_the_process_setting_comes_back(monkeypatch):
+    """``RunJob.threads`` (live windows: 1) holds for the whole job, the steps outside the optimization stages
+    too, and the worker's own setting is restored after it (also after a failed job)."""
+    import torch
+
+    from reisom_core.hand import load_hand_model
+
+    import importlib
+
+    reconstruct_module = importlib.import_module("reisom_core.optim.reconstruct")  # (the package's name: the function)
+
+    seen = []
+    real = reconstruct_module.reconstruct
+
+    def spy(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(reconstruct_module, "reconstruct", spy)
+    before = torch.get_num_threads()
+    job = _job()
+    job.threads = 1
+    torch.set_num_threads(2)
+    try:
+        reconstruct_buffers(job, lambda side: load_hand_model(side, kind="open"))
+        assert seen == [1] and torch.get_num_threads() == 2
+        job.threads = None
+        reconstruct_buffers(job, lambda side: load_hand_model(side, kind="open"))
+        assert seen == [1, 2]
+        bad = RunJob({t.name: {} for t in PER_FRAME}, {}, job.config, hand_model=job.hand_model, threads=1)
+        with pytest.raises(InputError):
+            reconstruct_buffers(bad, lambda side: load_hand_model(side, kind="open"))
+        assert torch.get_num_threads() == 2
+        with pytest.raises(InputError, match="threads must be >= 1"):
+            reconstruct_buffers(RunJob({}, {}, job.config, threads=0), lambda side: None)
+    finally:
+        torch.set_num_threads(before)

@@ -88,6 +88,13 @@ class OptimizerNode(ReisomNode):
                                             "are served first"))
         if not 0 <= self.window_nice <= 19:
             raise InputError(f"{node_name}: window_nice must be 0..19, got {self.window_nice}")
+        self.window_threads = int(self.declare(
+            "window_threads", 1, "live: torch's threads for a window's reconstruction (0: the process's default, "
+            "one per core). 1: the optimization stages run on one thread anyway (ReconstructConfig.num_threads) and "
+            "on the rest a second thread cost a window more CPU than it saved (its spin-wait; docs/live.md) while "
+            "the hand stage needs the other core"))
+        if self.window_threads < 0:
+            raise InputError(f"{node_name}: window_threads must be >= 0, got {self.window_threads}")
         self.use_run_worker = bool(self.declare(
             "run_worker", True, "live: reconstruct windows and the final run in a worker process "
             "(reisom_core.live.run_worker: they neither hold this node's interpreter, where the perceived states "
@@ -564,7 +571,8 @@ class OptimizerNode(ReisomNode):
             choice = self._side_choice
             side = self.side or (choice.side if choice is not None and choice.basis == "manipulating" else None)
             result, details = self._reconstruct(per_frame, once, self.window_config, carry=self._carry, side=side,
-                                                label=f"window up to {window_end} ns")
+                                                label=f"window up to {window_end} ns",
+                                                threads=self.window_threads or None)
             self._carry = result.carry
             self._hand_side = result.hand.side
             from reisom_core.live.latency import RunPhases
@@ -822,7 +830,7 @@ class OptimizerNode(ReisomNode):
 
     def _reconstruct(self, per_frame: dict[str, dict[int, bytes]], once: dict[str, tuple[int, bytes]],
                      config=None, carry=None, label: str = "run", nice: int | None = None,
-                     side: str | None = None):
+                     side: str | None = None, threads: int | None = None):
         """``reisom_core.live.buffers.reconstruct_buffers`` of the buffers (live: on one timeline first), in the run
         worker when there is one (live), else here. Returns (result, details); ``self.obj`` is the sequence's
         object (the markers' mesh)."""
@@ -830,7 +838,7 @@ class OptimizerNode(ReisomNode):
 
         job = RunJob(per_frame, once, config or self.config, side=side or self.side or None, carry=carry,
                      carried_side=self._hand_side, timeline=None if self.offline else self.timeline,
-                     alignment=self.alignment, label=label, nice=nice,
+                     alignment=self.alignment, label=label, nice=nice, threads=threads,
                      hand_model=HandModelSpec(self.hand_model_kind, self.mano_dir or None, self.config.dtype))
         if self._run_worker is not None:
             outcome = self._run_worker.run(job)
