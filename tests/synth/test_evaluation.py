@@ -94,3 +94,26 @@ def test_cli_evaluate_json(tmp_path, hand_model, small_seq, T_res_gt):
     assert data["reisom"]["mpjpe_mm"] < 0.05
     assert data["input"]["iv_mean_cm3"] is None  # strict JSON: NaN -> null
     assert main(["evaluate", str(tmp_path / "nope"), "--gt", str(gt_path)]) == 2
+
+
+def test_a_fused_object_models_own_frame_turns_the_hand_under_the_object_alignment_not_the_camera_one(
+        hand_model, small_seq, T_res_gt):
+    """``reisom bench live``'s metrics: the live graph fuses its object model, whose object frame is its own (a
+    rotation R from the ground truth mesh's). The object alignment (frame 0's object pose) then turns the whole
+    reconstruction by R, and MPJPE (root-aligned only) with it; the camera-aligned figures the bench also reports
+    do not depend on the model's frame. (Live vs offline MPJPE on the bench's mug differed by this: both ~140-170
+    deg off the ground truth's frame at their first frame, docs/live.md.)"""
+    import dataclasses
+
+    from reisom_nodes.cli.bench.live import _metrics_on
+
+    gt = small_seq.gt
+    res = _perfect_result(hand_model, gt, T_res_gt)
+    R_model = np.eye(4)
+    R_model[:3, :3] = Rotation.from_rotvec([0.0, 0.0, 2.6]).as_matrix()  # the model's frame: 149 deg about z
+    res = dataclasses.replace(res, T_world_obj=res.T_world_obj @ R_model)
+    stamps = np.round(np.asarray(gt.stamps_s) * 1e9).astype(np.int64)
+    by_object = _metrics_on(gt, res, stamps)
+    by_camera = _metrics_on(gt, res, stamps, "camera")
+    assert by_camera["mpjpe_mm"] < 0.05 and by_camera["mrpe_mm"] < 0.05
+    assert by_object["mpjpe_mm"] > 20.0

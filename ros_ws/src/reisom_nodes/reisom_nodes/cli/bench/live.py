@@ -169,8 +169,10 @@ def _subset(obj: Any, index: np.ndarray, n: int) -> Any:
     return dataclasses.replace(obj, **changes)
 
 
-def _metrics_on(gt, result, stamps_ns: np.ndarray) -> dict[str, float]:
-    """The reisom row of ``result`` against ``gt``, both on the frames at ``stamps_ns`` (present in both)."""
+def _metrics_on(gt, result, stamps_ns: np.ndarray, align: str = "object") -> dict[str, float]:
+    """The reisom row of ``result`` against ``gt``, both on the frames at ``stamps_ns`` (present in both), the
+    result put into the ground truth's world by ``align`` (reisom_core.evaluation.alignment: its first frame's
+    object pose, or camera pose)."""
     from reisom_core.evaluation import evaluate_against_gt
 
     gt_ns = np.round(np.asarray(gt.stamps_s) * 1e9).astype(np.int64)
@@ -183,7 +185,7 @@ def _metrics_on(gt, result, stamps_ns: np.ndarray) -> dict[str, float]:
     if sub_res.grasp_frame is not None:
         later = np.flatnonzero(ri >= result.grasp_frame)
         sub_res = dataclasses.replace(sub_res, grasp_frame=int(later[0]) if later.size else None)
-    return evaluate_against_gt(sub_gt, None, sub_res)["reisom"]
+    return evaluate_against_gt(sub_gt, None, sub_res, align=align)["reisom"]
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:
@@ -407,6 +409,11 @@ def run(args: argparse.Namespace) -> int:
         figures["live"] = live
         res_ns = np.round(np.asarray(result.stamps_s) * 1e9).astype(np.int64)
         figures["live"]["metrics"] = _metrics_on(gt, result, res_ns)
+        # the object model is fused by the graph: its object frame is its own, not the ground truth mesh's, so the
+        # object alignment also turns the whole reconstruction by the model's orientation (frame 0's object
+        # rotation against the ground truth's: 140-170 deg on the bench's mug), and MPJPE (root-aligned, not
+        # rotation-aligned) and MRPE with it; the camera alignment does not depend on the model's frame
+        figures["live"]["metrics_camera_aligned"] = _metrics_on(gt, result, res_ns, "camera")
         if not args.no_offline:
             from reisom_core.io.results import load_result
 
@@ -418,6 +425,7 @@ def run(args: argparse.Namespace) -> int:
             figures["offline_metrics"] = evaluate_result_dir(tmp / "offline", gt_path)["reisom"]
             offline = load_result(tmp / "offline").result
             figures["offline_metrics_on_live_frames"] = _metrics_on(gt, offline, res_ns)
+            figures["offline_metrics_on_live_frames_camera_aligned"] = _metrics_on(gt, offline, res_ns, "camera")
     _print(figures)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=2, default=float) + "\n")
@@ -504,15 +512,26 @@ def _print(f: dict[str, Any]) -> None:
             print(f"  {node}: {line}")
     else:
         print("/reisom/status: not available here (reisom_msgs built before StageStatus: make install)")
-    rows = [("live", live["metrics"])]
+    rows = [("live", "object", live["metrics"])]
+    if live.get("metrics_camera_aligned"):
+        rows.append(("live", "camera", live["metrics_camera_aligned"]))
     if "offline_metrics" in f:
-        rows += [("offline, all frames", f["offline_metrics"]),
-                 ("offline, the live run's frames", f["offline_metrics_on_live_frames"])]
-    print("| run | MPJPE mm | MRPE mm | IV-mean cm3 | JM |")
-    print("|---|---|---|---|---|")
-    for name, m in rows:
-        print(f"| {name} | {_fmt(m['mpjpe_mm'])} | {_fmt(m['mrpe_mm'])} | {_fmt(m['iv_mean_cm3'], '.2f')} | "
+        rows += [("offline, all frames", "object", f["offline_metrics"]),
+                 ("offline, the live run's frames", "object", f["offline_metrics_on_live_frames"])]
+        if f.get("offline_metrics_on_live_frames_camera_aligned"):
+            rows.append(("offline, the live run's frames", "camera",
+                         f["offline_metrics_on_live_frames_camera_aligned"]))
+    print("aligned by: object = frame 0's object pose (the object model's own frame: a fused model's differs from "
+          "the ground truth mesh's, which turns the whole hand), camera = frame 0's camera pose")
+    print("| run | aligned by | MPJPE mm | MRPE mm | IV-mean cm3 | JM |")
+    print("|---|---|---|---|---|---|")
+    for name, align, m in rows:
+        print(f"| {name} | {align} | {_fmt(m['mpjpe_mm'])} | {_fmt(m['mrpe_mm'])} | {_fmt(m['iv_mean_cm3'], '.2f')} | "
               f"{_fmt(m['jm'], '.2f')} |")
     if "offline_metrics" in f:
         ratio = live["metrics"]["mrpe_mm"] / f["offline_metrics_on_live_frames"]["mrpe_mm"]
         print(f"MRPE live / offline (same frames): {ratio:.2f}x (target <= 1.2x)")
+        cam = f.get("offline_metrics_on_live_frames_camera_aligned")
+        if cam and live.get("metrics_camera_aligned"):
+            print(f"MRPE live / offline (same frames, camera-aligned): "
+                  f"{live['metrics_camera_aligned']['mrpe_mm'] / cam['mrpe_mm']:.2f}x")
