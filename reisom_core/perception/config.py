@@ -317,6 +317,12 @@ class MediaPipeHandConfig:
     #   is its score, 0.5-1)
     handedness_settle_ratio: float = 2.0  # offline, a track's side is settled when its votes are this x the other
     #   side's over the whole track; its earlier estimates of the other side are then refitted (relabel_tracks)
+    temporal_smoothing: bool = False  # offline, once every frame is seen: each frame's fitted parameters from its
+    #   neighbours' fits (robust local linear regression in time; perception/hand_temporal.py, smooth_tracks). The
+    #   live node fits frame by frame and does not smooth
+    temporal_sigma_s: float = 0.067  # its Gaussian time weights' standard deviation (s): 2 frames at 30 fps
+    temporal_max_gap_s: float = 0.2  # detections farther apart than this are not smoothed together
+    temporal_robust_iterations: int = 2  # bisquare reweighting rounds (0: plain local linear regression)
     redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
     redetect_size_px: int = 320  # the crop's longer side is upscaled to this
     redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size

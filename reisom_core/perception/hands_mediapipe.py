@@ -311,6 +311,52 @@ class MediaPipeHandEstimator:
             changed += 1
         return changed
 
+    def smooth_tracks(self, frames: list[Frame], hands: list[list[HandEstimate]]) -> int:
+        """Offline, once every frame is seen (after ``relabel_tracks`` and any backward search): with
+        ``temporal_smoothing``, each side's fitted estimates smoothed along time (hand_temporal.smooth_parameters:
+        robust local linear regression of the joint rotations and translation over the neighbouring frames'
+        fits), their joints recomputed by the side's hand model; the estimates in ``hands`` (per frame, as
+        ``frames``) are replaced. Returns how many estimates were replaced (0 when off or not fitted)."""
+        import dataclasses
+
+        from .hand_temporal import smooth_parameters
+
+        cfg = self.config
+        if not cfg.temporal_smoothing or not cfg.fit_mano:
+            return 0
+        if len(frames) != len(hands):
+            raise ValueError(f"smooth_tracks: {len(frames)} frames but {len(hands)} per-frame hand lists")
+        changed = 0
+        for side in ("right", "left"):
+            at = [(i, k) for i, per in enumerate(hands) for k, h in enumerate(per)
+                  if h.valid and h.side == side and h.hand_model != "none"]
+            if len(at) < 3:
+                continue
+            est = [hands[i][k] for i, k in at]
+            stamps = np.array([frames[i].stamp_s for i, _ in at], np.float64)
+            pose, transl, _ = smooth_parameters(
+                stamps, np.stack([e.hand_pose for e in est]), np.stack([e.transl_cam for e in est]),
+                np.stack([e.joints_cam for e in est]), cfg.temporal_sigma_s, cfg.temporal_max_gap_s,
+                cfg.temporal_robust_iterations)
+            fitter = self._fitter(side)
+            keep = fitter.betas.copy()
+            try:
+                X = np.concatenate([pose, transl], 1)
+                joints = np.empty((len(est), 21, 3))
+                groups: dict = {}
+                for n, e in enumerate(est):
+                    groups.setdefault(np.asarray(e.betas, np.float64).tobytes(), []).append(n)
+                for key, rows in groups.items():
+                    fitter.skeleton.set_betas(np.frombuffer(key, np.float64))
+                    joints[rows] = fitter.skeleton(X[rows], fitter._none)[:, :21]
+            finally:
+                fitter.set_betas(keep)
+            for n, ((i, k), e) in enumerate(zip(at, est)):
+                hands[i][k] = dataclasses.replace(e, hand_pose=pose[n].copy(), transl_cam=transl[n].copy(),
+                                                  joints_cam=joints[n].copy())
+                changed += 1
+        return changed
+
     def _refit(self, det: HandDetection2D, frame: Frame) -> HandEstimate:
         """One detection fitted cold with its side's hand model and current shape, the warm state left alone."""
         cfg = self.config

@@ -1,0 +1,109 @@
+"""Offline temporal smoothing of a fitted hand track: each frame's hand parameters from its neighbours' fits.
+
+The hand stage fits every frame on its own evidence (a warm start carries the articulation, but each frame's fit
+answers to that frame's keypoints, relative 3D and depth), so the fitted hand carries MediaPipe's per-frame noise
+in full: its joints jitter from frame to frame (jerk) and each frame pays the noise of one detection. Offline, once
+every frame is seen, each frame's parameters are re-estimated from the fits of the frames around it:
+- local linear regression in time (a line through the neighbours, Gaussian weights of ``sigma_s``), so a steady
+  motion is not flattened and a track's first and last frames are not pulled toward its inside;
+- per joint rotation (global orientation and the 15 finger joints): the weighted rotation matrices, projected back
+  onto SO(3) (the chordal mean); the translation (the root joint's position) alike, linearly;
+- robust (LOWESS-style bisquare reweighting): a frame whose joints lie far from its neighbours' smooth path (a
+  wrong fit, a side switch) loses its weight, so it neither pulls its neighbours nor keeps its own value;
+- within segments only: frames farther apart than ``max_gap_s`` are not smoothed together (the hand may have left
+  and come back).
+The betas stay each frame's own; the joints are recomputed from the smoothed parameters by the caller's skeleton.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from jaxtyping import Float
+
+from .hand_fit import rodrigues
+
+
+def segments(stamps_s: np.ndarray, max_gap_s: float) -> list[np.ndarray]:
+    """Index runs of ``stamps_s`` (sorted) with no gap above ``max_gap_s`` between consecutive stamps."""
+    if len(stamps_s) == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(stamps_s) > max_gap_s) + 1
+    return np.split(np.arange(len(stamps_s)), cuts)
+
+
+def local_linear_weights(stamps_s: np.ndarray, sigma_s: float, robust: np.ndarray | None = None,
+                         support: float = 3.0) -> np.ndarray:
+    """(T, T) equivalent-kernel weights L: ``L @ y`` is each stamp's local linear fit (Gaussian weights of
+    ``sigma_s`` within ``support`` sigmas, times the per-frame ``robust`` weights) evaluated at that stamp. Rows sum
+    to 1. Where a line is not determined (one neighbour with weight, or all at one time) the row falls back to the
+    weighted mean; a frame with no weighted neighbour keeps its own value."""
+    t = np.asarray(stamps_s, np.float64)
+    dt = t[None, :] - t[:, None]  # (i, j): t_j - t_i
+    w = np.exp(-0.5 * (dt / sigma_s) ** 2) * (np.abs(dt) <= support * sigma_s)
+    if robust is not None:
+        w = w * np.asarray(robust, np.float64)[None, :]
+    s0, s1, s2 = w.sum(1), (w * dt).sum(1), (w * dt ** 2).sum(1)
+    det = s0 * s2 - s1 ** 2
+    ok = det > 1e-9 * np.maximum(s0 * s2, 1e-300)
+    L = np.where(ok[:, None], w * (s2[:, None] - dt * s1[:, None]) / np.where(ok, det, 1.0)[:, None],
+                 w / np.maximum(s0, 1e-300)[:, None])
+    empty = s0 <= 1e-12
+    L[empty] = 0.0
+    L[empty, np.flatnonzero(empty)] = 1.0
+    return L
+
+
+def _project_so3(M: np.ndarray) -> np.ndarray:
+    """The nearest rotations (..., 3, 3) to matrices M (SVD, determinant +1)."""
+    U, _, Vt = np.linalg.svd(M)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U = U.copy()
+    U[..., :, 2] *= d[..., None]
+    return U @ Vt
+
+
+def _log_so3(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*R.shape[:-2], 3)
+
+
+def smooth_parameters(stamps_s: Float[np.ndarray, "T"], hand_pose: Float[np.ndarray, "T 48"],
+                      transl: Float[np.ndarray, "T 3"], joints: Float[np.ndarray, "T 21 3"], sigma_s: float,
+                      max_gap_s: float, robust_iterations: int = 2, robust_floor_m: float = 0.002
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(hand_pose (T, 48), transl (T, 3), robust weight per frame (T,)) smoothed along time (module doc). ``joints``
+    (the frames' own fitted joints, camera frame) set the robust weights: a frame's residual is its mean joint
+    distance from the (weighted) local linear path of the joints, its weight the bisquare of residual / (6 x the
+    segment's median residual, at least ``robust_floor_m``)."""
+    t = np.asarray(stamps_s, np.float64)
+    T = len(t)
+    if not (sigma_s > 0 and np.isfinite(sigma_s)):
+        raise ValueError(f"smooth_parameters: sigma_s must be a positive number of seconds, got {sigma_s!r}")
+    for name, a, shape in (("hand_pose", hand_pose, (T, 48)), ("transl", transl, (T, 3)),
+                           ("joints", joints, (T, 21, 3))):
+        if np.shape(a) != shape:
+            raise ValueError(f"smooth_parameters: {name} has shape {np.shape(a)}, expected {shape}")
+    if T > 1 and np.any(np.diff(t) <= 0):
+        raise ValueError("smooth_parameters: stamps_s must increase strictly")
+    pose = np.asarray(hand_pose, np.float64)
+    tr = np.asarray(transl, np.float64)
+    J = np.asarray(joints, np.float64).reshape(T, -1)
+    R = rodrigues(pose.reshape(T, 16, 3))  # (T, 16, 3, 3)
+    out_pose, out_tr, out_w = pose.copy(), tr.copy(), np.ones(T)
+    for idx in segments(t, max_gap_s):
+        if len(idx) < 3:
+            continue
+        ts = t[idx]
+        w = np.ones(len(idx))
+        for _ in range(max(0, robust_iterations)):
+            Js = local_linear_weights(ts, sigma_s, w) @ J[idx]
+            res = np.linalg.norm((J[idx] - Js).reshape(len(idx), 21, 3), axis=-1).mean(1)
+            scale = 6.0 * max(float(np.median(res)), robust_floor_m)
+            w = np.clip(1.0 - (res / scale) ** 2, 0.0, None) ** 2
+        L = local_linear_weights(ts, sigma_s, w)
+        out_tr[idx] = L @ tr[idx]
+        M = np.einsum("ij,jkab->ikab", L, R[idx])
+        out_pose[idx] = _log_so3(_project_so3(M)).reshape(len(idx), 48)
+        out_w[idx] = w
+    return out_pose, out_tr, out_w
