@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reisom_core.metrics.smoothness import jerk_magnitude
 from reisom_core.shared_data import real_data_dir
 
 DEXYCB_DIR = "dexycb_coffeecan_20200709_141754"
@@ -243,6 +244,8 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     est = MediaPipeHandEstimator(pcfg.hand.mediapipe, side=pcfg.hand.side)
     vis = np.asarray(gt.visible, bool)
     rows, per_joint = [], []
+    track = np.zeros((len(frames), 21, 3))  # the scored hand's joints per frame (JM over runs of scored frames)
+    scored = np.zeros(len(frames), bool)
     t0 = time.perf_counter()
     est.keep_history = True
     oracle = {o.strip() for o in config.hand_oracle.split(",") if o.strip()}
@@ -251,6 +254,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     try:
         per_frame = est.update_frames(frames)  # the detection a frame ahead in its worker, as the driver runs it
         est.relabel_tracks(frames, per_frame)  # as the offline driver does once every frame is seen
+        est.smooth_tracks(frames, per_frame)  # (temporal_smoothing; the driver smooths after its backward search)
         dets = {(i, d.side): d for i, d, _ in est._history}  # (after the relabel: its refits keep their det)
         for f, hands in zip(frames, per_frame):
             if not hands or not vis[f.index]:
@@ -260,6 +264,7 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
                 h = _oracle_refit(est, dets[(f.index, h.side)], f, gt.joints_world[f.index], oracle)
             j = np.asarray(h.joints_cam, np.float64)
             g = gt.joints_world[f.index]
+            track[f.index], scored[f.index] = j, True
             rr = np.linalg.norm((j - j[:1]) - (g - g[:1]), axis=1) * 1000
             pj, pg = j[[0, 1, 4, 7, 10]].mean(0), g[[0, 1, 4, 7, 10]].mean(0)
             (a1, n1), (a2, n2) = palm_axes(j), palm_axes(g)
@@ -280,6 +285,10 @@ def bench_hand_stage_view(frames, gt, config: RealBenchConfig) -> dict:
     out = {k: float(a[:, i].mean()) if len(a) else float("nan") for i, k in enumerate(keys)}
     out["mpjpe_median_mm"] = float(np.median(a[:, 0])) if len(a) else float("nan")
     out["detection_rate"] = float(len(a) / max(vis.sum(), 1))
+    stamps = np.array([f.stamp_s for f in frames])
+    fps = 1.0 / float(np.median(np.diff(stamps))) if len(stamps) > 1 else float("nan")
+    # jerk of the scored hand's joints (camera frame) over windows of 4 consecutive scored frames (10 m/s^3)
+    out["jm"] = jerk_magnitude(track, fps, scored) if np.isfinite(fps) else float("nan")
     out["per_joint_rootrel_mm"] = [round(float(x), 1) for x in np.mean(per_joint, 0)] if per_joint else []
     out["seconds"] = round(time.perf_counter() - t0, 1)
     out["hand_shape"] = shapes  # per side: the betas used and each candidate's evidence check
@@ -305,7 +314,7 @@ def _oracle_refit(est, det, frame, g: np.ndarray, oracle: set):
 
 
 HAND_STAGE_KEYS = ("detection_rate", "mpjpe_mm", "mpjpe_median_mm", "pa_mpjpe_mm", "palm_aligned_mpjpe_mm",
-                   "wrist_err_mm", "wrist_dz_mm", "axis_err_deg", "normal_err_deg", "side_correct")
+                   "wrist_err_mm", "wrist_dz_mm", "axis_err_deg", "normal_err_deg", "side_correct", "jm")
 
 
 def bench_dexycb_hand_stage(config: RealBenchConfig, log=print) -> dict:
@@ -586,9 +595,9 @@ def format_report(rep: dict) -> str:
     lines = []
     hs = rep.get("dexycb_hand_stage") or {}
     if hs.get("views"):
-        lines += ["DexYCB, the CPU hand stage alone (mm, deg)", "",
+        lines += ["DexYCB, the CPU hand stage alone (mm, deg; JM in 10 m/s^3 on runs of scored frames)", "",
                   "| view | det % | MPJPE | MPJPE med | PA | palm-aligned | wrist | wrist dz | axis deg | normal deg | "
-                  "side ok |", "|" + "---|" * 11]
+                  "side ok | JM |", "|" + "---|" * 12]
         for v in hs["views"] + [{"serial": "mean", **hs["mean"]}]:
             lines.append(f"| {v['serial']} | {_f(100 * v['detection_rate'])} | " +
                          " | ".join(_f(v[k]) for k in HAND_STAGE_KEYS[1:]) + " |")

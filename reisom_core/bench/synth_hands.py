@@ -58,6 +58,7 @@ def run_hand_stage(seq, config=None) -> tuple[list, int]:
                   for i in range(gt.num_frames)]
         out = est.update_frames(frames)  # the detection a frame ahead in its worker, as the driver runs it
         est.relabel_tracks(frames, out)  # as the offline driver does once every frame is seen
+        est.smooth_tracks(frames, out)  # (temporal_smoothing) as the driver does after its backward search
         return out, est.frames_redetected
     finally:
         est.close()

@@ -235,6 +235,9 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         relabelled = backends.hand.relabel_tracks(frames, hands)
     if with_hands and hasattr(backends.hand, "detect_in_box"):
         backward = search_hands_backwards(backends.hand, frames, hands)
+    smoothed = 0
+    if with_hands and hasattr(backends.hand, "smooth_tracks"):
+        smoothed = backends.hand.smooth_tracks(frames, hands)  # each track's fits along time (temporal_smoothing)
     if model is None:
         model = backends.object_model.model()
     poses: list[PoseEstimate] = []
@@ -253,6 +256,8 @@ def run_perception_detailed(frames: Iterable[Frame], prompt: ObjectPrompt, confi
         warnings.append(f"hand: {relabelled} estimate(s) refitted with their track's settled side")
     if backward:
         warnings.append(f"hand: {backward} earlier frame(s) found by searching backwards from the first detection")
+    if smoothed:
+        warnings.append(f"hand: {smoothed} estimate(s) smoothed along their track (hand.mediapipe.temporal_smoothing)")
     if any(c.static for c in cameras[-1:]):
         warnings.append("scene: the camera was detected as static; T_scene_cam fixed to identity")
     side, why = choose_hand_side(hands, config.hand.side, poses, model)

@@ -70,12 +70,13 @@ def _log_so3(R: np.ndarray) -> np.ndarray:
 
 def smooth_parameters(stamps_s: Float[np.ndarray, "T"], hand_pose: Float[np.ndarray, "T 48"],
                       transl: Float[np.ndarray, "T 3"], joints: Float[np.ndarray, "T 21 3"], sigma_s: float,
-                      max_gap_s: float, robust_iterations: int = 2, robust_floor_m: float = 0.002
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      max_gap_s: float, robust_iterations: int = 2, robust_floor_m: float = 0.002,
+                      support: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(hand_pose (T, 48), transl (T, 3), robust weight per frame (T,)) smoothed along time (module doc). ``joints``
     (the frames' own fitted joints, camera frame) set the robust weights: a frame's residual is its mean joint
     distance from the (weighted) local linear path of the joints, its weight the bisquare of residual / (6 x the
-    segment's median residual, at least ``robust_floor_m``)."""
+    median residual of its neighbourhood (``support`` sigmas), at least ``robust_floor_m``); a frame whose
+    neighbourhood lost more than half its weight keeps the plain regression."""
     t = np.asarray(stamps_s, np.float64)
     T = len(t)
     if not (sigma_s > 0 and np.isfinite(sigma_s)):
@@ -96,12 +97,22 @@ def smooth_parameters(stamps_s: Float[np.ndarray, "T"], hand_pose: Float[np.ndar
             continue
         ts = t[idx]
         w = np.ones(len(idx))
+        near = np.abs(ts[:, None] - ts[None, :]) <= support * sigma_s  # each frame's neighbourhood
         for _ in range(max(0, robust_iterations)):
-            Js = local_linear_weights(ts, sigma_s, w) @ J[idx]
+            Js = local_linear_weights(ts, sigma_s, w, support) @ J[idx]
             res = np.linalg.norm((J[idx] - Js).reshape(len(idx), 21, 3), axis=-1).mean(1)
-            scale = 6.0 * max(float(np.median(res)), robust_floor_m)
+            # the scale is the neighbourhood's own (the fit noise changes along a track: a fast approach is noisier
+            # than a steady hold, and a track-wide scale would reject the whole approach)
+            local = np.array([np.median(res[m]) for m in near])
+            scale = 6.0 * np.maximum(local, robust_floor_m)
             w = np.clip(1.0 - (res / scale) ** 2, 0.0, None) ** 2
-        L = local_linear_weights(ts, sigma_s, w)
+        L = local_linear_weights(ts, sigma_s, w, support)
+        # a frame whose neighbourhood kept less than half its weight is not among isolated outliers: there the
+        # neighbourhood is the motion, and the plain (unweighted) regression is kept
+        g = np.exp(-0.5 * ((ts[:, None] - ts[None, :]) / sigma_s) ** 2) * near
+        thin = (g * w[None, :]).sum(1) < 0.5 * g.sum(1)
+        if thin.any():
+            L[thin] = local_linear_weights(ts, sigma_s, None, support)[thin]
         out_tr[idx] = L @ tr[idx]
         M = np.einsum("ij,jkab->ikab", L, R[idx])
         out_pose[idx] = _log_so3(_project_so3(M)).reshape(len(idx), 48)

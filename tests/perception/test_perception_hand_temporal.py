@@ -58,7 +58,7 @@ def test_smoothing_lowers_per_frame_noise_and_drops_a_wrong_frame():
     good = np.arange(len(t)) != bad
     assert e1[good].mean() < 0.7 * e0[good].mean(), (e0[good].mean(), e1[good].mean())
     assert e0[bad] > 60 and e1[bad] < 15, (e0[bad], e1[bad])
-    assert w[bad] == 0.0 and w[good].min() > 0.3
+    assert w[bad] < 0.25 and w[good].min() > 0.3, (w[bad], w[good].min())
     # without the robust weights the wrong frame drags its neighbours
     _, st0, _ = smooth_parameters(t, noisy_pose, noisy_tr, noisy_j, 0.067, 0.2, robust_iterations=0)
     assert np.abs(st0[bad + 1, 0] - transl[bad + 1, 0]) > 2 * np.abs(st[bad + 1, 0] - transl[bad + 1, 0])
