@@ -76,7 +76,7 @@ def test_smooth_parameters_refuses_bad_input():
 
 def test_smooth_tracks_replaces_each_sides_estimates_with_the_model_joints_of_the_smoothed_parameters():
     """The estimator's offline pass: every fitted estimate of the track is replaced; its joints are the hand
-    model's at the smoothed parameters (with the estimate's own betas); off by default, a no-op."""
+    model's at the smoothed parameters (with the estimate's own betas); switched off, a no-op."""
     model = load_hand_model("right", kind="open")
     t, pose, transl, joints, sk = _track(model, T=12, seed=3)
     rng = np.random.default_rng(4)
@@ -95,10 +95,10 @@ def test_smooth_tracks_replaces_each_sides_estimates_with_the_model_joints_of_th
         out[5] = []  # a missed frame
         return out
 
-    off = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open"))
+    off = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", temporal_smoothing=False))
     h = hands()
     assert off.smooth_tracks(frames, h) == 0 and np.array_equal(h[0][0].hand_pose, noisy_pose[0])
-    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", temporal_smoothing=True))
+    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open"))  # on by default
     h = hands()
     assert est.smooth_tracks(frames, h) == len(t) - 1
     assert h[5] == []
