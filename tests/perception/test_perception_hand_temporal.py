@@ -110,3 +110,26 @@ def test_smooth_tracks_replaces_each_sides_estimates_with_the_model_joints_of_th
     assert np.abs(est._fitter("right").betas).max() == 0.0  # the fitter's own shape is left as it was
     with pytest.raises(ValueError, match="frames"):
         est.smooth_tracks(frames[:-1], hands())
+
+
+def test_a_noisy_stretch_of_the_track_is_smoothed_not_rejected_wholesale():
+    """A track whose first 10 frames are fitted far worse (a fast approach) than the 20 after (a steady hold): the
+    robust weights must not reject that whole stretch against the hold's noise level (the approach would then be
+    extrapolated from its few kept frames); it is smoothed about as the plain regression smooths it. (A track-wide
+    robust scale rejected 6 of the 10 frames here and doubled their error.)"""
+    model = load_hand_model("right", kind="open")
+    t, pose, transl, joints, sk = _track(model, T=30, seed=6)
+    rng = np.random.default_rng(7)
+    noise = np.where(np.arange(30) < 10, 1.0, 0.05)[:, None]
+    noisy_pose = pose + rng.normal(0, 0.12, pose.shape) * noise
+    noisy_tr = transl + rng.normal(0, 0.012, transl.shape) * noise
+    nj = sk(np.concatenate([noisy_pose, noisy_tr], 1), np.zeros(0, np.int64))[:, :21]
+    err, w = {}, {}
+    for it in (0, 2):
+        sp, st, w[it] = smooth_parameters(t, noisy_pose, noisy_tr, nj, 0.067, 0.2, robust_iterations=it)
+        sj = sk(np.concatenate([sp, st], 1), np.zeros(0, np.int64))[:, :21]
+        err[it] = np.linalg.norm(sj - joints, axis=-1).mean(1)[:10] * 1000
+    raw = np.linalg.norm(nj - joints, axis=-1).mean(1)[:10] * 1000
+    assert (w[2][:10] == 0).sum() <= 2, w[2][:10]
+    assert err[2].mean() < 1.15 * err[0].mean() and err[2].mean() < 0.6 * raw.mean(), (raw.mean(), err[0].mean(),
+                                                                                         err[2].mean())
