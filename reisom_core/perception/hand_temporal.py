@@ -31,26 +31,46 @@ def segments(stamps_s: np.ndarray, max_gap_s: float) -> list[np.ndarray]:
     return np.split(np.arange(len(stamps_s)), cuts)
 
 
-def local_linear_weights(stamps_s: np.ndarray, sigma_s: float, robust: np.ndarray | None = None,
-                         support: float = 3.0) -> np.ndarray:
-    """(T, T) equivalent-kernel weights L: ``L @ y`` is each stamp's local linear fit (Gaussian weights of
-    ``sigma_s`` within ``support`` sigmas, times the per-frame ``robust`` weights) evaluated at that stamp. Rows sum
-    to 1. Where a line is not determined (one neighbour with weight, or all at one time) the row falls back to the
-    weighted mean; a frame with no weighted neighbour keeps its own value."""
+def neighbours(stamps_s: np.ndarray, reach_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each stamp's neighbours within ``reach_s`` (``stamps_s`` sorted): (indices (T, k), valid (T, k)), k the
+    largest neighbourhood; memory O(T k), so a long recording is not a (T, T) matrix."""
     t = np.asarray(stamps_s, np.float64)
-    dt = t[None, :] - t[:, None]  # (i, j): t_j - t_i
-    w = np.exp(-0.5 * (dt / sigma_s) ** 2) * (np.abs(dt) <= support * sigma_s)
+    lo = np.searchsorted(t, t - reach_s, "left")
+    hi = np.searchsorted(t, t + reach_s, "right")
+    k = int((hi - lo).max()) if len(t) else 0
+    idx = lo[:, None] + np.arange(k)[None, :]
+    valid = idx < hi[:, None]
+    return np.minimum(idx, max(len(t) - 1, 0)), valid
+
+
+def local_linear_weights(stamps_s: np.ndarray, sigma_s: float, robust: np.ndarray | None = None,
+                         support: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """Equivalent-kernel weights of a local linear fit: (indices (T, k), weights L (T, k)) such that
+    ``apply_weights(indices, L, y)`` is each stamp's local linear fit (Gaussian weights of ``sigma_s`` within
+    ``support`` sigmas, times the per-frame ``robust`` weights) evaluated at that stamp. Rows sum to 1. Where a line
+    is not determined (one neighbour with weight, or all at one time) the row falls back to the weighted mean; a
+    frame with no weighted neighbour keeps its own value."""
+    t = np.asarray(stamps_s, np.float64)
+    idx, valid = neighbours(t, support * sigma_s)
+    dt = t[idx] - t[:, None]  # (i, n): t_j - t_i of neighbour n = j
+    w = np.exp(-0.5 * (dt / sigma_s) ** 2) * valid
     if robust is not None:
-        w = w * np.asarray(robust, np.float64)[None, :]
+        w = w * np.asarray(robust, np.float64)[idx]
     s0, s1, s2 = w.sum(1), (w * dt).sum(1), (w * dt ** 2).sum(1)
     det = s0 * s2 - s1 ** 2
     ok = det > 1e-9 * np.maximum(s0 * s2, 1e-300)
     L = np.where(ok[:, None], w * (s2[:, None] - dt * s1[:, None]) / np.where(ok, det, 1.0)[:, None],
                  w / np.maximum(s0, 1e-300)[:, None])
-    empty = s0 <= 1e-12
+    empty = np.flatnonzero(s0 <= 1e-12)
     L[empty] = 0.0
-    L[empty, np.flatnonzero(empty)] = 1.0
-    return L
+    L[empty, np.argmax(idx[empty] == empty[:, None], axis=1)] = 1.0  # its own slot
+    return idx, L
+
+
+def apply_weights(idx: np.ndarray, L: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """sum_n L[i, n] y[idx[i, n]] for every row i: (T, ...)."""
+    y = np.asarray(y, np.float64)
+    return np.einsum("in,in...->i...", L, y[idx])
 
 
 def _project_so3(M: np.ndarray) -> np.ndarray:
@@ -97,24 +117,25 @@ def smooth_parameters(stamps_s: Float[np.ndarray, "T"], hand_pose: Float[np.ndar
             continue
         ts = t[idx]
         w = np.ones(len(idx))
-        near = np.abs(ts[:, None] - ts[None, :]) <= support * sigma_s  # each frame's neighbourhood
+        nb, nb_ok = neighbours(ts, support * sigma_s)  # each frame's neighbourhood
         for _ in range(max(0, robust_iterations)):
-            Js = local_linear_weights(ts, sigma_s, w, support) @ J[idx]
+            Js = apply_weights(*local_linear_weights(ts, sigma_s, w, support), J[idx])
             res = np.linalg.norm((J[idx] - Js).reshape(len(idx), 21, 3), axis=-1).mean(1)
             # the scale is the neighbourhood's own (the fit noise changes along a track: a fast approach is noisier
             # than a steady hold, and a track-wide scale would reject the whole approach)
-            local = np.array([np.median(res[m]) for m in near])
+            local = np.nanmedian(np.where(nb_ok, res[nb], np.nan), axis=1)
             scale = 6.0 * np.maximum(local, robust_floor_m)
             w = np.clip(1.0 - (res / scale) ** 2, 0.0, None) ** 2
-        L = local_linear_weights(ts, sigma_s, w, support)
+        nbw, L = local_linear_weights(ts, sigma_s, w, support)
         # a frame whose neighbourhood kept less than half its weight is not among isolated outliers: there the
         # neighbourhood is the motion, and the plain (unweighted) regression is kept
-        g = np.exp(-0.5 * ((ts[:, None] - ts[None, :]) / sigma_s) ** 2) * near
-        thin = (g * w[None, :]).sum(1) < 0.5 * g.sum(1)
+        g = np.exp(-0.5 * ((ts[nb] - ts[:, None]) / sigma_s) ** 2) * nb_ok
+        thin = (g * w[nb]).sum(1) < 0.5 * g.sum(1)
         if thin.any():
-            L[thin] = local_linear_weights(ts, sigma_s, None, support)[thin]
-        out_tr[idx] = L @ tr[idx]
-        M = np.einsum("ij,jkab->ikab", L, R[idx])
+            nbp, Lp = local_linear_weights(ts, sigma_s, None, support)
+            nbw, L = np.where(thin[:, None], nbp, nbw), np.where(thin[:, None], Lp, L)
+        out_tr[idx] = apply_weights(nbw, L, tr[idx])
+        M = apply_weights(nbw, L, R[idx])
         out_pose[idx] = _log_so3(_project_so3(M)).reshape(len(idx), 48)
         out_w[idx] = w
     return out_pose, out_tr, out_w

@@ -6,22 +6,26 @@ import pytest
 from reisom_core.hand import load_hand_model
 from reisom_core.perception.config import MediaPipeHandConfig
 from reisom_core.perception.hand_fit import PointSkeleton
-from reisom_core.perception.hand_temporal import local_linear_weights, segments, smooth_parameters
+from reisom_core.perception.hand_temporal import apply_weights, local_linear_weights, segments, smooth_parameters
 from reisom_core.perception.hands_mediapipe import MediaPipeHandEstimator
 from reisom_core.types import CameraIntrinsics, Frame, HandEstimate
 
 
 def test_local_linear_weights_keep_a_linear_signal_and_split_at_gaps():
     t = np.r_[np.arange(10) / 30.0, 1.0 + np.arange(5) / 30.0]
-    L = local_linear_weights(t[:10], 0.067)
+    idx, L = local_linear_weights(np.arange(60) / 30.0, 0.067)
+    assert idx.shape == L.shape == (60, 13)  # banded: each frame's neighbours within 3 sigma only
+    idx, L = local_linear_weights(t[:10], 0.067)
     np.testing.assert_allclose(L.sum(1), 1.0, atol=1e-12)
     y = 0.3 + 2.0 * t[:10]
-    np.testing.assert_allclose(L @ y, y, atol=1e-10)  # a steady motion is neither flattened nor lagged, ends included
+    np.testing.assert_allclose(apply_weights(idx, L, y), y, atol=1e-10)  # a steady motion is neither flattened
+    #   nor lagged, the ends included
     assert [len(s) for s in segments(t, 0.2)] == [10, 5]
     # a frame whose robust weight is 0 takes its value from its neighbours only
     w = np.ones(10)
     w[4] = 0.0
-    assert local_linear_weights(t[:10], 0.067, w)[4, 4] == 0.0
+    idx, L = local_linear_weights(t[:10], 0.067, w)
+    assert np.all(L[4][idx[4] == 4] == 0.0) and abs(L[4].sum() - 1.0) < 1e-12
 
 
 def _track(model, T=24, seed=0):
