@@ -337,7 +337,7 @@ class MediaPipeHandEstimator:
             pose, transl, _ = smooth_parameters(
                 stamps, np.stack([e.hand_pose for e in est]), np.stack([e.transl_cam for e in est]),
                 np.stack([e.joints_cam for e in est]), cfg.temporal_sigma_s, cfg.temporal_max_gap_s,
-                cfg.temporal_robust_iterations)
+                cfg.temporal_robust_iterations, translation=cfg.temporal_translation, degree=cfg.temporal_degree)
             fitter = self._fitter(side)
             keep = fitter.betas.copy()
             try:
