@@ -317,10 +317,11 @@ class MediaPipeHandConfig:
     #   is its score, 0.5-1)
     handedness_settle_ratio: float = 2.0  # offline, a track's side is settled when its votes are this x the other
     #   side's over the whole track; its earlier estimates of the other side are then refitted (relabel_tracks)
-    temporal_smoothing: bool = True  # offline, once every frame is seen: each frame's fitted parameters from its
-    #   neighbours' fits (robust local linear regression in time; perception/hand_temporal.py, smooth_tracks; measured
-    #   in docs/real_benchmark.md, seventh wave). The live node fits frame by frame and does not smooth. False: the
-    #   independent per-frame fits
+    temporal_smoothing: bool = False  # offline, once every frame is seen: each frame's fitted parameters from its
+    #   neighbours' fits (robust local polynomial regression in time; perception/hand_temporal.py, smooth_tracks).
+    #   Off by default: it lowers the root-aligned error and the jerk, but the smoothed hand agrees less with each
+    #   frame's 2D keypoints, and the optimizer's acceptance then refuses its interaction stage (measured in
+    #   docs/real_benchmark.md, seventh wave). The live node fits frame by frame and never smooths
     temporal_sigma_s: float = 0.067  # its Gaussian time weights' standard deviation (s): 2 frames at 30 fps
     temporal_max_gap_s: float = 0.2  # detections farther apart than this are not smoothed together
     temporal_robust_iterations: int = 2  # bisquare reweighting rounds (0: plain local linear regression)

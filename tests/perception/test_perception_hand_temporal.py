@@ -99,10 +99,10 @@ def test_smooth_tracks_replaces_each_sides_estimates_with_the_model_joints_of_th
         out[5] = []  # a missed frame
         return out
 
-    off = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", temporal_smoothing=False))
+    off = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open"))  # off by default
     h = hands()
     assert off.smooth_tracks(frames, h) == 0 and np.array_equal(h[0][0].hand_pose, noisy_pose[0])
-    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open"))  # on by default
+    est = MediaPipeHandEstimator(MediaPipeHandConfig(hand_model="open", temporal_smoothing=True))
     h = hands()
     assert est.smooth_tracks(frames, h) == len(t) - 1
     assert h[5] == []
@@ -137,3 +137,24 @@ def test_a_noisy_stretch_of_the_track_is_smoothed_not_rejected_wholesale():
     assert (w[2][:10] == 0).sum() <= 2, w[2][:10]
     assert err[2].mean() < 1.15 * err[0].mean() and err[2].mean() < 0.6 * raw.mean(), (raw.mean(), err[0].mean(),
                                                                                          err[2].mean())
+
+
+def test_translation_modes_keep_the_frames_own_root_or_its_pixel():
+    """``translation`` "none" keeps each frame's translation; "depth" moves the root joint along its own viewing ray
+    only (its pixel is the frame's); "all" smooths it; an unknown mode is refused by name."""
+    model = load_hand_model("right", kind="open")
+    t, pose, transl, joints, sk = _track(model, T=20, seed=9)
+    rng = np.random.default_rng(10)
+    tr = transl + rng.normal(0, 0.01, transl.shape)
+    nj = sk(np.concatenate([pose, tr], 1), np.zeros(0, np.int64))[:, :21]
+    _, t_none, _ = smooth_parameters(t, pose, tr, nj, 0.067, 0.2, translation="none")
+    np.testing.assert_array_equal(t_none, tr)
+    _, t_depth, _ = smooth_parameters(t, pose, tr, nj, 0.067, 0.2, translation="depth")
+    root = sk(np.concatenate([pose, t_depth], 1), np.zeros(0, np.int64))[:, 0]
+    ray = nj[:, 0] / np.linalg.norm(nj[:, 0], axis=1, keepdims=True)
+    np.testing.assert_allclose(root / np.linalg.norm(root, axis=1, keepdims=True), ray, atol=1e-9)
+    assert np.abs(root[:, 2] - nj[:, 0, 2]).max() > 1e-3  # the depth did move
+    _, t_all, _ = smooth_parameters(t, pose, tr, nj, 0.067, 0.2, translation="all")
+    assert np.linalg.norm(t_all - transl, axis=1).mean() < 0.7 * np.linalg.norm(tr - transl, axis=1).mean()
+    with pytest.raises(ValueError, match="sideways"):
+        smooth_parameters(t, pose, tr, nj, 0.067, 0.2, translation="sideways")
