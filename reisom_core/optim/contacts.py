@@ -36,6 +36,8 @@ from reisom_core.geometry.raycast import MeshRaycaster
 from reisom_core.geometry.rasterize import render_mask
 from reisom_core.types import CameraIntrinsics
 
+from .setup_cache import LruCache, digest
+
 
 @dataclass(frozen=True)
 class ContactPairs:
@@ -86,6 +88,25 @@ class ContactPairs:
         return ContactPairs(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, bool))
 
 
+OBJECT_MASKS = LruCache(512)  # (mesh, pose, camera) -> the rendered object mask, packed (object_mask)
+
+
+def object_mask(mesh_key: tuple, obj_vertices: np.ndarray, obj_faces: np.ndarray, T_cam_obj: np.ndarray,
+                intrinsics: CameraIntrinsics) -> Bool[np.ndarray, "H W"]:
+    """The object's rendered mask at ``T_cam_obj`` (``geometry.rasterize.render_mask``), rendered once per mesh
+    (``mesh_key``: ``setup_cache.digest`` of its arrays), pose and camera in a process: an interaction stage
+    matches the same frames two or three times (the evidence gate's onset check, the wide matching, the
+    matching), a live window's context frames again in the next window. A fresh array each call."""
+    key = (mesh_key, np.asarray(T_cam_obj, dtype=np.float64).tobytes(), intrinsics)
+
+    def build():
+        m = render_mask(se3.transform_points(T_cam_obj, obj_vertices), obj_faces, intrinsics)
+        return np.packbits(m, axis=None), m.shape
+
+    bits, shape = OBJECT_MASKS.get(key, build)
+    return np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
+
+
 def match_contacts(
     verts_cam: Float[np.ndarray, "B V 3"],
     normals_cam: Float[np.ndarray, "B V 3"],
@@ -118,6 +139,7 @@ def match_contacts(
     B = verts_cam.shape[0]
     if raycaster is None:
         raycaster = MeshRaycaster(obj_vertices, obj_faces)
+    mesh_key = digest(obj_vertices, obj_faces)
     frames, verts_idx, origins, dirs, front_flags = [], [], [], [], []
     for b in range(B):
         pc = verts_cam[b, cand]  # (K, 3)
@@ -125,7 +147,7 @@ def match_contacts(
         ok = np.asarray(in_image(uv, z, intrinsics), dtype=bool)
         if not ok.any():
             continue
-        mask = render_mask(se3.transform_points(T_cam_obj[b], obj_vertices), obj_faces, intrinsics)
+        mask = object_mask(mesh_key, obj_vertices, obj_faces, T_cam_obj[b], intrinsics)
         px = np.rint(uv[ok]).astype(np.int64)
         inside = np.zeros_like(ok)
         inside[np.flatnonzero(ok)] = mask[px[:, 1], px[:, 0]]

@@ -7,6 +7,9 @@ model, builds it once instead of once per window.
   at the window's resolution (32) and seconds at the offline one (64).
 * ``fast_hand.farthest_point_subset`` (``SUBSETS``): the hand vertices L_sdf uses (0.02-0.05 s of CPU per
   window) and the object points of the stage split's effective angle.
+* ``contacts.object_mask`` (``contacts.OBJECT_MASKS``, packed bits): the object's rendered mask of a frame, which
+  the contact matching needs per frame (10-20 ms of CPU each) and the interaction stage asks for two or three
+  times per frame (the evidence gate's onset check, the wide matching, the matching).
 
 Entries are keyed by the inputs' bytes (a digest), so a hit returns what a fresh build returns (the builds are
 deterministic); the caches are small LRUs (a process reconstructs one object at a time). Grids are shared, not

@@ -48,3 +48,31 @@ def test_the_vertex_subset_is_computed_once_and_each_call_gets_its_own_tensor():
     assert farthest_point_subset(points, 41, include).numel() != b.numel() or SUBSETS.misses == 2
     assert SUBSETS.misses == 2
     assert torch.equal(farthest_point_subset(points, 0), torch.arange(300))  # all ids: nothing to cache
+
+
+def test_the_object_mask_of_a_frame_is_rendered_once_and_equals_a_fresh_render():
+    """match_contacts renders the object per frame; the interaction stage matches the same frames two or three
+    times (onset check, wide matching, matching) and a live window its context frames again."""
+    from reisom_core.geometry import se3
+    from reisom_core.geometry.rasterize import render_mask
+    from reisom_core.optim.contacts import OBJECT_MASKS, object_mask
+    from reisom_core.optim.setup_cache import digest
+    from reisom_core.types import CameraIntrinsics
+
+    OBJECT_MASKS.clear()
+    v, f = _box(0.08)
+    K = CameraIntrinsics(200.0, 200.0, 80.0, 60.0, 160, 120)
+    T = np.eye(4)
+    T[:3, 3] = [0.01, -0.02, 0.4]
+    key = digest(v, f)
+    a = object_mask(key, v, f, T, K)
+    np.testing.assert_array_equal(a, render_mask(se3.transform_points(T, v), f, K))
+    assert a.shape == (120, 160) and a.dtype == bool and 0 < a.sum() < a.size
+    a[:] = False  # a caller's change does not reach the next caller
+    b = object_mask(key, v.copy(), f.copy(), T.copy(), K)
+    np.testing.assert_array_equal(b, render_mask(se3.transform_points(T, v), f, K))
+    assert OBJECT_MASKS.hits == 1 and OBJECT_MASKS.misses == 1
+    T2 = T.copy()
+    T2[0, 3] += 0.02  # another pose: rendered
+    np.testing.assert_array_equal(object_mask(key, v, f, T2, K), render_mask(se3.transform_points(T2, v), f, K))
+    assert OBJECT_MASKS.misses == 2
