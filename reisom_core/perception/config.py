@@ -320,14 +320,16 @@ class MediaPipeHandConfig:
     temporal_smoothing: bool = False  # offline, once every frame is seen: each frame's fitted parameters from its
     #   neighbours' fits (robust local polynomial regression in time; perception/hand_temporal.py, smooth_tracks).
     #   Off by default: it lowers the root-aligned error and the jerk, but the smoothed hand agrees less with each
-    #   frame's 2D keypoints, and the optimizer's acceptance then refuses its interaction stage (measured in
-    #   docs/real_benchmark.md, seventh wave). The live node fits frame by frame and never smooths
+    #   frame's 2D keypoints on fast synthetic motion, and with the translation smoothed too the optimizer's jerk
+    #   acceptance refuses its interaction stage (measured in docs/real_benchmark.md, seventh wave). The live node
+    #   fits frame by frame and never smooths
     temporal_sigma_s: float = 0.067  # its Gaussian time weights' standard deviation (s): 2 frames at 30 fps
     temporal_max_gap_s: float = 0.2  # detections farther apart than this are not smoothed together
     temporal_robust_iterations: int = 2  # bisquare reweighting rounds (0: plain local linear regression)
     temporal_degree: int = 1  # the local polynomial's degree (1: a line; 2: a parabola, no bias from acceleration)
-    temporal_translation: str = "all"  # "all": the translation smoothed like the rotations; "depth": only the root
-    #   joint's depth along its viewing ray (its pixel stays the frame's own); "none": each frame's own translation
+    temporal_translation: str = "none"  # "none": each frame keeps its own translation (only the joint rotations are
+    #   smoothed); "depth": the root joint's depth along its viewing ray is smoothed too (its pixel stays the
+    #   frame's own); "all": the translation smoothed like the rotations
     redetect: bool = True  # no hand found: look again on upscaled crops around the last hands and the search box
     redetect_size_px: int = 320  # the crop's longer side is upscaled to this
     redetect_box_scale: float = 2.0  # crop side = this x the last hand's (or the search box's) size
