@@ -44,7 +44,7 @@ def compare_markdown(runs: list[dict], labels: list[str]) -> str:
     lines = [f"Seed bases: {bases}. "
              "Cells: mean / median / worst over the sequences; reisom on the input's frames (reisom_common), except "
              "the all-visible MRPE ratio (the paper's row). Worse than input: MRPE > 1.05x input (and > 1.1x), IV > "
-             "the GT-wrist input's, MPJPE > input + 0.5 mm, JM > input.", "",
+             "the GT-wrist input's, MPJPE > input + 0.5 mm, JM > 1.001x input.", "",
              "| Variant | run | n | MRPE ratio | MRPE ratio all visible | IV reisom cm³ | MPJPE in → out | JM in → out | "
              "worse: MRPE 1.05x / 1.1x / IV / MPJPE / JM |",
              "|---|---|---|---|---|---|---|---|---|"]
