@@ -124,7 +124,8 @@ def main(argv=None) -> int:
                            "s": time.perf_counter() - t, "t_grasp_gt": int(gt.grasp_frame),
                            "t_grasp_re": res.grasp_frame, "T": T}
                     for name, j in (("in", j_in), ("re", j_r), ("gt", gt.joints_world)):
-                        rec[f"jm_{name}"], rec[f"jm_{name}_wrist"], rec[f"jm_{name}_art"] = split_jm(j, fps, reg["used"])
+                        jm = split_jm(j, fps, reg["used"])
+                        rec[f"jm_{name}"], rec[f"jm_{name}_wrist"], rec[f"jm_{name}_art"] = jm
                     vis = np.asarray(gt.visible, bool) & valid
                     for name, j in (("in", j_in), ("re", j_r)):  # root-aligned MPJPE on the input's frames, mm
                         d = (j - j[:, :1]) - (gt.joints_world - gt.joints_world[:, :1])

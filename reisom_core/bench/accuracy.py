@@ -518,7 +518,8 @@ def tables_markdown(results: dict) -> str:
         lines += ["", "## Sequences worse than their input", "",
                   "reisom on the input's frames: "
                   f"MRPE > {WORSE_MRPE_RATIO}x input (and > {MILD_MRPE_WORSE_RATIO}x); IV > the GT-wrist input's; "
-                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > {WORSE_JM_RATIO}x input. Evidence-gate decisions and per-stage acceptance "
+                  f"MPJPE > input + {WORSE_MPJPE_MM} mm; JM > {WORSE_JM_RATIO}x input. Evidence-gate decisions and "
+                  "per-stage acceptance "
                   "(optimized kept / blended toward the input / the input) per variant.", "",
                   "| Variant | n | MRPE >1.05x | MRPE >1.1x | IV | MPJPE | JM | gate decisions | acceptance |",
                   "|---|" + "---|" * 8]

@@ -761,8 +761,9 @@ def reconstruct(
             losses.update(gl)
         timings["grasping_s"] = time.perf_counter() - t0
     if inter is not None and config.junction_bridge_frames > 0:
-        # the step between the stages taken out of the approach's last frames (ReconstructConfig.junction_bridge_frames);
-        # the translation only: the finger pose's own fast closing into the grasp is not a step between the stages
+        # the step between the stages taken out of the approach's last frames
+        # (ReconstructConfig.junction_bridge_frames); the translation only: the finger pose's own fast closing into
+        # the grasp is not a step between the stages
         final_transl = close_junction(final_transl, t_star + 1, config.junction_bridge_frames)
 
     # 5. world frame
