@@ -76,12 +76,14 @@ class OneEuroConfig:
     # filter forward, then the result backward in time (offline, cancels the causal filter's lag; not in the
     # paper, which runs the recursion once: set false for the paper's causal filter)
     zero_phase: bool = True
-    # the filter's state at t*: "tracked" (the supplementary's o^_{t*} = o_{t*}: the tracked pose at t*, the
-    # default) or "stationary" (the stationary mean pose, so the processed trajectory is continuous at the grasp).
-    # Where t* comes late, the object has moved before it, and from the stationary pose the filtered track first
-    # catches up with it; the hand the interaction stage carries by that track then jerks (docs/accuracy.md, issue 13
-    # seventh wave). Frame t* keeps the stationary pose either way
-    start: Literal["stationary", "tracked"] = "tracked"
+    # the filter's state at t*: "stationary" (the stationary mean pose, so the processed trajectory is continuous at
+    # the grasp) or "tracked" (the supplementary's o^_{t*} = o_{t*}: the tracked pose at t*). Where t* comes late,
+    # the object has moved before it, and from the stationary pose the filtered track first catches up with it;
+    # the hand the interaction stage carries by that track then jerks. Measured, not the default (docs/accuracy.md,
+    # issue 13 seventh wave): "tracked" removed that jerk where t* came late, but where t* came early (the object
+    # still at rest) the tracked pose's noise moved every interaction frame (MRPE x1.04 -> x1.11 on a fresh hoi4d
+    # sequence). Frame t* keeps the stationary pose either way
+    start: Literal["stationary", "tracked"] = "stationary"
 
 
 @dataclass

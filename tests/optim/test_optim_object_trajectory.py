@@ -117,10 +117,10 @@ def test_fill_invalid_poses_interpolates():
 
 
 def test_a_late_grasp_frame_does_not_make_the_filtered_track_catch_up():
-    """The object moves from frame 10 but t* is found at 18: the filter starts from the tracked pose at t* (the
-    supplementary's o^_{t*} = o_{t*}), so the interaction frames follow the track at once; from the stationary
-    mean (the earlier default) they first caught up with the object 8 frames of motion away, a jerk the hand
-    carried by the track inherited."""
+    """The object moves from frame 10 but t* is found at 18: with ``start="tracked"`` the filter starts from the
+    tracked pose at t* (the supplementary's o^_{t*} = o_{t*}), so the interaction frames follow the track at once;
+    from the stationary mean (the default) they first catch up with the object 8 frames of motion away, a jerk
+    the hand carried by the track inherits."""
     n = 40
     t = np.tile([0.0, 0.0, 0.5], (n, 1))
     t[10:, 2] += 0.012 * np.arange(n - 10)  # 36 cm/s
@@ -129,10 +129,10 @@ def test_a_late_grasp_frame_does_not_make_the_filtered_track_catch_up():
     def jerk(x):
         return np.abs(x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3]).max()
 
-    out = smooth_object_trajectory(T, 18, OneEuroConfig())
+    out = smooth_object_trajectory(T, 18, OneEuroConfig(start="tracked"))
     assert np.allclose(out[:19], out[0])  # frames 0..t* the stationary mean
     assert np.abs(out[19:-2, 2, 3] - t[19:-2, 2]).max() < 0.004
     assert jerk(out[19:, 2, 3]) < 0.002
-    caught = smooth_object_trajectory(T, 18, OneEuroConfig(start="stationary"))
+    caught = smooth_object_trajectory(T, 18, OneEuroConfig())
     assert np.abs(caught[19:-2, 2, 3] - t[19:-2, 2]).max() > 0.01
     assert jerk(caught[19:, 2, 3]) > 2 * jerk(out[19:, 2, 3])
