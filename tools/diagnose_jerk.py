@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import random
 import sys
 import time
 
@@ -76,82 +75,70 @@ def main(argv=None) -> int:
     import torch
 
     sys.path.insert(0, __file__.rsplit("/", 1)[0])
-    from diagnose_stages import variants
+    from diagnose_stages import suite_sequences, variants
 
-    from reisom_core.bench.accuracy import HOI4D_SEED_OFFSET, SUITES, AccuracyConfig, _generate
     from reisom_core.bench.oracles import oracle_input
     from reisom_core.evaluation import alignment, input_hand_world
     from reisom_core.hand import load_hand_model
     from reisom_core.optim.reconstruct import reconstruct
     from reisom_core.synth.hand_estimates import hand_forward
-    from reisom_core.synth.sequence import with_hand_profile
 
     torch.set_num_threads(1)
-    sb = a.seed_base if a.seed_base is not None else random.randrange(10**6, 10**9)
-    print(f"seed base {sb}", flush=True)
-    w, h = (int(x) for x in a.size.split("x"))
-    cfg = AccuracyConfig(width=w, height=h)
     hand_model = load_hand_model("right")
     names = a.variants.split(",")
     vs = variants(names)
     with open(a.out, "a") as fo:
-        for i in range(a.first, a.first + a.sequences):
-            seed0 = sb + (HOI4D_SEED_OFFSET if a.preset == "hoi4d" else 0) + i
-            base, seed, _ = _generate(a.preset, i, seed0, cfg, SUITES["standard"], hand_model, print)
-            if base is None:
-                continue
-            for profile in a.profiles.split(","):
-                variant = a.preset if profile == "paper" else f"{a.preset}-mild"
-                seq = base if profile == "paper" else with_hand_profile(base, variant, hand_model)
-                gt, per = seq.gt, seq.perception
-                T = gt.num_frames
-                fps = 1.0 / float(np.median(np.diff(gt.stamps_s)))
-                valid = np.asarray(per.hand.valid, bool)
-                sel = (np.asarray(gt.stage) == 1) & valid
-                _, j_in = input_hand_world(hand_model, gt, per.hand)
-                for n in names:
-                    t = time.perf_counter()
-                    per_n, oracle = per, None
-                    if n.startswith("oracle:"):
-                        per_n, oracle = oracle_input(seq, n.split(":", 1)[1], hand_model)
-                    res = reconstruct(per_n, copy.deepcopy(vs[n]), hand_model=hand_model, contact_oracle=oracle)
-                    _, j_r = hand_forward(hand_model, res.hand.hand_pose, res.hand.betas, res.hand.transl)
-                    A = alignment(gt, res)
-                    j_r = j_r @ A[:3, :3].T + A[:3, 3]
-                    reg = regions(T, sel, res.grasp_frame, np.asarray(res.observed, bool), valid)
-                    wj_in, wj_re = window_jerk(j_in, fps), window_jerk(j_r, fps)
-                    rec = {"seed": seed, "object": gt.object_name, "variant": variant, "run": n,
-                           "s": time.perf_counter() - t, "t_grasp_gt": int(gt.grasp_frame),
-                           "t_grasp_re": res.grasp_frame, "T": T}
-                    for name, j in (("in", j_in), ("re", j_r), ("gt", gt.joints_world)):
-                        jm = split_jm(j, fps, reg["used"])
-                        rec[f"jm_{name}"], rec[f"jm_{name}_wrist"], rec[f"jm_{name}_art"] = jm
-                    vis = np.asarray(gt.visible, bool) & valid
-                    for name, j in (("in", j_in), ("re", j_r)):  # root-aligned MPJPE on the input's frames, mm
-                        d = (j - j[:, :1]) - (gt.joints_world - gt.joints_world[:, :1])
-                        rec[f"mpjpe_{name}"] = float(1000 * np.linalg.norm(d[vis], axis=-1).mean())
-                    nu = max(int(reg["used"].sum()), 1)
-                    for r in ("junction", "end", "filled", "interior"):
-                        m = reg[r]
-                        rec[f"n_{r}"] = int(m.sum())
-                        # each region's share of JM (sum over its windows / all used windows)
-                        rec[f"in_{r}"] = float(wj_in[m].sum() / nu)
-                        rec[f"re_{r}"] = float(wj_re[m].sum() / nu)
-                    used = np.flatnonzero(reg["used"])
-                    if used.size:
-                        k = used[np.argsort(wj_re[used] - wj_in[used])[::-1][:3]]
-                        rec["worst_windows"] = [[int(x), round(float(wj_in[x]), 2), round(float(wj_re[x]), 2)]
-                                                for x in k]
-                    fo.write(json.dumps(rec) + "\n")
-                    fo.flush()
-                    print(f"{seed} {variant:12s} {n:20s} t* {rec['t_grasp_gt']}/{rec['t_grasp_re']} "
-                          f"JM in {rec['jm_in']:.2f} (w {rec['jm_in_wrist']:.2f} a {rec['jm_in_art']:.2f}) "
-                          f"re {rec['jm_re']:.2f} (w {rec['jm_re_wrist']:.2f} a {rec['jm_re_art']:.2f}) "
-                          f"gt {rec['jm_gt']:.2f} | re-in by region: "
-                          + " ".join(f"{r} {rec[f're_{r}'] - rec[f'in_{r}']:+.2f}({rec[f'n_{r}']})"
-                                     for r in ("junction", "end", "filled", "interior"))
-                          + f" MPJPE {rec['mpjpe_in']:.2f}->{rec['mpjpe_re']:.2f} worst {rec.get('worst_windows')}",
-                          flush=True)
+        for seed, variant, seq in suite_sequences(a.preset, a.profiles.split(","), a.seed_base, a.first,
+                                                  a.sequences, a.size, hand_model):
+            gt, per = seq.gt, seq.perception
+            T = gt.num_frames
+            fps = 1.0 / float(np.median(np.diff(gt.stamps_s)))
+            valid = np.asarray(per.hand.valid, bool)
+            sel = (np.asarray(gt.stage) == 1) & valid
+            _, j_in = input_hand_world(hand_model, gt, per.hand)
+            for n in names:
+                t = time.perf_counter()
+                per_n, oracle = per, None
+                if n.startswith("oracle:"):
+                    per_n, oracle = oracle_input(seq, n.split(":", 1)[1], hand_model)
+                res = reconstruct(per_n, copy.deepcopy(vs[n]), hand_model=hand_model, contact_oracle=oracle)
+                _, j_r = hand_forward(hand_model, res.hand.hand_pose, res.hand.betas, res.hand.transl)
+                A = alignment(gt, res)
+                j_r = j_r @ A[:3, :3].T + A[:3, 3]
+                reg = regions(T, sel, res.grasp_frame, np.asarray(res.observed, bool), valid)
+                wj_in, wj_re = window_jerk(j_in, fps), window_jerk(j_r, fps)
+                rec = {"seed": seed, "object": gt.object_name, "variant": variant, "run": n,
+                       "s": time.perf_counter() - t, "t_grasp_gt": int(gt.grasp_frame),
+                       "t_grasp_re": res.grasp_frame, "T": T}
+                for name, j in (("in", j_in), ("re", j_r), ("gt", gt.joints_world)):
+                    jm = split_jm(j, fps, reg["used"])
+                    rec[f"jm_{name}"], rec[f"jm_{name}_wrist"], rec[f"jm_{name}_art"] = jm
+                vis = np.asarray(gt.visible, bool) & valid
+                for name, j in (("in", j_in), ("re", j_r)):  # root-aligned MPJPE on the input's frames, mm
+                    d = (j - j[:, :1]) - (gt.joints_world - gt.joints_world[:, :1])
+                    rec[f"mpjpe_{name}"] = float(1000 * np.linalg.norm(d[vis], axis=-1).mean())
+                nu = max(int(reg["used"].sum()), 1)
+                for r in ("junction", "end", "filled", "interior"):
+                    m = reg[r]
+                    rec[f"n_{r}"] = int(m.sum())
+                    # each region's share of JM (sum over its windows / all used windows)
+                    rec[f"in_{r}"] = float(wj_in[m].sum() / nu)
+                    rec[f"re_{r}"] = float(wj_re[m].sum() / nu)
+                used = np.flatnonzero(reg["used"])
+                if used.size:
+                    k = used[np.argsort(wj_re[used] - wj_in[used])[::-1][:3]]
+                    rec["worst_windows"] = [[int(x), round(float(wj_in[x]), 2), round(float(wj_re[x]), 2)]
+                                            for x in k]
+                fo.write(json.dumps(rec) + "\n")
+                fo.flush()
+                print(f"{seed} {variant:12s} {n:20s} t* {rec['t_grasp_gt']}/{rec['t_grasp_re']} "
+                      f"JM in {rec['jm_in']:.2f} (w {rec['jm_in_wrist']:.2f} a {rec['jm_in_art']:.2f}) "
+                      f"re {rec['jm_re']:.2f} (w {rec['jm_re_wrist']:.2f} a {rec['jm_re_art']:.2f}) "
+                      f"gt {rec['jm_gt']:.2f} | re-in by region: "
+                      + " ".join(f"{r} {rec[f're_{r}'] - rec[f'in_{r}']:+.2f}({rec[f'n_{r}']})"
+                                 for r in ("junction", "end", "filled", "interior"))
+                      + f" MPJPE {rec['mpjpe_in']:.2f}->{rec['mpjpe_re']:.2f} worst {rec.get('worst_windows')}",
+                      flush=True)
     return 0
 
 

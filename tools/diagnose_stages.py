@@ -97,6 +97,28 @@ def split_rows(seq, result, hand_model, per=None):
     return out
 
 
+def suite_sequences(preset: str, profiles: list[str], seed_base: int | None, first: int, count: int, size: str,
+                    hand_model, log=print):
+    """The standard suite's scenes of ``preset``, sequences ``first`` .. ``first + count - 1`` of ``seed_base`` (drawn
+    when None, and printed), each under every hand-error profile of ``profiles`` ("paper", "mild"): yields (seed,
+    variant, sequence), the variant named as ``reisom bench accuracy`` names it."""
+    from reisom_core.bench.accuracy import HOI4D_SEED_OFFSET, SUITES, AccuracyConfig, _generate
+    from reisom_core.synth.sequence import with_hand_profile
+
+    sb = seed_base if seed_base is not None else random.randrange(10**6, 10**9)
+    log(f"seed base {sb}", flush=True)
+    w, h = (int(x) for x in size.split("x"))
+    cfg = AccuracyConfig(width=w, height=h)
+    for i in range(first, first + count):
+        seed0 = sb + (HOI4D_SEED_OFFSET if preset == "hoi4d" else 0) + i
+        base, seed, _ = _generate(preset, i, seed0, cfg, SUITES["standard"], hand_model, log)
+        if base is None:
+            continue
+        for profile in profiles:
+            variant = preset if profile == "paper" else f"{preset}-mild"
+            yield seed, variant, (base if profile == "paper" else with_hand_profile(base, variant, hand_model))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sequences", type=int, default=3)
@@ -112,60 +134,48 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import torch
 
-    from reisom_core.bench.accuracy import HOI4D_SEED_OFFSET, AccuracyConfig, SUITES, _generate
     from reisom_core.bench.oracles import oracle_input
     from reisom_core.evaluation import evaluate_against_gt
     from reisom_core.hand import load_hand_model
     from reisom_core.optim.reconstruct import reconstruct
-    from reisom_core.synth.sequence import with_hand_profile
 
     torch.set_num_threads(1)
-    sb = a.seed_base if a.seed_base is not None else random.randrange(10**6, 10**9)
-    print(f"seed base {sb}", flush=True)
-    w, h = (int(x) for x in a.size.split("x"))
-    cfg = AccuracyConfig(width=w, height=h)
     hand_model = load_hand_model("right")
     names = a.variants.split(",")
     vs = variants(names)
     with open(a.out, "a") as fo:
-        for i in range(a.sequences):
-            seed0 = sb + (HOI4D_SEED_OFFSET if a.preset == "hoi4d" else 0) + i
-            base, seed, _ = _generate(a.preset, i, seed0, cfg, SUITES["standard"], hand_model, print)
-            if base is None:
+        for seed, variant, seq in suite_sequences(a.preset, a.profiles.split(","), a.seed_base, 0, a.sequences,
+                                                  a.size, hand_model):
+            vis = np.asarray(seq.gt.visible, bool)
+            if a.only_missed_first and (vis & np.asarray(seq.perception.hand.valid, bool)).argmax() == vis.argmax():
+                print(f"{seed} {variant}: first visible frame estimated, skipped", flush=True)
                 continue
-            for profile in a.profiles.split(","):
-                variant = a.preset if profile == "paper" else f"{a.preset}-mild"
-                seq = base if profile == "paper" else with_hand_profile(base, variant, hand_model)
-                vis = np.asarray(seq.gt.visible, bool)
-                if a.only_missed_first and (vis & np.asarray(seq.perception.hand.valid, bool)).argmax() == vis.argmax():
-                    print(f"{seed} {variant}: first visible frame estimated, skipped", flush=True)
-                    continue
-                for n in names:
-                    per, oracle = seq.perception, None
-                    if n.startswith("oracle:"):
-                        per, oracle = oracle_input(seq, n.split(":", 1)[1], hand_model)
-                    t = time.perf_counter()
-                    res = reconstruct(per, copy.deepcopy(vs[n]), hand_model=hand_model, contact_oracle=oracle)
-                    rows = evaluate_against_gt(seq.gt, per.hand, res, hand_model=hand_model)
-                    sp = split_rows(seq, res, hand_model, per)
-                    eg = res.evidence_gate
-                    st = eg.get("stages", {})
-                    rec = {"seed": seed, "object": seq.gt.object_name, "variant": variant, "run": n,
-                           "s": time.perf_counter() - t, **sp,
-                           "iv_re": rows["reisom"]["iv_mean_cm3"], "iv_dag": rows["dagger"]["iv_mean_cm3"],
-                           "jm_re": rows["reisom"]["jm"], "jm_in": rows["input"]["jm"],
-                           "gate": eg.get("decision"), "w": eg.get("weight"), "off_mm": 1000 * eg.get("offset_m", 0),
-                           "acc_I": st.get("interaction", {}).get("decision"),
-                           "acc_G": st.get("grasping", {}).get("decision")}
-                    fo.write(json.dumps(rec) + "\n")
-                    fo.flush()
-                    print(f"{seed} {variant:12s} {n:26s} MRPE in {sp['in_all']:6.1f} (G {sp['in_G']:6.1f} I "
-                          f"{sp['in_I']:6.1f}) re {sp['re_all']:6.1f} (G {sp['re_G']:6.1f} I {sp['re_I']:6.1f}) "
-                          f"[at input t0 {sp['t0_input']}: {sp['re_all_at_input_t0']:6.1f}] abs t0 {sp['abs_re_t0']:5.1f} ti "
-                          f"{sp['abs_re_ti']:5.1f} t* {sp['t_grasp_gt']}/"
-                          f"{sp['t_grasp_re']} IV {rec['iv_re']:.2f}/{rec['iv_dag']:.2f} JM {rec['jm_re']:.2f}/"
-                          f"{rec['jm_in']:.2f} gate {rec['gate']} w={rec['w'] if rec['w'] is None else round(rec['w'], 2)}"
-                          f" off {rec['off_mm']:.0f} acc {rec['acc_I']}/{rec['acc_G']}", flush=True)
+            for n in names:
+                per, oracle = seq.perception, None
+                if n.startswith("oracle:"):
+                    per, oracle = oracle_input(seq, n.split(":", 1)[1], hand_model)
+                t = time.perf_counter()
+                res = reconstruct(per, copy.deepcopy(vs[n]), hand_model=hand_model, contact_oracle=oracle)
+                rows = evaluate_against_gt(seq.gt, per.hand, res, hand_model=hand_model)
+                sp = split_rows(seq, res, hand_model, per)
+                eg = res.evidence_gate
+                st = eg.get("stages", {})
+                rec = {"seed": seed, "object": seq.gt.object_name, "variant": variant, "run": n,
+                       "s": time.perf_counter() - t, **sp,
+                       "iv_re": rows["reisom"]["iv_mean_cm3"], "iv_dag": rows["dagger"]["iv_mean_cm3"],
+                       "jm_re": rows["reisom"]["jm"], "jm_in": rows["input"]["jm"],
+                       "gate": eg.get("decision"), "w": eg.get("weight"), "off_mm": 1000 * eg.get("offset_m", 0),
+                       "acc_I": st.get("interaction", {}).get("decision"),
+                       "acc_G": st.get("grasping", {}).get("decision")}
+                fo.write(json.dumps(rec) + "\n")
+                fo.flush()
+                print(f"{seed} {variant:12s} {n:26s} MRPE in {sp['in_all']:6.1f} (G {sp['in_G']:6.1f} I "
+                      f"{sp['in_I']:6.1f}) re {sp['re_all']:6.1f} (G {sp['re_G']:6.1f} I {sp['re_I']:6.1f}) "
+                      f"[at input t0 {sp['t0_input']}: {sp['re_all_at_input_t0']:6.1f}] abs t0 {sp['abs_re_t0']:5.1f} ti "
+                      f"{sp['abs_re_ti']:5.1f} t* {sp['t_grasp_gt']}/"
+                      f"{sp['t_grasp_re']} IV {rec['iv_re']:.2f}/{rec['iv_dag']:.2f} JM {rec['jm_re']:.2f}/"
+                      f"{rec['jm_in']:.2f} gate {rec['gate']} w={rec['w'] if rec['w'] is None else round(rec['w'], 2)}"
+                      f" off {rec['off_mm']:.0f} acc {rec['acc_I']}/{rec['acc_G']}", flush=True)
     return 0
 
 
