@@ -8,6 +8,13 @@ from jaxtyping import Float
 from reisom_core.geometry import so3
 
 
+def min_jerk_profile(s: Float[np.ndarray, "..."] | float) -> Float[np.ndarray, "..."]:
+    """The minimum-jerk weight 10 s^3 - 15 s^4 + 6 s^5 at ``s`` in [0, 1]: 0 to 1 with zero velocity and
+    acceleration at both ends."""
+    s = np.asarray(s, dtype=np.float64)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
 def unwrap_axis_angle(aa: Float[np.ndarray, "T 3"]) -> Float[np.ndarray, "T 3"]:
     """Per frame, the representative u (theta + 2 pi k), k in {-1, 0, 1}, closest to the previous frame's vector.
 
@@ -76,6 +83,6 @@ def close_junction(x: Float[np.ndarray, "T D"], first: int, half_width: int) -> 
     D = 0.5 * ((x[f] - pred_right) - (x[f - 1] - pred_left))
     n = min(k, f)
     s = np.arange(k - n + 1, k + 1) / (k + 1.0)  # the n frames before f: (k - n + 1) / (k + 1) .. k / (k + 1)
-    w = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    w = min_jerk_profile(s)[:, None]
     x[f - n : f] += D * w
     return x

@@ -22,7 +22,7 @@ from jaxtyping import Bool, Float
 from reisom_core.errors import InputError, ModelUnavailableError
 
 from .config import MotionPriorConfig
-from .continuity import slerp_hand_pose
+from .continuity import min_jerk_profile, slerp_hand_pose
 from .motion_prior_egoallo import EgoAlloMotionPrior, load_egoallo  # imports EgoAllo itself only when built
 
 
@@ -129,11 +129,6 @@ def _quintic(p0, v0, p1, v1, s, duration):
     return h0 * p0 + h1 * duration * v0 + h4 * duration * v1 + h5 * p1
 
 
-def _min_jerk_profile(s):
-    s = np.asarray(s, dtype=np.float64)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
 class KinematicCompletion:
     """Slerp + minimum-jerk completion (the default prior; frames are uniformly spaced in time)."""
 
@@ -210,7 +205,7 @@ class KinematicCompletion:
             ts = np.arange(0, f)
             s = ts / f
             hand_pose[ts] = slerp_hand_pose(np.asarray(init.hand_pose, dtype=np.float64), hand_pose[f],
-                                        _min_jerk_profile(s))
+                                        min_jerk_profile(s))
             if self.config.leading == "hold":
                 transl[ts] = transl[f]
             else:

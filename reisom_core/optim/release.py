@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from jaxtyping import Bool, Float
 
-from .continuity import slerp_hand_pose, unwrap_hand_pose
+from .continuity import min_jerk_profile, slerp_hand_pose, unwrap_hand_pose
 from .fast_hand import FastHand
 from .objectives import SdfFn
 from .surface_check import ray_surface_distance
@@ -90,7 +90,7 @@ def blend_released(hand_pose: Float[np.ndarray, "B 48"], transl: Float[np.ndarra
     # blended in over the blend_frames frames before it (a step there was most of the jerk)
     beta = np.clip((np.arange(len(transl)) - (k - blend_frames - 1)) / (blend_frames + 1), 0.0, 1.0)[:, None]
     if shape == "min_jerk":
-        beta = 10 * beta**3 - 15 * beta**4 + 6 * beta**5
+        beta = min_jerk_profile(beta)
     elif shape != "linear":
         raise ValueError(f"blend shape must be 'linear' or 'min_jerk', got {shape!r}")
     transl_out = (1 - beta) * transl + beta * (transl_in + corr[None])
