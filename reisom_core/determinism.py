@@ -9,6 +9,8 @@ tests state, not bit for bit.
 
 from __future__ import annotations
 
+import contextlib
+
 # Open3D's ICP sums its normal equations in per-thread parts that are added in the order the threads finish: with
 # more than one thread the same input gave poses differing in the last bits (1e-16 m), which tracking carries
 # into every later frame (and which can flip a lost/kept decision). One thread makes ICP repeatable, and the same
@@ -23,3 +25,21 @@ def deterministic_open3d() -> None:
 
     if o3d.utility.get_max_threads() != OPEN3D_THREADS:
         o3d.utility.set_max_threads(OPEN3D_THREADS)
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None):
+    """torch's intra-op threads set to ``n`` while the block runs and the previous setting restored after (also
+    when it raises); ``n`` None or <= 0 leaves the setting alone."""
+    if n is None or int(n) <= 0:
+        yield
+        return
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+

@@ -20,6 +20,7 @@ import torch
 
 from reisom_core.optim.config import ReconstructConfig
 from reisom_core.configio import to_dict
+from reisom_core.determinism import torch_threads
 from reisom_core.hand import load_hand_model
 from reisom_core.optim.reconstruct import reconstruct
 from reisom_core.synth import SynthConfig, generate_sequence
@@ -76,10 +77,8 @@ def run_optimizer_benchmark(config: OptimizerBenchConfig | None = None, log: Log
     """
     config = config or OptimizerBenchConfig()
     log = log or (lambda s: None)
-    old_threads = torch.get_num_threads()
-    torch.set_num_threads(max(1, int(config.threads)))
     entries = []
-    try:
+    with torch_threads(max(1, int(config.threads))):
         for n in config.frames:
             profile = _profile_for(n)
             t0 = time.perf_counter()
@@ -105,8 +104,6 @@ def run_optimizer_benchmark(config: OptimizerBenchConfig | None = None, log: Log
                 "full_budget_metrics": None if full is None else full["metrics"],
                 "full_budget_stages": None if full is None else full["stages"],
             })
-    finally:
-        torch.set_num_threads(old_threads)
     return {"sequences": entries, "threads": int(config.threads), "torch": torch.__version__,
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
             "config": to_dict(config.reconstruct)}

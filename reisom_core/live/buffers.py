@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from reisom_core import topics as T
+from reisom_core.determinism import torch_threads
 from reisom_core.errors import InputError
 from reisom_core.io import BagWriter, convert
 from reisom_core.io.cdr import deserialize, serialize
@@ -144,18 +145,10 @@ def reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],
     """Run one job: align (live), assemble the sequence, reconstruct with ``hand_model(side)``'s model. A carry
     whose side is not the sequence's hand is dropped (its world frame kept), with a warning. ``job.threads``:
     torch's threads while it runs (restored after)."""
-    if job.threads is not None:
-        import torch
-
-        if int(job.threads) < 1:
-            raise InputError(f"run job {job.label!r}: threads must be >= 1, got {job.threads}")
-        previous = torch.get_num_threads()
-        torch.set_num_threads(int(job.threads))
-        try:
-            return _reconstruct_buffers(job, hand_model, progress)
-        finally:
-            torch.set_num_threads(previous)
-    return _reconstruct_buffers(job, hand_model, progress)
+    if job.threads is not None and int(job.threads) < 1:
+        raise InputError(f"run job {job.label!r}: threads must be >= 1, got {job.threads}")
+    with torch_threads(job.threads):
+        return _reconstruct_buffers(job, hand_model, progress)
 
 
 def _reconstruct_buffers(job: RunJob, hand_model: Callable[[str], Any],

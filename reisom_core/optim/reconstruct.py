@@ -17,7 +17,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
@@ -27,6 +26,7 @@ import numpy as np
 import torch
 from jaxtyping import Bool, Float
 
+from reisom_core.determinism import torch_threads
 from reisom_core.errors import InputError
 from reisom_core.geometry import se3
 from reisom_core.geometry.camera_track import process_camera_track
@@ -138,19 +138,6 @@ def _forward_np(hand_model, pose, betas, transl, normals: bool = False):
         n = hand_model.vertex_normals(out.vertices).double().numpy() if normals else None
         j = out.joints.double().numpy()
     return v, n, j
-
-
-@contextlib.contextmanager
-def _threads(n: int):
-    if n <= 0:
-        yield
-        return
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
 
 
 @dataclass
@@ -726,7 +713,7 @@ def reconstruct(
     fast = FastHand(hand_model, torch.as_tensor(hand.betas, dtype=dtype), vertex_ids=ids)
     later, why = None, None
     if carried_t is None:  # a carried grasp was confirmed when it was found
-        with _threads(config.num_threads):
+        with torch_threads(config.num_threads):
             later, why = contact_confirmed_grasp_frame(sequence, hand_model, fast, hand, track, config)
     if later is not None:
         track = object_trajectory_step(sequence, config, grasp_frame=later)
@@ -736,7 +723,7 @@ def reconstruct(
     final_transl = hand.transl.copy()
     warm = carry.warm(stamps) if carry is not None else None
 
-    with _threads(config.num_threads):
+    with torch_threads(config.num_threads):
         # 3. interaction stage (3.3.2)
         inter = None
         if t_star is not None and t_star + 1 >= T:  # a live window ending at the grasp: no frame after it yet

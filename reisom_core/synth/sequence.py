@@ -27,6 +27,7 @@ import torch
 from jaxtyping import Bool, Float, Int, UInt8
 from scipy.spatial.transform import Rotation, Slerp
 
+from reisom_core.determinism import torch_threads
 from reisom_core.errors import ConfigError, InputError
 from reisom_core.hand import load_hand_model, transform_hand_params
 from reisom_core.synth import motion, profiles
@@ -179,12 +180,8 @@ def _resolve(config: SynthConfig) -> tuple[profiles.Preset, int, str]:
 def generate_sequence(config: SynthConfig, hand_model=None) -> SynthSequence:
     """Generate one sequence; deterministic for ``config`` (one numpy Generator seeded with ``config.seed``; torch
     runs single-threaded inside so floating-point reductions do not depend on the machine's core count)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
+    with torch_threads(1):
         return _generate(config, hand_model)
-    finally:
-        torch.set_num_threads(threads)
 
 
 HAND_RNG_STREAM = 1  # the second entropy word of the hand estimator's Generator (see hand_rng)
